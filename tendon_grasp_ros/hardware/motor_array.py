@@ -50,6 +50,9 @@ class MotorArray:
         Override ``config.bus`` (the ``sim`` factory uses the virtual bus).
     watchdog : bool
         Run the heartbeat/watchdog thread (tests may call :meth:`check` themselves).
+    receive_thread : bool
+        Receive telemetry on a notifier thread (default). Without it the caller hands the
+        frames in with :meth:`poll` (a lockstep simulation steps rig and driver in turn).
 
     Raises
     ------
@@ -66,6 +69,7 @@ class MotorArray:
         interface: str | None = None,
         channel: str | None = None,
         watchdog: bool = True,
+        receive_thread: bool = True,
     ) -> None:
         self.config = config
         self.log = logger
@@ -102,7 +106,9 @@ class MotorArray:
         self._fault: str | None = None
         self._closed = False
         self._updated = threading.Condition(self._lock)
-        self._notifier = can.Notifier(self.bus, [_Receiver(self)], timeout=0.05)
+        self._notifier = (
+            can.Notifier(self.bus, [_Receiver(self)], timeout=0.05) if receive_thread else None
+        )
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         if watchdog:
@@ -263,6 +269,23 @@ class MotorArray:
         if fault and self._enabled and not stale_latch:
             self.trip(f"channel {decoded.channel} ({sample.tendon}): {fault}")
 
+    def poll(self) -> int:
+        """Take every frame waiting on the bus (without a receive thread); returns the count."""
+        if self._notifier is not None:
+            raise RuntimeError("this motor array receives on its own thread; poll() is unused")
+        n = 0
+        recv = self.bus.recv
+        while True:
+            try:
+                frame = recv(0.0)
+            except can.CanError as exc:
+                self._on_bus_error(exc)
+                return n
+            if frame is None:
+                return n
+            self._on_frame(frame)
+            n += 1
+
     def _on_bus_error(self, exc: Exception) -> None:
         self.trip(f"CAN receive failed ({exc!r})")
 
@@ -392,7 +415,8 @@ class MotorArray:
         self._stop.set()
         if self._thread is not None:
             self._thread.join(timeout=2.0)
-        self._notifier.stop(timeout=1.0)
+        if self._notifier is not None:
+            self._notifier.stop(timeout=1.0)
         self.bus.shutdown()
 
     def __enter__(self) -> Self:

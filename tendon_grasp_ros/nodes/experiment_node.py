@@ -59,6 +59,24 @@ def theory_topics(grasp: str) -> dict[str, type]:
     return topics
 
 
+def tick_messages(tick, names, now_s: float, ticks: int, steps: int):
+    """The messages of one runner tick: the set-point JointState, the phase marker (String
+    or None) and, on a marker or every tenth tick, the progress (String of JSON, or None)."""
+    sp = rc.joint_state(names, tick.setpoints_n, now_s)
+    marker = String(data=tick.marker) if tick.marker else None
+    progress = None
+    if tick.marker or ticks % 10 == 0:
+        info = {
+            "progress": tick.progress,
+            "state": tick.state,
+            "phase": tick.phase,
+            "step": tick.step,
+            "steps": steps,
+        }
+        progress = String(data=json.dumps(info))
+    return sp, marker, progress
+
+
 class ExperimentNode(Node):
     """Walks the trial plan at 100 Hz and records the rig's topics to one bag."""
 
@@ -196,21 +214,17 @@ class ExperimentNode(Node):
         if self.runner.state == "ready" and self.opts["autostart"]:
             self._autostart()
         tick = self.runner.tick(self.now_s())
-        self.pub_sp.publish(rc.joint_state(self.names, tick.setpoints_n, self.now_s()))
-        if tick.marker:
-            self.pub_phase.publish(String(data=tick.marker))
         self.ticks += 1
-        if tick.marker or self.ticks % 10 == 0:
-            info = {
-                "progress": tick.progress,
-                "state": tick.state,
-                "phase": tick.phase,
-                "step": tick.step,
-                "steps": len(self.session.plan.steps),
-            }
-            self.pub_progress.publish(String(data=json.dumps(info)))
+        sp, marker, progress = tick_messages(
+            tick, self.names, self.now_s(), self.ticks, len(self.session.plan.steps)
+        )
+        self.pub_sp.publish(sp)
+        if marker is not None:
+            self.pub_phase.publish(marker)
+        if progress is not None:
+            self.pub_progress.publish(progress)
             if self.opts["progress_stdout"]:
-                print("PROGRESS " + json.dumps(info), flush=True)
+                print("PROGRESS " + progress.data, flush=True)
         if tick.state in ("done", "aborted"):
             # Keep recording a moment so the last marker and samples reach the bag.
             if self.done_at_s is None:

@@ -33,6 +33,7 @@ PARAMS = (
     Param("tare_samples", 50, "readings averaged by ~/bias", 1, 10000, read_only=False),
     Param("tare_on_start", False, "tare once at start (object unloaded)"),
     Param("diagnostics_period_s", 1.0, "period of /diagnostics (s)", 0.1, 10.0),
+    Param("lockstep", False, "the caller steps the loop (lockstep simulation): no thread"),
 )
 
 
@@ -60,7 +61,12 @@ class Jr3Node(Node):
         self.runner = FixedRateLoop(
             self._tick, p["publish_rate_hz"], self.clock, "jr3-loop", rc.std_logger(self)
         )
-        self.runner.start()
+        if not p["lockstep"]:
+            self.runner.start()
+
+    def step(self, now_s: float, dt_s: float) -> None:
+        """One period stepped by the caller (``lockstep``)."""
+        self._tick(now_s, dt_s)
 
     def _tick(self, now_s: float, dt_s: float) -> None:
         if not self.context.ok():  # shutting down: the loop stops next

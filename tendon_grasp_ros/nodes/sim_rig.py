@@ -75,21 +75,36 @@ def rig_timeout_s(ns: argparse.Namespace) -> float:
     return rc.rig_config(ns.rig_config).motor.telemetry_timeout_s
 
 
-def build_rig(ns: argparse.Namespace) -> tuple[SimRig, list[str]]:
-    """The simulated rig of the study grasp and design, and its tendon names."""
+def build_rig(
+    ns: argparse.Namespace, *, receive_thread: bool = True
+) -> tuple[SimRig, list[str]]:
+    """The simulated rig of the study grasp and design, and its tendon names.
+
+    ``ns`` carries ``study``, ``design``, ``grasp``, ``sim_config``, ``rig_config``,
+    ``real_time_factor`` and ``telemetry_rate_hz`` (0: the sim config's).
+    """
     study = load_study(ns.study, ns.design)
     fingers = sim_fingers(study, ns.grasp)
     names = [n for f in fingers for n in f.tendon_names]
     cfg = rc.rig_config(ns.rig_config, names)
     sim = load_sim_config(ns.sim_config)
     scale = max(1.0, ns.real_time_factor)  # the heartbeat watchdog counts simulated time too
-    sim = replace(
-        sim,
-        firmware=replace(
-            sim.firmware, heartbeat_timeout_s=sim.firmware.heartbeat_timeout_s * scale
-        ),
+    firmware = replace(sim.firmware, heartbeat_timeout_s=sim.firmware.heartbeat_timeout_s * scale)
+    rate = getattr(ns, "telemetry_rate_hz", 0.0)
+    if rate > 0:
+        if rate > 1.0 / sim.dt_s:
+            raise ValueError(
+                f"--telemetry-rate-hz {rate} exceeds the physics rate {1.0 / sim.dt_s:.0f} Hz"
+            )
+        firmware = replace(firmware, telemetry_rate_hz=rate)
+    rig = SimRig(
+        replace(sim, firmware=firmware),
+        cfg,
+        fingers,
+        logging.getLogger("tendon_grasp_ros.sim_rig"),
+        receive_thread=receive_thread,
     )
-    return SimRig(sim, cfg, fingers, logging.getLogger("tendon_grasp_ros.sim_rig")), names
+    return rig, names
 
 
 def main(args: list[str] | None = None) -> None:

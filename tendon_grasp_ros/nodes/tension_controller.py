@@ -63,6 +63,8 @@ PARAMS = (
     Param("telemetry_timeout_s", 0.0, "motor-array watchdog: telemetry older than this trips"
           " (s; 0: rig.yaml motor.telemetry_timeout_s)", 0.0, 10.0),
     Param("diagnostics_period_s", 1.0, "period of /diagnostics (s)", 0.1, 10.0),
+    Param("lockstep", False, "the caller steps the loop (lockstep simulation): no loop,"
+          " receive or watchdog thread"),
 )
 # fmt: on
 
@@ -80,7 +82,8 @@ class TensionControllerNode(Node):
             cfg = replace(
                 cfg, motor=replace(cfg.motor, telemetry_timeout_s=p["telemetry_timeout_s"])
             )
-        self.array = make_motor_array(p["driver"], cfg, rc.std_logger(self))
+        threads = {} if not p["lockstep"] else dict(receive_thread=False, watchdog=False)
+        self.array = make_motor_array(p["driver"], cfg, rc.std_logger(self), **threads)
         self.names = self.array.tendon_names
         ctrl = PiController(len(self.names), PiConfig.from_flat(p))
         self.loop = TensionLoop(
@@ -109,7 +112,8 @@ class TensionControllerNode(Node):
         self.runner = FixedRateLoop(
             self._tick, p["rate_hz"], self.clock, "tension-loop", rc.std_logger(self)
         )
-        self.runner.start()
+        if not p["lockstep"]:
+            self.runner.start()
         self.get_logger().info(
             f"controlling {len(self.names)} tendons at {p['rate_hz']} Hz "
             f"({p['driver']} driver); disabled until ~/enable"
@@ -128,6 +132,12 @@ class TensionControllerNode(Node):
         rows = np.vstack([s.setpoint_n, s.error_n, s.integral_a, s.current_a, s.saturated])
         msg = rc.state_array(rows, STATE_FIELDS, self.names)
         self.pub_state.publish(msg)
+
+    def step(self, now_s: float, dt_s: float) -> None:
+        """One control period stepped by the caller (``lockstep``): take the telemetry
+        waiting on the bus, then run the loop's tick."""
+        self.array.poll()
+        self._tick(now_s, dt_s)
 
     def _on_setpoint(self, msg: JointState) -> None:
         if len(msg.effort) != len(msg.name):

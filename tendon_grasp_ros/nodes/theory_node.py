@@ -21,7 +21,7 @@ import json
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
-from std_msgs.msg import Float64MultiArray, String
+from std_msgs.msg import String
 from std_srvs.srv import Trigger
 from visualization_msgs.msg import MarkerArray
 
@@ -35,6 +35,7 @@ LATCHED = QoSProfile(
     depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL
 )
 WRENCH_LABEL = "wrench[fx,fy,fz,tx/L,ty/L,tz/L]"
+VERTEX_LABELS = ["vertex", WRENCH_LABEL]
 
 
 class TheoryNode(Node):
@@ -78,45 +79,57 @@ class TheoryNode(Node):
         return True, f"design {study.design}: {summary}"
 
     def _publish_grasp(self, g, ev, design, frame_id, scale_m_per_n) -> None:
-        base = f"/theory/{g}"
-        arr_type = Float64MultiArray
-        self._pub(arr_type, f"{base}/grasp_wrench_vertices").publish(
-            array_to_multiarray(ev.vertices, ["vertex", WRENCH_LABEL])
-        )
-        names = []
-        for k, ofs in enumerate(ev.object_force_sets):
-            tendons = finger_tendon_names(k, design.tendon_count)
-            names.append(list(tendons))
-            self._pub(arr_type, f"{base}/finger_{k + 1}/force_vertices").publish(
-                array_to_multiarray(ofs.vertices_n, ["vertex", "force[fx,fy,fz]"])
-            )
-            self._pub(arr_type, f"{base}/finger_{k + 1}/vertex_tensions").publish(
-                array_to_multiarray(ofs.tensions_n, ["vertex", f"tendon[{','.join(tendons)}]"])
-            )
-        numbers = [ev.quality, ev.volume, float(ev.dimension)]
-        self._pub(arr_type, f"{base}/quality").publish(
-            array_to_multiarray(numbers, ["quality_n,volume_n^d,dimension"])
-        )
-        info = {
-            "grasp": g,
-            "design": design.name,
-            "quality_n": ev.quality,
-            "volume": ev.volume,
-            "dimension": ev.dimension,
-            "torque_scale_m": ev.torque_scale_m,
-            "vertex_counts": [len(s.vertices_n) for s in ev.object_force_sets],
-            "grasp_vertex_count": len(ev.vertices),
-            "tendon_names": names,
-        }
-        self._pub(String, f"{base}/summary").publish(String(data=json.dumps(info)))
-        tri = force_portion_triangles([s.vertices_n for s in ev.object_force_sets])
-        marker = triangle_marker(tri * scale_m_per_n, frame_id, f"theory/{g}")
-        marker.header.stamp = self.get_clock().now().to_msg()
-        self._pub(MarkerArray, f"{base}/force_set_marker").publish(MarkerArray(markers=[marker]))
+        stamp = self.get_clock().now().to_msg()
+        for topic, msg in prediction_messages(g, ev, design, frame_id, scale_m_per_n, stamp):
+            self._pub(type(msg), topic).publish(msg)
 
     def _on_recompute(self, request, response):
         response.success, response.message = self.publish_predictions()
         return response
+
+
+def prediction_messages(g, ev, design, frame_id: str, scale_m_per_n: float, stamp) -> list:
+    """The latched messages of grasp ``g`` (evaluation ``ev`` of ``design``): a list of
+    (topic, message); ``stamp`` (builtin_interfaces/Time) goes on the marker."""
+    base = f"/theory/{g}"
+    out = [(f"{base}/grasp_wrench_vertices", array_to_multiarray(ev.vertices, VERTEX_LABELS))]
+    names = []
+    for k, ofs in enumerate(ev.object_force_sets):
+        tendons = finger_tendon_names(k, design.tendon_count)
+        names.append(list(tendons))
+        out.append(
+            (
+                f"{base}/finger_{k + 1}/force_vertices",
+                array_to_multiarray(ofs.vertices_n, ["vertex", "force[fx,fy,fz]"]),
+            )
+        )
+        out.append(
+            (
+                f"{base}/finger_{k + 1}/vertex_tensions",
+                array_to_multiarray(ofs.tensions_n, ["vertex", f"tendon[{','.join(tendons)}]"]),
+            )
+        )
+    numbers = [ev.quality, ev.volume, float(ev.dimension)]
+    out.append(
+        (f"{base}/quality", array_to_multiarray(numbers, ["quality_n,volume_n^d,dimension"]))
+    )
+    info = {
+        "grasp": g,
+        "design": design.name,
+        "quality_n": ev.quality,
+        "volume": ev.volume,
+        "dimension": ev.dimension,
+        "torque_scale_m": ev.torque_scale_m,
+        "vertex_counts": [len(s.vertices_n) for s in ev.object_force_sets],
+        "grasp_vertex_count": len(ev.vertices),
+        "tendon_names": names,
+    }
+    out.append((f"{base}/summary", String(data=json.dumps(info))))
+    tri = force_portion_triangles([s.vertices_n for s in ev.object_force_sets])
+    marker = triangle_marker(tri * scale_m_per_n, frame_id, f"theory/{g}")
+    marker.header.stamp = stamp
+    out.append((f"{base}/force_set_marker", MarkerArray(markers=[marker])))
+    return out
 
 
 def descriptor_text(text: str) -> ParameterDescriptor:

@@ -52,6 +52,10 @@ class SimRig:
         Where the rig reports.
     bus_channel : str, optional
         Virtual channel; default ``rig_config.sim_bus_channel``.
+    receive_thread : bool
+        Deliver bus frames to the firmware from a notifier thread (default). Without it,
+        every :meth:`step` first hands the firmware the frames sent since (lockstep
+        simulation: deterministic, no threads).
     """
 
     def __init__(
@@ -62,6 +66,7 @@ class SimRig:
         logger: logging.Logger,
         *,
         bus_channel: str | None = None,
+        receive_thread: bool = True,
     ) -> None:
         if not fingers:
             raise ValueError("the simulated rig needs at least one SimFinger")
@@ -105,7 +110,9 @@ class SimRig:
         )
         self.bus_channel = bus_channel or rig_config.sim_bus_channel
         self.bus = can.Bus(interface="virtual", channel=self.bus_channel)
-        self._notifier = can.Notifier(self.bus, [self.firmware], timeout=0.05)
+        self._notifier = (
+            can.Notifier(self.bus, [self.firmware], timeout=0.05) if receive_thread else None
+        )
         self._step_lock = threading.Lock()
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
@@ -121,7 +128,15 @@ class SimRig:
                 self._step_once()
         return self.clock.now_s()
 
+    def _deliver(self) -> None:
+        """Hand the firmware every frame waiting on the bus (no notifier thread)."""
+        recv = self.bus.recv
+        while (frame := recv(0.0)) is not None:
+            self.firmware.on_message_received(frame)
+
     def _step_once(self) -> None:
+        if self._notifier is None:
+            self._deliver()
         fs = self.faults.state
         d = self.drives
         if fs.broken or d.intact.min() < 1.0:
@@ -208,7 +223,8 @@ class SimRig:
             return
         self._closed = True
         self.stop()
-        self._notifier.stop(timeout=1.0)
+        if self._notifier is not None:
+            self._notifier.stop(timeout=1.0)
         self.bus.shutdown()
         unregister_rig(self.bus_channel, self)
 

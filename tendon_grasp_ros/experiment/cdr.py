@@ -1,0 +1,66 @@
+"""CDR (XCDR1, little endian) encoding of ``sensor_msgs/msg/JointState``, as DDS sends it.
+
+A lockstep simulation records messages without a DDS hop, so it serializes them itself.
+``rclpy.serialization.serialize_message`` of this Jazzy build appends stray bytes when a
+message holds an empty float64 sequence (a JointState carrying only ``effort``), which
+readers such as rosbags reject; this encoder writes exactly the bytes of the wire format.
+Alignment is counted from the end of the 4-byte encapsulation header; an empty sequence has
+its count and no element padding.
+"""
+
+from __future__ import annotations
+
+import struct
+from collections.abc import Sequence
+
+#: Encapsulation header: CDR little endian, no options.
+CDR_LE_HEADER = b"\x00\x01\x00\x00"
+
+_U32 = struct.Struct("<I")
+_STAMP = struct.Struct("<iI")
+
+
+def _pad(buf: bytearray, align: int) -> None:
+    rem = (len(buf) - 4) % align
+    if rem:
+        buf += b"\x00" * (align - rem)
+
+
+def _string(buf: bytearray, text: str) -> None:
+    data = text.encode()
+    _pad(buf, 4)
+    buf += _U32.pack(len(data) + 1)
+    buf += data
+    buf += b"\x00"
+
+
+def _float64_seq(buf: bytearray, values: Sequence[float] | bytes) -> None:
+    _pad(buf, 4)
+    data = values if isinstance(values, bytes) else struct.pack(f"<{len(values)}d", *values)
+    buf += _U32.pack(len(data) // 8)
+    if data:
+        _pad(buf, 8)
+        buf += data
+
+
+def encode_joint_state(
+    sec: int,
+    nanosec: int,
+    frame_id: str,
+    names: Sequence[str],
+    position: Sequence[float] | bytes = (),
+    velocity: Sequence[float] | bytes = (),
+    effort: Sequence[float] | bytes = (),
+) -> bytes:
+    """The CDR bytes of a JointState (float sequences as values or as packed ``<d`` bytes)."""
+    buf = bytearray(CDR_LE_HEADER)
+    buf += _STAMP.pack(sec, nanosec)
+    _string(buf, frame_id)
+    _pad(buf, 4)
+    buf += _U32.pack(len(names))
+    for name in names:
+        _string(buf, name)
+    _float64_seq(buf, position)
+    _float64_seq(buf, velocity)
+    _float64_seq(buf, effort)
+    return bytes(buf)

@@ -1,0 +1,353 @@
+"""A whole grasp trial on the simulated rig in one process, stepped in lockstep.
+
+The rig's physics and motor firmware, the ``tension_controller`` and ``jr3_node`` (the same
+node classes, with ``lockstep``: the real MotorArray and JR3 drivers, CAN frames on the
+python-can virtual bus, the same PI loop and messages), the trial runner of the experiment
+node and its recorder take turns on one thread:
+
+* every physics step the firmware takes the CAN frames sent since, then the physics and
+  firmware advance (telemetry frames go out when due);
+* every control period the runner issues its set-points, the motor array takes the telemetry
+  waiting on the bus, the controller ticks (command frames go out), and the JR3 is read at
+  its own rate; heartbeats and diagnostics keep their periods.
+
+No DDS hop and no thread: the simulated time runs as fast as the machine computes it, and
+a run is deterministic for a seed. Each message the nodes publish is recorded as it is
+published, serialized to the CDR bytes DDS would carry, stamped with the simulated time,
+into the same rosbag2 bag the experiment node writes; the bag is analysed the same way.
+With ``live`` the messages also go out over DDS (``ros2 topic echo`` sees the trial).
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import math
+import os
+from collections.abc import Callable
+from typing import Any
+
+from .. import trial_launch
+from ..experiment.cdr import encode_joint_state
+from ..experiment.session import TrialSession, TrialSettings
+from ..trial_launch import TrialFailed, TrialRequest
+
+#: Simulated bound on the first telemetry after start-up (s).
+TELEMETRY_WAIT_S = 1.0
+#: Extra experiment-node parameters the lockstep trial understands besides TrialSettings.
+ENGINE_PARAMS = {"pretension_settle_s": 1.0}
+
+
+class _Tap:
+    """A publisher stand-in: each message goes to ``sink``, and to DDS too when ``live``."""
+
+    __slots__ = ("live", "pub", "sink", "topic")
+
+    def __init__(self, pub, topic: str, sink: Callable[[str, Any], None], live: bool) -> None:
+        self.pub, self.topic, self.sink, self.live = pub, topic, sink, live
+
+    def publish(self, msg) -> None:
+        self.sink(self.topic, msg)
+        if self.live:
+            self.pub.publish(msg)
+
+    def __getattr__(self, name: str):
+        return getattr(self.pub, name)
+
+
+def _tapped(cls, topics: set[str], sink, live: bool):
+    """A subclass of node class ``cls`` whose publishers of ``topics`` are tapped."""
+
+    def create_publisher(self, msg_type, topic, qos_profile, **kwargs):
+        pub = cls.create_publisher(self, msg_type, topic, qos_profile, **kwargs)
+        return _Tap(pub, topic, sink, live) if topic in topics else pub
+
+    return type(f"Lockstep{cls.__name__}", (cls,), {"create_publisher": create_publisher})
+
+
+def serialize(msg) -> bytes:
+    """CDR bytes of a ROS message as DDS sends them (JointState by the exact encoder)."""
+    from rclpy.serialization import serialize_message
+    from sensor_msgs.msg import JointState
+
+    if isinstance(msg, JointState):
+        h = msg.header
+        return encode_joint_state(
+            h.stamp.sec, h.stamp.nanosec, h.frame_id, msg.name, msg.position, msg.velocity,
+            msg.effort,
+        )  # fmt: skip
+    return serialize_message(msg)
+
+
+def settings_for(req: TrialRequest) -> tuple[TrialSettings, dict[str, Any]]:
+    """The trial settings and engine options of a request; ValueError on unknown extras."""
+    fields = set(TrialSettings.__dataclass_fields__) - {"extra"}
+    extra = dict(req.extra_params)
+    unknown = sorted(set(extra) - fields - set(ENGINE_PARAMS))
+    if unknown:
+        raise ValueError(
+            f"unknown trial parameter(s) {unknown}; use TrialSettings fields {sorted(fields)}"
+            f" or {sorted(ENGINE_PARAMS)}"
+        )
+    opts = {k: extra.pop(k, v) for k, v in ENGINE_PARAMS.items()}
+    settings = TrialSettings(
+        study=req.study,
+        grasp=req.grasp,
+        design=req.design,
+        max_steps=req.max_steps,
+        output_dir=req.output_dir,
+        bag_name=req.bag_name,
+        ramp_up_s=req.phase_s[0],
+        hold_s=req.phase_s[1],
+        ramp_down_s=req.phase_s[2],
+        extra={"engine": "lockstep"},
+        **extra,
+    )
+    return settings, opts
+
+
+class LockstepTrial:
+    """One trial; :meth:`run` steps it to the end and returns the analysis result."""
+
+    def __init__(self, req: TrialRequest, *, live: bool = False) -> None:
+        from rclpy.parameter import Parameter
+
+        from . import ros_common as rc
+        from .experiment_node import LATCHED, STREAMS, TAIL_S, theory_topics
+        from .jr3_node import Jr3Node
+        from .sim_rig import build_rig
+        from .tension_controller import TensionControllerNode
+
+        self.tail_s = TAIL_S
+        settings, self.opts = settings_for(req)
+        ns = argparse.Namespace(
+            study=req.study or None,
+            design=req.design or None,
+            grasp=req.grasp,
+            sim_config=req.sim_config or None,
+            rig_config="",
+            real_time_factor=1.0,
+            telemetry_rate_hz=req.telemetry_rate_hz,
+        )
+        self.rig, names = build_rig(ns, receive_thread=False)
+        self.session = None
+        self.nodes: list = []
+        try:
+            self.session = TrialSession(settings)
+            rec = self.session.recorder
+            self.topics = dict(STREAMS, **theory_topics(req.grasp))
+            for topic, msg_type in self.topics.items():
+                latched = topic.startswith("/theory/")
+                rec.add_topic(
+                    topic,
+                    f"{msg_type.__module__.split('.')[0]}/msg/{msg_type.__name__}",
+                    "latched" if latched else "reliable",
+                )
+            self._latched_qos = LATCHED
+            common = [
+                Parameter("driver", value="sim"),
+                Parameter("lockstep", value=True),
+            ]
+            taps = set(self.topics)
+            ctrl_cls = _tapped(TensionControllerNode, taps, self._record, live)
+            jr3_cls = _tapped(Jr3Node, taps, self._record, live)
+            self.ctrl = ctrl_cls(
+                parameter_overrides=[
+                    *common,
+                    Parameter("tendon_names", value=names),
+                    Parameter("motor_channels", value=list(self.rig.channels)),
+                ]
+            )
+            self.nodes.append(self.ctrl)
+            self.jr3 = jr3_cls(
+                parameter_overrides=[
+                    *common,
+                    Parameter("publish_rate_hz", value=float(req.jr3_rate_hz)),
+                ]
+            )
+            self.nodes.append(self.jr3)
+            self.live_pubs = {}
+            if live:
+                for topic in ("/tendons/setpoint", "/experiment/phase", "/experiment/progress"):
+                    self.live_pubs[topic] = self.ctrl.create_publisher(
+                        self.topics[topic], topic, 100
+                    )
+        except BaseException:
+            self.close()
+            raise
+        self.clock = self.ctrl.clock
+        self.names = list(self.session.plan.tendon_names)
+        if self.names != list(self.ctrl.names):
+            self.close()
+            raise ValueError(
+                f"plan tendons {self.names} differ from the controller's {list(self.ctrl.names)}"
+            )
+        self.rc = rc
+        self.ticks = 0
+
+    # -- recording --------------------------------------------------------------------------
+    def stamp_ns(self) -> int:
+        return round((self.clock.epoch_offset_s + self.rig.clock.now_s()) * 1e9)
+
+    def _record(self, topic: str, msg) -> None:
+        self.session.recorder.write(topic, serialize(msg), self.stamp_ns())
+
+    def _emit(self, topic: str, msg) -> None:
+        self._record(topic, msg)
+        pub = self.live_pubs.get(topic)
+        if pub is not None:
+            pub.publish(msg)
+
+    def _record_predictions(self) -> None:
+        from ..study import evaluate_design
+        from .theory_node import prediction_messages
+
+        s = self.session
+        ev = evaluate_design(s.study, s.study.selected)[s.settings.grasp]
+        stamp = self.rc.stamp(self.stamp_ns() * 1e-9)
+        for topic, msg in prediction_messages(
+            s.settings.grasp, ev, s.study.selected, "jr3_sensor", 0.005, stamp
+        ):
+            self._record(topic, msg)
+
+    # -- stepping ---------------------------------------------------------------------------
+    def run(self, progress: Callable[[dict], None] | None = None) -> dict:
+        """Run the trial to its end; returns the result of the bag's analysis."""
+        import json
+
+        from std_srvs.srv import SetBool, Trigger
+
+        from .experiment_node import RATE_HZ, tick_messages
+
+        rig, ctrl, jr3 = self.rig, self.ctrl, self.jr3
+        dt = rig.dt_s
+        per_ctrl = _steps(1.0 / ctrl.p["rate_hz"], dt, "tension_controller rate_hz")
+        per_exp = _steps(1.0 / RATE_HZ, dt, "experiment rate")
+        per_jr3 = _steps(1.0 / jr3.p["publish_rate_hz"], dt, "jr3_node publish_rate_hz")
+        per_beat = _steps(ctrl.array.config.motor.heartbeat_period_s, dt, "heartbeat period")
+        per_diag = _steps(ctrl.p["diagnostics_period_s"], dt, "diagnostics period")
+        per_jdiag = _steps(jr3.p["diagnostics_period_s"], dt, "JR3 diagnostics period")
+        runner = self.session.runner
+        steps_total = len(self.session.plan.steps)
+        settle_s = float(self.opts["pretension_settle_s"])
+        self._record_predictions()
+        ctrl.array.check()  # first heartbeat
+        k = 0
+        # Telemetry first: the drivers must report before the loop may be enabled.
+        limit = round(TELEMETRY_WAIT_S / dt)
+        while any(s is None for s in ctrl.array.samples().values()):
+            rig.step()
+            ctrl.array.poll()
+            k += 1
+            if k > limit:
+                raise TrialFailed("no telemetry from the simulated drivers")
+        stage, t_mark, done_at = "enable", 0.0, None
+        ctrl_dt, jr3_dt = per_ctrl * dt, per_jr3 * dt
+        epoch = self.clock.epoch_offset_s
+        while True:
+            now = rig.clock.now_s()
+            t = epoch + now  # the stamps' time base (the ROS time of the trial)
+            if k % per_exp == 0:
+                if stage == "enable":
+                    res = ctrl._on_enable(SetBool.Request(data=True), SetBool.Response())
+                    if not res.success:
+                        raise TrialFailed(f"the controller refused to enable: {res.message}")
+                    stage, t_mark = "settle", now
+                elif stage == "settle" and now - t_mark >= settle_s - 1e-9:
+                    res = jr3._on_bias(Trigger.Request(), Trigger.Response())
+                    if not res.success:
+                        logging.getLogger(__name__).warning("JR3 tare failed: %s", res.message)
+                    runner.start(t)
+                    stage = "run"
+                tick = runner.tick(t)
+                self.ticks += 1
+                sp, marker, prog = tick_messages(tick, self.names, t, self.ticks, steps_total)
+                self._emit("/tendons/setpoint", sp)
+                ctrl._on_setpoint(sp)
+                if marker is not None:
+                    self._emit("/experiment/phase", marker)
+                if prog is not None:
+                    self._emit("/experiment/progress", prog)
+                    if progress is not None:
+                        progress(json.loads(prog.data))
+                if tick.state in ("done", "aborted"):
+                    done_at = now if done_at is None else done_at
+                    if now - done_at >= self.tail_s - 1e-9:
+                        break
+            if k % per_ctrl == 0:
+                ctrl.step(now, ctrl_dt)
+            if k % per_jr3 == 0:
+                jr3.step(now, jr3_dt)
+            if k % per_beat == 0:
+                ctrl.array.check()
+            if k and k % per_diag == 0:
+                ctrl._publish_diagnostics()
+            if k and k % per_jdiag == 0:
+                jr3._publish_diagnostics()
+            if ctrl.loop.fault is not None and stage == "run" and runner.state == "running":
+                logging.getLogger(__name__).error("controller fault: %s", ctrl.loop.fault)
+                runner.abort(t)
+            rig.step()
+            k += 1
+        result = self.session.finish()
+        return result
+
+    def close(self) -> None:
+        """Close the bag (complete up to here), the nodes and the rig. Idempotent."""
+        if self.session is not None:
+            self.session.recorder.close()
+        for node in self.nodes:
+            node.destroy_node()
+        self.nodes = []
+        self.rig.close()
+
+
+def _steps(period_s: float, dt_s: float, what: str) -> int:
+    n = round(period_s / dt_s)
+    if n < 1 or not math.isclose(n * dt_s, period_s, rel_tol=1e-6, abs_tol=1e-12):
+        raise ValueError(
+            f"{what}: period {period_s} s is not a whole number of physics steps of {dt_s} s;"
+            " choose a rate that divides the physics rate"
+        )
+    return n
+
+
+def _init_ros() -> None:
+    import rclpy
+
+    from ..hardware import config_file
+
+    env = trial_launch.ros_environment()
+    for k in ("ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_DOMAIN_ID", "AMENT_PREFIX_PATH"):
+        os.environ[k] = env[k]
+    if not rclpy.ok():
+        rclpy.init(
+            args=[
+                "lockstep_trial",
+                "--ros-args",
+                "--params-file",
+                str(config_file("tension_controller.yaml")),
+                "--params-file",
+                str(config_file("jr3.yaml")),
+            ]
+        )
+
+
+def run_lockstep_trial(
+    req: TrialRequest, progress: Callable[[dict], None] | None = None, *, live: bool = False
+) -> dict:
+    """Run ``req`` in lockstep in this process; the result of the bag's analysis.
+
+    Raises
+    ------
+    TrialFailed
+        The rig did not come up or the controller refused to run.
+    ValueError
+        Bad request (unknown design or grasp, rates that do not divide the physics rate).
+    """
+    _init_ros()
+    trial = LockstepTrial(req, live=live)
+    try:
+        return trial.run(progress)
+    finally:
+        trial.close()
