@@ -9,6 +9,7 @@ by driver kind from a table, like the drivers themselves.
 
 from __future__ import annotations
 
+import math
 import threading
 import time
 import weakref
@@ -73,7 +74,8 @@ class MonotonicClock:
 
 
 class SimLoopClock:
-    """The simulated clock of a rig; its epoch is the wall time when this was made.
+    """The simulated clock of a rig; its epoch is the wall time when this was made, in whole
+    seconds (so stamps round the same way in every run: a lockstep run is repeatable).
 
     Parameters
     ----------
@@ -83,7 +85,7 @@ class SimLoopClock:
 
     def __init__(self, clock: SimClock) -> None:
         self.clock = clock
-        self.epoch_offset_s = time.time() - clock.now_s()
+        self.epoch_offset_s = float(math.floor(time.time() - clock.now_s()))
 
     def now_s(self) -> float:
         return self.clock.now_s()

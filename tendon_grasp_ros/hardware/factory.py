@@ -12,6 +12,7 @@ from tendon_grasp_ros.hardware.jr3 import Jr3
 from tendon_grasp_ros.hardware.jr3_pci import Jr3Pci
 from tendon_grasp_ros.hardware.motor_array import MotorArray
 from tendon_grasp_ros.hardware.rig_config import RigConfig
+from tendon_grasp_ros.hardware.sim.bus import SimBus
 from tendon_grasp_ros.hardware.sim.registry import running_rig
 
 
@@ -22,7 +23,7 @@ def _can_array(config: RigConfig, logger: logging.Logger, **kw: Any) -> MotorArr
 def _sim_array(config: RigConfig, logger: logging.Logger, **kw: Any) -> MotorArray:
     rig = running_rig(config.sim_bus_channel)
     kw.setdefault("clock", rig.clock.now_s)
-    return MotorArray(config, logger, interface="virtual", channel=rig.bus_channel, **kw)
+    return MotorArray(config, logger, bus=SimBus(channel=rig.bus_channel), **kw)
 
 
 def _pci_jr3(config: RigConfig, logger: logging.Logger, **kw: Any) -> Jr3:

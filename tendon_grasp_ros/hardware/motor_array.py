@@ -47,7 +47,10 @@ class MotorArray:
         Time source (s) for stamps and ages; ``time.monotonic`` on the rig, the simulated
         clock's ``now_s`` in simulation.
     interface, channel : str, optional
-        Override ``config.bus`` (the ``sim`` factory uses the virtual bus).
+        Override ``config.bus``.
+    bus : can.BusABC, optional
+        An open bus to use instead (the ``sim`` factory passes the simulated rig's); the
+        array shuts it down on :meth:`close`.
     watchdog : bool
         Run the heartbeat/watchdog thread (tests may call :meth:`check` themselves).
     receive_thread : bool
@@ -68,6 +71,7 @@ class MotorArray:
         clock: Callable[[], float] = time.monotonic,
         interface: str | None = None,
         channel: str | None = None,
+        bus: can.BusABC | None = None,
         watchdog: bool = True,
         receive_thread: bool = True,
     ) -> None:
@@ -87,7 +91,7 @@ class MotorArray:
         interface = interface or config.bus.interface
         bus_channel = channel or config.bus.channel
         try:
-            self.bus = can.Bus(
+            self.bus = bus or can.Bus(
                 interface=interface, channel=bus_channel, bitrate=config.bus.bitrate_bps
             )
         except (can.CanError, OSError, ValueError) as err:

@@ -75,9 +75,7 @@ def rig_timeout_s(ns: argparse.Namespace) -> float:
     return rc.rig_config(ns.rig_config).motor.telemetry_timeout_s
 
 
-def build_rig(
-    ns: argparse.Namespace, *, receive_thread: bool = True
-) -> tuple[SimRig, list[str]]:
+def build_rig(ns: argparse.Namespace, *, receive_thread: bool = True) -> tuple[SimRig, list[str]]:
     """The simulated rig of the study grasp and design, and its tendon names.
 
     ``ns`` carries ``study``, ``design``, ``grasp``, ``sim_config``, ``rig_config``,

@@ -22,6 +22,7 @@ import numpy as np
 from tendon_grasp_ros.hardware.errors import DriverIOError
 from tendon_grasp_ros.hardware.protocol import RigProtocol
 from tendon_grasp_ros.hardware.rig_config import RigConfig
+from tendon_grasp_ros.hardware.sim.bus import SimBus
 from tendon_grasp_ros.hardware.sim.clock import SimClock
 from tendon_grasp_ros.hardware.sim.faults import FaultInjector
 from tendon_grasp_ros.hardware.sim.firmware import SimFirmware
@@ -109,7 +110,7 @@ class SimRig:
             logger,
         )
         self.bus_channel = bus_channel or rig_config.sim_bus_channel
-        self.bus = can.Bus(interface="virtual", channel=self.bus_channel)
+        self.bus = SimBus(channel=self.bus_channel)
         self._notifier = (
             can.Notifier(self.bus, [self.firmware], timeout=0.05) if receive_thread else None
         )
@@ -118,6 +119,8 @@ class SimRig:
         self._thread: threading.Thread | None = None
         self._closed = False
         self.wrench_n_nm = np.zeros(6)
+        self._broken: frozenset[int] = frozenset()
+        self._frozen: frozenset[int] = frozenset()
         register_rig(self.bus_channel, self)
 
     # -- stepping ---------------------------------------------------------------------------
@@ -130,8 +133,8 @@ class SimRig:
 
     def _deliver(self) -> None:
         """Hand the firmware every frame waiting on the bus (no notifier thread)."""
-        recv = self.bus.recv
-        while (frame := recv(0.0)) is not None:
+        bus = self.bus
+        while bus.pending() and (frame := bus.recv(0.0)) is not None:
             self.firmware.on_message_received(frame)
 
     def _step_once(self) -> None:
@@ -139,14 +142,16 @@ class SimRig:
             self._deliver()
         fs = self.faults.state
         d = self.drives
-        if fs.broken or d.intact.min() < 1.0:
+        if fs.broken != self._broken:  # sets compare cheaply; arrays only change on a fault
+            self._broken = frozenset(fs.broken)
             d.intact[:] = 1.0
-            d.intact[list(fs.broken)] = 0.0
+            d.intact[list(self._broken)] = 0.0
         d.step(self.firmware.drive_currents_a())
         now = self.clock.advance(self.dt_s)
-        if fs.frozen or self.load_cells.frozen.any():
+        if fs.frozen != self._frozen:
+            self._frozen = frozenset(fs.frozen)
             self.load_cells.frozen[:] = False
-            self.load_cells.frozen[list(fs.frozen)] = True
+            self.load_cells.frozen[list(self._frozen)] = True
         # The load cells are sampled when telemetry goes out, the only place they are seen.
         if self.firmware.telemetry_due(now):
             readings = self.load_cells.measure(d.tension_n)
