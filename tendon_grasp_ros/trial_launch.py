@@ -113,6 +113,12 @@ class TrialRequest:
     telemetry_rate_hz: float = 100.0
     timeout_s: float = 3600.0
     extra_params: dict[str, Any] = field(default_factory=dict)
+    #: "nodes": the rig, theory and experiment nodes as processes over DDS;
+    #: "lockstep": one process stepping rig, nodes and recorder in turn, as fast as it can
+    engine: str = "nodes"
+
+
+ENGINES = ("nodes", "lockstep")
 
 
 class TrialFailed(RuntimeError):
@@ -138,8 +144,17 @@ class _TerminateAsInterrupt:
 
 
 def run_trial(req: TrialRequest, progress: Callable[[dict], None] | None = None) -> dict:
-    """Run one trial to the end; returns the experiment node's result (bag, qualities)."""
+    """Run one trial to the end; returns the experiment node's result (bag, qualities).
+
+    ``req.engine`` picks the processes over DDS or the lockstep simulation in this process.
+    """
+    if req.engine not in ENGINES:
+        raise ValueError(f"unknown engine '{req.engine}'; choose one of {ENGINES}")
     with _TerminateAsInterrupt():
+        if req.engine == "lockstep":
+            from .nodes.lockstep_trial import run_lockstep_trial
+
+            return run_lockstep_trial(req, progress)
         return _run_trial(req, progress)
 
 

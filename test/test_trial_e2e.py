@@ -9,27 +9,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-import yaml
+from trial_config import PHASES, SETTLE_S, STEPS, sim_config
 
 from tendon_grasp_ros.analysis.bag_reader import read_bag
 from tendon_grasp_ros.experiment.repair import repair_bag
-from tendon_grasp_ros.paths import config_dir
 from tendon_grasp_ros.trial_launch import TrialRequest, ros_environment, run_trial
-
-STEPS = 24
-PHASES = (0.3, 0.6, 0.3)  # ramp up, hold, ramp down (s)
-SETTLE_S = 0.3
-
-
-def sim_config(tmp_path: Path, name: str, noise: bool = True, **friction) -> str:
-    data = yaml.safe_load((config_dir() / "sim.yaml").read_text())
-    data["friction"].update(friction)
-    if not noise:
-        data["load_cell"].update(noise_std_n=0.0, resolution_n=0.0)
-        data["jr3"].update(force_noise_std_n=0.0, torque_noise_std_nm=0.0)
-    path = tmp_path / f"{name}.yaml"
-    path.write_text(yaml.safe_dump(data))
-    return str(path)
 
 
 def trial(tmp_path, name, sim, **kw):
@@ -63,8 +47,9 @@ def test_without_loss_the_measurement_equals_the_prediction(lossless):
 def test_uniform_efficiency_is_measured(tmp_path):
     # Without sensor noise: the worst-case quality of 24 steps would otherwise wander by a
     # few per cent from run to run (the volume, an average, does not).
-    sim = sim_config(tmp_path, "uniform", noise=False, model="uniform",
-                     transmission_efficiency=0.7)
+    sim = sim_config(
+        tmp_path, "uniform", noise=False, model="uniform", transmission_efficiency=0.7
+    )
     r = trial(tmp_path, "uniform", sim)
     assert r["quality_ratio"] == pytest.approx(0.70, abs=0.03)
     assert r["measured_volume_root"] / r["predicted_volume_root"] == pytest.approx(0.70, abs=0.03)

@@ -37,17 +37,29 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
-def summarize(runs) -> dict:
-    ok = [r for r in runs if r.ok]
-    out = {"runs_analysed": len(ok), "runs_given": len(runs), "paper": PAPER}
-    if len(ok) >= 2:
+def summarize(rows: list[dict]) -> dict:
+    """Zero-intercept fits over runs given as ``RunAnalysis.as_dict()`` rows."""
+    ok = [
+        r for r in rows if r["measured_quality"] is not None and r["predicted_quality"] is not None
+    ]
+    out = {"runs_analysed": len(ok), "runs_given": len(rows), "paper": PAPER}
+    # A run whose predicted set leaves the origin outside (quality 0, a small subset) says
+    # nothing about the slope: it is not fitted.
+    fit = [r for r in ok if r["predicted_quality"] and r["predicted_volume_root"]]
+    if len(fit) >= 2:
         qs = zero_intercept_fit(
-            [r.reference_quality for r in ok], [r.measured_quality for r in ok]
+            [r["predicted_quality"] for r in fit], [r["measured_quality"] for r in fit]
         )
         vs = zero_intercept_fit(
-            [r.volume_root(False) for r in ok], [r.volume_root(True) for r in ok]
+            [r["predicted_volume_root"] for r in fit], [r["measured_volume_root"] for r in fit]
         )
         out.update(quality_slope=qs[0], quality_r2=qs[1], volume_slope=vs[0], volume_r2=vs[1])
+        out["runs_fitted"] = len(fit)
+    elif ok:
+        out["regression"] = (
+            f"not fitted: {len(fit)} of {len(ok)} runs have a predicted quality and volume > 0;"
+            " it needs two (use more steps per run)"
+        )
     return out
 
 
@@ -61,7 +73,7 @@ def run(args: argparse.Namespace) -> int:
     if not runs:
         raise ValueError("none of the given runs exists")
     rows = [r.as_dict() for r in runs]
-    summary = summarize(runs)
+    summary = summarize(rows)
     if args.csv:
         keys = [k for k in rows[0] if k not in ("notes", "message_counts")]
         with open(args.csv, "w", newline="") as f:
@@ -109,11 +121,13 @@ def run(args: argparse.Namespace) -> int:
             print(f"    note: {note}")
     if "quality_slope" in summary:
         print(
-            f"zero-intercept fit over {summary['runs_analysed']} runs: quality slope"
+            f"zero-intercept fit over {summary['runs_fitted']} runs: quality slope"
             f" {summary['quality_slope']:.3f} (R² {summary['quality_r2']:.3f}; paper 0.70),"
             f" volume^(1/d) slope {summary['volume_slope']:.3f}"
             f" (R² {summary['volume_r2']:.3f}; paper 0.91)"
         )
+    if "regression" in summary:
+        print(summary["regression"])
     for p in plots:
         print(f"plot: {p}")
     return 0 if any(r.ok for r in runs) else 1

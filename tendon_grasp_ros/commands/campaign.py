@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import time
 from pathlib import Path
@@ -12,7 +13,7 @@ import yaml
 
 from ..analysis.run_analysis import analyze_run
 from ..paths import config_dir
-from ..trial_launch import TrialFailed, TrialRequest, run_trial
+from ..trial_launch import ENGINES, TrialFailed, TrialRequest, run_trial
 from .analyze import summarize
 
 
@@ -34,7 +35,26 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         default=0,
         help="limit every test to this many vertex pairs (0: full plans)",
     )
-    p.add_argument("--real-time-factor", type=float, default=4.0)
+    p.add_argument(
+        "--engine",
+        choices=ENGINES,
+        default="lockstep",
+        help="lockstep (default): each test in one process stepping the rig, the controller "
+        "and JR3 nodes and the recorder in turn, as fast as the machine computes; nodes: the "
+        "rig, theory and experiment nodes as processes over DDS at --real-time-factor",
+    )
+    p.add_argument(
+        "--jobs",
+        type=int,
+        default=0,
+        help="lockstep tests run at once (default: one per CPU core)",
+    )
+    p.add_argument(
+        "--real-time-factor",
+        type=float,
+        default=4.0,
+        help="simulated s per wall s of the nodes engine",
+    )
     p.add_argument(
         "--phases",
         type=float,
@@ -50,6 +70,33 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
+def _run_parallel(todo, jobs: int, report) -> None:
+    """Run lockstep tests on ``jobs`` worker processes, reporting each as it finishes."""
+    import multiprocessing as mp
+    from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+
+    if jobs < 1:
+        raise ValueError(f"--jobs must be >= 1, got {jobs}")
+    with ProcessPoolExecutor(max_workers=jobs, mp_context=mp.get_context("spawn")) as pool:
+        started = {}
+        pending = set()
+        try:
+            for k, name, req in todo:
+                f = pool.submit(_run_one, req)
+                started[f] = (k, name, time.perf_counter())
+                pending.add(f)
+            while pending:
+                done, pending = wait(pending, return_when=FIRST_COMPLETED)
+                for f in done:
+                    k, name, t1 = started[f]
+                    # a test's wall time counts from when its worker could take it
+                    report(k, name, f.result(), time.perf_counter() - t1)
+        except BaseException:
+            for f in pending:
+                f.cancel()
+            raise
+
+
 def load_campaign(path: str | None) -> tuple[list[str], list[str]]:
     file = Path(path) if path else config_dir() / "campaign.yaml"
     data = yaml.safe_load(file.read_text()) or {}
@@ -59,6 +106,23 @@ def load_campaign(path: str | None) -> tuple[list[str], list[str]]:
     return [str(d) for d in c["designs"]], [str(g) for g in c["grasps"]]
 
 
+def _result_row(bag: Path) -> dict:
+    """The analysis of a test's bag: its ``result.json`` when the trial finished (the same
+    analysis, done when it ended), else an analysis of what the bag holds."""
+    done = bag / "result.json"
+    if done.exists():
+        return json.loads(done.read_text())
+    return analyze_run(bag).as_dict()
+
+
+def _run_one(req: TrialRequest) -> dict:
+    """One test (in a worker process for lockstep tests); TrialFailed as a result entry."""
+    try:
+        return run_trial(req)
+    except (TrialFailed, ValueError) as err:
+        return {"failed": str(err)}
+
+
 def run(args: argparse.Namespace) -> int:
     designs, grasps = load_campaign(args.campaign)
     designs = args.designs or designs
@@ -66,65 +130,81 @@ def run(args: argparse.Namespace) -> int:
     out = Path(args.out)
     tests = [(d, g) for d in designs for g in grasps]
     t0 = time.perf_counter()
-    sim_s = 0.0
+    todo: list[tuple[int, str, TrialRequest]] = []
     for k, (design, grasp) in enumerate(tests):
         name = f"{design}__{grasp}"
-        done = out / name / "result.json"
-        if done.exists():
+        if (out / name / "result.json").exists():
             print(f"[{k + 1}/{len(tests)}] {name}: already recorded", file=sys.stderr)
             continue
-        req = TrialRequest(
-            grasp=grasp,
-            design=design,
-            max_steps=args.steps,
-            real_time_factor=args.real_time_factor,
-            output_dir=str(out),
-            bag_name=name,
-            phase_s=tuple(args.phases),
-            sim_config=args.sim_config,
+        todo.append(
+            (
+                k,
+                name,
+                TrialRequest(
+                    grasp=grasp,
+                    design=design,
+                    max_steps=args.steps,
+                    real_time_factor=args.real_time_factor,
+                    output_dir=str(out),
+                    bag_name=name,
+                    phase_s=tuple(args.phases),
+                    sim_config=args.sim_config,
+                    engine=args.engine,
+                ),
+            )
         )
-        t1 = time.perf_counter()
-        try:
-            result = run_trial(req)
-        except TrialFailed as err:
-            print(f"[{k + 1}/{len(tests)}] {name}: failed: {err}", file=sys.stderr)
-            continue
-        except KeyboardInterrupt:
-            print("interrupted: finished tests are kept; rerun to continue", file=sys.stderr)
-            return 130
+    sim_s = 0.0
+
+    def report(k: int, name: str, result: dict, seconds: float) -> None:
+        nonlocal sim_s
+        if "failed" in result:
+            print(f"[{k + 1}/{len(tests)}] {name}: failed: {result['failed']}", file=sys.stderr)
+            return
         steps = result.get("steps_planned", 0)
         sim_s += steps * sum(args.phases)
         print(
-            f"[{k + 1}/{len(tests)}] {name}: {steps} steps in"
-            f" {time.perf_counter() - t1:.0f} s, quality {result['measured_quality']}"
-            f" / {result['predicted_quality']}",
+            f"[{k + 1}/{len(tests)}] {name}: {steps} steps in {seconds:.0f} s, quality"
+            f" {result['measured_quality']} / {result['predicted_quality']}",
             file=sys.stderr,
         )
+
+    try:
+        if args.engine == "lockstep" and todo:
+            _run_parallel(todo, args.jobs or os.cpu_count() or 1, report)
+        else:
+            for k, name, req in todo:
+                t1 = time.perf_counter()
+                report(k, name, _run_one(req), time.perf_counter() - t1)
+    except KeyboardInterrupt:
+        print("interrupted: finished tests are kept; rerun to continue", file=sys.stderr)
+        return 130
     wall = time.perf_counter() - t0
-    runs = [analyze_run(out / f"{d}__{g}") for d, g in tests if (out / f"{d}__{g}").exists()]
-    summary = summarize(runs)
+    rows = [_result_row(out / f"{d}__{g}") for d, g in tests if (out / f"{d}__{g}").exists()]
+    summary = summarize(rows)
     summary.update(
         wall_s=wall,
         simulated_plan_s=sim_s,
         real_time_factor_achieved=sim_s / wall if wall > 0 and sim_s else None,
     )
+    out.mkdir(parents=True, exist_ok=True)
     (out / "campaign_summary.json").write_text(
-        json.dumps({"summary": summary, "runs": [r.as_dict() for r in runs]}, indent=1)
+        json.dumps({"summary": summary, "runs": rows}, indent=1)
     )
     if args.json:
         print(json.dumps(summary, indent=2))
     else:
-        for r in runs:
-            d = r.as_dict()
+        for d in rows:
             print(
-                f"{Path(r.path).name:<36} predicted {d['predicted_quality']!s:>8.8}"
+                f"{Path(d['run']).name:<36} predicted {d['predicted_quality']!s:>8.8}"
                 f"  measured {d['measured_quality']!s:>8.8}"
             )
         if "quality_slope" in summary:
             print(
                 f"quality slope {summary['quality_slope']:.3f} (paper 0.70), volume^(1/d)"
                 f" slope {summary['volume_slope']:.3f} (paper 0.91) over"
-                f" {summary['runs_analysed']} tests"
+                f" {summary['runs_fitted']} tests"
             )
+        elif "regression" in summary:
+            print(summary["regression"])
         print(f"wall time {wall:.0f} s; bags in {out}")
     return 0 if summary["runs_analysed"] == len(tests) else 1

@@ -23,10 +23,8 @@ class _Field:
     offset: float
     minimum: float | None
     maximum: float | None
-
-    @property
-    def mask(self) -> int:
-        return (1 << self.length) - 1
+    mask: int  # (1 << length) - 1
+    sign_bit: int  # 1 << (length - 1) for a signed field, else 0
 
 
 class IntelCodec:
@@ -47,6 +45,8 @@ class IntelCodec:
                 float(s.offset),
                 s.minimum,
                 s.maximum,
+                (1 << s.length) - 1,
+                (1 << (s.length - 1)) if s.is_signed else 0,
             )
             for s in message.signals
         ]
@@ -82,7 +82,7 @@ class IntelCodec:
         out = {}
         for f in self.fields:
             raw = (frame >> f.start) & f.mask
-            if f.signed and raw >> (f.length - 1):
-                raw -= 1 << f.length
+            if raw & f.sign_bit:
+                raw -= f.mask + 1
             out[f.name] = raw * f.scale + f.offset
         return out

@@ -11,6 +11,7 @@ DBC, and this module finds the frames by name. Values are SI after decoding.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -48,6 +49,10 @@ class Decoded:
     kind: str
     channel: int | None
     signals: dict[str, float]
+
+
+#: Range of a signal the DBC gives none for.
+UNBOUNDED = (-math.inf, math.inf)
 
 
 class RigProtocol:
@@ -97,6 +102,18 @@ class RigProtocol:
         self._fast = {
             m.frame_id: IntelCodec(m) for m in self.db.messages if IntelCodec.supports(m)
         }
+        # Signal ranges and counter moduli looked up once (cantools searches by name).
+        self._range = {
+            (msg.frame_id, sig.name): (float(sig.minimum), float(sig.maximum))
+            for msg in (*self.command.values(), *self.telemetry.values())
+            for sig in msg.signals
+            if sig.minimum is not None and sig.maximum is not None
+        }
+        self._modulus = {
+            m.frame_id: 1 << m.get_signal_by_name("Counter").length
+            for m in self.db.messages
+            if any(sig.name == "Counter" for sig in m.signals)
+        }
 
     def _check_signals(self) -> None:
         groups = [(m, COMMAND_SIGNALS) for m in self.command.values()]
@@ -115,7 +132,10 @@ class RigProtocol:
 
     def counter_modulus(self, message: cantools.database.Message) -> int:
         """Modulus of the rolling ``Counter`` of ``message`` (2**length)."""
-        return 1 << message.get_signal_by_name("Counter").length
+        modulus = self._modulus.get(message.frame_id)
+        if modulus is None:
+            modulus = 1 << message.get_signal_by_name("Counter").length
+        return modulus
 
     def _frame(
         self, message: cantools.database.Message, values: dict, strict: bool = True
@@ -139,11 +159,11 @@ class RigProtocol:
         """Command frame of ``channel``: current set-point (A), enable bit, rolling counter."""
         self._check_channel(channel)
         msg = self.command[channel]
-        sig = msg.get_signal_by_name("CurrentSetpoint")
-        if not float(sig.minimum) <= current_a <= float(sig.maximum):
+        lo, hi = self._range.get((msg.frame_id, "CurrentSetpoint"), UNBOUNDED)
+        if not lo <= current_a <= hi:
             raise ValueError(
-                f"current set-point {current_a} A outside the DBC range "
-                f"[{sig.minimum}, {sig.maximum}] A of {msg.name}"
+                f"current set-point {current_a} A outside the DBC range [{lo}, {hi}] A of"
+                f" {msg.name}"
             )
         return self._frame(
             msg,
@@ -211,10 +231,10 @@ class RigProtocol:
 
     def clip_tension_n(self, channel: int, tension_n: float) -> float:
         """``tension_n`` limited to the range the telemetry ``Tension`` signal can encode."""
-        sig = self.telemetry[channel].get_signal_by_name("Tension")
-        return min(max(tension_n, float(sig.minimum)), float(sig.maximum))
+        lo, hi = self._range.get((self.telemetry[channel].frame_id, "Tension"), UNBOUNDED)
+        return min(max(tension_n, lo), hi)
 
     def clip_current_a(self, channel: int, current_a: float) -> float:
         """``current_a`` limited to the range of the telemetry ``MotorCurrent`` signal."""
-        sig = self.telemetry[channel].get_signal_by_name("MotorCurrent")
-        return min(max(current_a, float(sig.minimum)), float(sig.maximum))
+        lo, hi = self._range.get((self.telemetry[channel].frame_id, "MotorCurrent"), UNBOUNDED)
+        return min(max(current_a, lo), hi)

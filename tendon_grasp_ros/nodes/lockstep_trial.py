@@ -21,6 +21,7 @@ With ``live`` the messages also go out over DDS (``ros2 topic echo`` sees the tr
 from __future__ import annotations
 
 import argparse
+import contextlib
 import logging
 import math
 import os
@@ -312,25 +313,46 @@ def _steps(period_s: float, dt_s: float, what: str) -> int:
     return n
 
 
-def _init_ros() -> None:
+@contextlib.contextmanager
+def _ros_context():
+    """rclpy for the nodes of this process, with the network rule applied; shut down again
+    if it was started here. In the main thread SIGINT and SIGTERM raise KeyboardInterrupt
+    meanwhile, so the bag is closed on the way out."""
+    import signal
+    import threading
+
     import rclpy
+    from rclpy.signals import SignalHandlerOptions
 
     from ..hardware import config_file
+    from . import ros_common as rc
 
     env = trial_launch.ros_environment()
     for k in ("ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_DOMAIN_ID", "AMENT_PREFIX_PATH"):
         os.environ[k] = env[k]
-    if not rclpy.ok():
-        rclpy.init(
-            args=[
-                "lockstep_trial",
-                "--ros-args",
-                "--params-file",
-                str(config_file("tension_controller.yaml")),
-                "--params-file",
-                str(config_file("jr3.yaml")),
-            ]
-        )
+    if rclpy.ok():
+        yield
+        return
+    args = [
+        "lockstep_trial",
+        "--ros-args",
+        "--params-file",
+        str(config_file("tension_controller.yaml")),
+        "--params-file",
+        str(config_file("jr3.yaml")),
+    ]
+    main = threading.current_thread() is threading.main_thread()
+    saved = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)} if main else {}
+    if main:
+        rc.init_ros(args)
+    else:
+        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    try:
+        yield
+    finally:
+        rclpy.try_shutdown()
+        for sig, handler in saved.items():
+            signal.signal(sig, handler)
 
 
 def run_lockstep_trial(
@@ -345,9 +367,9 @@ def run_lockstep_trial(
     ValueError
         Bad request (unknown design or grasp, rates that do not divide the physics rate).
     """
-    _init_ros()
-    trial = LockstepTrial(req, live=live)
-    try:
-        return trial.run(progress)
-    finally:
-        trial.close()
+    with _ros_context():
+        trial = LockstepTrial(req, live=live)
+        try:
+            return trial.run(progress)
+        finally:
+            trial.close()

@@ -33,7 +33,7 @@ class SimBus(VirtualBus):
                 is_error_frame=msg.is_error_frame,
                 channel=self.channel_id,
                 dlc=msg.dlc,
-                data=msg.data,
+                data=bytearray(msg.data),  # the receiver owns its copy
                 is_fd=msg.is_fd,
                 is_rx=bus_queue is not self.queue,
                 bitrate_switch=msg.bitrate_switch,

@@ -1,0 +1,206 @@
+"""The lockstep trial: rig, controller and JR3 nodes, runner and recorder on one thread."""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import can
+import numpy as np
+import pytest
+from trial_config import PHASES, SETTLE_S, STEPS, sim_config
+
+from tendon_grasp_ros.analysis.bag_reader import read_bag
+from tendon_grasp_ros.experiment.cdr import encode_joint_state
+from tendon_grasp_ros.hardware.sim.bus import SimBus
+from tendon_grasp_ros.trial_launch import TrialRequest, ros_environment, run_trial
+
+
+def lockstep(tmp_path, name, sim, **kw):
+    progress = kw.pop("progress", None)
+    req = TrialRequest(
+        max_steps=kw.pop("max_steps", STEPS),
+        output_dir=str(tmp_path / "runs"),
+        bag_name=name,
+        sim_config=sim,
+        phase_s=PHASES,
+        extra_params={"settle_s": SETTLE_S},
+        engine="lockstep",
+        **kw,
+    )
+    return run_trial(req, progress)
+
+
+# -- CDR ------------------------------------------------------------------------------------
+def _rosbags_joint_state(sec, nanosec, frame_id, names, position, velocity, effort):
+    from rosbags.typesys import Stores, get_typestore
+
+    ts = get_typestore(Stores.ROS2_JAZZY)
+    js, header, time = (
+        ts.types[t]
+        for t in (
+            "sensor_msgs/msg/JointState",
+            "std_msgs/msg/Header",
+            "builtin_interfaces/msg/Time",
+        )
+    )
+    msg = js(
+        header=header(stamp=time(sec=sec, nanosec=nanosec), frame_id=frame_id),
+        name=list(names),
+        position=np.array(position, dtype=float),
+        velocity=np.array(velocity, dtype=float),
+        effort=np.array(effort, dtype=float),
+    )
+    return bytes(ts.serialize_cdr(msg, "sensor_msgs/msg/JointState"))
+
+
+@pytest.mark.parametrize(
+    "case",
+    [
+        (0, 0, "", [], [], [], []),
+        (12, 5, "", ["a", "bb"], [], [], [1.0, 2.0]),
+        (1797068226, 999_999_999, "jr3", ["f1_t1", "f2_t6", "xyz"], [0.5], [], [3.0, -1.0, 2.5]),
+        (7, 1, "odd", ["é"], [1.0, 2.0, 3.0], [4.0], []),
+    ],
+)
+def test_joint_state_bytes_equal_an_independent_serializer(case):
+    ours = encode_joint_state(*case)
+    assert ours == _rosbags_joint_state(*case)
+    from rclpy.serialization import deserialize_message
+    from sensor_msgs.msg import JointState
+
+    back = deserialize_message(ours, JointState)
+    assert (back.header.stamp.sec, back.header.stamp.nanosec) == case[:2]
+    assert back.header.frame_id == case[2] and list(back.name) == case[3]
+    assert list(back.position) == case[4] and list(back.effort) == case[6]
+
+
+# -- the simulated bus ------------------------------------------------------------------------
+def test_sim_bus_talks_to_the_virtual_bus_and_hands_out_copies():
+    with (
+        SimBus(channel="lockstep_bus_test") as a,
+        can.Bus(interface="virtual", channel="lockstep_bus_test") as b,
+    ):
+        frame = can.Message(arbitration_id=0x123, data=[1, 2, 3], is_extended_id=False)
+        assert not a.pending()
+        a.send(frame)
+        frame.data[0] = 99  # the receiver owns its copy
+        got = b.recv(1.0)
+        assert got.arbitration_id == 0x123 and bytes(got.data) == b"\x01\x02\x03"
+        assert got.is_rx and not got.is_extended_id and got.channel == "lockstep_bus_test"
+        b.send(can.Message(arbitration_id=0x7, data=[4]))
+        assert a.pending()
+        assert bytes(a.recv(0.0).data) == b"\x04"
+        assert a.recv(0.0) is None and not a.pending()
+
+
+# -- whole trials ---------------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def lossless(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("lockstep_lossless")
+    sim = sim_config(tmp, "lossless", noise=False, model="none")
+    return lockstep(tmp, "a", sim), lockstep(tmp, "b", sim)
+
+
+def test_lockstep_without_loss_measures_the_prediction(lossless):
+    r = lossless[0]
+    assert r["state"] == "done" and r["holds_used"] == STEPS
+    assert r["measured_quality"] == pytest.approx(r["predicted_quality"], rel=0.02)
+    assert r["measured_volume_root"] == pytest.approx(r["predicted_volume_root"], rel=0.02)
+
+
+def test_lockstep_runs_repeat_exactly(lossless):
+    a, b = lossless
+    assert a["measured_quality"] == b["measured_quality"]
+    assert a["measured_volume"] == b["measured_volume"]
+
+
+def test_lockstep_uniform_efficiency_is_measured(tmp_path):
+    sim = sim_config(
+        tmp_path, "uniform", noise=False, model="uniform", transmission_efficiency=0.7
+    )
+    r = lockstep(tmp_path, "uniform", sim)
+    assert r["quality_ratio"] == pytest.approx(0.70, abs=0.03)
+    assert r["measured_volume_root"] / r["predicted_volume_root"] == pytest.approx(0.70, abs=0.03)
+
+
+def test_lockstep_bag_reads_like_a_recorded_one(lossless):
+    from mcap.reader import make_reader
+    from rosbags.highlevel import AnyReader
+
+    bag_dir = Path(lossless[0]["bag"])
+    bag = read_bag(bag_dir)
+    assert not bag.truncated
+    duration = STEPS * sum(PHASES)
+    for topic in ("/tendons/setpoint", "/tendons/tension", "/tendons/motor_command",
+                  "/tendons/controller_state", "/jr3/wrench"):  # fmt: skip
+        # 100 Hz over the plan, the pretension settling and the tail, and no more
+        assert 100 * duration <= bag.count(topic) <= 100 * (duration + 2.0), topic
+    assert bag.count("/experiment/phase") == 3 * STEPS + 1
+    assert all(bag.count(t) == 1 for t in bag.topics if t.startswith("/theory/"))
+    assert len([t for t in bag.topics if t.startswith("/theory/")]) == 8
+    assert bag.count("/diagnostics") >= 2 * int(duration)  # both nodes, once a second
+    with AnyReader([bag_dir]) as reader:
+        assert {c.topic: c.msgcount for c in reader.connections} == {
+            t: bag.count(t) for t in bag.topics
+        }
+        for c, _, raw in reader.messages():  # every message has the exact CDR size
+            reader.deserialize(raw, c.msgtype)
+        sp = [c for c in reader.connections if c.topic == "/tendons/setpoint"]
+        first = reader.deserialize(next(reader.messages(connections=sp))[2], sp[0].msgtype)
+        assert len(first.position) == 0 and len(first.effort) == len(first.name) == 12
+    mcap_file = next(bag_dir.glob("*.mcap"))
+    seen = {}
+    with mcap_file.open("rb") as f:
+        reader = make_reader(f)
+        assert reader.get_header().profile == "ros2"
+        for schema, channel, _ in reader.iter_messages():
+            assert schema.encoding == "ros2msg" and channel.message_encoding == "cdr"
+            seen[channel.topic] = seen.get(channel.topic, 0) + 1
+    assert seen == {t: bag.count(t) for t in bag.topics if bag.count(t)}
+
+
+def test_interrupted_lockstep_trial_leaves_a_readable_bag(tmp_path):
+    calls = []
+
+    def stop_after_a_while(info):
+        calls.append(info)
+        if len(calls) == 40:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        lockstep(tmp_path, "cut", "", progress=stop_after_a_while)
+    bag = read_bag(tmp_path / "runs" / "cut")
+    assert not bag.truncated  # closed on the way out
+    assert 300 <= bag.count("/tendons/setpoint") <= 420  # 40 progress reports, 10 ticks each
+    assert not (tmp_path / "runs" / "cut" / "result.json").exists()
+
+
+def test_lockstep_rejects_unknown_parameters(tmp_path):
+    with pytest.raises(ValueError, match="unknown trial parameter"):
+        run_trial(
+            TrialRequest(output_dir=str(tmp_path), engine="lockstep", extra_params={"nope": 1})
+        )
+    with pytest.raises(ValueError, match="unknown engine"):
+        run_trial(TrialRequest(output_dir=str(tmp_path), engine="warp"))
+
+
+def test_campaign_runs_lockstep_tests_in_parallel_and_resumes(tmp_path):
+    out = tmp_path / "campaign"
+    cmd = [
+        sys.executable, "-m", "tendon_grasp_ros.cli", "campaign", "--out", str(out),
+        "--designs", "naive_2n", "--steps", str(STEPS), "--jobs", "2", "--json",
+        "--phases", *map(str, PHASES),
+    ]  # fmt: skip
+    env = ros_environment()
+    first = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=300)
+    assert first.returncode == 0, first.stderr[-2000:]
+    summary = json.loads((out / "campaign_summary.json").read_text())
+    runs = {Path(r["run"]).name: r for r in summary["runs"]}
+    assert set(runs) == {"naive_2n__grasp_1", "naive_2n__grasp_2"}
+    for r in runs.values():
+        assert r["holds_used"] == STEPS
+        assert 0.6 < r["quality_ratio"] < 0.8  # config/sim.yaml: uniform 0.7, with noise
+    again = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=300)
+    assert again.returncode == 0
+    assert again.stderr.count("already recorded") == 2
