@@ -1,18 +1,24 @@
-"""The simulated campaign: real-time factor, wall time, recorder rate, dropped messages.
+"""The simulated campaign: wall time, real-time factor, recorder rate, lost messages.
 
-Runs part of the paper's campaign (default: the naive 2N design in both grasps, full
-plans, the campaign's phase durations) on the simulated rig with every node in its own
-process, then prints the achieved real-time factor, the wall time per test, the rate at
-which the experiment node recorded messages, whether any phase marker was lost, and the
-wall time the whole 18-test campaign (4374 vertex pairs) would take at that speed.
-Target: the whole campaign under 10 minutes.
+Runs ``tendon-grasp campaign`` as a user would (default: the paper's 18 tests, full plans,
+the default phase durations 0.5 / 1.0 / 0.5 s, the lockstep engine on one worker per core)
+into a scratch directory, then prints the wall time, the simulated time and their ratio,
+the messages recorded per second, and per test whether every planned step was recorded
+(3 phase markers per step plus the final one, every hold found, 100 Hz streams complete).
+Target: the whole campaign in under 10 minutes.
 
-Usage: python bench/bench_campaign.py [--designs naive_2n] [--real-time-factor 4]
+``--engine nodes`` measures the processes-over-DDS engine instead (use ``--designs`` to
+limit it: at x2-x3 real time the whole campaign takes an hour).
+
+Usage: python bench/bench_campaign.py [--engine lockstep|nodes] [--designs ...]
+[--grasps ...] [--steps N] [--jobs N] [--real-time-factor F]
 """
 
 import argparse
 import json
 import os
+import subprocess
+import sys
 import tempfile
 import time
 from pathlib import Path
@@ -20,77 +26,66 @@ from pathlib import Path
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 os.environ.setdefault("ROS_DOMAIN_ID", "61")
 
-from tendon_grasp_ros.analysis.bag_reader import read_bag
-from tendon_grasp_ros.study import evaluate_design, load_study
-from tendon_grasp_ros.trial_launch import TrialRequest, run_trial
-
 PHASES = (0.5, 1.0, 0.5)
-
-
-def campaign_steps() -> int:
-    import yaml
-
-    from tendon_grasp_ros.paths import config_dir
-
-    c = yaml.safe_load((config_dir() / "campaign.yaml").read_text())["campaign"]
-    study = load_study()
-    total = 0
-    for d in c["designs"]:
-        for g, ev in evaluate_design(study, study.designs[d]).items():
-            if g in c["grasps"]:
-                a, b = ev.object_force_sets
-                total += len(a.vertices_n) * len(b.vertices_n)
-    return total
+STREAMS = ("/tendons/setpoint", "/tendons/tension", "/tendons/motor_command", "/jr3/wrench")
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--designs", nargs="+", default=["naive_2n"])
-    parser.add_argument("--grasps", nargs="+", default=["grasp_1", "grasp_2"])
-    parser.add_argument("--real-time-factor", type=float, default=4.0)
+    parser.add_argument("--engine", choices=("lockstep", "nodes"), default="lockstep")
+    parser.add_argument("--designs", nargs="+", help="default: every campaign design")
+    parser.add_argument("--grasps", nargs="+")
     parser.add_argument("--steps", type=int, default=0, help="0: full plans")
+    parser.add_argument("--jobs", type=int, default=0, help="lockstep workers (0: cores)")
+    parser.add_argument("--real-time-factor", type=float, default=4.0, help="nodes engine")
     args = parser.parse_args()
-    wall_total, sim_total, steps_total = 0.0, 0.0, 0
     with tempfile.TemporaryDirectory() as tmp:
-        for design in args.designs:
-            for grasp in args.grasps:
-                req = TrialRequest(
-                    grasp=grasp,
-                    design=design,
-                    max_steps=args.steps,
-                    real_time_factor=args.real_time_factor,
-                    output_dir=tmp,
-                    bag_name=f"{design}__{grasp}",
-                    phase_s=PHASES,
-                )
-                t0 = time.perf_counter()
-                r = run_trial(req)
-                wall = time.perf_counter() - t0
-                bag = read_bag(Path(r["bag"]), [])
-                counts = {t: bag.count(t) for t in bag.topics}
-                n = sum(counts.values())
-                steps = r["steps_planned"]
-                sim = steps * sum(PHASES)
-                markers_ok = counts["/experiment/phase"] == 3 * steps + 1
-                wall_total, sim_total, steps_total = (
-                    wall_total + wall,
-                    sim_total + sim,
-                    steps_total + steps,
-                )
-                print(
-                    f"{design} {grasp}: {steps} steps, {sim:.0f} s simulated in {wall:.0f} s"
-                    f" wall (x{sim / wall:.2f}, start-up included); {n} messages recorded"
-                    f" ({n / wall:.0f} msg/s); phase markers complete: {markers_ok};"
-                    f" quality {r['measured_quality']:.4f} / {r['predicted_quality']:.4f}"
-                )
-                print("   counts " + json.dumps(counts))
-    factor = sim_total / wall_total
-    steps = campaign_steps()
-    estimate = steps * sum(PHASES) / factor
+        out = Path(tmp) / "campaign"
+        cmd = [
+            sys.executable, "-m", "tendon_grasp_ros.cli", "campaign", "--out", str(out),
+            "--engine", args.engine, "--steps", str(args.steps), "--jobs", str(args.jobs),
+            "--real-time-factor", str(args.real_time_factor), "--phases", *map(str, PHASES),
+            "--json",
+        ]  # fmt: skip
+        if args.designs:
+            cmd += ["--designs", *args.designs]
+        if args.grasps:
+            cmd += ["--grasps", *args.grasps]
+        t0 = time.perf_counter()
+        proc = subprocess.run(cmd, capture_output=True, text=True)
+        wall = time.perf_counter() - t0
+        if proc.returncode not in (0, 1):
+            sys.exit(f"campaign failed ({proc.returncode}):\n{proc.stderr[-3000:]}")
+        data = json.loads((out / "campaign_summary.json").read_text())
+    summary, rows = data["summary"], data["runs"]
+    messages = 0
+    complete = True
+    for r in rows:
+        counts = r["message_counts"]
+        steps = r["steps_planned"]
+        n = sum(counts.values())
+        messages += n
+        plan_s = steps * sum(PHASES)
+        markers_ok = counts.get("/experiment/phase", 0) == 3 * steps + 1
+        streams_ok = all(counts.get(t, 0) >= 100 * plan_s for t in STREAMS)
+        holds_ok = r["holds_used"] == steps
+        complete &= markers_ok and streams_ok and holds_ok
+        print(
+            f"{Path(r['run']).name:<30} {steps:4d} steps, {n:8d} messages; markers"
+            f" {'ok' if markers_ok else 'LOST'}, 100 Hz streams {'ok' if streams_ok else 'SHORT'},"
+            f" holds {r['holds_used']}/{steps}; quality {r['measured_quality']:.4f} /"
+            f" {r['predicted_quality']:.4f}"
+        )
+    sim = summary["simulated_plan_s"]
     print(
-        f"achieved real-time factor x{factor:.2f} (asked x{args.real_time_factor});"
-        f" the 18-test campaign, {steps} steps of {sum(PHASES):.1f} s, would take"
-        f" {estimate / 60:.1f} min (target 10 min)"
+        f"campaign ({args.engine}): {len(rows)} tests, {sim:.0f} s of plan simulated in"
+        f" {wall:.0f} s wall (start-up and analysis included): x{sim / wall:.1f} real time;"
+        f" target under 600 s"
+    )
+    print(
+        f"recorded {messages} messages at {messages / wall:.0f} msg/s sustained, none lost:"
+        f" {complete}; quality slope {summary.get('quality_slope', float('nan')):.3f},"
+        f" volume^(1/d) slope {summary.get('volume_slope', float('nan')):.3f}"
     )
 
 

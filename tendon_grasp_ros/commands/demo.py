@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from ..trial_launch import TrialFailed, TrialRequest, run_trial
+from ..trial_launch import ENGINES, TrialFailed, TrialRequest, run_trial
 
 QUICK_STEPS = 24
 
@@ -18,7 +18,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "separate ROS 2 processes on this host, drives the rig through the predicted grasp "
         f"wrench set (a quick subset of {QUICK_STEPS} vertex pairs, or every pair with "
         "--full), records everything to a bag under runs/ and prints predicted vs measured "
-        "grasp quality.",
+        "grasp quality. --engine lockstep runs the same trial in one process instead, "
+        "stepping rig, nodes and recorder in turn as fast as the machine computes.",
     )
     p.add_argument("--full", action="store_true", help="every vertex pair, not a subset")
     p.add_argument("--steps", type=int, default=QUICK_STEPS, help="steps of the quick subset")
@@ -31,6 +32,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         type=float,
         default=2.0,
         help="simulated seconds per wall second (default %(default)s)",
+    )
+    p.add_argument(
+        "--engine",
+        choices=ENGINES,
+        default="nodes",
+        help="nodes (default): separate processes over DDS; lockstep: one process",
     )
     p.add_argument("--no-progress", action="store_true")
     p.set_defaults(func=run)
@@ -46,6 +53,7 @@ def run(args: argparse.Namespace) -> int:
         max_steps=0 if args.full else args.steps,
         real_time_factor=args.real_time_factor,
         output_dir=args.out,
+        engine=args.engine,
     )
     bar = tqdm(
         total=100,

@@ -340,6 +340,8 @@ def _ros_context():
         str(config_file("tension_controller.yaml")),
         "--params-file",
         str(config_file("jr3.yaml")),
+        "--log-level",
+        "warn",  # the trial reports itself; the nodes' start-up lines would repeat per test
     ]
     main = threading.current_thread() is threading.main_thread()
     saved = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)} if main else {}
