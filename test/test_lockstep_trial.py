@@ -94,6 +94,83 @@ def test_sim_bus_talks_to_the_virtual_bus_and_hands_out_copies():
         assert a.recv(0.0) is None and not a.pending()
 
 
+def test_frame_queue_blocks_only_while_empty():
+    import queue
+    import threading
+
+    from tendon_grasp_ros.hardware.sim.bus import FrameQueue
+
+    q = FrameQueue()
+    with pytest.raises(queue.Empty):
+        q.get(timeout=0.02)
+    with pytest.raises(queue.Empty):
+        q.get_nowait()
+    got = []
+    reader = threading.Thread(target=lambda: got.append(q.get(timeout=5.0)))
+    reader.start()
+    q.put("frame")  # wakes the waiting reader
+    reader.join(5.0)
+    assert got == ["frame"] and q.empty()
+    for k in range(3):
+        q.put(k)
+    assert q.qsize() == 3 and [q.get(), q.get(), q.get()] == [0, 1, 2]
+
+
+# -- rig and drivers without threads --------------------------------------------------------
+def _rig(telemetry_rate_hz):
+    import argparse
+
+    from tendon_grasp_ros.nodes.sim_rig import build_rig
+
+    ns = argparse.Namespace(
+        study=None, design=None, grasp="grasp_1", sim_config=None, rig_config="",
+        real_time_factor=1.0, telemetry_rate_hz=telemetry_rate_hz,
+    )  # fmt: skip
+    return build_rig(ns, receive_thread=False)
+
+
+@pytest.mark.parametrize("rate_hz", [100.0, 250.0])
+def test_polled_rig_and_driver_exchange_frames_at_the_telemetry_rate(rate_hz):
+    import logging
+
+    from tendon_grasp_ros.hardware import make_motor_array
+    from tendon_grasp_ros.nodes import ros_common as rc
+
+    rig, names = _rig(rate_hz)
+    try:
+        cfg = rc.rig_config("", names)
+        array = make_motor_array(
+            "sim", cfg, logging.getLogger("test"), receive_thread=False, watchdog=False
+        )
+        try:
+            with make_motor_array("sim", cfg, logging.getLogger("t2")) as threaded:
+                with pytest.raises(RuntimeError, match="own thread"):
+                    threaded.poll()
+            polled = 0
+            for _ in range(1000):  # one simulated second
+                rig.step()
+                polled += array.poll()
+            received = [s.received for s in array.stats().values()]
+            # one frame at the start, then one per period of the second
+            assert received == [round(rate_hz) + 1] * len(array.channels)
+            assert polled >= sum(received)
+            # a command reaches the firmware at the next step, without any thread
+            array.enable()
+            array.set_currents([0.5] * len(array.tendon_names))
+            rig.step()
+            assert array.channels == rig.channels
+            assert np.allclose(rig.firmware.setpoint_a, 0.5)
+        finally:
+            array.close()
+    finally:
+        rig.close()
+
+
+def test_a_telemetry_rate_above_the_physics_rate_is_refused():
+    with pytest.raises(ValueError, match="exceeds the physics rate"):
+        _rig(5000.0)
+
+
 # -- whole trials ---------------------------------------------------------------------------
 @pytest.fixture(scope="module")
 def lossless(tmp_path_factory):
