@@ -75,6 +75,73 @@ def test_joint_state_bytes_equal_an_independent_serializer(case):
     assert list(back.position) == case[4] and list(back.effort) == case[6]
 
 
+def _typestore():
+    from rosbags.typesys import Stores, get_typestore
+
+    return get_typestore(Stores.ROS2_JAZZY)
+
+
+@pytest.mark.parametrize("frame_id", ["", "jr3_sensor", "abc"])
+def test_wrench_stamped_bytes_equal_an_independent_serializer(frame_id):
+    from tendon_grasp_ros.experiment.cdr import encode_wrench_stamped
+
+    ts = _typestore()
+    T = ts.types
+    msg = T["geometry_msgs/msg/WrenchStamped"](
+        header=T["std_msgs/msg/Header"](
+            stamp=T["builtin_interfaces/msg/Time"](sec=3, nanosec=4), frame_id=frame_id
+        ),
+        wrench=T["geometry_msgs/msg/Wrench"](
+            force=T["geometry_msgs/msg/Vector3"](x=1.0, y=-2.0, z=3.5),
+            torque=T["geometry_msgs/msg/Vector3"](x=0.1, y=0.2, z=-0.3),
+        ),
+    )
+    ours = encode_wrench_stamped(3, 4, frame_id, (1.0, -2.0, 3.5), (0.1, 0.2, -0.3))
+    assert ours == bytes(ts.serialize_cdr(msg, "geometry_msgs/msg/WrenchStamped"))
+
+
+@pytest.mark.parametrize(
+    "dims,data",
+    [([], []), ([("quality_n,volume_n^d,dimension", 3, 3)], [0.5, 2.0, 5.0]),
+     ([("field", 2, 6), ("tendon[a,b,c]", 3, 3)], [1.0, 2.0, 3.0, 4.0, 5.0, 6.0]),
+     ([("x", 0, 0)], [])],
+)  # fmt: skip
+def test_multi_array_bytes_equal_an_independent_serializer(dims, data):
+    from tendon_grasp_ros.experiment.cdr import encode_float64_multi_array
+
+    ts = _typestore()
+    T = ts.types
+    msg = T["std_msgs/msg/Float64MultiArray"](
+        layout=T["std_msgs/msg/MultiArrayLayout"](
+            dim=[
+                T["std_msgs/msg/MultiArrayDimension"](label=a, size=b, stride=c)
+                for a, b, c in dims
+            ],
+            data_offset=7,
+        ),
+        data=np.array(data, dtype=float),
+    )
+    ours = encode_float64_multi_array(dims, 7, data)
+    assert ours == bytes(ts.serialize_cdr(msg, "std_msgs/msg/Float64MultiArray"))
+
+
+def test_lockstep_serializes_the_node_messages_readably():
+    from rclpy.serialization import deserialize_message
+    from std_msgs.msg import Float64MultiArray
+
+    from tendon_grasp_ros.nodes import ros_common as rc
+    from tendon_grasp_ros.nodes.lockstep_trial import _ENCODERS, _encoders, serialize
+
+    _ENCODERS.update(_encoders())
+    rows = np.arange(10.0).reshape(5, 2)
+    msg = rc.state_array(rows, ("a", "b", "c", "d", "e"), ["t1", "t2"])
+    back = deserialize_message(serialize(msg), Float64MultiArray)
+    assert list(back.data) == list(msg.data)
+    assert [(d.label, d.size, d.stride) for d in back.layout.dim] == [
+        (d.label, d.size, d.stride) for d in msg.layout.dim
+    ]
+
+
 # -- the simulated bus ------------------------------------------------------------------------
 def test_sim_bus_talks_to_the_virtual_bus_and_hands_out_copies():
     with (

@@ -1,9 +1,12 @@
-"""CDR (XCDR1, little endian) encoding of ``sensor_msgs/msg/JointState``, as DDS sends it.
+"""CDR (XCDR1, little endian) encoding of the rig's stream messages, as DDS sends them:
+``sensor_msgs/msg/JointState``, ``geometry_msgs/msg/WrenchStamped`` and
+``std_msgs/msg/Float64MultiArray``.
 
 A lockstep simulation records messages without a DDS hop, so it serializes them itself.
 ``rclpy.serialization.serialize_message`` of this Jazzy build appends stray bytes when a
 message holds an empty float64 sequence (a JointState carrying only ``effort``), which
-readers such as rosbags reject; this encoder writes exactly the bytes of the wire format.
+readers such as rosbags reject; these encoders write exactly the bytes of the wire format
+(and cost a few microseconds, a fraction of the generic path).
 Alignment is counted from the end of the 4-byte encapsulation header; an empty sequence has
 its count and no element padding.
 """
@@ -18,6 +21,8 @@ CDR_LE_HEADER = b"\x00\x01\x00\x00"
 
 _U32 = struct.Struct("<I")
 _STAMP = struct.Struct("<iI")
+_DIM = struct.Struct("<II")
+_SIX = struct.Struct("<6d")
 
 
 def _pad(buf: bytearray, align: int) -> None:
@@ -53,9 +58,7 @@ def encode_joint_state(
     effort: Sequence[float] | bytes = (),
 ) -> bytes:
     """The CDR bytes of a JointState (float sequences as values or as packed ``<d`` bytes)."""
-    buf = bytearray(CDR_LE_HEADER)
-    buf += _STAMP.pack(sec, nanosec)
-    _string(buf, frame_id)
+    buf = _header(sec, nanosec, frame_id)
     _pad(buf, 4)
     buf += _U32.pack(len(names))
     for name in names:
@@ -63,4 +66,37 @@ def encode_joint_state(
     _float64_seq(buf, position)
     _float64_seq(buf, velocity)
     _float64_seq(buf, effort)
+    return bytes(buf)
+
+
+def _header(sec: int, nanosec: int, frame_id: str) -> bytearray:
+    buf = bytearray(CDR_LE_HEADER)
+    buf += _STAMP.pack(sec, nanosec)
+    _string(buf, frame_id)
+    return buf
+
+
+def encode_wrench_stamped(
+    sec: int, nanosec: int, frame_id: str, force: Sequence[float], torque: Sequence[float]
+) -> bytes:
+    """The CDR bytes of a WrenchStamped (force and torque: three values each)."""
+    buf = _header(sec, nanosec, frame_id)
+    _pad(buf, 8)
+    buf += _SIX.pack(*force, *torque)
+    return bytes(buf)
+
+
+def encode_float64_multi_array(
+    dims: Sequence[tuple[str, int, int]], data_offset: int, data: Sequence[float] | bytes
+) -> bytes:
+    """The CDR bytes of a Float64MultiArray: ``dims`` as (label, size, stride) rows."""
+    buf = bytearray(CDR_LE_HEADER)
+    buf += _U32.pack(len(dims))
+    for label, size, stride in dims:
+        _string(buf, label)
+        _pad(buf, 4)
+        buf += _DIM.pack(size, stride)
+    _pad(buf, 4)
+    buf += _U32.pack(data_offset)
+    _float64_seq(buf, data)
     return bytes(buf)

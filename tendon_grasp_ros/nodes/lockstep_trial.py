@@ -29,7 +29,11 @@ from collections.abc import Callable
 from typing import Any
 
 from .. import trial_launch
-from ..experiment.cdr import encode_joint_state
+from ..experiment.cdr import (
+    encode_float64_multi_array,
+    encode_joint_state,
+    encode_wrench_stamped,
+)
 from ..experiment.session import TrialSession, TrialSettings
 from ..trial_launch import TrialFailed, TrialRequest
 
@@ -67,17 +71,49 @@ def _tapped(cls, topics: set[str], sink, live: bool):
 
 
 def serialize(msg) -> bytes:
-    """CDR bytes of a ROS message as DDS sends them (JointState by the exact encoder)."""
+    """CDR bytes of a ROS message as DDS sends them (the rig's streams by the exact
+    encoders of :mod:`~tendon_grasp_ros.experiment.cdr`, others by rclpy)."""
+    encode = _ENCODERS.get(type(msg))
+    if encode is not None:
+        return encode(msg)
     from rclpy.serialization import serialize_message
-    from sensor_msgs.msg import JointState
 
-    if isinstance(msg, JointState):
-        h = msg.header
-        return encode_joint_state(
-            h.stamp.sec, h.stamp.nanosec, h.frame_id, msg.name, msg.position, msg.velocity,
-            msg.effort,
-        )  # fmt: skip
     return serialize_message(msg)
+
+
+def _joint_state(msg) -> bytes:
+    h = msg.header
+    return encode_joint_state(
+        h.stamp.sec, h.stamp.nanosec, h.frame_id, msg.name, msg.position, msg.velocity,
+        msg.effort,
+    )  # fmt: skip
+
+
+def _wrench_stamped(msg) -> bytes:
+    h, f, t = msg.header, msg.wrench.force, msg.wrench.torque
+    return encode_wrench_stamped(
+        h.stamp.sec, h.stamp.nanosec, h.frame_id, (f.x, f.y, f.z), (t.x, t.y, t.z)
+    )
+
+
+def _multi_array(msg) -> bytes:
+    dims = [(d.label, d.size, d.stride) for d in msg.layout.dim]
+    return encode_float64_multi_array(dims, msg.layout.data_offset, msg.data)
+
+
+def _encoders() -> dict:
+    from geometry_msgs.msg import WrenchStamped
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import Float64MultiArray
+
+    return {
+        JointState: _joint_state,
+        WrenchStamped: _wrench_stamped,
+        Float64MultiArray: _multi_array,
+    }
+
+
+_ENCODERS: dict = {}
 
 
 def settings_for(req: TrialRequest) -> tuple[TrialSettings, dict[str, Any]]:
@@ -120,6 +156,8 @@ class LockstepTrial:
         from .tension_controller import TensionControllerNode
 
         self.tail_s = TAIL_S
+        if not _ENCODERS:
+            _ENCODERS.update(_encoders())
         settings, self.opts = settings_for(req)
         ns = argparse.Namespace(
             study=req.study or None,
