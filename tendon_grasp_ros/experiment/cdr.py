@@ -48,6 +48,24 @@ def _float64_seq(buf: bytearray, values: Sequence[float] | bytes) -> None:
         buf += data
 
 
+_NAMES: dict[tuple[str, ...], bytes] = {}
+
+
+def _names_block(names: tuple[str, ...]) -> bytes:
+    """The encoded string sequence (count and strings) from a 4-aligned offset. A stream
+    repeats its names in every message, so the block is made once per name list."""
+    block = _NAMES.get(names)
+    if block is None:
+        buf = bytearray(CDR_LE_HEADER)
+        buf += _U32.pack(len(names))
+        for name in names:
+            _string(buf, name)
+        block = bytes(buf[len(CDR_LE_HEADER) :])
+        if len(_NAMES) < 64:
+            _NAMES[names] = block
+    return block
+
+
 def encode_joint_state(
     sec: int,
     nanosec: int,
@@ -60,9 +78,7 @@ def encode_joint_state(
     """The CDR bytes of a JointState (float sequences as values or as packed ``<d`` bytes)."""
     buf = _header(sec, nanosec, frame_id)
     _pad(buf, 4)
-    buf += _U32.pack(len(names))
-    for name in names:
-        _string(buf, name)
+    buf += _names_block(tuple(names))
     _float64_seq(buf, position)
     _float64_seq(buf, velocity)
     _float64_seq(buf, effort)
