@@ -32,7 +32,6 @@ from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 
 from tendon_grasp_ros.control import PiConfig, PiController
-from tendon_grasp_ros.hardware import config_file
 from tendon_grasp_ros.hardware.sim import SimRig, load_sim_config
 from tendon_grasp_ros.nodes import ros_common as rc
 from tendon_grasp_ros.nodes.jr3_node import Jr3Node
@@ -84,16 +83,7 @@ def periods_summary(periods_s: np.ndarray) -> str:
 
 def main() -> None:
     logging.basicConfig(level=logging.WARNING)
-    rclpy.init(
-        args=[
-            "bench",
-            "--ros-args",
-            "--params-file",
-            str(config_file("tension_controller.yaml")),
-            "--params-file",
-            str(config_file("jr3.yaml")),
-        ]
-    )
+    rclpy.init(args=["bench", "--ros-args", *rc.rig_params_files()])
     fingers = sim_fingers(load_study(), "grasp_1")
     names = [n for f in fingers for n in f.tendon_names]
     cfg = rc.rig_config("", names)

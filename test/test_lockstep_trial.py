@@ -320,6 +320,36 @@ def test_interrupted_lockstep_trial_leaves_a_readable_bag(tmp_path):
     assert not (tmp_path / "runs" / "cut" / "result.json").exists()
 
 
+@pytest.mark.parametrize("fault", ["break_tendon", "silence"])
+def test_a_rig_fault_in_a_lockstep_trial_stops_the_motors_and_aborts(tmp_path, fault):
+    from tendon_grasp_ros.nodes.lockstep_trial import LockstepTrial, ros_context
+
+    req = TrialRequest(
+        max_steps=STEPS, output_dir=str(tmp_path), bag_name="fault", phase_s=PHASES,
+        engine="lockstep",
+    )  # fmt: skip
+    with ros_context():
+        trial = LockstepTrial(req)
+        reports = []
+
+        def inject(info):
+            reports.append(info)
+            if len(reports) == 30:  # well into the plan: the pretension settles in 10
+                getattr(trial.rig.faults, fault)(trial.names[3])
+
+        try:
+            result = trial.run(inject)
+            driven = trial.rig.firmware.driven()
+            fault_text = trial.ctrl.loop.fault
+        finally:
+            trial.close()
+    assert result["state"] == "aborted"
+    assert fault_text is not None and trial.names[3] in fault_text
+    assert not driven.any()  # every motor off once the loop tripped
+    bag = read_bag(Path(result["bag"]))
+    assert not bag.truncated and bag.count("/experiment/phase") < 3 * STEPS + 1
+
+
 def test_lockstep_rejects_unknown_parameters(tmp_path):
     with pytest.raises(ValueError, match="unknown trial parameter"):
         run_trial(

@@ -19,6 +19,7 @@ from rclpy.parameter import Parameter
 from tendon_grasp_ros.hardware import config_file, load_rig_config
 from tendon_grasp_ros.hardware.sim import SimRig, load_sim_config, registry
 from tendon_grasp_ros.hardware.sim.demo import demo_fingers
+from tendon_grasp_ros.nodes import ros_common as rc
 from tendon_grasp_ros.nodes.jr3_node import Jr3Node
 from tendon_grasp_ros.nodes.tension_controller import TensionControllerNode
 
@@ -47,10 +48,7 @@ def ctx(tmp_path) -> Iterator[Context]:
         args=[
             "test",
             "--ros-args",
-            "--params-file",
-            str(config_file("tension_controller.yaml")),
-            "--params-file",
-            str(config_file("jr3.yaml")),
+            *rc.rig_params_files(),
             "-p",
             f"rig_config:={rig_yaml}",
         ],

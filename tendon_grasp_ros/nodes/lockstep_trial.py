@@ -15,7 +15,7 @@ No DDS hop and no thread: the simulated time runs as fast as the machine compute
 a run is deterministic for a seed. Each message the nodes publish is recorded as it is
 published, serialized to the CDR bytes DDS would carry, stamped with the simulated time,
 into the same rosbag2 bag the experiment node writes; the bag is analysed the same way.
-With ``live`` the messages also go out over DDS (``ros2 topic echo`` sees the trial).
+Nothing goes out over DDS: to watch a trial with ``ros2 topic``, run it with the nodes.
 """
 
 from __future__ import annotations
@@ -44,28 +44,26 @@ ENGINE_PARAMS = {"pretension_settle_s": 1.0}
 
 
 class _Tap:
-    """A publisher stand-in: each message goes to ``sink``, and to DDS too when ``live``."""
+    """A publisher stand-in: each message goes to ``sink`` (the recorder) instead of DDS."""
 
-    __slots__ = ("live", "pub", "sink", "topic")
+    __slots__ = ("pub", "sink", "topic")
 
-    def __init__(self, pub, topic: str, sink: Callable[[str, Any], None], live: bool) -> None:
-        self.pub, self.topic, self.sink, self.live = pub, topic, sink, live
+    def __init__(self, pub, topic: str, sink: Callable[[str, Any], None]) -> None:
+        self.pub, self.topic, self.sink = pub, topic, sink
 
     def publish(self, msg) -> None:
         self.sink(self.topic, msg)
-        if self.live:
-            self.pub.publish(msg)
 
     def __getattr__(self, name: str):
         return getattr(self.pub, name)
 
 
-def _tapped(cls, topics: set[str], sink, live: bool):
+def _tapped(cls, topics: set[str], sink):
     """A subclass of node class ``cls`` whose publishers of ``topics`` are tapped."""
 
     def create_publisher(self, msg_type, topic, qos_profile, **kwargs):
         pub = cls.create_publisher(self, msg_type, topic, qos_profile, **kwargs)
-        return _Tap(pub, topic, sink, live) if topic in topics else pub
+        return _Tap(pub, topic, sink) if topic in topics else pub
 
     return type(f"Lockstep{cls.__name__}", (cls,), {"create_publisher": create_publisher})
 
@@ -146,11 +144,11 @@ def settings_for(req: TrialRequest) -> tuple[TrialSettings, dict[str, Any]]:
 class LockstepTrial:
     """One trial; :meth:`run` steps it to the end and returns the analysis result."""
 
-    def __init__(self, req: TrialRequest, *, live: bool = False) -> None:
+    def __init__(self, req: TrialRequest) -> None:
         from rclpy.parameter import Parameter
 
         from . import ros_common as rc
-        from .experiment_node import LATCHED, STREAMS, TAIL_S, theory_topics
+        from .experiment_node import STREAMS, TAIL_S, theory_topics
         from .jr3_node import Jr3Node
         from .sim_rig import build_rig
         from .tension_controller import TensionControllerNode
@@ -182,14 +180,13 @@ class LockstepTrial:
                     f"{msg_type.__module__.split('.')[0]}/msg/{msg_type.__name__}",
                     "latched" if latched else "reliable",
                 )
-            self._latched_qos = LATCHED
             common = [
                 Parameter("driver", value="sim"),
                 Parameter("lockstep", value=True),
             ]
             taps = set(self.topics)
-            ctrl_cls = _tapped(TensionControllerNode, taps, self._record, live)
-            jr3_cls = _tapped(Jr3Node, taps, self._record, live)
+            ctrl_cls = _tapped(TensionControllerNode, taps, self._record)
+            jr3_cls = _tapped(Jr3Node, taps, self._record)
             self.ctrl = ctrl_cls(
                 parameter_overrides=[
                     *common,
@@ -205,12 +202,6 @@ class LockstepTrial:
                 ]
             )
             self.nodes.append(self.jr3)
-            self.live_pubs = {}
-            if live:
-                for topic in ("/tendons/setpoint", "/experiment/phase", "/experiment/progress"):
-                    self.live_pubs[topic] = self.ctrl.create_publisher(
-                        self.topics[topic], topic, 100
-                    )
         except BaseException:
             self.close()
             raise
@@ -231,21 +222,15 @@ class LockstepTrial:
     def _record(self, topic: str, msg) -> None:
         self.session.recorder.write(topic, serialize(msg), self.stamp_ns())
 
-    def _emit(self, topic: str, msg) -> None:
-        self._record(topic, msg)
-        pub = self.live_pubs.get(topic)
-        if pub is not None:
-            pub.publish(msg)
-
     def _record_predictions(self) -> None:
         from ..study import evaluate_design
-        from .theory_node import prediction_messages
+        from .theory_node import FRAME_ID, MARKER_SCALE_M_PER_N, prediction_messages
 
         s = self.session
         ev = evaluate_design(s.study, s.study.selected)[s.settings.grasp]
         stamp = self.rc.stamp(self.stamp_ns() * 1e-9)
         for topic, msg in prediction_messages(
-            s.settings.grasp, ev, s.study.selected, "jr3_sensor", 0.005, stamp
+            s.settings.grasp, ev, s.study.selected, FRAME_ID, MARKER_SCALE_M_PER_N, stamp
         ):
             self._record(topic, msg)
 
@@ -301,12 +286,12 @@ class LockstepTrial:
                 tick = runner.tick(t)
                 self.ticks += 1
                 sp, marker, prog = tick_messages(tick, self.names, t, self.ticks, steps_total)
-                self._emit("/tendons/setpoint", sp)
+                self._record("/tendons/setpoint", sp)
                 ctrl._on_setpoint(sp)
                 if marker is not None:
-                    self._emit("/experiment/phase", marker)
+                    self._record("/experiment/phase", marker)
                 if prog is not None:
-                    self._emit("/experiment/progress", prog)
+                    self._record("/experiment/progress", prog)
                     if progress is not None:
                         progress(json.loads(prog.data))
                 if tick.state in ("done", "aborted"):
@@ -352,7 +337,7 @@ def _steps(period_s: float, dt_s: float, what: str) -> int:
 
 
 @contextlib.contextmanager
-def _ros_context():
+def ros_context():
     """rclpy for the nodes of this process, with the network rule applied; shut down again
     if it was started here. In the main thread SIGINT and SIGTERM raise KeyboardInterrupt
     meanwhile, so the bag is closed on the way out."""
@@ -362,7 +347,6 @@ def _ros_context():
     import rclpy
     from rclpy.signals import SignalHandlerOptions
 
-    from ..hardware import config_file
     from . import ros_common as rc
 
     env = trial_launch.ros_environment()
@@ -374,10 +358,7 @@ def _ros_context():
     args = [
         "lockstep_trial",
         "--ros-args",
-        "--params-file",
-        str(config_file("tension_controller.yaml")),
-        "--params-file",
-        str(config_file("jr3.yaml")),
+        *rc.rig_params_files(),
         "--log-level",
         "warn",  # the trial reports itself; the nodes' start-up lines would repeat per test
     ]
@@ -395,9 +376,7 @@ def _ros_context():
             signal.signal(sig, handler)
 
 
-def run_lockstep_trial(
-    req: TrialRequest, progress: Callable[[dict], None] | None = None, *, live: bool = False
-) -> dict:
+def run_lockstep_trial(req: TrialRequest, progress: Callable[[dict], None] | None = None) -> dict:
     """Run ``req`` in lockstep in this process; the result of the bag's analysis.
 
     Raises
@@ -407,8 +386,8 @@ def run_lockstep_trial(
     ValueError
         Bad request (unknown design or grasp, rates that do not divide the physics rate).
     """
-    with _ros_context():
-        trial = LockstepTrial(req, live=live)
+    with ros_context():
+        trial = LockstepTrial(req)
         try:
             return trial.run(progress)
         finally:

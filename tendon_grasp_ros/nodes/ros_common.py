@@ -69,6 +69,18 @@ def declare(node: Node, params: Sequence[Param]) -> dict[str, Any]:
     return values
 
 
+def rig_params_files() -> list[str]:
+    """ROS arguments (after ``--ros-args``) loading the rig nodes' parameter files."""
+    from tendon_grasp_ros.hardware import config_file
+
+    return [
+        "--params-file",
+        str(config_file("tension_controller.yaml")),
+        "--params-file",
+        str(config_file("jr3.yaml")),
+    ]
+
+
 def stamp(t_s: float) -> Time:
     """A ROS time from seconds since the epoch."""
     sec = int(t_s // 1)

@@ -25,7 +25,6 @@ from rclpy.utilities import remove_ros_args
 from rosgraph_msgs.msg import Clock
 
 from tendon_grasp_ros.control import FixedRateLoop, MonotonicClock, sim_loop_clock
-from tendon_grasp_ros.hardware import config_file
 from tendon_grasp_ros.hardware.sim import SimRig, load_sim_config
 from tendon_grasp_ros.nodes import ros_common as rc
 from tendon_grasp_ros.nodes.jr3_node import Jr3Node
@@ -107,14 +106,7 @@ def build_rig(ns: argparse.Namespace, *, receive_thread: bool = True) -> tuple[S
 
 def main(args: list[str] | None = None) -> None:
     argv = sys.argv if args is None else ["sim_rig", *args]
-    files = [
-        "--ros-args",
-        "--params-file",
-        str(config_file("tension_controller.yaml")),
-        "--params-file",
-        str(config_file("jr3.yaml")),
-        "--",
-    ]
+    files = ["--ros-args", *rc.rig_params_files(), "--"]
     rc.init_ros([argv[0], *files, *argv[1:]])
     ns = parse_args(remove_ros_args(argv)[1:])
     logging.basicConfig(level=logging.INFO, format="[%(levelname)s] [%(name)s]: %(message)s")

@@ -36,6 +36,8 @@ LATCHED = QoSProfile(
 )
 WRENCH_LABEL = "wrench[fx,fy,fz,tx/L,ty/L,tz/L]"
 VERTEX_LABELS = ["vertex", WRENCH_LABEL]
+FRAME_ID = "jr3_sensor"  # default frame of the marker
+MARKER_SCALE_M_PER_N = 0.005  # default marker length per newton
 
 
 class TheoryNode(Node):
@@ -46,9 +48,11 @@ class TheoryNode(Node):
         self.declare_parameter("study", "", descriptor_text("study YAML path; empty: default"))
         self.declare_parameter("design", "", descriptor_text("design name; empty: the study's"))
         self.declare_parameter("grasp", "", descriptor_text("grasp name; empty: all grasps"))
-        self.declare_parameter("frame_id", "jr3_sensor", descriptor_text("marker frame"))
+        self.declare_parameter("frame_id", FRAME_ID, descriptor_text("marker frame"))
         self.declare_parameter(
-            "marker_scale_m_per_n", 0.005, descriptor_text("marker length per newton (m/N)")
+            "marker_scale_m_per_n",
+            MARKER_SCALE_M_PER_N,
+            descriptor_text("marker length per newton (m/N)"),
         )
         self._pubs: dict[str, object] = {}
         self.create_service(Trigger, "~/recompute", self._on_recompute)

@@ -20,9 +20,8 @@ class SimClock:
         self._cond = threading.Condition()
 
     def now_s(self) -> float:
-        """Current simulated time (s)."""
-        with self._cond:
-            return self._now_s
+        """Current simulated time (s). Reading one float needs no lock; only the owner writes."""
+        return self._now_s
 
     def advance(self, dt_s: float) -> float:
         """Advance by ``dt_s`` (s, > 0) and wake waiters; returns the new time."""
