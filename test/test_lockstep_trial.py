@@ -8,7 +8,14 @@ from pathlib import Path
 import can
 import numpy as np
 import pytest
-from trial_config import PHASES, SETTLE_S, STEPS, sim_config
+from trial_config import (
+    PHASES,
+    SETTLE_S,
+    STEPS,
+    assert_uniform_loss_measured,
+    sim_config,
+    uniform_loss_config,
+)
 
 from tendon_grasp_ros.analysis.bag_reader import read_bag
 from tendon_grasp_ros.experiment.cdr import encode_joint_state
@@ -260,12 +267,7 @@ def test_lockstep_runs_repeat_exactly(lossless):
 
 
 def test_lockstep_uniform_efficiency_is_measured(tmp_path):
-    sim = sim_config(
-        tmp_path, "uniform", noise=False, model="uniform", transmission_efficiency=0.7
-    )
-    r = lockstep(tmp_path, "uniform", sim)
-    assert r["quality_ratio"] == pytest.approx(0.70, abs=0.03)
-    assert r["measured_volume_root"] / r["predicted_volume_root"] == pytest.approx(0.70, abs=0.03)
+    assert_uniform_loss_measured(lockstep(tmp_path, "uniform", uniform_loss_config(tmp_path)))
 
 
 def test_lockstep_bag_reads_like_a_recorded_one(lossless):

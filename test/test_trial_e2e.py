@@ -9,7 +9,14 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from trial_config import PHASES, SETTLE_S, STEPS, sim_config
+from trial_config import (
+    PHASES,
+    SETTLE_S,
+    STEPS,
+    assert_uniform_loss_measured,
+    sim_config,
+    uniform_loss_config,
+)
 
 from tendon_grasp_ros.analysis.bag_reader import read_bag
 from tendon_grasp_ros.experiment.repair import repair_bag
@@ -45,14 +52,8 @@ def test_without_loss_the_measurement_equals_the_prediction(lossless):
 
 
 def test_uniform_efficiency_is_measured(tmp_path):
-    # Without sensor noise: the worst-case quality of 24 steps would otherwise wander by a
-    # few per cent from run to run (the volume, an average, does not).
-    sim = sim_config(
-        tmp_path, "uniform", noise=False, model="uniform", transmission_efficiency=0.7
-    )
-    r = trial(tmp_path, "uniform", sim)
-    assert r["quality_ratio"] == pytest.approx(0.70, abs=0.03)
-    assert r["measured_volume_root"] / r["predicted_volume_root"] == pytest.approx(0.70, abs=0.03)
+    r = trial(tmp_path, "uniform", uniform_loss_config(tmp_path))
+    assert_uniform_loss_measured(r)
     # Offline, with no ROS graph, the analysis of the bag finds the same configured loss.
     from tendon_grasp_ros.analysis.run_analysis import analyze_run
 

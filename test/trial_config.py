@@ -2,6 +2,7 @@
 
 from pathlib import Path
 
+import pytest
 import yaml
 
 from tendon_grasp_ros.paths import config_dir
@@ -20,3 +21,23 @@ def sim_config(tmp_path: Path, name: str, noise: bool = True, **friction) -> str
     path = tmp_path / f"{name}.yaml"
     path.write_text(yaml.safe_dump(data))
     return str(path)
+
+
+UNIFORM_EFFICIENCY = 0.7
+
+
+def uniform_loss_config(tmp_path: Path) -> str:
+    """The simulator with a uniform transmission efficiency and no sensor noise: without
+    noise the worst-case quality of 24 steps does not wander by a few per cent from run to
+    run (the volume, an average, would not either way)."""
+    return sim_config(
+        tmp_path, "uniform", noise=False, model="uniform",
+        transmission_efficiency=UNIFORM_EFFICIENCY,
+    )  # fmt: skip
+
+
+def assert_uniform_loss_measured(result: dict) -> None:
+    """Quality and volume^(1/d) both scale by the configured efficiency (0.70 +- 0.03)."""
+    assert result["quality_ratio"] == pytest.approx(UNIFORM_EFFICIENCY, abs=0.03)
+    volume_ratio = result["measured_volume_root"] / result["predicted_volume_root"]
+    assert volume_ratio == pytest.approx(UNIFORM_EFFICIENCY, abs=0.03)
