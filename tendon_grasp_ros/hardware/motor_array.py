@@ -186,9 +186,9 @@ class MotorArray:
         return values
 
     def _send_all(self, values: np.ndarray, enable: bool) -> None:
-        for ch, value in zip(self.channels, values):
+        for ch, value in zip(self.channels, np.asarray(values, dtype=float).tolist()):
             self._counters[ch] += 1
-            self._send(self.protocol.encode_command(ch, float(value), enable, self._counters[ch]))
+            self._send(self.protocol.encode_command(ch, value, enable, self._counters[ch]))
 
     def _next_control(self) -> int:
         self._control_counter += 1

@@ -8,13 +8,14 @@ more than half the modulus) is an out-of-order frame, counted and otherwise igno
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import NamedTuple
 
 from tendon_grasp_ros.hardware.rig_config import MotorSafetyConfig
 
 
-@dataclass(frozen=True)
-class TelemetrySample:
-    """One telemetry frame of one tendon, decoded to SI, stamped on the receiving clock."""
+class TelemetrySample(NamedTuple):
+    """One telemetry frame of one tendon, decoded to SI, stamped on the receiving clock
+    (immutable; a tuple, as it is made for every frame)."""
 
     tendon: str
     channel: int

@@ -139,9 +139,9 @@ class SimFirmware(can.Listener):
             ):
                 self.watchdog_tripped = True
                 self.log.warning("simulated drivers: heartbeat lost, motors disabled")
-            fast = np.abs(omega_rad_s) > self.overspeed_rad_per_s
-            if fast.any() or self.watchdog_tripped:
-                self.overspeed |= fast
+            speeding = np.abs(omega_rad_s).max() > self.overspeed_rad_per_s
+            if speeding or self.watchdog_tripped:
+                self.overspeed |= np.abs(omega_rad_s) > self.overspeed_rad_per_s
                 self._refresh()
         out: list[can.Message] = []
         if now_s + TIME_EPS_S >= self._next_telemetry_s:
@@ -157,11 +157,15 @@ class SimFirmware(can.Listener):
     def _telemetry(
         self, now_s: float, tension_n: np.ndarray, current_a: np.ndarray, fs: object
     ) -> list[can.Message]:
-        driven = self.driven()
+        driven = self.driven().tolist()
+        overspeed = self.overspeed.tolist()
+        self._counters += 1  # every channel's counter runs, sent or not
+        counters = self._counters.tolist()
+        tensions, currents = tension_n.tolist(), current_a.tolist()  # Python floats, once
+        protocol = self.protocol
         out = []
         with self.faults.lock:
             for i, ch in enumerate(self.channels):
-                self._counters[i] += 1
                 if i in fs.silent:
                     continue
                 if fs.drop_next.get(i, 0) > 0:
@@ -173,14 +177,14 @@ class SimFirmware(can.Listener):
                     "Enabled": driven[i],
                     "WatchdogTripped": self.watchdog_tripped,
                     "EStopActive": self.estop,
-                    "Overspeed": self.overspeed[i],
+                    "Overspeed": overspeed[i],
                 }
-                frame = self.protocol.encode_telemetry(
+                frame = protocol.encode_telemetry(
                     ch,
-                    self.protocol.clip_tension_n(ch, float(tension_n[i])),
-                    self.protocol.clip_current_a(ch, float(current_a[i])),
+                    protocol.clip_tension_n(ch, tensions[i]),
+                    protocol.clip_current_a(ch, currents[i]),
                     status,
-                    int(self._counters[i]),
+                    counters[i],
                 )
                 delay = fs.delay_s.get(i, 0.0)
                 if delay > 0:

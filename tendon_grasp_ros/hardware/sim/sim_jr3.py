@@ -26,6 +26,7 @@ class SimJr3(Jr3):
         self.params = params
         self.rng = rng
         self._fs = np.array([*params.force_full_scale_n, *params.torque_full_scale_nm])
+        self._neg_fs = -self._fs
         self._sensor_bias = np.array([*params.force_bias_n, *params.torque_bias_nm])
         self._noise = np.repeat([params.force_noise_std_n, params.torque_noise_std_nm], 3)
         self._noisy = bool(np.any(self._noise > 0))
@@ -51,7 +52,8 @@ class SimJr3(Jr3):
                 self._next = 0
             raw += self._noise_block[self._next]
             self._next += 1
-        np.clip(raw, -self._fs, self._fs, out=raw)
+        np.minimum(raw, self._fs, out=raw)  # clipped at full scale (cheaper than np.clip)
+        np.maximum(raw, self._neg_fs, out=raw)
         with self._lock:
             s = self._stages
             if not self._started:
