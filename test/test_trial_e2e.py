@@ -186,3 +186,21 @@ def test_interrupted_recording_stays_readable(tmp_path):
                     p.wait(timeout=15)
                 except subprocess.TimeoutExpired:
                     os.killpg(p.pid, signal.SIGKILL)
+
+
+def test_campaign_on_the_nodes_engine(tmp_path):
+    import json
+
+    out = tmp_path / "campaign"
+    cmd = [
+        sys.executable, "-m", "tendon_grasp_ros.cli", "campaign", "--out", str(out),
+        "--engine", "nodes", "--designs", "naive_2n", "--grasps", "grasp_1",
+        "--steps", str(STEPS), "--real-time-factor", "2", "--phases", *map(str, PHASES),
+    ]  # fmt: skip
+    proc = subprocess.run(cmd, env=ros_environment(), capture_output=True, text=True, timeout=300)
+    # one test: no regression to fit, but the run is analysed and summarized
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    data = json.loads((out / "campaign_summary.json").read_text())
+    assert data["summary"]["runs_analysed"] == 1 and "regression" in data["summary"]
+    (row,) = data["runs"]
+    assert row["holds_used"] == STEPS and 0.6 < row["quality_ratio"] < 0.8
