@@ -24,9 +24,10 @@ class TendonDrives:
 
     The state of all tendons is one (3, n) array ``x = [i; omega; theta]``. One
     semi-implicit Euler step with the previous tension :math:`T` is linear,
-    :math:`x' = A x + b_u i^* + b_T T`, so it costs a few whole-array operations whatever
-    ``n`` is; the tension then follows from the new state and is clamped at zero (a tendon
-    cannot push).
+    :math:`x' = A x + b_u i^* + b_T T`; it is one product of ``[A | b_u | b_T]`` with the
+    stacked ``[x; i^*; T]`` (kept in one (5, n) array), so it costs a few whole-array
+    operations whatever ``n`` is; the tension then follows from the new state and is
+    clamped at zero (a tendon cannot push).
 
     Parameters
     ----------
@@ -61,9 +62,16 @@ class TendonDrives:
         self._pull = np.array(
             [0.0, tendon.damping_n_s_per_m * self.r, tendon.stiffness_n_per_m * self.r]
         )
-        self.x = np.zeros((3, n))
+        # [A | b_u | b_T] acting on the stacked [x; i*; T]
+        self._A5 = np.hstack([self._A, self._b_u, self._b_t])
+        self._stacked = np.zeros((5, n))
         self.tension_n = np.zeros(n)
         self.intact = np.ones(n)
+
+    @property
+    def x(self) -> np.ndarray:
+        """The state [i; omega; theta] (3, n), a view."""
+        return self._stacked[:3]
 
     @property
     def current_a(self) -> np.ndarray:
@@ -86,10 +94,11 @@ class TendonDrives:
 
     def step(self, current_setpoint_a: np.ndarray) -> None:
         """Advance one physics step with the drivers' current set-points (A)."""
-        x = self._A @ self.x
-        x += self._b_u * current_setpoint_a
-        x += self._b_t * self.tension_n
-        self.x = x
+        stacked = self._stacked
+        stacked[3] = current_setpoint_a
+        stacked[4] = self.tension_n
+        x = self._A5 @ stacked
+        stacked[:3] = x
         T = self._pull @ x
         np.maximum(T, 0.0, out=T)
         T *= self.intact
@@ -111,27 +120,37 @@ class LoadCells:
         self.n = n
         self.reading_n = np.zeros(n)
         self.frozen = np.zeros(n, dtype=bool)
+        self._any_frozen = False
         self._noise = np.zeros((0, n))
         self._next = 0
 
     def _draw(self) -> np.ndarray:
+        """The next row of noise with the offset added (drawn in blocks)."""
         if self._next >= len(self._noise):
-            std = self.params.noise_std_n
-            self._noise = self.rng.normal(0.0, std, (self.BLOCK_STEPS, self.n))
+            p = self.params
+            self._noise = self.rng.normal(0.0, p.noise_std_n, (self.BLOCK_STEPS, self.n))
+            self._noise += p.offset_n
             self._next = 0
         row = self._noise[self._next]
         self._next += 1
         return row
 
+    def set_frozen(self, indices) -> None:
+        """Freeze the cells of ``indices`` (they repeat their reading); thaw the others."""
+        self.frozen[:] = False
+        self.frozen[list(indices)] = True
+        self._any_frozen = bool(self.frozen.any())
+
     def measure(self, tension_n: np.ndarray) -> np.ndarray:
         """Update and return the readings (N) for the true tensions."""
         p = self.params
-        value = tension_n + p.offset_n
         if p.noise_std_n > 0:
-            value += self._draw()
+            value = tension_n + self._draw()  # offset and noise in one
+        else:
+            value = tension_n + p.offset_n
         if p.resolution_n > 0:
             value = np.round(value / p.resolution_n) * p.resolution_n
-        if self.frozen.any():
+        if self._any_frozen:
             value = np.where(self.frozen, self.reading_n, value)
         self.reading_n = value
         return value

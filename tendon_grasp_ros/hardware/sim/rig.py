@@ -150,8 +150,7 @@ class SimRig:
         now = self.clock.advance(self.dt_s)
         if fs.frozen != self._frozen:
             self._frozen = frozenset(fs.frozen)
-            self.load_cells.frozen[:] = False
-            self.load_cells.frozen[list(self._frozen)] = True
+            self.load_cells.set_frozen(self._frozen)
         # The load cells are sampled when telemetry goes out, the only place they are seen.
         if self.firmware.telemetry_due(now):
             readings = self.load_cells.measure(d.tension_n)

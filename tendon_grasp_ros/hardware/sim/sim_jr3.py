@@ -39,19 +39,23 @@ class SimJr3(Jr3):
         self._lock = threading.Lock()
         self._started = False
         self._live = 0  # highest filter stage kept up to date
+        self._views_for = -1
+        self._views: tuple = ()
 
     def full_scales(self) -> tuple[np.ndarray, np.ndarray]:
         return self._fs[:3].copy(), self._fs[3:].copy()
 
     def update(self, stamp_s: float, true_wrench: np.ndarray) -> None:
         """Take the true object wrench (6,) at ``stamp_s`` and advance the filters."""
-        raw = true_wrench + self._sensor_bias
         if self._noisy:
-            if self._next >= len(self._noise_block):  # drawn in blocks, for speed
-                self._noise_block = self.rng.normal(0.0, 1.0, (NOISE_BLOCK, 6)) * self._noise
+            if self._next >= len(self._noise_block):  # drawn in blocks, bias included
+                block = self.rng.normal(0.0, 1.0, (NOISE_BLOCK, 6)) * self._noise
+                self._noise_block = block + self._sensor_bias
                 self._next = 0
-            raw += self._noise_block[self._next]
+            raw = true_wrench + self._noise_block[self._next]
             self._next += 1
+        else:
+            raw = true_wrench + self._sensor_bias
         np.minimum(raw, self._fs, out=raw)  # clipped at full scale (cheaper than np.clip)
         np.maximum(raw, self._neg_fs, out=raw)
         with self._lock:
@@ -66,7 +70,11 @@ class SimJr3(Jr3):
                 s[self._live + 1 : k + 1] = s[self._live]
                 self._live = k
             if k:
-                s[1 : k + 1] += self._alpha[:k] * (s[:k] - s[1 : k + 1])
+                if self._views_for != k:  # slices of the cascade, made once per stage
+                    self._views = (s[1 : k + 1], s[:k], self._alpha[:k])
+                    self._views_for = k
+                out, inp, alpha = self._views
+                out += alpha * (inp - out)
             s[0] = raw
             self._stamp_s = stamp_s
 
