@@ -125,7 +125,7 @@ class TrialFailed(RuntimeError):
     """A trial's processes failed; the message carries the last lines of their output."""
 
 
-class _TerminateAsInterrupt:
+class TerminateAsInterrupt:
     """While active, SIGTERM raises KeyboardInterrupt, so the children are stopped too."""
 
     def __enter__(self):
@@ -150,7 +150,7 @@ def run_trial(req: TrialRequest, progress: Callable[[dict], None] | None = None)
     """
     if req.engine not in ENGINES:
         raise ValueError(f"unknown engine '{req.engine}'; choose one of {ENGINES}")
-    with _TerminateAsInterrupt():
+    with TerminateAsInterrupt():
         if req.engine == "lockstep":
             from .nodes.lockstep_trial import run_lockstep_trial
 

@@ -380,3 +380,48 @@ def test_campaign_runs_lockstep_tests_in_parallel_and_resumes(tmp_path):
     again = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=300)
     assert again.returncode == 0
     assert again.stderr.count("already recorded") == 2
+
+
+def test_campaign_stops_cleanly_on_sigterm(tmp_path):
+    import os
+    import signal
+    import time
+
+    out = tmp_path / "campaign"
+    cmd = [
+        sys.executable,
+        "-m",
+        "tendon_grasp_ros.cli",
+        "campaign",
+        "--out",
+        str(out),
+        "--designs",
+        "naive_2n",
+        "--jobs",
+        "2",
+    ]  # fmt: skip  (full plans: minutes, far longer than this test waits)
+    proc = subprocess.Popen(
+        cmd, env=ros_environment(), stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+        text=True, start_new_session=True,
+    )  # fmt: skip
+    bags = [out / "naive_2n__grasp_1", out / "naive_2n__grasp_2"]
+    try:
+        deadline = time.monotonic() + 90.0
+        while not all(
+            any(f.stat().st_size > 50_000 for f in b.glob("*.mcap")) for b in bags if b.exists()
+        ) or not all(b.exists() for b in bags):
+            assert proc.poll() is None, proc.stderr.read()[-2000:]
+            assert time.monotonic() < deadline, "the tests did not start recording"
+            time.sleep(0.2)
+        proc.send_signal(signal.SIGTERM)
+        _, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+    assert proc.returncode == 130, err[-2000:]
+    assert "finished tests are kept" in err
+    for b in bags:
+        bag = read_bag(b)
+        assert not bag.truncated and bag.count("/tendons/setpoint") > 0  # closed by its worker
+        assert not (b / "result.json").exists()

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import signal
 import sys
 import time
 from pathlib import Path
@@ -13,7 +14,7 @@ import yaml
 
 from ..analysis.run_analysis import analyze_run
 from ..paths import config_dir
-from ..trial_launch import ENGINES, TrialFailed, TrialRequest, run_trial
+from ..trial_launch import ENGINES, TerminateAsInterrupt, TrialFailed, TrialRequest, run_trial
 from .analyze import summarize
 
 
@@ -94,6 +95,11 @@ def _run_parallel(todo, jobs: int, report) -> None:
         except BaseException:
             for f in pending:
                 f.cancel()
+            # A terminal's Ctrl-C reaches the workers too, a SIGTERM to this process does
+            # not: pass it on, so each worker closes the bag of the test it is running.
+            for proc in list(getattr(pool, "_processes", {}).values()):
+                if proc.is_alive():
+                    os.kill(proc.pid, signal.SIGINT)
             raise
 
 
@@ -170,7 +176,8 @@ def run(args: argparse.Namespace) -> int:
 
     try:
         if args.engine == "lockstep" and todo:
-            _run_parallel(todo, args.jobs or os.cpu_count() or 1, report)
+            with TerminateAsInterrupt():
+                _run_parallel(todo, args.jobs or os.cpu_count() or 1, report)
         else:
             for k, name, req in todo:
                 t1 = time.perf_counter()

@@ -144,10 +144,8 @@ class LoadCells:
     def measure(self, tension_n: np.ndarray) -> np.ndarray:
         """Update and return the readings (N) for the true tensions."""
         p = self.params
-        if p.noise_std_n > 0:
-            value = tension_n + self._draw()  # offset and noise in one
-        else:
-            value = tension_n + p.offset_n
+        # offset and noise come in one row
+        value = tension_n + (self._draw() if p.noise_std_n > 0 else p.offset_n)
         if p.resolution_n > 0:
             value = np.round(value / p.resolution_n) * p.resolution_n
         if self._any_frozen:
