@@ -68,39 +68,88 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--grasps", nargs="+", help="only these grasps")
     p.add_argument("--sim-config", default="", help="sim YAML (default: config/sim.yaml)")
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
 
 
-def _run_parallel(todo, jobs: int, report) -> None:
-    """Run lockstep tests on ``jobs`` worker processes, reporting each as it finishes."""
+def _run_parallel(todo, jobs: int, report, show_progress: bool) -> None:
+    """Run lockstep tests on ``jobs`` worker processes, reporting each as it finishes, with
+    a bar of the steps done across the tests (each test counts once it starts)."""
     import multiprocessing as mp
+    import threading
     from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+
+    from tqdm import tqdm
 
     if jobs < 1:
         raise ValueError(f"--jobs must be >= 1, got {jobs}")
-    with ProcessPoolExecutor(max_workers=jobs, mp_context=mp.get_context("spawn")) as pool:
-        started = {}
-        pending = set()
-        try:
-            for k, name, req in todo:
-                f = pool.submit(_run_one, req)
-                started[f] = (k, name, time.perf_counter())
-                pending.add(f)
-            while pending:
-                done, pending = wait(pending, return_when=FIRST_COMPLETED)
-                for f in done:
-                    k, name, t1 = started[f]
-                    # a test's wall time counts from when its worker could take it
-                    report(k, name, f.result(), time.perf_counter() - t1)
-        except BaseException:
-            for f in pending:
-                f.cancel()
-            # A terminal's Ctrl-C reaches the workers too, a SIGTERM to this process does
-            # not: pass it on, so each worker closes the bag of the test it is running.
-            for proc in list(getattr(pool, "_processes", {}).values()):
-                if proc.is_alive():
-                    os.kill(proc.pid, signal.SIGINT)
-            raise
+    ctx = mp.get_context("spawn")
+    queue = ctx.Queue()
+    bar = tqdm(
+        total=0, unit="step", desc="campaign", disable=not show_progress, file=sys.stderr,
+        bar_format="{desc}: {n_fmt}/{total_fmt} steps |{bar}| {elapsed}<{remaining}",
+    )  # fmt: skip
+    done_steps: dict[str, tuple[int, int]] = {}
+    stop = threading.Event()
+    lock = threading.Lock()
+
+    def update(name: str, done: int, steps: int) -> None:
+        with lock:  # never backwards: a late report of a finished test changes nothing
+            done_steps[name] = (max(done, done_steps.get(name, (0, 0))[0]), steps)
+            bar.total = sum(n for _, n in done_steps.values())
+            bar.n = sum(k for k, _ in done_steps.values())
+            bar.refresh()
+
+    def follow() -> None:
+        import queue as q
+
+        while not stop.is_set():
+            try:
+                name, step, steps = queue.get(timeout=0.2)
+            except (q.Empty, OSError, ValueError):
+                continue
+            update(name, step, steps)
+
+    follower = threading.Thread(target=follow, name="campaign-progress", daemon=True)
+    follower.start()
+
+    def finished(k, name, result, seconds) -> None:
+        if "steps_planned" in result:
+            update(name, result["steps_planned"], result["steps_planned"])
+        with bar.external_write_mode(file=sys.stderr):
+            report(k, name, result, seconds)
+
+    try:
+        with ProcessPoolExecutor(
+            max_workers=jobs, mp_context=ctx, initializer=_init_worker, initargs=(queue,)
+        ) as pool:
+            started = {}
+            pending = set()
+            try:
+                for k, name, req in todo:
+                    f = pool.submit(_run_one, req, name)
+                    started[f] = (k, name, time.perf_counter())
+                    pending.add(f)
+                while pending:
+                    done, pending = wait(pending, return_when=FIRST_COMPLETED)
+                    for f in done:
+                        k, name, t1 = started[f]
+                        # a test's wall time counts from when its worker could take it
+                        finished(k, name, f.result(), time.perf_counter() - t1)
+            except BaseException:
+                for f in pending:
+                    f.cancel()
+                # A terminal's Ctrl-C reaches the workers too, a SIGTERM to this process
+                # does not: pass it on, so each worker closes the bag of its test.
+                for proc in list(getattr(pool, "_processes", {}).values()):
+                    if proc.is_alive():
+                        os.kill(proc.pid, signal.SIGINT)
+                raise
+    finally:
+        stop.set()
+        follower.join(timeout=1.0)
+        bar.close()
+        queue.close()
 
 
 def load_campaign(path: str | None) -> tuple[list[str], list[str]]:
@@ -121,10 +170,27 @@ def _result_row(bag: Path) -> dict:
     return analyze_run(bag).as_dict()
 
 
-def _run_one(req: TrialRequest) -> dict:
-    """One test (in a worker process for lockstep tests); TrialFailed as a result entry."""
+_progress_queue = None  # a worker's queue of (test, step, steps) for the parent's bar
+
+
+def _init_worker(progress_queue) -> None:
+    global _progress_queue
+    _progress_queue = progress_queue
+
+
+def _run_one(req: TrialRequest, name: str = "") -> dict:
+    """One test (in a worker process for lockstep tests); TrialFailed as a result entry.
+    Each new step is reported to the parent's progress queue, if there is one."""
+    queue, last = _progress_queue, [None]
+
+    def progress(info: dict) -> None:
+        # steps under way; the idle before and after the plan reads as step -1
+        if queue is not None and info["step"] >= 0 and info["step"] != last[0]:
+            last[0] = info["step"]
+            queue.put_nowait((name, info["step"], info["steps"]))
+
     try:
-        return run_trial(req)
+        return run_trial(req, progress)
     except (TrialFailed, ValueError) as err:
         return {"failed": str(err)}
 
@@ -177,7 +243,7 @@ def run(args: argparse.Namespace) -> int:
     try:
         if args.engine == "lockstep" and todo:
             with TerminateAsInterrupt():
-                _run_parallel(todo, args.jobs or os.cpu_count() or 1, report)
+                _run_parallel(todo, args.jobs or os.cpu_count() or 1, report, not args.no_progress)
         else:
             for k, name, req in todo:
                 t1 = time.perf_counter()
