@@ -117,6 +117,22 @@ class TrialRequest:
     #: "lockstep": one process stepping rig, nodes and recorder in turn, as fast as it can
     engine: str = "nodes"
 
+    def trial_params(self) -> dict[str, Any]:
+        """The experiment node's trial parameters (TrialSettings fields) of this request,
+        then ``extra_params`` on top."""
+        return {
+            "grasp": self.grasp,
+            "design": self.design,
+            "study": self.study,
+            "max_steps": self.max_steps,
+            "output_dir": self.output_dir,
+            "bag_name": self.bag_name,
+            "ramp_up_s": self.phase_s[0],
+            "hold_s": self.phase_s[1],
+            "ramp_down_s": self.phase_s[2],
+            **self.extra_params,
+        }
+
 
 ENGINES = ("nodes", "lockstep")
 
@@ -219,15 +235,8 @@ def _run_trial(req: TrialRequest, progress: Callable[[dict], None] | None) -> di
             theory += ["-p", f"{k}:={_param(getattr(req, k))}"]
         procs.append(NodeProcess("theory_node", theory, env, logs / f"{tag}_theory.log"))
         params = {
-            "grasp": req.grasp,
-            "design": req.design,
-            "study": req.study,
-            "max_steps": req.max_steps,
-            "output_dir": req.output_dir,
+            **req.trial_params(),
             "bag_name": tag,
-            "ramp_up_s": req.phase_s[0],
-            "hold_s": req.phase_s[1],
-            "ramp_down_s": req.phase_s[2],
             "autostart": True,
             "exit_when_done": True,
             "progress_stdout": True,

@@ -129,7 +129,7 @@ def test_analyze_command(bags, tmp_path, capsys):
 
 
 def test_fast_wrench_decoding_matches_rosbags(bags):
-    from tendon_grasp_ros.analysis.bag_reader import wrench_stamped_values
+    from tendon_grasp_ros.experiment.cdr import wrench_stamped_values
 
     bag = read_bag(bags["loss_2"])
     for (_, data), (_, msg) in zip(bag.messages["/jr3/wrench"][:50], bag.decode("/jr3/wrench")):

@@ -209,17 +209,3 @@ def read_bag(path: str | Path, topics: list[str] | None = None) -> BagData:
     for msgs in bag.messages.values():
         msgs.sort(key=lambda m: m[0])
     return bag
-
-
-def wrench_stamped_values(data: bytes) -> tuple[float, ...]:
-    """(fx, fy, fz, tx, ty, tz) of a CDR ``geometry_msgs/WrenchStamped`` (little endian).
-
-    The layout after the 4-byte encapsulation header: stamp (int32 sec, uint32 nanosec),
-    frame_id (uint32 length with its NUL, the bytes), padding to 8 bytes, six float64.
-    """
-    if data[1] != 1:  # CDR_LE is 0x0001; anything else goes through the generic decoder
-        raise ValueError("not little-endian CDR")
-    (n,) = struct.unpack_from("<I", data, 12)
-    offset = 16 + n
-    offset += -(offset - 4) % 8
-    return struct.unpack_from("<6d", data, offset)

@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..experiment.cdr import wrench_stamped_values
 from ..experiment.measured import experimental_quality
 from ..experiment.run_info import (
     PHASE_TOPIC,
@@ -17,7 +18,7 @@ from ..experiment.run_info import (
     WRENCH_TOPIC,
     Prediction,
 )
-from .bag_reader import BagData, read_bag, wrench_stamped_values
+from .bag_reader import BagData, read_bag
 from .holds import DEFAULT_SETTLE_S, HoldStatistics, hold_statistics, hold_windows
 
 

@@ -6,7 +6,8 @@ A lockstep simulation records messages without a DDS hop, so it serializes them 
 ``rclpy.serialization.serialize_message`` of this Jazzy build appends stray bytes when a
 message holds an empty float64 sequence (a JointState carrying only ``effort``), which
 readers such as rosbags reject; these encoders write exactly the bytes of the wire format
-(and cost a few microseconds, a fraction of the generic path).
+(and cost a few microseconds, a fraction of the generic path). The analysis reads the JR3
+wrenches back with :func:`wrench_stamped_values`.
 Alignment is counted from the end of the 4-byte encapsulation header; an empty sequence has
 its count and no element padding.
 """
@@ -116,3 +117,17 @@ def encode_float64_multi_array(
     buf += _U32.pack(data_offset)
     _float64_seq(buf, data)
     return bytes(buf)
+
+
+def wrench_stamped_values(data: bytes) -> tuple[float, ...]:
+    """(fx, fy, fz, tx, ty, tz) of a CDR ``geometry_msgs/WrenchStamped`` (little endian).
+
+    The layout after the 4-byte encapsulation header: stamp (int32 sec, uint32 nanosec),
+    frame_id (uint32 length with its NUL, the bytes), padding to 8 bytes, six float64.
+    """
+    if data[1] != 1:  # CDR_LE is 0x0001; anything else goes through the generic decoder
+        raise ValueError("not little-endian CDR")
+    (n,) = struct.unpack_from("<I", data, 12)
+    offset = 16 + n
+    offset += -(offset - 4) % 8
+    return struct.unpack_from("<6d", data, offset)

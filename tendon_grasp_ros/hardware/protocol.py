@@ -102,7 +102,8 @@ class RigProtocol:
         self._fast = {
             m.frame_id: IntelCodec(m) for m in self.db.messages if IntelCodec.supports(m)
         }
-        # Signal ranges and counter moduli looked up once (cantools searches by name).
+        # Signal ranges and counter moduli looked up once (cantools searches by name); every
+        # message has its Counter (checked above).
         self._range = {
             (msg.frame_id, sig.name): (float(sig.minimum), float(sig.maximum))
             for msg in (*self.command.values(), *self.telemetry.values())
@@ -132,10 +133,7 @@ class RigProtocol:
 
     def counter_modulus(self, message: cantools.database.Message) -> int:
         """Modulus of the rolling ``Counter`` of ``message`` (2**length)."""
-        modulus = self._modulus.get(message.frame_id)
-        if modulus is None:
-            modulus = 1 << message.get_signal_by_name("Counter").length
-        return modulus
+        return self._modulus[message.frame_id]
 
     def _frame(
         self, message: cantools.database.Message, values: dict, strict: bool = True

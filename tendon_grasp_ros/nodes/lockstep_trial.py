@@ -22,11 +22,23 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import json
 import logging
 import math
 import os
+import signal
+import threading
 from collections.abc import Callable
 from typing import Any
+
+import rclpy
+from geometry_msgs.msg import WrenchStamped
+from rclpy.parameter import Parameter
+from rclpy.serialization import serialize_message
+from rclpy.signals import SignalHandlerOptions
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+from std_srvs.srv import SetBool, Trigger
 
 from .. import trial_launch
 from ..experiment.cdr import (
@@ -35,7 +47,14 @@ from ..experiment.cdr import (
     encode_wrench_stamped,
 )
 from ..experiment.session import TrialSession, TrialSettings
+from ..study import evaluate_design
 from ..trial_launch import TrialFailed, TrialRequest
+from . import ros_common as rc
+from .experiment_node import RATE_HZ, STREAMS, TAIL_S, theory_topics, tick_messages
+from .jr3_node import Jr3Node
+from .sim_rig import build_rig
+from .tension_controller import TensionControllerNode
+from .theory_node import FRAME_ID, MARKER_SCALE_M_PER_N, prediction_messages
 
 #: Simulated bound on the first telemetry after start-up (s).
 TELEMETRY_WAIT_S = 1.0
@@ -71,12 +90,8 @@ def _tapped(cls, topics: set[str], sink):
 def serialize(msg) -> bytes:
     """CDR bytes of a ROS message as DDS sends them (the rig's streams by the exact
     encoders of :mod:`~tendon_grasp_ros.experiment.cdr`, others by rclpy)."""
-    encode = _ENCODERS.get(type(msg))
-    if encode is not None:
-        return encode(msg)
-    from rclpy.serialization import serialize_message
-
-    return serialize_message(msg)
+    encode = ENCODERS.get(type(msg))
+    return encode(msg) if encode is not None else serialize_message(msg)
 
 
 def _joint_state(msg) -> bytes:
@@ -99,63 +114,32 @@ def _multi_array(msg) -> bytes:
     return encode_float64_multi_array(dims, msg.layout.data_offset, msg.data)
 
 
-def _encoders() -> dict:
-    from geometry_msgs.msg import WrenchStamped
-    from sensor_msgs.msg import JointState
-    from std_msgs.msg import Float64MultiArray
-
-    return {
-        JointState: _joint_state,
-        WrenchStamped: _wrench_stamped,
-        Float64MultiArray: _multi_array,
-    }
-
-
-_ENCODERS: dict = {}
+#: The exact encoders, by message type.
+ENCODERS: dict[type, Callable[[Any], bytes]] = {
+    JointState: _joint_state,
+    WrenchStamped: _wrench_stamped,
+    Float64MultiArray: _multi_array,
+}
 
 
 def settings_for(req: TrialRequest) -> tuple[TrialSettings, dict[str, Any]]:
     """The trial settings and engine options of a request; ValueError on unknown extras."""
     fields = set(TrialSettings.__dataclass_fields__) - {"extra"}
-    extra = dict(req.extra_params)
-    unknown = sorted(set(extra) - fields - set(ENGINE_PARAMS))
+    params = req.trial_params()
+    unknown = sorted(set(params) - fields - set(ENGINE_PARAMS))
     if unknown:
         raise ValueError(
             f"unknown trial parameter(s) {unknown}; use TrialSettings fields {sorted(fields)}"
             f" or {sorted(ENGINE_PARAMS)}"
         )
-    opts = {k: extra.pop(k, v) for k, v in ENGINE_PARAMS.items()}
-    settings = TrialSettings(
-        study=req.study,
-        grasp=req.grasp,
-        design=req.design,
-        max_steps=req.max_steps,
-        output_dir=req.output_dir,
-        bag_name=req.bag_name,
-        ramp_up_s=req.phase_s[0],
-        hold_s=req.phase_s[1],
-        ramp_down_s=req.phase_s[2],
-        extra={"engine": "lockstep"},
-        **extra,
-    )
-    return settings, opts
+    opts = {k: params.pop(k, v) for k, v in ENGINE_PARAMS.items()}
+    return TrialSettings(**params, extra={"engine": "lockstep"}), opts
 
 
 class LockstepTrial:
     """One trial; :meth:`run` steps it to the end and returns the analysis result."""
 
     def __init__(self, req: TrialRequest) -> None:
-        from rclpy.parameter import Parameter
-
-        from . import ros_common as rc
-        from .experiment_node import STREAMS, TAIL_S, theory_topics
-        from .jr3_node import Jr3Node
-        from .sim_rig import build_rig
-        from .tension_controller import TensionControllerNode
-
-        self.tail_s = TAIL_S
-        if not _ENCODERS:
-            _ENCODERS.update(_encoders())
         settings, self.opts = settings_for(req)
         ns = argparse.Namespace(
             study=req.study or None,
@@ -212,7 +196,6 @@ class LockstepTrial:
             raise ValueError(
                 f"plan tendons {self.names} differ from the controller's {list(self.ctrl.names)}"
             )
-        self.rc = rc
         self.ticks = 0
 
     # -- recording --------------------------------------------------------------------------
@@ -223,12 +206,9 @@ class LockstepTrial:
         self.session.recorder.write(topic, serialize(msg), self.stamp_ns())
 
     def _record_predictions(self) -> None:
-        from ..study import evaluate_design
-        from .theory_node import FRAME_ID, MARKER_SCALE_M_PER_N, prediction_messages
-
         s = self.session
         ev = evaluate_design(s.study, s.study.selected)[s.settings.grasp]
-        stamp = self.rc.stamp(self.stamp_ns() * 1e-9)
+        stamp = rc.stamp(self.stamp_ns() * 1e-9)
         for topic, msg in prediction_messages(
             s.settings.grasp, ev, s.study.selected, FRAME_ID, MARKER_SCALE_M_PER_N, stamp
         ):
@@ -237,12 +217,6 @@ class LockstepTrial:
     # -- stepping ---------------------------------------------------------------------------
     def run(self, progress: Callable[[dict], None] | None = None) -> dict:
         """Run the trial to its end; returns the result of the bag's analysis."""
-        import json
-
-        from std_srvs.srv import SetBool, Trigger
-
-        from .experiment_node import RATE_HZ, tick_messages
-
         rig, ctrl, jr3 = self.rig, self.ctrl, self.jr3
         dt = rig.dt_s
         per_ctrl = _steps(1.0 / ctrl.p["rate_hz"], dt, "tension_controller rate_hz")
@@ -296,10 +270,14 @@ class LockstepTrial:
                         progress(json.loads(prog.data))
                 if tick.state in ("done", "aborted"):
                     done_at = now if done_at is None else done_at
-                    if now - done_at >= self.tail_s - 1e-9:
+                    if now - done_at >= TAIL_S - 1e-9:
                         break
             if k % per_ctrl == 0:
                 ctrl.step(now, ctrl_dt)
+                # a fault latched by the loop or the watchdog ends the plan: ramp down
+                if ctrl.loop.fault is not None and runner.state == "running":
+                    logging.getLogger(__name__).error("controller fault: %s", ctrl.loop.fault)
+                    runner.abort(t)
             if k % per_jr3 == 0:
                 jr3.step(now, jr3_dt)
             if k % per_beat == 0:
@@ -308,9 +286,6 @@ class LockstepTrial:
                 ctrl._publish_diagnostics()
             if k and k % per_jdiag == 0:
                 jr3._publish_diagnostics()
-            if ctrl.loop.fault is not None and stage == "run" and runner.state == "running":
-                logging.getLogger(__name__).error("controller fault: %s", ctrl.loop.fault)
-                runner.abort(t)
             rig.step()
             k += 1
         result = self.session.finish()
@@ -341,14 +316,6 @@ def ros_context():
     """rclpy for the nodes of this process, with the network rule applied; shut down again
     if it was started here. In the main thread SIGINT and SIGTERM raise KeyboardInterrupt
     meanwhile, so the bag is closed on the way out."""
-    import signal
-    import threading
-
-    import rclpy
-    from rclpy.signals import SignalHandlerOptions
-
-    from . import ros_common as rc
-
     env = trial_launch.ros_environment()
     for k in ("ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_DOMAIN_ID", "AMENT_PREFIX_PATH"):
         os.environ[k] = env[k]

@@ -87,7 +87,7 @@ def build_rig(ns: argparse.Namespace, *, receive_thread: bool = True) -> tuple[S
     sim = load_sim_config(ns.sim_config)
     scale = max(1.0, ns.real_time_factor)  # the heartbeat watchdog counts simulated time too
     firmware = replace(sim.firmware, heartbeat_timeout_s=sim.firmware.heartbeat_timeout_s * scale)
-    rate = getattr(ns, "telemetry_rate_hz", 0.0)
+    rate = ns.telemetry_rate_hz
     if rate > 0:
         if rate > 1.0 / sim.dt_s:
             raise ValueError(
