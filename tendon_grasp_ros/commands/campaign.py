@@ -123,19 +123,13 @@ def _run_parallel(todo, jobs: int, report, show_progress: bool) -> None:
         with ProcessPoolExecutor(
             max_workers=jobs, mp_context=ctx, initializer=_init_worker, initargs=(queue,)
         ) as pool:
-            started = {}
-            pending = set()
+            started = {pool.submit(_run_one, req, name): (k, name) for k, name, req in todo}
+            pending = set(started)
             try:
-                for k, name, req in todo:
-                    f = pool.submit(_run_one, req, name)
-                    started[f] = (k, name, time.perf_counter())
-                    pending.add(f)
                 while pending:
                     done, pending = wait(pending, return_when=FIRST_COMPLETED)
                     for f in done:
-                        k, name, t1 = started[f]
-                        # a test's wall time counts from when its worker could take it
-                        finished(k, name, f.result(), time.perf_counter() - t1)
+                        finished(*started[f], *f.result())
             except BaseException:
                 for f in pending:
                     f.cancel()
@@ -178,9 +172,9 @@ def _init_worker(progress_queue) -> None:
     _progress_queue = progress_queue
 
 
-def _run_one(req: TrialRequest, name: str = "") -> dict:
-    """One test (in a worker process for lockstep tests); TrialFailed as a result entry.
-    Each new step is reported to the parent's progress queue, if there is one."""
+def _run_one(req: TrialRequest, name: str = "") -> tuple[dict, float]:
+    """One test (in a worker process for lockstep tests) and its wall time (s); TrialFailed
+    as a result entry. Each new step goes to the parent's progress queue, if there is one."""
     queue, last = _progress_queue, [None]
 
     def progress(info: dict) -> None:
@@ -189,10 +183,12 @@ def _run_one(req: TrialRequest, name: str = "") -> dict:
             last[0] = info["step"]
             queue.put_nowait((name, info["step"], info["steps"]))
 
+    t0 = time.perf_counter()
     try:
-        return run_trial(req, progress)
+        result = run_trial(req, progress)
     except (TrialFailed, ValueError) as err:
-        return {"failed": str(err)}
+        result = {"failed": str(err)}
+    return result, time.perf_counter() - t0
 
 
 def run(args: argparse.Namespace) -> int:
@@ -246,8 +242,7 @@ def run(args: argparse.Namespace) -> int:
                 _run_parallel(todo, args.jobs or os.cpu_count() or 1, report, not args.no_progress)
         else:
             for k, name, req in todo:
-                t1 = time.perf_counter()
-                report(k, name, _run_one(req), time.perf_counter() - t1)
+                report(k, name, *_run_one(req))
     except KeyboardInterrupt:
         print("interrupted: finished tests are kept; rerun to continue", file=sys.stderr)
         return 130
