@@ -6,7 +6,12 @@ Usage: ``sim_rig [--study F] [--grasp grasp_1] [--design NAME] [--sim-config F]
 ``config/tension_controller.yaml`` and ``config/jr3.yaml``; ``--ros-args`` after them
 override (``-p jr3_node:publish_rate_hz:=200.0``). Away from real time the loops run on the
 simulated clock and ``/clock`` is published for the other processes (``use_sim_time``). Prints
-``sim_rig ready`` (flushed) once telemetry flows and the loops run.
+``sim_rig ready`` (flushed, with the rig id) once telemetry flows and the loops run.
+
+The node ``sim_rig`` (:mod:`tendon_grasp_ros.nodes.sim_faults`) offers the rig's fault
+injector as parameters (``ros2 param set /sim_rig fault_broken_tendons "[f1_t3]"``) and
+``/sim_rig/clear_faults``; its ``rig_id`` (default ``sim-<hostname>-<pid>``) is given to both
+rig nodes.
 """
 
 from __future__ import annotations
@@ -28,6 +33,7 @@ from tendon_grasp_ros.control import FixedRateLoop, MonotonicClock, sim_loop_clo
 from tendon_grasp_ros.hardware.sim import SimRig, load_sim_config
 from tendon_grasp_ros.nodes import ros_common as rc
 from tendon_grasp_ros.nodes.jr3_node import Jr3Node
+from tendon_grasp_ros.nodes.sim_faults import SimFaultsNode
 from tendon_grasp_ros.nodes.tension_controller import TensionControllerNode
 from tendon_grasp_ros.study import load_study
 from tendon_grasp_ros.trial_setup import sim_fingers
@@ -112,12 +118,6 @@ def main(args: list[str] | None = None) -> None:
     logging.basicConfig(level=logging.INFO, format="[%(levelname)s] [%(name)s]: %(message)s")
     rig, names = build_rig(ns)
     sim_time = ns.real_time_factor != 1.0
-    # The rig's own nodes keep time with the simulated clock directly (their loops and
-    # stamps); they do not need /clock, which is published for the other processes.
-    common = [
-        Parameter("driver", value="sim"),
-        Parameter("rig_config", value=ns.rig_config),
-    ]
     # Telemetry ages are counted in simulated time. Faster than real time, the same wall
     # time of a starved thread is that many more simulated seconds: scale the staleness
     # limits so the tolerance in wall time stays what it is at real time.
@@ -136,6 +136,16 @@ def main(args: list[str] | None = None) -> None:
     # serves set-points, services and parameters, and a single-threaded one costs least.
     executor = rc.make_executor()
     try:
+        faults = SimFaultsNode(rig.faults)  # the rig's parameters: faults and rig_id
+        nodes.append(faults)
+        rig_id = faults.rig_id
+        # The rig's own nodes keep time with the simulated clock directly (their loops and
+        # stamps); they do not need /clock, which is published for the other processes.
+        common = [
+            Parameter("driver", value="sim"),
+            Parameter("rig_config", value=ns.rig_config),
+            Parameter("rig_id", value=rig_id),
+        ]
         rig.start(ns.real_time_factor)
         nodes.append(
             TensionControllerNode(
@@ -150,14 +160,15 @@ def main(args: list[str] | None = None) -> None:
             )
         )
         nodes.append(Jr3Node(parameter_overrides=common))
+        controller = nodes[1]
         if sim_time:
-            clock_loop = clock_publisher(nodes[0], rig, ns.real_time_factor)
-        nodes[0].array.wait_for_telemetry(TELEMETRY_WAIT_S)
+            clock_loop = clock_publisher(controller, rig, ns.real_time_factor)
+        controller.array.wait_for_telemetry(TELEMETRY_WAIT_S)
         for node in nodes:
             executor.add_node(node)
         print(
-            f"{READY}: {len(names)} tendons, grasp {ns.grasp}, real-time factor "
-            f"{ns.real_time_factor}",
+            f"{READY}: rig {rig_id}, {len(names)} tendons, grasp {ns.grasp}, real-time "
+            f"factor {ns.real_time_factor}",
             flush=True,
         )
         executor.spin()
