@@ -11,7 +11,10 @@ A trial bag carries, as MCAP metadata records:
 
 Phase markers are ``std_msgs/String`` messages on ``/experiment/phase`` whose ``data`` is
 a JSON object ``{"step": k, "phase": "ramp_up" | "hold" | "ramp_down" | "idle" |
-"paused" | "done" | "aborted", "pair": [i, j]}``, published when a phase begins.
+"paused" | "done" | "aborted", "pair": [i, j], "attempt": a, "t": s}``, published when a
+phase begins: ``attempt`` counts the runs of the step (a step whose hold was rejected is run
+again), ``t`` is the time the phase began on the stamps' time base (s), so hold windows are
+placed on the samples' own stamps rather than on receive times.
 """
 
 from __future__ import annotations
@@ -87,17 +90,26 @@ class Prediction:
         )
 
 
-def phase_marker(step: int, phase: str, pair: tuple[int, int] | None = None) -> str:
+def phase_marker(
+    step: int,
+    phase: str,
+    pair: tuple[int, int] | None = None,
+    *,
+    attempt: int = 1,
+    t_s: float | None = None,
+) -> str:
     """The ``data`` of a phase marker message."""
     if phase not in PHASES:
         raise ValueError(f"unknown phase '{phase}'; expected one of {PHASES}")
-    return json.dumps(
-        {
-            "step": int(step),
-            "phase": phase,
-            "pair": None if pair is None else [int(pair[0]), int(pair[1])],
-        }
-    )
+    marker = {
+        "step": int(step),
+        "phase": phase,
+        "pair": None if pair is None else [int(pair[0]), int(pair[1])],
+        "attempt": int(attempt),
+    }
+    if t_s is not None:
+        marker["t"] = round(float(t_s), 6)
+    return json.dumps(marker)
 
 
 def parse_phase_marker(text: str) -> dict[str, Any]:

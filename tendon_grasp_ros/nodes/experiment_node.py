@@ -40,6 +40,8 @@ STREAMS = {
     "/jr3/wrench": WrenchStamped,
     "/jr3/wrench_saturated": WrenchStamped,
     "/diagnostics": DiagnosticArray,
+    "/tension_controller/state": String,
+    "/jr3_node/state": String,
     "/experiment/phase": String,
     "/experiment/progress": String,
 }

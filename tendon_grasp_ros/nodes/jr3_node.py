@@ -5,16 +5,19 @@ data and goes to ``/jr3/wrench_saturated`` instead. Near-saturation (beyond the 
 fraction of full scale) is still published on ``/jr3/wrench`` and raised in
 ``/diagnostics``, as is saturation. Samples are stamped with their sensor time; a sample
 already published (same stamp) is not sent again. Service ``~/bias`` tares the sensor.
+``/jr3_node/state`` (String, JSON, latched, each diagnostics period): rig id, rate, counts.
 """
 
 from __future__ import annotations
 
+import json
 import threading
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import WrenchStamped
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
+from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
 from tendon_grasp_ros.control import FixedRateLoop, loop_clock_for
@@ -33,6 +36,11 @@ PARAMS = (
     Param("tare_samples", 50, "readings averaged by ~/bias", 1, 10000, read_only=False),
     Param("tare_on_start", False, "tare once at start (object unloaded)"),
     Param("diagnostics_period_s", 1.0, "period of /diagnostics (s)", 0.1, 10.0),
+    Param(
+        "rig_id",
+        "tendon_rig",
+        "identity of this rig, shared by its nodes (sim_rig sets a unique one)",
+    ),
     Param("lockstep", False, "the caller steps the loop (lockstep simulation): no thread"),
 )
 
@@ -55,8 +63,9 @@ class Jr3Node(Node):
         self.pub = self.create_publisher(WrenchStamped, "/jr3/wrench", rc.STREAM_QOS)
         self.pub_sat = self.create_publisher(WrenchStamped, "/jr3/wrench_saturated", rc.STREAM_QOS)
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", rc.DIAGNOSTICS_QOS)
-        self.create_service(Trigger, "~/bias", self._on_bias)
-        self.create_timer(p["diagnostics_period_s"], self._publish_diagnostics)
+        self.pub_status = self.create_publisher(String, "~/state", rc.LATCHED_QOS)
+        self.create_service(Trigger, "~/bias", self.on_bias)
+        self.create_timer(p["diagnostics_period_s"], self.publish_diagnostics)
         self.add_on_set_parameters_callback(self._on_params)
         self.runner = FixedRateLoop(
             self._tick, p["publish_rate_hz"], self.clock, "jr3-loop", rc.std_logger(self)
@@ -91,7 +100,7 @@ class Jr3Node(Node):
         t.x, t.y, t.z = (float(v) for v in w.torque_nm)
         return msg
 
-    def _on_bias(self, req: Trigger.Request, res: Trigger.Response) -> Trigger.Response:
+    def on_bias(self, req: Trigger.Request, res: Trigger.Response) -> Trigger.Response:
         try:
             with self.lock:
                 bias = self.jr3.tare(self.get_parameter("tare_samples").value)
@@ -107,7 +116,7 @@ class Jr3Node(Node):
                     self.jr3.filter_stage = q.value  # range checked by the descriptor
         return SetParametersResult(successful=True)
 
-    def _publish_diagnostics(self) -> None:
+    def publish_diagnostics(self) -> None:
         c, t = dict(self.counts), self.runner.timing.snapshot()
         level = (
             DiagnosticStatus.ERROR
@@ -134,6 +143,14 @@ class Jr3Node(Node):
         # the loop clock's time: the same base as every data stamp, simulated or not
         msg.header.stamp = rc.stamp(self.clock.epoch_offset_s + self.clock.now_s())
         self.pub_diag.publish(msg)
+        status = {
+            "node": self.get_fully_qualified_name(),
+            "rig_id": self.p["rig_id"],
+            "rate_hz": self.p["publish_rate_hz"],
+            "achieved_rate_hz": rc.achieved_rate_hz(t),
+            "saturated": c["saturated"],
+        }
+        self.pub_status.publish(String(data=json.dumps(status)))
         self.counts.update(saturated=0, near_saturation=0)  # levels describe the last period
 
     def destroy_node(self) -> None:

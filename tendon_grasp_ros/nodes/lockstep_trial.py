@@ -247,12 +247,12 @@ class LockstepTrial:
             t = epoch + now  # the stamps' time base (the ROS time of the trial)
             if k % per_exp == 0:
                 if stage == "enable":
-                    res = ctrl._on_enable(SetBool.Request(data=True), SetBool.Response())
+                    res = ctrl.on_enable(SetBool.Request(data=True), SetBool.Response())
                     if not res.success:
                         raise TrialFailed(f"the controller refused to enable: {res.message}")
                     stage, t_mark = "settle", now
                 elif stage == "settle" and now - t_mark >= settle_s - 1e-9:
-                    res = jr3._on_bias(Trigger.Request(), Trigger.Response())
+                    res = jr3.on_bias(Trigger.Request(), Trigger.Response())
                     if not res.success:
                         logging.getLogger(__name__).warning("JR3 tare failed: %s", res.message)
                     runner.start(t)
@@ -261,7 +261,7 @@ class LockstepTrial:
                 self.ticks += 1
                 sp, marker, prog = tick_messages(tick, self.names, t, self.ticks, steps_total)
                 self._record("/tendons/setpoint", sp)
-                ctrl._on_setpoint(sp)
+                ctrl.on_setpoint(sp)
                 if marker is not None:
                     self._record("/experiment/phase", marker)
                 if prog is not None:
@@ -283,9 +283,9 @@ class LockstepTrial:
             if k % per_beat == 0:
                 ctrl.array.check()
             if k and k % per_diag == 0:
-                ctrl._publish_diagnostics()
+                ctrl.publish_diagnostics()
             if k and k % per_jdiag == 0:
-                jr3._publish_diagnostics()
+                jr3.publish_diagnostics()
             rig.step()
             k += 1
         result = self.session.finish()

@@ -35,6 +35,14 @@ SETPOINT_QOS = QoSProfile(
     depth=10,
     durability=DurabilityPolicy.VOLATILE,
 )
+#: Predictions, plans and node states: the last one reaches late joiners (``ros2 topic echo
+#: --qos-durability transient_local --qos-reliability reliable``).
+LATCHED_QOS = QoSProfile(
+    reliability=ReliabilityPolicy.RELIABLE,
+    history=HistoryPolicy.KEEP_LAST,
+    depth=1,
+    durability=DurabilityPolicy.TRANSIENT_LOCAL,
+)
 #: /diagnostics, as diagnostic_updater publishes it.
 DIAGNOSTICS_QOS = QoSProfile(
     reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST, depth=10
@@ -167,6 +175,12 @@ def state_array(
         MultiArrayDimension(label="tendon:" + ",".join(names), size=len(names), stride=len(names)),
     ]
     return msg
+
+
+def achieved_rate_hz(t: LoopTiming) -> float | None:
+    """The loop's achieved rate from its median period (None before two iterations)."""
+    p50 = t.period_p50_s
+    return None if not p50 > 0 else round(1.0 / p50, 2)
 
 
 def controller_diagnostics(t: LoopTiming, loop: TensionLoop) -> DiagnosticArray:

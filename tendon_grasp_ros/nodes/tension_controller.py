@@ -3,11 +3,15 @@
 Topics: sub ``/tendons/setpoint`` (JointState, effort = N); pub ``/tendons/tension``
 (JointState, effort = N, stamp = telemetry time), ``/tendons/motor_command`` (JointState,
 effort = A), ``/tendons/controller_state`` (Float64MultiArray, rows STATE_FIELDS x tendons),
-``/diagnostics``. Services: ``~/enable`` (SetBool), ``~/emergency_stop``, ``~/clear_fault``.
+``/diagnostics``, ``/tension_controller/state`` (String, JSON, latched: rig id, enabled, fault,
+achieved loop rate; sent at once on every change and each diagnostics period). Services:
+``~/enable`` (SetBool), ``~/emergency_stop``, ``~/clear_fault``.
 """
 
 from __future__ import annotations
 
+import json
+import threading
 from dataclasses import replace
 
 import numpy as np
@@ -15,7 +19,7 @@ from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64MultiArray
+from std_msgs.msg import Float64MultiArray, String
 from std_srvs.srv import SetBool, Trigger
 
 from tendon_grasp_ros.control import FixedRateLoop, PiConfig, PiController, TensionLoop
@@ -24,6 +28,8 @@ from tendon_grasp_ros.hardware import DriverError, make_motor_array
 from tendon_grasp_ros.nodes import ros_common as rc
 from tendon_grasp_ros.nodes.ros_common import Param
 
+#: How often the controller looks for other set-point publishers on the graph (s).
+SETPOINT_GRAPH_PERIOD_S = 0.5
 STATE_FIELDS = ("setpoint_n", "error_n", "integral_a", "output_a", "saturated")
 LIVE = dict(read_only=False)
 # fmt: off
@@ -63,6 +69,10 @@ PARAMS = (
     Param("telemetry_timeout_s", 0.0, "motor-array watchdog: telemetry older than this trips"
           " (s; 0: rig.yaml motor.telemetry_timeout_s)", 0.0, 10.0),
     Param("diagnostics_period_s", 1.0, "period of /diagnostics (s)", 0.1, 10.0),
+    Param("rig_id", "tendon_rig", "identity of this rig, shared by its nodes; the experiment"
+          " node checks it (sim_rig sets a unique one)"),
+    Param("exclusive_setpoints", True, "refuse set-points while more than one node publishes"
+          " /tendons/setpoint (they fall back to the pretension)"),
     Param("lockstep", False, "the caller steps the loop (lockstep simulation): no loop,"
           " receive or watchdog thread"),
 )
@@ -102,12 +112,17 @@ class TensionControllerNode(Node):
         )
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", rc.DIAGNOSTICS_QOS)
         self.create_subscription(
-            JointState, "/tendons/setpoint", self._on_setpoint, rc.SETPOINT_QOS
+            JointState, "/tendons/setpoint", self.on_setpoint, rc.SETPOINT_QOS
         )
-        self.create_service(SetBool, "~/enable", self._on_enable)
-        self.create_service(Trigger, "~/emergency_stop", self._on_estop)
-        self.create_service(Trigger, "~/clear_fault", self._on_clear)
-        self.create_timer(p["diagnostics_period_s"], self._publish_diagnostics)
+        self.pub_status = self.create_publisher(String, "~/state", rc.LATCHED_QOS)
+        self._status_lock = threading.Lock()
+        self._status_key: tuple | None = None
+        self.setpoint_publishers: list[str] = []
+        self.create_timer(SETPOINT_GRAPH_PERIOD_S, self._check_setpoint_publishers)
+        self.create_service(SetBool, "~/enable", self.on_enable)
+        self.create_service(Trigger, "~/emergency_stop", self.on_emergency_stop)
+        self.create_service(Trigger, "~/clear_fault", self.on_clear_fault)
+        self.create_timer(p["diagnostics_period_s"], self.publish_diagnostics)
         self.add_on_set_parameters_callback(self._on_params)
         self.runner = FixedRateLoop(
             self._tick, p["rate_hz"], self.clock, "tension-loop", rc.std_logger(self)
@@ -132,6 +147,29 @@ class TensionControllerNode(Node):
         rows = np.vstack([s.setpoint_n, s.error_n, s.integral_a, s.current_a, s.saturated])
         msg = rc.state_array(rows, STATE_FIELDS, self.names)
         self.pub_state.publish(msg)
+        if (s.enabled, s.fault) != self._status_key:
+            self.publish_status()
+
+    def status(self) -> dict:
+        """The controller's condition as published on ``~/state``."""
+        loop = self.loop
+        return {
+            "node": self.get_fully_qualified_name(),
+            "rig_id": self.p["rig_id"],
+            "enabled": loop.enabled,
+            "fault": loop.fault,
+            "rate_hz": self.p["rate_hz"],
+            "achieved_rate_hz": rc.achieved_rate_hz(self.runner.timing.snapshot()),
+            "setpoint_publishers": list(self.setpoint_publishers),
+        }
+
+    def publish_status(self) -> None:
+        """Publish :meth:`status` on ``~/state`` (latched): at once on a change of enable or
+        fault, and every diagnostics period."""
+        with self._status_lock:
+            st = self.status()
+            self._status_key = (st["enabled"], st["fault"])
+            self.pub_status.publish(String(data=json.dumps(st)))
 
     def step(self, now_s: float, dt_s: float) -> None:
         """One control period stepped by the caller (``lockstep``): take the telemetry
@@ -139,19 +177,39 @@ class TensionControllerNode(Node):
         self.array.poll()
         self._tick(now_s, dt_s)
 
-    def _on_setpoint(self, msg: JointState) -> None:
+    def _check_setpoint_publishers(self) -> None:
+        """More than one node publishing set-points is a second experiment (or a second
+        rig's) on this graph: warn, and with ``exclusive_setpoints`` refuse them all."""
+        infos = self.get_publishers_info_by_topic("/tendons/setpoint")
+        names = sorted(f"{i.node_namespace.rstrip('/')}/{i.node_name}" for i in infos)
+        if names != self.setpoint_publishers:
+            self.setpoint_publishers = names
+            self.publish_status()
+        if len(names) > 1:
+            action = "refused" if self.p["exclusive_setpoints"] else "mixed"
+            self.get_logger().warning(
+                f"{len(names)} nodes publish /tendons/setpoint ({', '.join(names)}): set-points"
+                f" {action}; stop all but one",
+                throttle_duration_sec=5.0,
+            )
+
+    def on_setpoint(self, msg: JointState) -> None:
+        """Take a set-point message (the subscription's callback)."""
+        if self.p["exclusive_setpoints"] and len(self.setpoint_publishers) > 1:
+            return
         if len(msg.effort) != len(msg.name):
-            self.get_logger().warn(
+            self.get_logger().warning(
                 f"set-point ignored: {len(msg.name)} names but "
-                f"{len(msg.effort)} efforts; give one tension (N) per name"
+                f"{len(msg.effort)} efforts; give one tension (N) per name",
+                throttle_duration_sec=1.0,
             )
             return
         try:
             self.loop.set_setpoints(dict(zip(msg.name, msg.effort)), self.clock.now_s())
         except ValueError as err:
-            self.get_logger().warn(f"set-point ignored: {err}")
+            self.get_logger().warning(f"set-point ignored: {err}", throttle_duration_sec=1.0)
 
-    def _on_enable(self, req: SetBool.Request, res: SetBool.Response) -> SetBool.Response:
+    def on_enable(self, req: SetBool.Request, res: SetBool.Response) -> SetBool.Response:
         try:
             self.loop.enable() if req.data else self.loop.disable()
             res.success, res.message = True, "enabled" if req.data else "disabled"
@@ -159,12 +217,12 @@ class TensionControllerNode(Node):
             res.success, res.message = False, str(err)
         return res
 
-    def _on_estop(self, req: Trigger.Request, res: Trigger.Response) -> Trigger.Response:
+    def on_emergency_stop(self, req: Trigger.Request, res: Trigger.Response) -> Trigger.Response:
         self.loop.emergency_stop()
         res.success, res.message = True, "emergency stop: motors at zero, fault latched"
         return res
 
-    def _on_clear(self, req: Trigger.Request, res: Trigger.Response) -> Trigger.Response:
+    def on_clear_fault(self, req: Trigger.Request, res: Trigger.Response) -> Trigger.Response:
         fault = self.loop.clear_fault()
         res.success, res.message = True, f"cleared: {fault}" if fault else "no fault latched"
         return res
@@ -180,11 +238,12 @@ class TensionControllerNode(Node):
             return SetParametersResult(successful=False, reason=str(err))
         return SetParametersResult(successful=True)
 
-    def _publish_diagnostics(self) -> None:
+    def publish_diagnostics(self) -> None:
         msg = rc.controller_diagnostics(self.runner.timing.snapshot(), self.loop)
         # the loop clock's time: the same base as every data stamp, simulated or not
         msg.header.stamp = rc.stamp(self.clock.epoch_offset_s + self.clock.now_s())
         self.pub_diag.publish(msg)
+        self.publish_status()
 
     def destroy_node(self) -> None:
         self.runner.stop()

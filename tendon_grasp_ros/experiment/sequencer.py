@@ -1,0 +1,541 @@
+"""The one sequencer of a grasp trial: a state machine with no ROS in it.
+
+Both trial engines drive it: the experiment node (over DDS) and the lockstep engine (one
+process). Its inputs are the time and what the rig reports; its outputs are the set-points,
+phase markers and progress of each control tick, and the requests the engine must carry out
+(enable the controller, tare the JR3). The stages::
+
+    idle -> waiting (for one rig on the graph) -> enabling -> settling (at the pretension)
+         -> taring -> running (the plan, holds checked as they end) -> tail -> done
+
+and from any stage after ``idle``: a problem -> abort (ramp to the pretension) -> tail ->
+``aborted``, the reasons kept. A problem is anything that makes the measurement untrue:
+
+* a latched controller fault, or the controller disabled after it was enabled;
+* no ``/tendons/tension`` or ``/jr3/wrench`` sample for ``liveness_periods`` control periods;
+* the JR3 saturated for ``saturation_abort_s`` or longer (shorter saturation spoils a hold,
+  which is then rejected and retried);
+* the controller running below ``min_controller_rate_fraction`` of its rate;
+* the rig's graph not what it must be (two rigs, a missing node, a foreign rig id);
+* a refused enable or a failed tare.
+
+A hold is checked against :class:`~tendon_grasp_ros.analysis.hold_validation.HoldRules`
+once its data is in; a rejected hold is run again up to ``max_retries`` times, then excluded.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from collections import deque
+from dataclasses import dataclass, field, fields
+from typing import Any, ClassVar
+
+import numpy as np
+
+from ..analysis.hold_validation import HoldRules, check_hold, rate_hz
+from .runner import Tick, TrialRunner
+
+STAGES = (
+    "idle",
+    "waiting",
+    "enabling",
+    "settling",
+    "taring",
+    "running",
+    "tail",
+    "done",
+    "aborted",
+)
+#: Stages in which the rig is supervised.
+SUPERVISED = ("enabling", "settling", "taring", "running")
+#: Enable and tare requests unanswered for this long (s) abort the trial.
+REQUEST_TIMEOUT_S = 10.0
+#: Stamps kept for the stream rates.
+RATE_SAMPLES = 400
+
+
+@dataclass(frozen=True)
+class SupervisionRules:
+    """What the sequencer requires of the rig while a trial runs (times in s)."""
+
+    control_rate_hz: float = 100.0
+    liveness_periods: float = 20.0
+    min_controller_rate_fraction: float = 0.8
+    rate_window_s: float = 1.0
+    saturation_abort_s: float = 0.1
+    settle_s: float = 1.0
+    tail_s: float = 0.3
+    rig_wait_s: float = 60.0
+    graph_stable_s: float = 1.0
+
+    RANGES: ClassVar[dict[str, tuple[float, float]]] = {
+        "control_rate_hz": (1.0, 1000.0),
+        "liveness_periods": (2.0, 1000.0),
+        "min_controller_rate_fraction": (0.0, 1.0),
+        "rate_window_s": (0.1, 60.0),
+        "saturation_abort_s": (0.0, 60.0),
+        "settle_s": (0.0, 60.0),
+        "tail_s": (0.0, 10.0),
+        "rig_wait_s": (0.0, 3600.0),
+        "graph_stable_s": (0.0, 60.0),
+    }
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            value = getattr(self, f.name)
+            low, high = self.RANGES[f.name]
+            if isinstance(value, bool) or not isinstance(value, (int, float)):
+                raise ValueError(f"supervision rule {f.name}: expected a number, got {value!r}")
+            if not (math.isfinite(value) and low <= value <= high):
+                raise ValueError(
+                    f"supervision rule {f.name} = {value}: expected a finite value in"
+                    f" [{low}, {high}]"
+                )
+
+    @property
+    def liveness_s(self) -> float:
+        return self.liveness_periods / self.control_rate_hz
+
+
+@dataclass(frozen=True)
+class SequencerTick:
+    """One control tick: what to publish and what to ask of the rig."""
+
+    tick: Tick
+    requests: tuple[str, ...] = ()
+    finished: bool = False
+
+
+@dataclass
+class _Hold:
+    slot: int
+    step: int
+    attempt: int
+    pair: Any
+    setpoints_n: np.ndarray
+    segments: list[list[float]] = field(default_factory=list)
+    ended_s: float | None = None
+
+
+class TrialSequencer:
+    """Sequences one trial of ``runner``'s plan; call from one thread.
+
+    Parameters
+    ----------
+    runner : TrialRunner
+        The plan's runner (set-points and phase markers in time).
+    hold_rules : HoldRules
+        When a hold counts, and how often a rejected one is retried.
+    rules : SupervisionRules
+        What the rig must do while the trial runs.
+    require_rig : bool
+        Wait for :meth:`on_graph` to report a proper rig before enabling (the nodes engine);
+        the lockstep engine builds its own rig and passes False.
+    logger : logging.Logger, optional
+    """
+
+    def __init__(
+        self,
+        runner: TrialRunner,
+        hold_rules: HoldRules,
+        rules: SupervisionRules,
+        *,
+        require_rig: bool = True,
+        logger: logging.Logger | None = None,
+    ) -> None:
+        self.runner = runner
+        self.plan = runner.plan
+        self.hold_rules = hold_rules
+        self.rules = rules
+        self.require_rig = require_rig
+        self.log = logger or logging.getLogger(__name__)
+        self.stage = "idle"
+        self.reasons: list[str] = []
+        self.rejected_holds: list[dict[str, Any]] = []
+        self.accepted_holds: dict[int, int] = {}  # step -> attempt
+        self.excluded_steps: list[int] = []
+        self.rig_id: str | None = None
+        self._stage_at = 0.0
+        self._pending: set[str] = set()
+        self._requests: list[str] = []
+        self._finish_now = False
+        self._terminal_at: float | None = None
+        # what the rig reported, on the engine's clock
+        self._graph: list[str] | None = None if require_rig else []
+        self._graph_ok_since: float | None = None
+        self._controller: dict[str, Any] | None = None
+        self._seen_enabled = False
+        self._enable_confirmed = False
+        self._last_tension = -math.inf
+        self._last_wrench = -math.inf
+        self._saturated_since: float | None = None
+        self._cycles = 0
+        self._window_start: float | None = None
+        # samples for the hold checks, on the samples' stamps
+        self._t_stamps: list[float] = []
+        self._t_values: list[np.ndarray] = []
+        self._w_stamps: list[float] = []
+        self._sat_stamps: list[float] = []
+        self._t_rate: deque[float] = deque(maxlen=RATE_SAMPLES)
+        self._w_rate: deque[float] = deque(maxlen=RATE_SAMPLES)
+        self._hold: _Hold | None = None
+        self._checks: list[_Hold] = []
+
+    # -- commands ---------------------------------------------------------------------------
+    def start(self, now_s: float) -> None:
+        """Begin the trial (the ``~/start`` service or autostart).
+
+        Raises
+        ------
+        RuntimeError
+            If the trial was started already.
+        """
+        if self.stage != "idle":
+            raise RuntimeError(f"cannot start: the trial is {self.stage}")
+        self._enter("waiting", now_s)
+
+    def pause(self, now_s: float) -> None:
+        self._running_only("pause")
+        self.runner.pause(now_s)
+
+    def resume(self, now_s: float) -> None:
+        self._running_only("resume")
+        self.runner.resume(now_s)
+
+    def _running_only(self, what: str) -> None:
+        if self.stage != "running":
+            raise RuntimeError(f"cannot {what}: the trial is {self.stage}")
+
+    def abort(self, now_s: float, reason: str, *, at_once: bool = False) -> None:
+        """Abort with ``reason``: ramp every tendon to the pretension, then end ``aborted``.
+
+        ``at_once``: end now, with no ramp (the rig is gone, nothing would carry it out).
+        """
+        if self.stage in ("done", "aborted"):
+            return
+        if reason not in self.reasons:
+            self.reasons.append(reason)
+            self.log.error("trial aborted: %s", reason)
+        if self.stage == "idle":
+            self._enter("aborted", now_s)
+            return
+        if self.runner.state in ("running", "paused"):
+            self.runner.abort(now_s)
+        if self.stage != "tail":
+            self._enter("tail", now_s)
+        self._finish_now |= at_once
+
+    # -- what the engine reports ------------------------------------------------------------
+    def on_graph(self, now_s: float, problems: list[str], rig_id: str | None = None) -> None:
+        """The graph check of the engine: the problems found (empty: one proper rig)."""
+        self._graph = list(problems)
+        if rig_id is not None:
+            self.rig_id = rig_id
+        if problems:
+            self._graph_ok_since = None
+        elif self._graph_ok_since is None:
+            self._graph_ok_since = now_s
+
+    def on_controller_state(self, now_s: float, state: dict[str, Any]) -> None:
+        """The controller's published condition (enabled, fault, rig id)."""
+        self._controller = state
+        if state.get("enabled") and self._enable_confirmed:
+            self._seen_enabled = True
+
+    def on_controller_cycle(self, now_s: float) -> None:
+        """One controller period (a ``/tendons/controller_state`` message)."""
+        self._cycles += 1
+
+    def on_tension(self, now_s: float, stamp_s: float, tensions_n) -> None:
+        self._last_tension = now_s
+        self._t_rate.append(stamp_s)
+        if self._collecting():
+            self._t_stamps.append(stamp_s)
+            self._t_values.append(np.asarray(tensions_n, dtype=float))
+
+    def on_wrench(self, now_s: float, stamp_s: float) -> None:
+        self._last_wrench = now_s
+        self._saturated_since = None
+        self._w_rate.append(stamp_s)
+        if self._collecting():
+            self._w_stamps.append(stamp_s)
+
+    def on_saturated(self, now_s: float, stamp_s: float) -> None:
+        self._last_wrench = now_s  # the sensor is talking
+        if self._saturated_since is None:
+            self._saturated_since = now_s
+        if self._collecting():
+            self._sat_stamps.append(stamp_s)
+
+    def on_enable_result(self, now_s: float, ok: bool, message: str) -> None:
+        self._pending.discard("enable")
+        if self.stage != "enabling":
+            return
+        if not ok:
+            self.abort(now_s, f"the tension controller refused to enable: {message}")
+            return
+        self._enable_confirmed = True
+        if self._controller and self._controller.get("enabled"):
+            self._seen_enabled = True
+        self._enter("settling", now_s)
+
+    def on_tare_result(self, now_s: float, ok: bool, message: str) -> None:
+        self._pending.discard("tare")
+        if self.stage != "taring":
+            return
+        if not ok:
+            self.abort(now_s, f"the JR3 tare failed: {message}")
+            return
+        self.runner.start(now_s)
+        self._window_start, self._cycles = now_s, 0
+        self._enter("running", now_s)
+
+    # -- the tick ---------------------------------------------------------------------------
+    def tick(self, now_s: float) -> SequencerTick:
+        """Advance to ``now_s``: supervise, check holds, step the plan."""
+        self._requests = []
+        if self.stage == "waiting":
+            self._wait_for_rig(now_s)
+        if self.stage in SUPERVISED:
+            self._supervise(now_s)
+        if self.stage == "enabling" and "enable" not in self._pending:
+            if now_s - self._stage_at > REQUEST_TIMEOUT_S:
+                self.abort(now_s, f"no answer to the enable request in {REQUEST_TIMEOUT_S} s")
+        elif self.stage == "settling" and now_s - self._stage_at >= self.rules.settle_s - 1e-9:
+            self._enter("taring", now_s)
+            self._request("tare")
+        elif self.stage == "taring" and now_s - self._stage_at > REQUEST_TIMEOUT_S:
+            self.abort(now_s, f"no answer to the JR3 tare request in {REQUEST_TIMEOUT_S} s")
+        tick = self.runner.tick(now_s)
+        self._follow_holds(now_s, tick)
+        self._run_checks(now_s)
+        if self.stage == "running" and tick.state in ("done", "aborted"):
+            self._enter("tail", now_s)
+        finished = False
+        terminal = self.runner.state in ("done", "aborted", "ready")
+        if self.stage == "tail" and self._terminal_at is None and terminal:
+            self._terminal_at = now_s
+        if self.stage == "tail" and (
+            self._finish_now
+            or (
+                self._terminal_at is not None
+                and now_s - self._terminal_at >= self.rules.tail_s - 1e-9
+            )
+        ):
+            self._run_checks(now_s, final=True)
+            ok = self.runner.state == "done" and not self.reasons
+            self._enter("done" if ok else "aborted", now_s)
+        if self.stage in ("done", "aborted"):
+            finished = True
+        return SequencerTick(tick, tuple(self._requests), finished)
+
+    @property
+    def state(self) -> str:
+        """The trial's state for progress reports: the stage, or the runner's state."""
+        if self.stage in ("running", "tail"):
+            return self.runner.state
+        return self.stage
+
+    @property
+    def finished(self) -> bool:
+        return self.stage in ("done", "aborted")
+
+    def summary(self) -> dict[str, Any]:
+        """The sequencer's account of the trial for the result."""
+        return {
+            "state": self.stage if self.finished else self.state,
+            "abort_reasons": list(self.reasons),
+            "rejected_holds": list(self.rejected_holds),
+            "excluded_steps": sorted(self.excluded_steps),
+            "retries": sum(1 for a in self.runner.attempts if a > 1),
+            "rig_id": self.rig_id,
+        }
+
+    # -- internals --------------------------------------------------------------------------
+    def _enter(self, stage: str, now_s: float) -> None:
+        self.stage, self._stage_at = stage, now_s
+
+    def _request(self, what: str) -> None:
+        self._pending.add(what)
+        self._requests.append(what)
+
+    def _collecting(self) -> bool:
+        return self._hold is not None or bool(self._checks)
+
+    def _wait_for_rig(self, now_s: float) -> None:
+        problems = self._graph
+        if problems is None:
+            problems = ["no graph check yet"]
+        extra = [p for p in problems if p.startswith("more than one")]
+        if extra:
+            self.abort(now_s, "start refused: " + "; ".join(extra))
+            return
+        alive = now_s - self._last_tension <= self.rules.liveness_s
+        stable = (
+            self._graph_ok_since is not None
+            and now_s - self._graph_ok_since >= self.rules.graph_stable_s - 1e-9
+        )
+        if not problems and stable and alive and self._controller is not None:
+            fault = self._controller.get("fault")
+            if fault:
+                self.abort(now_s, f"start refused: the controller has a latched fault: {fault}")
+                return
+            self._enter("enabling", now_s)
+            self._request("enable")
+            return
+        if now_s - self._stage_at > self.rules.rig_wait_s:
+            missing = list(problems)
+            if not alive:
+                missing.append("no /tendons/tension samples")
+            if self._controller is None:
+                missing.append("no /tension_controller/state")
+            self.abort(
+                now_s,
+                f"the rig did not come up in {self.rules.rig_wait_s:.0f} s: " + "; ".join(missing),
+            )
+
+    def _supervise(self, now_s: float) -> None:
+        r = self.rules
+        if self._graph:
+            self.abort(now_s, "rig graph: " + "; ".join(self._graph))
+            return
+        c = self._controller or {}
+        if c.get("fault"):
+            self.abort(now_s, f"controller fault: {c['fault']}")
+            return
+        if self._seen_enabled and not c.get("enabled"):
+            self.abort(now_s, "the tension controller was disabled during the trial")
+            return
+        age = now_s - self._last_tension
+        if age > r.liveness_s:
+            self.abort(
+                now_s, f"no /tendons/tension sample for {_age(age)} (limit {r.liveness_s} s)"
+            )
+            return
+        if self.stage != "enabling":
+            age = now_s - self._last_wrench
+            if age > r.liveness_s:
+                self.abort(
+                    now_s, f"no /jr3/wrench sample for {_age(age)} (limit {r.liveness_s} s)"
+                )
+                return
+        if self._saturated_since is not None:
+            span = now_s - self._saturated_since
+            if span >= r.saturation_abort_s:
+                self.abort(
+                    now_s,
+                    f"the JR3 saturated for {span:.3f} s (limit {r.saturation_abort_s} s)",
+                )
+                return
+        if self.stage == "running" and self._window_start is not None:
+            span = now_s - self._window_start
+            if span >= r.rate_window_s:
+                rate = self._cycles / span
+                if rate < r.min_controller_rate_fraction * r.control_rate_hz:
+                    self.abort(
+                        now_s,
+                        f"the tension controller ran at {rate:.1f} Hz of"
+                        f" {r.control_rate_hz:.0f} Hz over {span:.2f} s",
+                    )
+                    return
+                self._window_start, self._cycles = now_s, 0
+
+    def _follow_holds(self, now_s: float, tick: Tick) -> None:
+        """Open a hold when one begins, close its segment when it is left."""
+        runner = self.runner
+        in_hold = tick.phase == "hold" and tick.step >= 0
+        h = self._hold
+        if h is not None and h.segments[-1][1] < 0 and not (in_hold and runner.slot == h.slot):
+            h.segments[-1][1] = now_s
+            if tick.phase == "paused":
+                pass  # the hold resumes in the same slot
+            elif tick.phase == "ramp_down" and tick.step == h.step:
+                h.ended_s = now_s
+                self._checks.append(h)
+                self._hold = None
+            else:  # aborted during the hold: not a measurement
+                self._hold = None
+        if in_hold:
+            h = self._hold
+            if h is None or h.slot != runner.slot:
+                if not self._checks:
+                    self._prune(now_s)
+                self._hold = _Hold(
+                    runner.slot, tick.step, runner.attempt, None, tick.setpoints_n.copy()
+                )
+                h = self._hold
+            if h.segments == [] or h.segments[-1][1] >= 0:
+                h.segments.append([now_s, -1.0])
+
+    def _prune(self, now_s: float) -> None:
+        self._t_stamps, self._t_values = [], []
+        self._w_stamps, self._sat_stamps = [], []
+
+    def _run_checks(self, now_s: float, final: bool = False) -> None:
+        if not self._checks:
+            return
+        last_t = self._t_stamps[-1] if self._t_stamps else -math.inf
+        last_w = max(
+            self._w_stamps[-1] if self._w_stamps else -math.inf,
+            self._sat_stamps[-1] if self._sat_stamps else -math.inf,
+        )
+        wait = 0.8 * self.plan.ramp_down_s
+        remaining = []
+        for h in self._checks:
+            complete = last_t >= h.ended_s and last_w >= h.ended_s
+            if not (complete or final or now_s - h.ended_s >= wait):
+                remaining.append(h)
+                continue
+            self._decide(now_s, h)
+        self._checks = remaining
+
+    def _decide(self, now_s: float, h: _Hold) -> None:
+        values = np.vstack(self._t_values) if self._t_values else np.zeros((0, len(h.setpoints_n)))
+        reasons = check_hold(
+            [(s, e) for s, e in h.segments],
+            h.setpoints_n,
+            np.asarray(self._t_stamps),
+            values,
+            np.asarray(self._w_stamps),
+            np.asarray(self._sat_stamps),
+            self.hold_rules,
+            tension_rate_hz=rate_hz(np.asarray(self._t_rate)),
+            wrench_rate_hz=rate_hz(np.asarray(self._w_rate)),
+            names=list(self.plan.tendon_names),
+        )
+        if not reasons:
+            self.accepted_holds.setdefault(h.step, h.attempt)
+            return
+        entry = {
+            "step": h.step,
+            "attempt": h.attempt,
+            "pair": list(self.plan.steps[h.step].pair),
+            "reasons": reasons,
+        }
+        self.rejected_holds.append(entry)
+        retry = h.attempt <= self.hold_rules.max_retries and self.runner.state in (
+            "running",
+            "paused",
+        )
+        if retry:
+            self.runner.retry(h.step)
+            self.log.warning(
+                "hold of step %d (attempt %d) rejected, running it again: %s",
+                h.step,
+                h.attempt,
+                "; ".join(reasons),
+            )
+        else:
+            if h.step not in self.accepted_holds and h.step not in self.excluded_steps:
+                self.excluded_steps.append(h.step)
+            self.log.warning(
+                "hold of step %d (attempt %d) rejected, step excluded: %s",
+                h.step,
+                h.attempt,
+                "; ".join(reasons),
+            )
+
+
+def _age(age_s: float) -> str:
+    return "ever" if math.isinf(age_s) else f"{age_s:.3f} s"
