@@ -1,0 +1,363 @@
+"""Faults injected into a sim_rig process through the parameters of its ``sim_rig`` node.
+
+The module starts its own sim_rig (so the controller it enables is its own), sets the fault
+parameters over DDS as ``ros2 param set`` would send them, and watches the effect over DDS:
+the controller trips (every motor command 0, the fault in /diagnostics), the JR3 saturates,
+frames are lost; ``/sim_rig/clear_faults`` clears. Every wait has a wall-clock bound; the
+rig is always stopped (SIGINT, then SIGKILL). Budget: about 40 s.
+"""
+
+from __future__ import annotations
+
+import os
+import queue
+import re
+import signal
+import subprocess
+import sys
+import threading
+import time
+from collections.abc import Callable, Iterator
+
+import pytest
+import rclpy
+import yaml
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from geometry_msgs.msg import WrenchStamped
+from rcl_interfaces.msg import Parameter as ParameterMsg
+from rcl_interfaces.msg import ParameterType, ParameterValue
+from rcl_interfaces.srv import GetParameters, SetParameters
+from rclpy.context import Context
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import JointState
+from std_srvs.srv import SetBool, Trigger
+
+READY_TIMEOUT_S = 30.0  # process start + first telemetry, on a loaded 2-core VM
+CALL_TIMEOUT_S = 20.0
+TRIP_TIMEOUT_S = 5.0  # fault -> zero commands and the fault in /diagnostics (~1 Hz)
+STOP_TIMEOUT_S = 10.0
+NAMES = [f"f{f}_t{t}" for f in (1, 2) for t in range(1, 7)]
+VICTIM = "f1_t3"
+MOTOR_ARRAY = "tension_controller: motor array"
+
+
+def wait_for(predicate: Callable[[], object], timeout_s: float, poll_s: float = 0.02) -> bool:
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if predicate():
+            return True
+        time.sleep(poll_s)
+    return bool(predicate())
+
+
+def cli_value(text: str) -> ParameterValue:
+    """The ParameterValue ``ros2 param set NODE NAME TEXT`` sends: the type guessed from
+    the YAML of ``text`` (so ``[]`` is an empty bool array, ``[0, 0, 500]`` integers)."""
+    t, v = ParameterType, yaml.safe_load(text)
+    if isinstance(v, bool):
+        return ParameterValue(type=t.PARAMETER_BOOL, bool_value=v)
+    if isinstance(v, int):
+        return ParameterValue(type=t.PARAMETER_INTEGER, integer_value=v)
+    if isinstance(v, float):
+        return ParameterValue(type=t.PARAMETER_DOUBLE, double_value=v)
+    if isinstance(v, list):
+        if all(isinstance(x, bool) for x in v):
+            return ParameterValue(type=t.PARAMETER_BOOL_ARRAY, bool_array_value=v)
+        if all(isinstance(x, int) for x in v):
+            return ParameterValue(type=t.PARAMETER_INTEGER_ARRAY, integer_array_value=v)
+        if all(isinstance(x, float) for x in v):
+            return ParameterValue(type=t.PARAMETER_DOUBLE_ARRAY, double_array_value=v)
+        if all(isinstance(x, str) for x in v):
+            return ParameterValue(type=t.PARAMETER_STRING_ARRAY, string_array_value=v)
+    return ParameterValue(type=t.PARAMETER_STRING, string_value=text)
+
+
+class Probe:
+    """A node in its own context: the rig's topics recorded with arrival times, parameter
+    and service calls."""
+
+    def __init__(self) -> None:
+        self.context = Context()
+        rclpy.init(context=self.context)
+        self.node = Node("fault_probe", context=self.context)
+        self.lock = threading.Lock()
+        self.msgs: dict[str, list[tuple[float, object]]] = {}
+        qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
+        for topic, kind in [
+            ("/tendons/tension", JointState),
+            ("/tendons/motor_command", JointState),
+            ("/jr3/wrench", WrenchStamped),
+            ("/jr3/wrench_saturated", WrenchStamped),
+            ("/diagnostics", DiagnosticArray),
+        ]:
+            self.msgs[topic] = []
+            self.node.create_subscription(kind, topic, self._recorder(topic), qos)
+        self.setpoint = self.node.create_publisher(JointState, "/tendons/setpoint", 10)
+        self.clients: dict[str, object] = {}
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self.thread = threading.Thread(target=self.executor.spin, daemon=True)
+        self.thread.start()
+
+    def _recorder(self, topic: str) -> Callable[[object], None]:
+        def record(msg: object) -> None:
+            with self.lock:
+                self.msgs[topic].append((time.monotonic(), msg))
+
+        return record
+
+    def since(self, topic: str, t0: float) -> list[object]:
+        with self.lock:
+            return [m for t, m in self.msgs[topic] if t >= t0]
+
+    def call(self, kind: type, name: str, request: object) -> object:
+        if name not in self.clients:
+            self.clients[name] = self.node.create_client(kind, name)
+        client = self.clients[name]
+        assert client.wait_for_service(timeout_sec=CALL_TIMEOUT_S), f"no service {name}"
+        future = client.call_async(request)
+        assert wait_for(future.done, CALL_TIMEOUT_S), f"{name} did not answer"
+        return future.result()
+
+    def param_set(self, name: str, text: str) -> tuple[bool, str]:
+        """``ros2 param set /sim_rig NAME TEXT``: (successful, reason)."""
+        req = SetParameters.Request(parameters=[ParameterMsg(name=name, value=cli_value(text))])
+        (result,) = self.call(SetParameters, "/sim_rig/set_parameters", req).results
+        return result.successful, result.reason
+
+    def param_get(self, node: str, name: str) -> object:
+        (value,) = self.call(
+            GetParameters, f"{node}/get_parameters", GetParameters.Request(names=[name])
+        ).values
+        return {
+            ParameterType.PARAMETER_STRING: value.string_value,
+            ParameterType.PARAMETER_STRING_ARRAY: list(value.string_array_value),
+            ParameterType.PARAMETER_DOUBLE_ARRAY: list(value.double_array_value),
+            ParameterType.PARAMETER_DOUBLE: value.double_value,
+            ParameterType.PARAMETER_BOOL: value.bool_value,
+        }[value.type]
+
+    def motor_fault(self, t0: float) -> str | None:
+        """The motor-array fault /diagnostics reported since ``t0`` (None: none)."""
+        for msg in reversed(self.since("/diagnostics", t0)):
+            for s in msg.status:
+                if s.name == MOTOR_ARRAY and s.level == DiagnosticStatus.ERROR:
+                    return s.message
+        return None
+
+    def close(self) -> None:
+        self.executor.shutdown(timeout_sec=2.0)
+        self.node.destroy_node()
+        rclpy.try_shutdown(context=self.context)
+
+
+class SimRigProcess:
+    """``python -m tendon_grasp_ros.nodes.sim_rig`` with stdout read by a thread."""
+
+    def __init__(self, *args: str) -> None:
+        env = dict(os.environ, PYTHONUNBUFFERED="1")
+        assert env["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "LOCALHOST" and env["ROS_DOMAIN_ID"]
+        self.proc = subprocess.Popen(
+            [sys.executable, "-m", "tendon_grasp_ros.nodes.sim_rig", *args],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT,
+            text=True,
+            env=env,
+        )
+        self.lines: queue.Queue[str] = queue.Queue()
+        self.log: list[str] = []
+        self.ready_line = ""
+        threading.Thread(target=self._read, daemon=True).start()
+
+    def _read(self) -> None:
+        for line in self.proc.stdout:
+            self.log.append(line)
+            self.lines.put(line)
+
+    def wait_ready(self) -> None:
+        deadline = time.monotonic() + READY_TIMEOUT_S
+        while time.monotonic() < deadline and self.proc.poll() is None:
+            try:
+                line = self.lines.get(timeout=0.1)
+            except queue.Empty:
+                continue
+            if line.startswith("sim_rig ready"):
+                self.ready_line = line
+                return
+        raise AssertionError("sim_rig not ready:\n" + "".join(self.log[-30:]))
+
+    def stop(self) -> int | None:
+        if self.proc.poll() is None:
+            self.proc.send_signal(signal.SIGINT)
+            try:
+                self.proc.wait(STOP_TIMEOUT_S)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait(STOP_TIMEOUT_S)
+        return self.proc.returncode
+
+
+@pytest.fixture(scope="module")
+def rig() -> Iterator[tuple[SimRigProcess, Probe]]:
+    proc = SimRigProcess("--grasp", "grasp_1", "--real-time-factor", "1.0")
+    probe = None
+    try:
+        proc.wait_ready()
+        probe = Probe()
+        assert wait_for(
+            lambda: probe.since("/tendons/tension", 0) and probe.since("/jr3/wrench", 0),
+            CALL_TIMEOUT_S,
+        ), "no data over DDS"
+        yield proc, probe
+    finally:
+        if probe is not None:
+            probe.close()
+        assert proc.stop() == 0, "".join(proc.log[-30:])
+        assert not any("Traceback" in line for line in proc.log), "".join(proc.log[-30:])
+
+
+@pytest.fixture
+def probe(rig) -> Iterator[Probe]:
+    """The rig's probe; after the test every fault is cleared, the controller too."""
+    proc, p = rig
+    assert proc.proc.poll() is None, "".join(proc.log[-30:])
+    yield p
+    res = p.call(Trigger, "/sim_rig/clear_faults", Trigger.Request())
+    assert res.success, res.message
+    assert p.call(SetBool, "/tension_controller/enable", SetBool.Request(data=False)).success
+    assert p.call(Trigger, "/tension_controller/clear_fault", Trigger.Request()).success
+
+
+def enable_and_drive(p: Probe, target_n: float = 5.0) -> None:
+    """Enable this module's controller and pull ``VICTIM`` to ``target_n`` (N)."""
+    msg = JointState(name=[VICTIM], effort=[target_n])
+    # Right after a fault is cleared the telemetry may need a moment to be fresh again.
+    assert wait_for(
+        lambda: p.call(SetBool, "/tension_controller/enable", SetBool.Request(data=True)).success,
+        5.0,
+        poll_s=0.2,
+    ), "the controller did not enable"
+    i = NAMES.index(VICTIM)
+
+    def tracking() -> bool:
+        p.setpoint.publish(msg)
+        recent = p.since("/tendons/tension", time.monotonic() - 0.2)
+        return bool(recent) and abs(recent[-1].effort[i] - target_n) < 0.1 * target_n
+
+    assert wait_for(tracking, 5.0, poll_s=0.05), "tension did not follow the set-point"
+    cmd = p.since("/tendons/motor_command", time.monotonic() - 0.2)
+    assert cmd and cmd[-1].effort[i] > 0.1, "the controller does not drive"
+
+
+def test_parameters_and_rig_id(rig) -> None:
+    proc, p = rig
+    rig_id = p.param_get("/sim_rig", "rig_id")
+    assert rig_id.startswith("sim-") and rig_id.endswith(f"-{proc.proc.pid}")
+    assert f"rig {rig_id}" in proc.ready_line
+    assert p.param_get("/tension_controller", "rig_id") == rig_id
+    assert p.param_get("/jr3_node", "rig_id") == rig_id
+    for name in ("fault_broken_tendons", "fault_frozen_load_cells", "fault_silent_tendons"):
+        assert p.param_get("/sim_rig", name) == []
+    assert p.param_get("/sim_rig", "fault_external_wrench") == [0.0] * 6
+    assert p.param_get("/sim_rig", "fault_bus_off") is False
+    ok, reason = p.param_set("rig_id", "other")
+    assert not ok and "read-only" in reason
+
+
+def test_bad_values_are_refused_with_a_reason(probe: Probe) -> None:
+    ok, reason = probe.param_set("fault_broken_tendons", "[f1_t3, f9_t9]")
+    assert not ok and "'f9_t9'" in reason and "f1_t1" in reason and "f2_t6" in reason
+    assert probe.param_get("/sim_rig", "fault_broken_tendons") == []  # nothing applied
+    ok, reason = probe.param_set("fault_external_wrench", "[0.0, 1.0]")
+    assert not ok and "6 finite numbers" in reason
+    ok, reason = probe.param_set("fault_drop_probability", "1.5")
+    assert not ok and "range" in reason
+    # "none" as the CLI can write it: [] (an empty bool array) or ['']
+    assert probe.param_set("fault_silent_tendons", "[]") == (True, "")
+    assert probe.param_set("fault_silent_tendons", "['']") == (True, "")
+    assert probe.param_get("/sim_rig", "fault_silent_tendons") == []
+
+
+@pytest.mark.parametrize(
+    ("name", "text", "reason"),
+    [
+        ("fault_broken_tendons", f"[{VICTIM}]", "tendon broken"),
+        ("fault_frozen_load_cells", f"[{VICTIM}]", "load cell frozen"),
+        ("fault_silent_tendons", f"[{VICTIM}]", "older than|stale"),
+        ("fault_bus_off", "true", "older than|stale"),
+    ],
+    ids=["broken-tendon", "frozen-load-cell", "silent-tendon", "bus-off"],
+)
+def test_fault_trips_the_controller(probe: Probe, name: str, text: str, reason: str) -> None:
+    enable_and_drive(probe)
+    t0 = time.monotonic()
+    assert probe.param_set(name, text) == (True, "")
+    # A new set-point after the fault: the current moves under a frozen reading.
+    probe.setpoint.publish(JointState(name=[VICTIM], effort=[8.0]))
+
+    def tripped() -> bool:
+        cmd = probe.since("/tendons/motor_command", t0)
+        return bool(cmd) and all(e == 0.0 for e in cmd[-1].effort) and probe.motor_fault(t0)
+
+    assert wait_for(tripped, TRIP_TIMEOUT_S), f"no trip; fault {probe.motor_fault(t0)!r}"
+    fault = probe.motor_fault(t0)
+    assert re.search(reason, fault), fault
+    if name != "fault_bus_off":
+        assert VICTIM in fault, fault
+    again = probe.call(SetBool, "/tension_controller/enable", SetBool.Request(data=True))
+    assert not again.success  # latched
+    # an injected fault is taken away only by clear_faults
+    ok, why = probe.param_set(name, "[]" if name != "fault_bus_off" else "false")
+    assert not ok and "/sim_rig/clear_faults" in why, why
+    res = probe.call(Trigger, "/sim_rig/clear_faults", Trigger.Request())
+    assert res.success and name in res.message
+    assert probe.param_get("/sim_rig", name) in ([], False)
+    assert probe.call(Trigger, "/tension_controller/clear_fault", Trigger.Request()).success
+    enable_and_drive(probe)  # the rig is whole again
+
+
+def test_external_wrench_beyond_full_scale_saturates_the_jr3(probe: Probe) -> None:
+    t0 = time.monotonic()
+    assert probe.param_set("fault_external_wrench", "[0, 0, 500, 0, 0, 0]") == (True, "")
+    assert wait_for(lambda: len(probe.since("/jr3/wrench_saturated", t0)) > 10, 3.0)
+    assert probe.param_get("/sim_rig", "fault_external_wrench") == [0, 0, 500.0, 0, 0, 0]
+    sat = probe.since("/jr3/wrench_saturated", t0)[-1].wrench.force.z
+    assert sat >= 199.0  # at the 200 N full scale
+    assert probe.param_set("fault_external_wrench", "[0.0, 0.0, 0.0, 0.0, 0.0, 0.0]")[0]
+    t1 = time.monotonic() + 0.2
+    assert wait_for(lambda: len(probe.since("/jr3/wrench", t1)) > 10, 3.0)
+    assert not probe.since("/jr3/wrench_saturated", t1 + 0.1)
+
+
+def test_drop_probability_loses_frames(probe: Probe) -> None:
+    def lost() -> int:
+        for msg in reversed(probe.since("/diagnostics", 0)):
+            for s in msg.status:
+                if s.name == MOTOR_ARRAY:
+                    return int({kv.key: kv.value for kv in s.values}["frames_lost"])
+        return 0
+
+    before = lost()
+    assert probe.param_set("fault_drop_probability", "0.2") == (True, "")
+    assert wait_for(lambda: lost() > before + 50, 4.0, poll_s=0.1), "no frames lost"
+    assert probe.param_set("fault_drop_probability", "0") == (True, "")
+    assert probe.param_get("/sim_rig", "fault_drop_probability") == 0.0
+
+
+def test_clear_faults_clears_every_fault(probe: Probe) -> None:
+    assert probe.param_set("fault_silent_tendons", "[f2_t1, f1_t1]") == (True, "")
+    assert probe.param_set("fault_frozen_load_cells", "[f1_t2]") == (True, "")
+    assert probe.param_set("fault_external_wrench", "[0, 0, 500, 0, 0, 0]") == (True, "")
+    res = probe.call(Trigger, "/sim_rig/clear_faults", Trigger.Request())
+    assert res.success
+    for part in ("fault_silent_tendons", "f2_t1", "fault_frozen_load_cells", "wrench"):
+        assert part in res.message, res.message
+    assert probe.param_get("/sim_rig", "fault_silent_tendons") == []
+    assert probe.param_get("/sim_rig", "fault_external_wrench") == [0.0] * 6
+    t0 = time.monotonic() + 0.2
+    assert wait_for(lambda: len(probe.since("/jr3/wrench", t0)) > 10, 3.0)
+    enable_and_drive(probe)  # every tendon reports fresh telemetry again
+    again = probe.call(Trigger, "/sim_rig/clear_faults", Trigger.Request())
+    assert again.success and "no fault was injected" in again.message
