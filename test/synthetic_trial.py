@@ -1,7 +1,9 @@
 """Bags of synthetic grasp trials with a known answer, for the analysis tests.
 
 Each step holds the predicted wrench of one vertex pair scaled by ``efficiency`` (the loss a
-real rig shows), with optional noise; markers, timing and topics follow a real trial.
+real rig shows), with optional noise; markers (with their stamp times), the plan, the
+load-cell tensions (tracking the plan exactly, or off by ``tension_error_n`` on the tendon
+``f1_t1`` in the holds of ``spoiled_steps``), timing and topics follow a real trial.
 """
 
 from __future__ import annotations
@@ -11,10 +13,15 @@ from pathlib import Path
 import numpy as np
 from rosbags.typesys import Stores, get_typestore
 
+from tendon_grasp_ros.experiment.cdr import encode_joint_state
+from tendon_grasp_ros.experiment.plan import plan_from_study
 from tendon_grasp_ros.experiment.recorder import BagRecorder
 from tendon_grasp_ros.experiment.run_info import (
     PHASE_TOPIC,
+    PLAN_RECORD,
     PREDICTION_RECORD,
+    SATURATED_TOPIC,
+    TENSION_TOPIC,
     WRENCH_TOPIC,
     Prediction,
     phase_marker,
@@ -66,41 +73,72 @@ def write_trial(
     stop_in_last_hold: bool = False,
     seed: int = 0,
     chunk_size_bytes: int = 1 << 20,
+    spoiled_steps: tuple[int, ...] = (),
+    tension_error_n: float = 2.0,
+    saturated_steps: tuple[int, ...] = (),
+    stamped_markers: bool = True,
+    marker_delay_s: float = 0.0,
 ) -> Prediction:
     """Write a trial bag; ``noise_n`` is the force noise (N) per sample, torque noise is
-    ``noise_n`` times the torque scale (so both are alike in the theory's coordinates)."""
+    ``noise_n`` times the torque scale (so both are alike in the theory's coordinates).
+    ``saturated_steps``: one JR3 sample of those holds is saturated (on the saturated topic).
+    ``marker_delay_s``: phase markers are logged this much after their phase began (a slow
+    network, a busy recorder)."""
     rng = np.random.default_rng(seed)
     pred, pairs, wrenches = predicted_pairs(grasp)
+    plan = plan_from_study(load_study(), grasp, ramp_up_s=ramp_s, hold_s=hold_s,
+                           ramp_down_s=ramp_s)  # fmt: skip
+    assert [s.pair for s in plan.steps] == pairs
     sigma = np.repeat([noise_n, noise_n * pred.torque_scale_m], 3)
     rec = BagRecorder(bag_dir, config={"synthetic": True}, chunk_size_bytes=chunk_size_bytes)
     rec.add_metadata(PREDICTION_RECORD, pred.to_record())
+    rec.add_metadata(PLAN_RECORD, {"json": plan.to_json()})
     rec.add_topic(PHASE_TOPIC, "std_msgs/msg/String", "latched")
+    rec.add_topic(TENSION_TOPIC, "sensor_msgs/msg/JointState", "reliable")
+    rec.add_topic(SATURATED_TOPIC, "geometry_msgs/msg/WrenchStamped", "reliable")
     if wrench_topic:
         rec.add_topic(WRENCH_TOPIC, "geometry_msgs/msg/WrenchStamped", "reliable")
     dt_ns = int(1e9 / RATE_HZ)
+    delay_ns = int(marker_delay_s * 1e9)
+    names = plan.tendon_names
+    base = np.full(len(names), plan.pretension_n)
     t = 10**9
     for k, (pair, w) in enumerate(zip(pairs, wrenches)):
         last = k == len(pairs) - 1
+        target = np.asarray(plan.steps[k].tensions_n)
         for phase, dur, frac in (
             ("ramp_up", ramp_s, None),
             ("hold", hold_s, 1.0),
             ("ramp_down", ramp_s, None),
         ):
             if markers:
-                rec.write(PHASE_TOPIC, string_msg(phase_marker(k, phase, pair)), t)
+                stamp = t * 1e-9 if stamped_markers else None
+                marker = phase_marker(k, phase, pair, t_s=stamp)
+                rec.write(PHASE_TOPIC, string_msg(marker), t + delay_ns)
             n = round(dur * RATE_HZ)
             for s in range(n):
                 level = frac if frac is not None else (s + 1) / n
                 if phase == "ramp_down":
                     level = 1.0 - level
                 sample = efficiency * level * w + rng.normal(0.0, 1.0, 6) * sigma
+                tension = base + level * (target - base)
+                if phase == "hold" and k in spoiled_steps:
+                    tension[0] += tension_error_n
+                sec, nsec = divmod(t, 10**9)
+                rec.write(
+                    TENSION_TOPIC, encode_joint_state(sec, nsec, "", names, effort=tension),
+                    t,
+                )  # fmt: skip
+                saturated = phase == "hold" and k in saturated_steps and s == n // 2
                 if wrench_topic:
-                    rec.write(WRENCH_TOPIC, wrench_msg(t, sample), t)
+                    topic = SATURATED_TOPIC if saturated else WRENCH_TOPIC
+                    rec.write(topic, wrench_msg(t, sample), t)
                 t += dt_ns
             if stop_in_last_hold and last and phase == "hold":
                 rec.close()
                 return pred
     if markers:
-        rec.write(PHASE_TOPIC, string_msg(phase_marker(len(pairs), "done")), t)
+        stamp = t * 1e-9 if stamped_markers else None
+        rec.write(PHASE_TOPIC, string_msg(phase_marker(len(pairs), "done", t_s=stamp)), t)
     rec.close()
     return pred

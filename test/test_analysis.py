@@ -7,6 +7,7 @@ import pytest
 from synthetic_trial import write_trial
 
 from tendon_grasp_ros.analysis.bag_reader import read_bag
+from tendon_grasp_ros.analysis.hold_validation import HoldRules
 from tendon_grasp_ros.analysis.holds import hold_statistics, hold_windows
 from tendon_grasp_ros.analysis.run_analysis import analyze_run, zero_intercept_fit
 from tendon_grasp_ros.analysis.slices import force_slice
@@ -25,6 +26,10 @@ def bags(tmp_path_factory):
         "cut": {"grasp": "grasp_1", "stop_in_last_hold": True},
         "no_markers": {"markers": False},
         "no_wrench": {"wrench_topic": False},
+        "spoiled": {"grasp": "grasp_1", "spoiled_steps": (3, 40)},
+        "saturated": {"grasp": "grasp_1", "saturated_steps": (7,)},
+        "delayed": {"grasp": "grasp_1", "marker_delay_s": 0.25},
+        "unstamped": {"grasp": "grasp_1", "stamped_markers": False, "marker_delay_s": 0.25},
     }.items():
         write_trial(root / name, **kwargs)
         out[name] = root / name
@@ -33,11 +38,43 @@ def bags(tmp_path_factory):
 
 def test_exact_trial_measures_the_prediction(bags):
     run = analyze_run(bags["exact_1"])
-    assert run.ok, run.notes
+    assert run.valid, run.reasons
     assert run.measured_quality == pytest.approx(run.prediction.quality, rel=1e-6)
     assert run.measured_volume == pytest.approx(run.prediction.volume, rel=1e-6)
     assert len(run.holds.windows) == 81  # 9 x 9 vertex pairs
-    assert run.notes == []
+    assert run.notes == [] and run.rejected_holds == []
+
+
+def test_holds_off_their_setpoints_are_rejected_and_excluded(bags):
+    run = analyze_run(bags["spoiled"])
+    assert [h["step"] for h in run.rejected_holds] == [3, 40]
+    assert all("f1_t1" in h["reasons"][0] for h in run.rejected_holds), run.rejected_holds
+    assert run.excluded_steps == [3, 40] and len(run.holds.windows) == 79
+    # 79 of 81 is above the 90 % threshold: valid, compared with the prediction of the
+    # 79 pairs measured
+    assert run.valid, run.reasons
+    assert run.measured_quality == pytest.approx(run.reference_quality, rel=1e-6)
+    strict = analyze_run(bags["spoiled"], rules=HoldRules(min_valid_fraction=1.0))
+    assert not strict.valid and any("79 of 81" in r for r in strict.reasons)
+
+
+def test_a_saturated_sample_rejects_its_hold(bags):
+    run = analyze_run(bags["saturated"])
+    assert [h["step"] for h in run.rejected_holds] == [7]
+    assert "saturated" in run.rejected_holds[0]["reasons"][0]
+
+
+def test_holds_are_placed_on_stamps_not_on_receive_times(bags):
+    # Every marker logged 0.25 s after its phase began (more than a 0.2 s ramp): on receive
+    # times each hold would reach into its ramp-down; on the stamps the result is exact.
+    run = analyze_run(bags["delayed"])
+    assert run.valid, run.reasons
+    assert run.measured_quality == pytest.approx(run.prediction.quality, rel=1e-6)
+    # A bag whose markers carry no stamp times can only be placed on receive times: the
+    # delay then spoils every hold, and the tension check says so.
+    old = analyze_run(bags["unstamped"])
+    assert any("receive times" in n for n in old.notes)
+    assert not old.valid and len(old.rejected_holds) == 81
 
 
 def test_known_loss_is_reproduced(bags):
@@ -49,16 +86,17 @@ def test_known_loss_is_reproduced(bags):
 
 def test_step_cut_short_is_reported_and_left_out(bags):
     run = analyze_run(bags["cut"])
-    assert run.ok
+    assert run.ok and not run.valid
     assert len(run.holds.windows) == 80
     assert any("cut short" in n for n in run.notes)
+    assert any("no 'done' marker" in r for r in run.reasons)
 
 
 def test_missing_markers_and_topic_are_reported(bags):
     for name, words in (("no_markers", "/experiment/phase"), ("no_wrench", "/jr3/wrench")):
         run = analyze_run(bags[name])
-        assert not run.ok
-        assert any(words in n for n in run.notes), run.notes
+        assert not run.ok and not run.valid
+        assert any(words in n for n in run.reasons), run.reasons
 
 
 def test_truncated_file_reads_up_to_the_cut(bags, tmp_path):
@@ -71,7 +109,20 @@ def test_truncated_file_reads_up_to_the_cut(bags, tmp_path):
     full = read_bag(tmp_path / "small_chunks")
     assert 0 < bag.count("/jr3/wrench") < full.count("/jr3/wrench")
     run = analyze_run(cut)
-    assert any("truncated" in n for n in run.notes)
+    assert not run.valid and any("truncated" in n for n in run.reasons)
+
+
+def test_analyze_exits_non_zero_on_a_bag_cut_at_half(tmp_path, capsys):
+    write_trial(tmp_path / "whole", chunk_size_bytes=1 << 14)
+    data = (tmp_path / "whole" / "whole_0.mcap").read_bytes()
+    cut = tmp_path / "half.mcap"
+    cut.write_bytes(data[: len(data) // 2])
+    assert main(["analyze", str(cut)]) == 1
+    captured = capsys.readouterr()
+    assert "INVALID" in captured.out and "INVALID" in captured.err
+    assert main(["analyze", str(cut), "--json"]) == 1
+    row = json.loads(capsys.readouterr().out)["runs"][0]
+    assert row["valid"] is False and row["reasons"]
 
 
 def test_hold_windows_and_statistics_by_hand():
@@ -84,11 +135,11 @@ def test_hold_windows_and_statistics_by_hand():
         (5 * s, phase_marker(1, "hold", (0, 1))),
     ]
     report = hold_windows(markers)
-    assert [(w.step, w.start_ns, w.end_ns) for w in report.windows] == [(0, s, 3 * s)]
+    assert [(w.step, w.start_s, w.end_s) for w in report.windows] == [(0, 1.0, 3.0)]
     assert report.incomplete_steps == [1] and report.bad_markers == 1
-    t = np.arange(0, 4 * s, s // 10)
-    W = np.outer(t / s, np.ones(6))
-    stats = hold_statistics(t, W, report.windows, settle_s=1.0)
+    t = np.arange(0, 4 * s, s // 10) * 1e-9
+    W = np.outer(t, np.ones(6))
+    stats = hold_statistics(t, W, list(report.holds().values()), settle_s=1.0)
     # samples at 2.0 .. 2.9 s: mean 2.45
     assert np.allclose(stats.mean, 2.45) and stats.samples.tolist() == [10]
 
@@ -115,17 +166,19 @@ def test_analyze_command(bags, tmp_path, capsys):
     runs = [str(bags[k]) for k in ("loss_1", "loss_2", "no_wrench")]
     csv = tmp_path / "runs.csv"
     plots = tmp_path / "plots"
-    assert main(["analyze", *runs, "--json", "--csv", str(csv), "--plots", str(plots)]) == 0
+    # the run without a wrench topic is invalid: exit 1, and it is left out of the fit
+    assert main(["analyze", *runs, "--json", "--csv", str(csv), "--plots", str(plots)]) == 1
     out = json.loads(capsys.readouterr().out)
     assert out["summary"]["runs_analysed"] == 2
+    assert out["summary"]["runs_invalid"] == [runs[2]]
     assert out["summary"]["quality_slope"] == pytest.approx(0.7, abs=0.01)
     assert out["summary"]["volume_slope"] == pytest.approx(0.7, abs=0.01)
     assert csv.read_text().count("\n") == 4
     names = {p.name for p in plots.iterdir()}
     assert {"fig9_quality_parity.png", "fig10_volume_parity.png"} <= names
     assert any(n.startswith("force_portion_") for n in names)
-    assert main(["analyze", *runs]) == 0
-    assert "note:" in capsys.readouterr().out
+    assert main(["analyze", *runs[:2]]) == 0
+    assert "note:" not in capsys.readouterr().out
 
 
 def test_fast_wrench_decoding_matches_rosbags(bags):

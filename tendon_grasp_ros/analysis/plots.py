@@ -21,7 +21,7 @@ def _pyplot():
 
 def parity_plot(runs: list[RunAnalysis], path: Path, volume: bool = False) -> Path | None:
     """Measured vs predicted quality (or volume^(1/d)) with the zero-intercept fit."""
-    ok = [r for r in runs if r.ok]
+    ok = [r for r in runs if r.valid]  # an invalid run is no point of the regression
     if len(ok) < 2:
         return None
     if volume:

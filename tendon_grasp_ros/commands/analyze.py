@@ -28,8 +28,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--settle",
         type=float,
-        default=DEFAULT_SETTLE_S,
-        help="seconds dropped at the start of every hold (default %(default)s)",
+        default=None,
+        help="seconds dropped at the start of every hold (default: the bag's rule, else"
+        f" {DEFAULT_SETTLE_S})",
     )
     p.add_argument("--json", action="store_true", help="print JSON")
     p.add_argument("--plots", help="directory for PNG plots")
@@ -38,11 +39,22 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def summarize(rows: list[dict]) -> dict:
-    """Zero-intercept fits over runs given as ``RunAnalysis.as_dict()`` rows."""
+    """Zero-intercept fits over the valid runs given as ``RunAnalysis.as_dict()`` rows;
+    invalid runs are counted and left out."""
     ok = [
-        r for r in rows if r["measured_quality"] is not None and r["predicted_quality"] is not None
+        r
+        for r in rows
+        if r.get("valid", True)
+        and r["measured_quality"] is not None
+        and r["predicted_quality"] is not None
     ]
-    out = {"runs_analysed": len(ok), "runs_given": len(rows), "paper": PAPER}
+    invalid = [r["run"] for r in rows if not r.get("valid", True)]
+    out = {
+        "runs_analysed": len(ok),
+        "runs_given": len(rows),
+        "runs_invalid": invalid,
+        "paper": PAPER,
+    }
     # A run whose predicted set leaves the origin outside (quality 0, a small subset) says
     # nothing about the slope: it is not fitted.
     fit = [r for r in ok if r["predicted_quality"] and r["predicted_volume_root"]]
@@ -65,13 +77,16 @@ def summarize(rows: list[dict]) -> dict:
 
 def run(args: argparse.Namespace) -> int:
     runs = []
+    missing = 0
     for path in args.runs:
         if not Path(path).exists():
             print(f"{path}: no such bag; skipped", file=sys.stderr)
+            missing += 1
             continue
         runs.append(analyze_run(path, args.settle))
     if not runs:
         raise ValueError("none of the given runs exists")
+    status = 0 if all(r.valid for r in runs) and not missing else 1
     rows = [r.as_dict() for r in runs]
     summary = summarize(rows)
     if args.csv:
@@ -103,20 +118,29 @@ def run(args: argparse.Namespace) -> int:
                 {"runs": rows, "summary": summary, "plots": [str(p) for p in plots]}, indent=2
             )
         )
-        return 0 if any(r.ok for r in runs) else 1
+        return status
     print(
-        f"{'run':<36} {'grasp':<9} {'design':<14} {'pred Q':>8} {'meas Q':>8} {'ratio':>6}"
+        f"{'valid':<5} {'run':<36} {'grasp':<9} {'design':<14} {'pred Q':>8} {'meas Q':>8}"
+        f" {'ratio':>6}"
         f" {'pred V^1/d':>10} {'meas V^1/d':>10} {'holds':>5}"
     )
     for r, row in zip(runs, rows):
         fmt = lambda v, w=8: f"{v:>{w}.4f}" if isinstance(v, float) else f"{'-':>{w}}"  # noqa: E731
         print(
-            f"{Path(r.path).name[:36]:<36} {str(row['grasp'])[:9]:<9}"
+            f"{'yes' if r.valid else 'NO':<5} {Path(r.path).name[:36]:<36}"
+            f" {str(row['grasp'])[:9]:<9}"
             f" {str(row['design'])[:14]:<14} {fmt(row['predicted_quality'])}"
             f" {fmt(row['measured_quality'])} {fmt(row['quality_ratio'], 6)}"
             f" {fmt(row['predicted_volume_root'], 10)} {fmt(row['measured_volume_root'], 10)}"
             f" {row['holds_used']:>5}"
         )
+        for reason in row["reasons"]:
+            print(f"    INVALID: {reason}")
+        for hold in row["rejected_holds"]:
+            print(
+                f"    rejected hold: step {hold['step']} attempt {hold['attempt']}: "
+                + "; ".join(hold["reasons"])
+            )
         for note in row["notes"]:
             print(f"    note: {note}")
     if "quality_slope" in summary:
@@ -130,4 +154,10 @@ def run(args: argparse.Namespace) -> int:
         print(summary["regression"])
     for p in plots:
         print(f"plot: {p}")
-    return 0 if any(r.ok for r in runs) else 1
+    if summary["runs_invalid"]:
+        print(
+            f"{len(summary['runs_invalid'])} of {len(rows)} run(s) INVALID: their measured"
+            " quality is not a measurement of the predicted set (reasons above)",
+            file=sys.stderr,
+        )
+    return status

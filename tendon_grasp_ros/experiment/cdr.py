@@ -131,3 +131,46 @@ def wrench_stamped_values(data: bytes) -> tuple[float, ...]:
     offset = 16 + n
     offset += -(offset - 4) % 8
     return struct.unpack_from("<6d", data, offset)
+
+
+def header_stamp_s(data: bytes) -> float:
+    """The header stamp (s) of a CDR message that begins with a ``std_msgs/Header``."""
+    sec, nanosec = _STAMP.unpack_from(data, 4)
+    return sec + nanosec * 1e-9
+
+
+def _skip_string(data: bytes, pos: int) -> int:
+    pos += -(pos - 4) % 4
+    (n,) = _U32.unpack_from(data, pos)
+    return pos + 4 + n
+
+
+def _float64_values(data: bytes, pos: int) -> tuple[tuple[float, ...], int]:
+    pos += -(pos - 4) % 4
+    (count,) = _U32.unpack_from(data, pos)
+    pos += 4
+    if not count:
+        return (), pos
+    pos += -(pos - 4) % 8
+    return struct.unpack_from(f"<{count}d", data, pos), pos + 8 * count
+
+
+def joint_state_values(data: bytes) -> tuple[float, tuple[str, ...], tuple[float, ...]]:
+    """(stamp_s, names, efforts) of a CDR ``sensor_msgs/JointState`` (little endian)."""
+    if data[1] != 1:
+        raise ValueError("not little-endian CDR")
+    stamp = header_stamp_s(data)
+    pos = _skip_string(data, 12)
+    pos += -(pos - 4) % 4
+    (count,) = _U32.unpack_from(data, pos)
+    pos += 4
+    names = []
+    for _ in range(count):
+        pos += -(pos - 4) % 4
+        (n,) = _U32.unpack_from(data, pos)
+        names.append(data[pos + 4 : pos + 3 + n].decode())
+        pos += 4 + n
+    _, pos = _float64_values(data, pos)  # position
+    _, pos = _float64_values(data, pos)  # velocity
+    effort, _ = _float64_values(data, pos)
+    return stamp, tuple(names), effort

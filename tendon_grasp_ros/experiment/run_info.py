@@ -7,7 +7,10 @@ A trial bag carries, as MCAP metadata records:
   subspace and the torque-scaling length), written when the trial starts;
 * ``tendon_grasp_ros.plan`` — key ``json``: the trial plan, steps in the order run;
 * ``tendon_grasp_ros.result`` — key ``json``: the measured quality at the end (absent if
-  the run was interrupted).
+  the run was interrupted);
+* ``tendon_grasp_ros.hold_rules`` — key ``json``: the rules a hold had to meet to count
+  (:class:`~tendon_grasp_ros.analysis.hold_validation.HoldRules`), so an offline analysis
+  judges the holds as the trial did.
 
 Phase markers are ``std_msgs/String`` messages on ``/experiment/phase`` whose ``data`` is
 a JSON object ``{"step": k, "phase": "ramp_up" | "hold" | "ramp_down" | "idle" |
@@ -28,8 +31,11 @@ import numpy as np
 PREDICTION_RECORD = "tendon_grasp_ros.prediction"
 PLAN_RECORD = "tendon_grasp_ros.plan"
 RESULT_RECORD = "tendon_grasp_ros.result"
+RULES_RECORD = "tendon_grasp_ros.hold_rules"
 PHASE_TOPIC = "/experiment/phase"
 WRENCH_TOPIC = "/jr3/wrench"
+SATURATED_TOPIC = "/jr3/wrench_saturated"
+TENSION_TOPIC = "/tendons/tension"
 PHASES = ("ramp_up", "hold", "ramp_down", "idle", "paused", "done", "aborted")
 
 
