@@ -23,6 +23,54 @@ class ReplayItem:
     log_time_ns: int
 
 
+#: Damage statements quoted in one refusal; the rest are counted.
+_QUOTED = 3
+
+
+def _quote(statements: list[str]) -> str:
+    shown = "; ".join(s.replace("\n", " ") for s in statements[:_QUOTED])
+    more = len(statements) - _QUOTED
+    return shown + (f"; and {more} more" if more > 0 else "")
+
+
+def replay_check(bag: BagData, topics: list[str] | None = None) -> list[str]:
+    """Refuse a bag that cannot be replayed as recorded; the warnings of one that can.
+
+    A corrupt or unreadable bag, or one with no message on the chosen ``topics`` (default
+    all), raises; a truncated bag is replayed up to its cut, with a warning.
+
+    Raises
+    ------
+    ValueError : one line saying what is wrong and what to do.
+    """
+    unreadable = [c for c in bag.corrupt_chunks if c.kind == "file"]
+    if unreadable and len(unreadable) == len(bag.files):
+        raise ValueError(f"{bag.path}: not a readable bag: {_quote(bag.damage)}")
+    if bag.corrupt_chunks:
+        raise ValueError(
+            f"{bag.path}: damaged bag, not replayed: {_quote(bag.damage)}. "
+            f"`tendon-grasp repair {bag.path} --out DIR` salvages every readable chunk into a "
+            "new bag (the original is left untouched); replay that one"
+        )
+    chosen = sorted(bag.topics) if not topics else list(topics)
+    missing = [t for t in chosen if t not in bag.topics]
+    if missing:
+        raise ValueError(f"{bag.path}: no topic(s) {missing}; the bag has {sorted(bag.topics)}")
+    if not any(bag.messages.get(t) for t in chosen):
+        if bag.truncated:
+            why = f"it was cut before its first message ({_quote(bag.damage)})"
+        elif not bag.topics:
+            why = "it holds no topics"
+        elif topics:
+            why = f"no message on {chosen}"
+        else:
+            why = "it holds no messages"
+        raise ValueError(f"{bag.path}: nothing to replay: {why}")
+    if bag.truncated:
+        return [f"{bag.path}: truncated bag, replayed up to the cut: {_quote(bag.damage)}"]
+    return []
+
+
 def replay_schedule(
     bag: BagData,
     rate: float = 1.0,

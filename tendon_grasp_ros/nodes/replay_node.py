@@ -3,6 +3,9 @@
 Parameters: ``bag`` (directory or .mcap), ``rate`` (1.0 = recorded speed), ``loop``,
 ``start_offset_s``, ``topics`` (empty = all), ``exit_when_done``, ``wait_for_subscribers_s``
 (wait up to this long for a subscriber on every topic before starting; 0 = start at once).
+
+A damaged, unreadable or empty bag is refused before anything is published: one line on
+stderr and exit status 2. A truncated bag is replayed up to its cut, with a warning.
 """
 
 from __future__ import annotations
@@ -18,7 +21,7 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from ..analysis.bag_reader import read_bag
-from ..analysis.replay import loop_schedule, replay_schedule
+from ..analysis.replay import loop_schedule, replay_check, replay_schedule
 from ..experiment.qos import parse_qos_yaml
 from . import ros_common as rc
 
@@ -61,12 +64,18 @@ class BagReplay(Node):
             raise ValueError("parameter 'bag' is empty: give a bag directory or .mcap file")
         topics = [t for t in self.get_parameter("topics").value if t]
         bag = read_bag(path)
+        for warning in replay_check(bag, topics):
+            self.get_logger().warning(warning)
         self.items = replay_schedule(
             bag,
             float(self.get_parameter("rate").value),
             float(self.get_parameter("start_offset_s").value),
             topics,
         )
+        if not self.items:
+            raise ValueError(
+                f"{path}: nothing to replay: start_offset_s is past the end of the recording"
+            )
         used = sorted({i.topic for i in self.items})
         self.pubs = {
             t: self.create_publisher(
@@ -113,7 +122,7 @@ def main(args: list[str] | None = None) -> None:
             rclpy.spin_once(node, timeout_sec=0.1)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
-    except (ValueError, FileNotFoundError) as err:
+    except (ValueError, OSError) as err:
         print(f"replay_node: error: {err}", file=sys.stderr)
         raise SystemExit(2) from None
     finally:
