@@ -80,12 +80,17 @@ class HoldRules:
 
 
 def rate_hz(stamps_s: np.ndarray) -> float | None:
-    """A stream's rate from the median interval of its stamps (None with < 3 samples)."""
+    """A stream's mean rate over its stamps (None with < 3 samples).
+
+    The mean, not the median interval: a stream that skips samples regularly (telemetry
+    and control at the same nominal rate beat against each other, so the controller
+    publishes a new tension at about 80 % of its ticks) promises only what it delivers on
+    average, and a hold is judged against that."""
     stamps_s = np.asarray(stamps_s, dtype=float)
     if stamps_s.size < 3:
         return None
-    dt = float(np.median(np.diff(stamps_s)))
-    return 1.0 / dt if dt > 0 else None
+    span = float(stamps_s.max() - stamps_s.min())
+    return (stamps_s.size - 1) / span if span > 0 else None
 
 
 def check_hold(

@@ -201,9 +201,17 @@ def run(args: argparse.Namespace) -> int:
     todo: list[tuple[int, str, TrialRequest]] = []
     for k, (design, grasp) in enumerate(tests):
         name = f"{design}__{grasp}"
-        if (out / name / "result.json").exists():
-            print(f"[{k + 1}/{len(tests)}] {name}: already recorded", file=sys.stderr)
-            continue
+        done = out / name / "result.json"
+        if done.exists():
+            if json.loads(done.read_text()).get("valid"):
+                print(f"[{k + 1}/{len(tests)}] {name}: already recorded", file=sys.stderr)
+                continue
+            kept = _set_aside(out / name)
+            print(
+                f"[{k + 1}/{len(tests)}] {name}: the recorded run is invalid (kept as"
+                f" {kept.name}); running it again",
+                file=sys.stderr,
+            )
         todo.append(
             (
                 k,
@@ -230,9 +238,10 @@ def run(args: argparse.Namespace) -> int:
             return
         steps = result.get("steps_planned", 0)
         sim_s += steps * sum(args.phases)
+        verdict = "" if result.get("valid") else " INVALID: " + "; ".join(result["reasons"])
         print(
             f"[{k + 1}/{len(tests)}] {name}: {steps} steps in {seconds:.0f} s, quality"
-            f" {result['measured_quality']} / {result['predicted_quality']}",
+            f" {result['measured_quality']} / {result['predicted_quality']}{verdict}",
             file=sys.stderr,
         )
 
@@ -265,6 +274,7 @@ def run(args: argparse.Namespace) -> int:
             print(
                 f"{Path(d['run']).name:<36} predicted {d['predicted_quality']!s:>8.8}"
                 f"  measured {d['measured_quality']!s:>8.8}"
+                + ("" if d.get("valid") else "  INVALID: " + "; ".join(d.get("reasons", [])))
             )
         if "quality_slope" in summary:
             print(
@@ -275,4 +285,19 @@ def run(args: argparse.Namespace) -> int:
         elif "regression" in summary:
             print(summary["regression"])
         print(f"wall time {wall:.0f} s; bags in {out}")
+    if summary["runs_invalid"]:
+        print(
+            f"{len(summary['runs_invalid'])} test(s) INVALID, left out of the regressions;"
+            " rerun the campaign to run them again",
+            file=sys.stderr,
+        )
     return 0 if summary["runs_analysed"] == len(tests) else 1
+
+
+def _set_aside(bag: Path) -> Path:
+    """Rename an invalid test's bag to ``<name>.invalid-<k>`` (kept, never deleted)."""
+    k = 1
+    while (target := bag.with_name(f"{bag.name}.invalid-{k}")).exists():
+        k += 1
+    bag.rename(target)
+    return target

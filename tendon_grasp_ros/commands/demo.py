@@ -84,7 +84,7 @@ def run(args: argparse.Namespace) -> int:
     bar.n = 100
     bar.close()
     print_result(result)
-    return 0 if result.get("measured_quality") is not None else 1
+    return 0 if result.get("valid") else 1
 
 
 def print_result(r: dict) -> None:
@@ -95,6 +95,10 @@ def print_result(r: dict) -> None:
         f"grasp {r['grasp']}, design {r['design']}: {r['holds_used']} of"
         f" {r['steps_planned']} steps measured ({r['state']})"
     )
+    if not r.get("valid"):
+        print("  INVALID RESULT: the measured quality below is not a measurement of the set")
+        for reason in r.get("reasons", []):
+            print(f"  reason: {reason}")
     print(
         f"  predicted quality {fmt(r['predicted_quality'])} N"
         f"   measured {fmt(r['measured_quality'])} N   ratio {fmt(r['quality_ratio'])}"
@@ -103,6 +107,11 @@ def print_result(r: dict) -> None:
         f"  predicted volume^(1/{r['dimension']}) {fmt(r['predicted_volume_root'])} N"
         f"   measured {fmt(r['measured_volume_root'])} N"
     )
+    for hold in r.get("rejected_holds", []):
+        print(
+            f"  rejected hold: step {hold['step']} attempt {hold['attempt']}: "
+            + "; ".join(hold["reasons"])
+        )
     for note in r.get("notes", []):
         print(f"  note: {note}")
     print(f"  bag: {r['bag']}")

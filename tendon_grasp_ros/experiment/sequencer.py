@@ -25,6 +25,8 @@ once its data is in; a rejected hold is run again up to ``max_retries`` times, t
 
 from __future__ import annotations
 
+import dataclasses
+import json
 import logging
 import math
 from collections import deque
@@ -34,6 +36,7 @@ from typing import Any, ClassVar
 import numpy as np
 
 from ..analysis.hold_validation import HoldRules, check_hold, rate_hz
+from .run_info import phase_marker
 from .runner import Tick, TrialRunner
 
 STAGES = (
@@ -51,17 +54,28 @@ STAGES = (
 SUPERVISED = ("enabling", "settling", "taring", "running")
 #: Enable and tare requests unanswered for this long (s) abort the trial.
 REQUEST_TIMEOUT_S = 10.0
+#: Graph problems that refuse a start at once (others may resolve as nodes come up).
+FATAL_GRAPH_PROBLEMS = ("more than one", "rig id")
 #: Stamps kept for the stream rates.
 RATE_SAMPLES = 400
 
 
 @dataclass(frozen=True)
 class SupervisionRules:
-    """What the sequencer requires of the rig while a trial runs (times in s)."""
+    """What the sequencer requires of the rig while a trial runs (times in s).
+
+    ``liveness_periods`` (20: 0.2 s at 100 Hz): four times the controller's own 50 ms
+    stale-telemetry trip, so a rig that the controller still finds healthy is never called
+    dead, while a stopped stream ends the trial within a fraction of a hold.
+    ``min_controller_rate_fraction`` (0.5): the 100 Hz loop of the simulated rig runs at
+    about 80 Hz at twice real time on two cores (missed periods are skipped, not caught up)
+    and still tracks every hold; below half its rate the loop is starved. The holds'
+    tracking check is what judges the tracking itself.
+    """
 
     control_rate_hz: float = 100.0
     liveness_periods: float = 20.0
-    min_controller_rate_fraction: float = 0.8
+    min_controller_rate_fraction: float = 0.5
     rate_window_s: float = 1.0
     saturation_abort_s: float = 0.1
     settle_s: float = 1.0
@@ -161,9 +175,10 @@ class TrialSequencer:
         self._requests: list[str] = []
         self._finish_now = False
         self._terminal_at: float | None = None
+        self._marked_abort = False
         # what the rig reported, on the engine's clock
         self._graph: list[str] | None = None if require_rig else []
-        self._graph_ok_since: float | None = None
+        self._graph_ok_since: float | None = None if require_rig else -math.inf
         self._controller: dict[str, Any] | None = None
         self._seen_enabled = False
         self._enable_confirmed = False
@@ -328,7 +343,23 @@ class TrialSequencer:
             self._enter("done" if ok else "aborted", now_s)
         if self.stage in ("done", "aborted"):
             finished = True
+        tick = self._mark_reasons(now_s, tick, finished)
         return SequencerTick(tick, tuple(self._requests), finished)
+
+    def _mark_reasons(self, now_s: float, tick: Tick, finished: bool) -> Tick:
+        """The ``aborted`` marker carries the reasons; a trial that ends aborted before the
+        plan ran gets one too."""
+        if not self.reasons:
+            return tick
+        marker = tick.marker
+        if marker is None and finished and not self._marked_abort:
+            marker = phase_marker(-1, "aborted", t_s=now_s)
+        if marker is None or '"aborted"' not in marker:
+            return tick
+        self._marked_abort = True
+        data = json.loads(marker)
+        data["reasons"] = list(self.reasons)
+        return dataclasses.replace(tick, marker=json.dumps(data), phase="aborted")
 
     @property
     def state(self) -> str:
@@ -367,7 +398,7 @@ class TrialSequencer:
         problems = self._graph
         if problems is None:
             problems = ["no graph check yet"]
-        extra = [p for p in problems if p.startswith("more than one")]
+        extra = [p for p in problems if p.startswith(FATAL_GRAPH_PROBLEMS)]
         if extra:
             self.abort(now_s, "start refused: " + "; ".join(extra))
             return

@@ -7,6 +7,7 @@ script can run the same trial logic with any transport.
 from __future__ import annotations
 
 import json
+import logging
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -15,18 +16,22 @@ from typing import Any
 import yaml
 
 from .. import __version__
+from ..analysis.hold_validation import HoldRules
 from ..study import evaluate_design, load_study
 from .plan import TrialPlan, informative_pairs, plan_from_study
 from .recorder import BagRecorder
-from .run_info import PLAN_RECORD, PREDICTION_RECORD, Prediction
+from .run_info import PLAN_RECORD, PREDICTION_RECORD, RULES_RECORD, Prediction
 from .runner import TrialRunner
+from .sequencer import SupervisionRules, TrialSequencer
 
 SUBSETS = ("informative", "first", "random")
 
 
 @dataclass
 class TrialSettings:
-    """What a trial runs: the study, its grasp and design, phase timing, the subset."""
+    """What a trial runs: the study, its grasp and design, phase timing, the subset, and the
+    rules that decide whether its result can be trusted (defaults from :class:`HoldRules`
+    and :class:`SupervisionRules`, where each is explained)."""
 
     study: str = ""
     grasp: str = "grasp_1"
@@ -41,8 +46,40 @@ class TrialSettings:
     shuffle_seed: int = -1  # < 0: plan order (finger 1 major); random subsets need one
     output_dir: str = "runs"
     bag_name: str = ""  # empty: <time>_<grasp>_<design>
-    settle_s: float = 0.3
+    settle_s: float = HoldRules.settle_s  # dropped at the start of each hold (s)
+    pretension_settle_s: float = SupervisionRules.settle_s  # at the pretension before taring
+    rig_id: str = ""  # the rig to run on; empty: the one rig on the graph, whatever its id
+    tension_tolerance_n: float = HoldRules.tension_tolerance_n
+    tension_tolerance_fraction: float = HoldRules.tension_tolerance_fraction
+    min_sample_fraction: float = HoldRules.min_sample_fraction
+    min_valid_hold_fraction: float = HoldRules.min_valid_fraction
+    max_hold_retries: int = HoldRules.max_retries
+    liveness_periods: float = SupervisionRules.liveness_periods
+    min_controller_rate_fraction: float = SupervisionRules.min_controller_rate_fraction
+    saturation_abort_s: float = SupervisionRules.saturation_abort_s
+    rig_wait_s: float = SupervisionRules.rig_wait_s
     extra: dict[str, Any] = field(default_factory=dict)
+
+    def hold_rules(self) -> HoldRules:
+        return HoldRules(
+            settle_s=self.settle_s,
+            tension_tolerance_n=self.tension_tolerance_n,
+            tension_tolerance_fraction=self.tension_tolerance_fraction,
+            min_sample_fraction=self.min_sample_fraction,
+            min_valid_fraction=self.min_valid_hold_fraction,
+            max_retries=self.max_hold_retries,
+        )
+
+    def supervision_rules(self, control_rate_hz: float, tail_s: float) -> SupervisionRules:
+        return SupervisionRules(
+            control_rate_hz=control_rate_hz,
+            liveness_periods=self.liveness_periods,
+            min_controller_rate_fraction=self.min_controller_rate_fraction,
+            saturation_abort_s=self.saturation_abort_s,
+            settle_s=self.pretension_settle_s,
+            tail_s=tail_s,
+            rig_wait_s=self.rig_wait_s,
+        )
 
 
 class TrialSession:
@@ -79,6 +116,7 @@ class TrialSession:
             shuffle_seed=None if s.shuffle_seed < 0 else s.shuffle_seed,
         )
         self.runner = TrialRunner(self.plan)
+        self.hold_rules = s.hold_rules()
         name = s.bag_name or time.strftime("%Y%m%d_%H%M%S") + f"_{s.grasp}_{design.name}"
         self.bag_dir = Path(s.output_dir) / name
         config = {
@@ -97,20 +135,49 @@ class TrialSession:
         self.recorder = BagRecorder(self.bag_dir, config=yaml.safe_dump(config, sort_keys=False))
         self.recorder.add_metadata(PREDICTION_RECORD, self.prediction.to_record())
         self.recorder.add_metadata(PLAN_RECORD, {"json": self.plan.to_json()})
+        self.recorder.add_metadata(RULES_RECORD, {"json": json.dumps(self.hold_rules.as_dict())})
         self.recorder.flush()
 
-    def finish(self) -> dict[str, Any]:
-        """Close the bag and analyse it as offline analysis would; the result is also
+    def sequencer(
+        self,
+        control_rate_hz: float,
+        tail_s: float,
+        *,
+        require_rig: bool,
+        logger: logging.Logger | None = None,
+    ) -> TrialSequencer:
+        """The trial's sequencer over this session's runner and rules."""
+        return TrialSequencer(
+            self.runner,
+            self.hold_rules,
+            self.settings.supervision_rules(control_rate_hz, tail_s),
+            require_rig=require_rig,
+            logger=logger,
+        )
+
+    def finish(self, sequence: dict[str, Any]) -> dict[str, Any]:
+        """Close the bag and analyse it as offline analysis would; ``sequence`` is the
+        sequencer's :meth:`~TrialSequencer.summary`. The result is valid only when both the
+        trial ran to its end undisturbed and the bag's analysis finds it valid; it is also
         written to ``result.json`` in the bag directory."""
         from ..analysis.run_analysis import analyze_run
 
         self.recorder.close()
-        run = analyze_run(self.bag_dir, self.settings.settle_s)
-        result = dict(
-            run.as_dict(),
-            state=self.runner.state,
+        run = analyze_run(self.bag_dir)
+        result = run.as_dict()
+        reasons = list(sequence.get("abort_reasons", []))
+        if sequence.get("state") != "done" and not reasons:
+            reasons.append(f"the trial ended {sequence.get('state')}")
+        reasons += [r for r in result["reasons"] if r not in reasons]
+        result.update(
+            valid=not reasons and run.valid,
+            reasons=reasons,
+            state=sequence.get("state"),
             bag=str(self.bag_dir),
             steps_planned=len(self.plan.steps),
+            online_rejected_holds=sequence.get("rejected_holds", []),
+            retries=sequence.get("retries", 0),
+            rig_id=sequence.get("rig_id"),
         )
         (self.bag_dir / "result.json").write_text(json.dumps(result, indent=1))
         return result

@@ -1,37 +1,46 @@
 """Experiment node: runs a grasp trial on the rig and records everything to one bag.
 
+A thin adapter over :class:`~tendon_grasp_ros.experiment.sequencer.TrialSequencer`, the one
+sequencer both trial engines use: it feeds it the time and what the rig reports (the
+controller's latched state, the tension and JR3 streams, the graph of the rig's nodes) and
+carries out what it asks (enable the controller, tare the JR3, publish set-points).
+
 Publishes ``/tendons/setpoint`` (JointState, effort N) at 100 Hz, ``/experiment/phase``
 (String, JSON phase markers) and ``/experiment/progress`` (String, JSON); services
-``~/start`` (Trigger), ``~/pause`` (SetBool: true pauses, false resumes), ``~/abort``
-(Trigger). With ``autostart`` it enables the tension controller and starts by itself; with
-``exit_when_done`` it exits after the trial, printing ``RESULT {json}`` on stdout.
+``~/start`` (Trigger: enable, settle, tare, run), ``~/pause`` (SetBool: true pauses, false
+resumes), ``~/abort`` (Trigger). With ``autostart`` it starts by itself; with
+``exit_when_done`` it exits after the trial, printing ``RESULT {json}`` on stdout, with exit
+status 0 only when the result is valid.
 """
 
 from __future__ import annotations
 
 import json
 import sys
+import time
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import WrenchStamped
+from rclpy.clock import Clock, ClockType
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, String
 from std_srvs.srv import SetBool, Trigger
 from visualization_msgs.msg import MarkerArray
 
+from ..experiment.cdr import header_stamp_s, joint_state_values
+from ..experiment.sequencer import SUPERVISED
 from ..experiment.session import TrialSession, TrialSettings
 from . import ros_common as rc
 
 RATE_HZ = 100.0
 TAIL_S = 0.3  # recording goes on this long after the last phase
 EVENT_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
-LATCHED = QoSProfile(
-    depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL
-)
+#: Latched topics of the rig: the last state reaches a late subscriber.
+STATE_TOPICS = ("/tension_controller/state", "/jr3_node/state")
 STREAMS = {
     "/tendons/setpoint": JointState,
     "/tendons/tension": JointState,
@@ -44,6 +53,47 @@ STREAMS = {
     "/jr3_node/state": String,
     "/experiment/phase": String,
     "/experiment/progress": String,
+}
+#: One publisher each: the rig's streams and states.
+RIG_TOPICS = (
+    "/tendons/tension",
+    "/tendons/motor_command",
+    "/tendons/controller_state",
+    "/jr3/wrench",
+    *STATE_TOPICS,
+)
+#: One server each.
+RIG_SERVICES = (
+    "/tension_controller/enable",
+    "/tension_controller/emergency_stop",
+    "/jr3_node/bias",
+)
+DESCRIPTIONS = {
+    "study": "study YAML; empty: the package's config/study.yaml",
+    "grasp": "grasp of the study",
+    "design": "design of the study; empty: the study's selected design",
+    "pretension_n": "tension of every tendon between steps (N)",
+    "ramp_up_s": "ramp from the pretension to a vertex's tensions (s)",
+    "hold_s": "hold at a vertex's tensions (s)",
+    "ramp_down_s": "ramp back to the pretension (s)",
+    "rest_s": "rest at the pretension after each step (s)",
+    "max_steps": "steps of a quick subset; 0: every vertex pair",
+    "subset": "with max_steps: informative | first | random",
+    "shuffle_seed": "seed of a random subset or order; < 0: plan order",
+    "output_dir": "directory of the bags",
+    "bag_name": "bag name; empty: <time>_<grasp>_<design>",
+    "settle_s": "start of each hold not analysed: the tensions settle (s)",
+    "pretension_settle_s": "at the pretension this long before the JR3 is tared (s)",
+    "rig_id": "rig to run on (the rig nodes' rig_id); empty: the one rig on the graph",
+    "tension_tolerance_n": "a hold counts if each tendon's RMS error <= this (N) ...",
+    "tension_tolerance_fraction": "... plus this fraction of its set-point",
+    "min_sample_fraction": "a hold needs this fraction of the tension and JR3 samples",
+    "min_valid_hold_fraction": "a run needs valid holds for this fraction of its steps",
+    "max_hold_retries": "a step with a rejected hold is run again this often",
+    "liveness_periods": "no tension or JR3 sample for this many control periods aborts",
+    "min_controller_rate_fraction": "the controller below this fraction of its rate aborts",
+    "saturation_abort_s": "JR3 saturated this long aborts (shorter: the hold is rejected)",
+    "rig_wait_s": "the rig must come up within this long after the start (s)",
 }
 
 
@@ -61,16 +111,20 @@ def theory_topics(grasp: str) -> dict[str, type]:
     return topics
 
 
-def tick_messages(tick, names, now_s: float, ticks: int, steps: int):
-    """The messages of one runner tick: the set-point JointState, the phase marker (String
-    or None) and, on a marker or every tenth tick, the progress (String of JSON, or None)."""
+def is_latched(topic: str) -> bool:
+    return topic.startswith("/theory/") or topic in STATE_TOPICS
+
+
+def tick_messages(tick, names, now_s: float, ticks: int, steps: int, state: str | None = None):
+    """The messages of one tick: the set-point JointState, the phase marker (String or
+    None) and, on a marker or every tenth tick, the progress (String of JSON, or None)."""
     sp = rc.joint_state(names, tick.setpoints_n, now_s)
     marker = String(data=tick.marker) if tick.marker else None
     progress = None
     if tick.marker or ticks % 10 == 0:
         info = {
             "progress": tick.progress,
-            "state": tick.state,
+            "state": state or tick.state,
             "phase": tick.phase,
             "step": tick.step,
             "steps": steps,
@@ -80,40 +134,56 @@ def tick_messages(tick, names, now_s: float, ticks: int, steps: int):
 
 
 class ExperimentNode(Node):
-    """Walks the trial plan at 100 Hz and records the rig's topics to one bag."""
+    """Walks the trial plan at 100 Hz, supervises the rig, records its topics to one bag."""
 
     def __init__(self) -> None:
         super().__init__("experiment_node")
         defaults = TrialSettings()
         params = [
-            rc.Param(k, v, f"trial setting {k}")
+            rc.Param(k, v, DESCRIPTIONS.get(k, k))
             for k, v in defaults.__dict__.items()
             if k != "extra"
         ]
         params += [
-            rc.Param("autostart", False, "enable the controller and start by itself"),
+            rc.Param("autostart", False, "start by itself (as ~/start)"),
             rc.Param("exit_when_done", False, "exit after the trial"),
             rc.Param("progress_stdout", False, "print progress lines on stdout"),
             rc.Param(
-                "pretension_settle_s",
-                1.0,
-                "hold the pretension this long before taring the JR3 and starting (s)",
-                0.0,
+                "liveness_wall_s",
+                0.5,
+                "no rig sample for this long in wall time (a stopped rig or clock) ends the"
+                " trial at once (s)",
+                0.05,
                 60.0,
             ),
         ]
-        p = rc.declare(self, params)
-        self.opts = p
+        p = self.opts = rc.declare(self, params)
         self.session = TrialSession(
             TrialSettings(**{k: p[k] for k in defaults.__dict__ if k != "extra"})
         )
-        self.runner, plan = self.session.runner, self.session.plan
+        plan = self.session.plan
+        self.seq = self.session.sequencer(
+            RATE_HZ, TAIL_S, require_rig=True, logger=rc.std_logger(self)
+        )
         self.names = list(plan.tendon_names)
+        self._tension_index: tuple[tuple[str, ...], list[int]] | None = None
+        self.wall_seen = {"tension": -1.0, "wrench": -1.0}
+        self.rig_states: dict[str, dict | None] = {"tension_controller": None, "jr3_node": None}
+        self.finished: dict | None = None
+        self.ticks = 0
         rec = self.session.recorder
         self.subs = []
         topics = dict(STREAMS, **theory_topics(p["grasp"]))
+        watch = {
+            "/tendons/tension": self._on_tension,
+            "/jr3/wrench": self._on_wrench,
+            "/jr3/wrench_saturated": self._on_saturated,
+            "/tendons/controller_state": self._on_cycle,
+            "/tension_controller/state": self._on_controller_state,
+            "/jr3_node/state": self._on_jr3_state,
+        }
         for topic, msg_type in topics.items():
-            latched = topic.startswith("/theory/")
+            latched = is_latched(topic)
             rec.add_topic(
                 topic,
                 f"{msg_type.__module__.split('.')[0]}/msg/{msg_type.__name__}",
@@ -123,8 +193,8 @@ class ExperimentNode(Node):
                 self.create_subscription(
                     msg_type,
                     topic,
-                    self._recorder_for(topic),
-                    LATCHED if latched else EVENT_QOS,
+                    self._recorder_for(topic, watch.get(topic)),
+                    rc.LATCHED_QOS if latched else EVENT_QOS,
                     raw=True,
                 )
             )
@@ -136,13 +206,14 @@ class ExperimentNode(Node):
         self.create_service(Trigger, "~/abort", self._on_abort)
         self.enable = self.create_client(SetBool, "/tension_controller/enable")
         self.tare = self.create_client(Trigger, "/jr3_node/bias")
-        self.enable_future = None
-        self.tare_future = None
-        self.enabled_at_s: float | None = None
-        self.finished = None
-        self.done_at_s: float | None = None
-        self.ticks = 0
-        self.create_timer(1.0 / RATE_HZ, self._tick)
+        self._loop_timers = [self.create_timer(1.0 / RATE_HZ, self._tick)]
+        # The graph and the wall-clock watchdog run on the steady clock: a rig whose
+        # simulated clock stopped must still be noticed.
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self._loop_timers.append(self.create_timer(0.5, self._check_graph, clock=steady))
+        self._loop_timers.append(self.create_timer(0.1, self._watchdog, clock=steady))
+        # (on simulated time the clock reads 0 until /clock arrives: start on the first tick)
+        self._autostart = p["autostart"]
         self.get_logger().info(
             f"trial of {len(plan.steps)} steps, {plan.duration_s:.0f} s;"
             f" recording to {self.session.bag_dir}"
@@ -151,74 +222,186 @@ class ExperimentNode(Node):
     def now_s(self) -> float:
         return self.get_clock().now().nanoseconds * 1e-9
 
-    def _recorder_for(self, topic: str):
+    # -- what the rig reports ---------------------------------------------------------------
+    def _recorder_for(self, topic: str, watch=None):
+        rec = self.session.recorder
+
         def record(data: bytes) -> None:
             if self.finished is None:
-                self.session.recorder.write(topic, data, self.get_clock().now().nanoseconds)
+                rec.write(topic, data, self.get_clock().now().nanoseconds)
+                if watch is not None:
+                    watch(data)
 
         return record
 
+    def _on_tension(self, data: bytes) -> None:
+        self.wall_seen["tension"] = time.monotonic()
+        stamp, names, effort = joint_state_values(data)
+        if self._tension_index is None or self._tension_index[0] != names:
+            pos = {n: k for k, n in enumerate(names)}
+            if not all(n in pos for n in self.names) or len(effort) != len(names):
+                return
+            self._tension_index = (names, [pos[n] for n in self.names])
+        index = self._tension_index[1]
+        self.seq.on_tension(self.now_s(), stamp, [effort[k] for k in index])
+
+    def _on_wrench(self, data: bytes) -> None:
+        self.wall_seen["wrench"] = time.monotonic()
+        self.seq.on_wrench(self.now_s(), header_stamp_s(data))
+
+    def _on_saturated(self, data: bytes) -> None:
+        self.wall_seen["wrench"] = time.monotonic()
+        self.seq.on_saturated(self.now_s(), header_stamp_s(data))
+
+    def _on_cycle(self, _data: bytes) -> None:
+        self.seq.on_controller_cycle(self.now_s())
+
+    def _on_controller_state(self, data: bytes) -> None:
+        state = _json_state(data)
+        if state is not None:
+            self.rig_states["tension_controller"] = state
+            self.seq.on_controller_state(self.now_s(), state)
+
+    def _on_jr3_state(self, data: bytes) -> None:
+        state = _json_state(data)
+        if state is not None:
+            self.rig_states["jr3_node"] = state
+
+    def _check_graph(self) -> None:
+        """Exactly one publisher of each rig stream, one server of each rig service, one
+        node publishing set-points (this one), and one rig identity."""
+        if self.finished is not None or self.now_s() <= 0:
+            return  # (no simulated time yet)
+        problems: list[str] = []
+        for topic in RIG_TOPICS:
+            nodes = sorted(
+                f"{i.node_namespace.rstrip('/')}/{i.node_name}"
+                for i in self.get_publishers_info_by_topic(topic)
+            )
+            if not nodes:
+                problems.append(f"no publisher of {topic}")
+            elif len(nodes) > 1:
+                problems.append(f"more than one publisher of {topic}: {', '.join(nodes)}")
+        me = self.get_fully_qualified_name()
+        others = sorted(
+            name
+            for i in self.get_publishers_info_by_topic("/tendons/setpoint")
+            if (name := f"{i.node_namespace.rstrip('/')}/{i.node_name}") != me
+        )
+        if others:
+            problems.append(
+                f"more than one publisher of /tendons/setpoint: {', '.join([me, *others])}"
+            )
+        for service in RIG_SERVICES:
+            count = self.count_services(service)
+            if count == 0:
+                problems.append(f"no server of {service}")
+            elif count > 1:
+                problems.append(
+                    f"more than one server of {service} ({count}): nodes"
+                    f" {', '.join(self._servers_of(service))}"
+                )
+        if self.get_parameter("use_sim_time").value:
+            clocks = self.count_publishers("/clock")
+            if clocks > 1:
+                problems.append(f"more than one publisher of /clock ({clocks})")
+        rig_id = self._rig_id(problems)
+        self.seq.on_graph(self.now_s(), problems, rig_id)
+
+    def _servers_of(self, service: str) -> list[str]:
+        out = []
+        for name, ns in self.get_node_names_and_namespaces():
+            try:
+                services = self.get_service_names_and_types_by_node(name, ns)
+            except Exception:  # the node left meanwhile
+                continue
+            if any(s == service for s, _ in services):
+                out.append(f"{ns.rstrip('/')}/{name}")
+        return sorted(out)
+
+    def _rig_id(self, problems: list[str]) -> str | None:
+        """The rig id both rig nodes report; a mismatch (or a foreign rig) is a problem."""
+        ids = {
+            node: state.get("rig_id")
+            for node, state in self.rig_states.items()
+            if state is not None
+        }
+        found = set(ids.values())
+        want = self.opts["rig_id"]
+        if len(found) > 1:
+            problems.append(f"rig id mismatch between the rig's nodes: {ids}")
+        elif want and found and found != {want}:
+            problems.append(f"rig id {found.pop()} is not the configured rig_id {want}")
+        return next(iter(found), None) if len(found) == 1 else None
+
+    def _watchdog(self) -> None:
+        """Wall-clock liveness: with the rig gone the simulated clock stops too, and so would
+        every check on it; end the trial at once."""
+        if self.finished is not None or self.seq.stage not in SUPERVISED:
+            return
+        now = time.monotonic()
+        for what, seen in self.wall_seen.items():
+            if seen > 0 and now - seen > self.opts["liveness_wall_s"]:
+                self.seq.abort(
+                    self.now_s(),
+                    f"no {what} sample for {now - seen:.2f} s of wall time (the rig stopped)",
+                    at_once=True,
+                )
+                self._tick()
+                return
+
+    # -- services ---------------------------------------------------------------------------
     def _on_start(self, _req, res):
         try:
-            self.runner.start(self.now_s())
-            res.success, res.message = True, "trial started"
+            self.seq.start(self.now_s())
+            res.success, res.message = True, "trial starting: enable, settle, tare, run"
         except RuntimeError as err:
             res.success, res.message = False, str(err)
         return res
 
     def _on_pause(self, req, res):
         try:
-            (self.runner.pause if req.data else self.runner.resume)(self.now_s())
+            (self.seq.pause if req.data else self.seq.resume)(self.now_s())
             res.success, res.message = True, "paused" if req.data else "resumed"
         except RuntimeError as err:
             res.success, res.message = False, str(err)
         return res
 
     def _on_abort(self, _req, res):
-        self.runner.abort(self.now_s())
+        if self.seq.finished:
+            res.success, res.message = False, f"the trial has already ended ({self.seq.stage})"
+            return res
+        self.seq.abort(self.now_s(), "aborted by the operator (~/abort)")
         res.success, res.message = True, "aborting: ramping every tendon to the pretension"
         return res
 
-    def _autostart(self) -> None:
-        """Enable the controller, settle at the pretension, tare the JR3 there, start.
+    def _request(self, what: str) -> None:
+        client, request, report = {
+            "enable": (self.enable, SetBool.Request(data=True), self.seq.on_enable_result),
+            "tare": (self.tare, Trigger.Request(), self.seq.on_tare_result),
+        }[what]
 
-        Taring at the pretension makes the measured wrench of each step the wrench of its
-        vertex alone, as predicted (the pretension is added on top of every vertex).
-        """
-        if self.enable_future is None:
-            if self.enable.service_is_ready() and self.count_publishers("/tendons/tension"):
-                self.enable_future = self.enable.call_async(SetBool.Request(data=True))
-            return
-        if self.enabled_at_s is None:
-            if self.enable_future.done():
-                result = self.enable_future.result()
-                if result is not None and result.success:
-                    self.enabled_at_s = self.now_s()
-                else:
-                    self.get_logger().warning(f"enable refused: {result and result.message}")
-                    self.enable_future = None
-            return
-        if self.tare_future is None:
-            settled = self.now_s() - self.enabled_at_s >= self.opts["pretension_settle_s"]
-            if settled and self.tare.service_is_ready():
-                self.tare_future = self.tare.call_async(Trigger.Request())
-            return
-        if self.tare_future.done():
-            result = self.tare_future.result()
-            if result is None or not result.success:
-                self.get_logger().warning(f"JR3 tare failed: {result and result.message}")
-            self.runner.start(self.now_s())
-            self.get_logger().info("controller enabled, JR3 tared at the pretension; started")
+        def done(future) -> None:
+            result = future.result()
+            ok = result is not None and result.success
+            report(self.now_s(), ok, result.message if result is not None else "no answer")
 
+        client.call_async(request).add_done_callback(done)
+
+    # -- the tick ---------------------------------------------------------------------------
     def _tick(self) -> None:
         if self.finished is not None:
             return
-        if self.runner.state == "ready" and self.opts["autostart"]:
-            self._autostart()
-        tick = self.runner.tick(self.now_s())
+        now = self.now_s()
+        if self._autostart:
+            self._autostart = False
+            self.seq.start(now)
+        out = self.seq.tick(now)
+        for what in out.requests:
+            self._request(what)
         self.ticks += 1
         sp, marker, progress = tick_messages(
-            tick, self.names, self.now_s(), self.ticks, len(self.session.plan.steps)
+            out.tick, self.names, now, self.ticks, len(self.session.plan.steps), self.seq.state
         )
         self.pub_sp.publish(sp)
         if marker is not None:
@@ -227,25 +410,42 @@ class ExperimentNode(Node):
             self.pub_progress.publish(progress)
             if self.opts["progress_stdout"]:
                 print("PROGRESS " + progress.data, flush=True)
-        if tick.state in ("done", "aborted"):
-            # Keep recording a moment so the last marker and samples reach the bag.
-            if self.done_at_s is None:
-                self.done_at_s = self.now_s()
-            if self.now_s() - self.done_at_s >= TAIL_S:
-                self._finish(tick.state)
+        if out.finished:
+            self._finish()
 
-    def _finish(self, state: str) -> None:
-        self.finished = self.session.finish()
+    def _finish(self) -> None:
+        self.finished = self.session.finish(self.seq.summary())
+        for sub in self.subs:  # nothing more to record: the node idles
+            self.destroy_subscription(sub)
+        self.subs = []
+        for timer in self._loop_timers:
+            timer.cancel()
         print("RESULT " + json.dumps(self.finished), flush=True)
-        self.get_logger().info(
-            f"{state}: predicted quality {self.finished['predicted_quality']},"
-            f" measured {self.finished['measured_quality']}; bag {self.session.bag_dir}"
+        r = self.finished
+        log = self.get_logger().info if r["valid"] else self.get_logger().error
+        log(
+            f"{r['state']}: predicted quality {r['predicted_quality']},"
+            f" measured {r['measured_quality']}"
+            + ("" if r["valid"] else f"; INVALID: {'; '.join(r['reasons'])}")
+            + f"; bag {self.session.bag_dir}"
         )
+
+
+def _json_state(data: bytes) -> dict | None:
+    """The JSON object of a raw ``std_msgs/String`` state message (None if unreadable)."""
+    from rclpy.serialization import deserialize_message
+
+    try:
+        state = json.loads(deserialize_message(data, String).data)
+    except (ValueError, TypeError):
+        return None
+    return state if isinstance(state, dict) else None
 
 
 def main(args: list[str] | None = None) -> None:
     rc.init_ros(args)
     node = None
+    status = 0
     try:
         node = ExperimentNode()
         executor = rc.make_executor()
@@ -253,18 +453,21 @@ def main(args: list[str] | None = None) -> None:
         while rclpy.ok():
             executor.spin_once(timeout_sec=0.1)
             if node.finished is not None and node.opts["exit_when_done"]:
+                status = 0 if node.finished["valid"] else 1
                 break
     except (KeyboardInterrupt, ExternalShutdownException):
-        pass
+        status = 130
     except (ValueError, FileNotFoundError) as err:
         print(f"experiment_node: error: {err}", file=sys.stderr)
-        raise SystemExit(2) from None
+        status = 2
     finally:
         if node is not None:
             if node.finished is None:
                 node.session.recorder.close()  # an interrupted trial keeps a complete bag
             node.destroy_node()
         rclpy.try_shutdown()
+    if status:
+        raise SystemExit(status)
 
 
 if __name__ == "__main__":

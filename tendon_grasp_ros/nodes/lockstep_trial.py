@@ -50,7 +50,7 @@ from ..experiment.session import TrialSession, TrialSettings
 from ..study import evaluate_design
 from ..trial_launch import TrialFailed, TrialRequest
 from . import ros_common as rc
-from .experiment_node import RATE_HZ, STREAMS, TAIL_S, theory_topics, tick_messages
+from .experiment_node import RATE_HZ, STREAMS, TAIL_S, is_latched, theory_topics, tick_messages
 from .jr3_node import Jr3Node
 from .sim_rig import build_rig
 from .tension_controller import TensionControllerNode
@@ -58,8 +58,8 @@ from .theory_node import FRAME_ID, MARKER_SCALE_M_PER_N, prediction_messages
 
 #: Simulated bound on the first telemetry after start-up (s).
 TELEMETRY_WAIT_S = 1.0
-#: Extra experiment-node parameters the lockstep trial understands besides TrialSettings.
-ENGINE_PARAMS = {"pretension_settle_s": 1.0}
+#: The rig identity of a lockstep trial's nodes.
+LOCKSTEP_RIG_ID = "lockstep"
 
 
 class _Tap:
@@ -82,7 +82,8 @@ def _tapped(cls, topics: set[str], sink):
 
     def create_publisher(self, msg_type, topic, qos_profile, **kwargs):
         pub = cls.create_publisher(self, msg_type, topic, qos_profile, **kwargs)
-        return _Tap(pub, topic, sink) if topic in topics else pub
+        name = pub.topic_name  # "~/state" resolved to "/tension_controller/state"
+        return _Tap(pub, name, sink) if name in topics else pub
 
     return type(f"Lockstep{cls.__name__}", (cls,), {"create_publisher": create_publisher})
 
@@ -122,25 +123,22 @@ ENCODERS: dict[type, Callable[[Any], bytes]] = {
 }
 
 
-def settings_for(req: TrialRequest) -> tuple[TrialSettings, dict[str, Any]]:
-    """The trial settings and engine options of a request; ValueError on unknown extras."""
+def settings_for(req: TrialRequest) -> TrialSettings:
+    """The trial settings of a request; ValueError on unknown extras (as the experiment
+    node refuses undeclared parameters)."""
     fields = set(TrialSettings.__dataclass_fields__) - {"extra"}
     params = req.trial_params()
-    unknown = sorted(set(params) - fields - set(ENGINE_PARAMS))
+    unknown = sorted(set(params) - fields)
     if unknown:
-        raise ValueError(
-            f"unknown trial parameter(s) {unknown}; use TrialSettings fields {sorted(fields)}"
-            f" or {sorted(ENGINE_PARAMS)}"
-        )
-    opts = {k: params.pop(k, v) for k, v in ENGINE_PARAMS.items()}
-    return TrialSettings(**params, extra={"engine": "lockstep"}), opts
+        raise ValueError(f"unknown trial parameter(s) {unknown}; use one of {sorted(fields)}")
+    return TrialSettings(**params, extra={"engine": "lockstep"})
 
 
 class LockstepTrial:
-    """One trial; :meth:`run` steps it to the end and returns the analysis result."""
+    """One trial; :meth:`run` steps it to the end and returns the result."""
 
     def __init__(self, req: TrialRequest) -> None:
-        settings, self.opts = settings_for(req)
+        settings = settings_for(req)
         ns = argparse.Namespace(
             study=req.study or None,
             design=req.design or None,
@@ -158,15 +156,15 @@ class LockstepTrial:
             rec = self.session.recorder
             self.topics = dict(STREAMS, **theory_topics(req.grasp))
             for topic, msg_type in self.topics.items():
-                latched = topic.startswith("/theory/")
                 rec.add_topic(
                     topic,
                     f"{msg_type.__module__.split('.')[0]}/msg/{msg_type.__name__}",
-                    "latched" if latched else "reliable",
+                    "latched" if is_latched(topic) else "reliable",
                 )
             common = [
                 Parameter("driver", value="sim"),
                 Parameter("lockstep", value=True),
+                Parameter("rig_id", value=LOCKSTEP_RIG_ID),
             ]
             taps = set(self.topics)
             ctrl_cls = _tapped(TensionControllerNode, taps, self._record)
@@ -196,6 +194,10 @@ class LockstepTrial:
             raise ValueError(
                 f"plan tendons {self.names} differ from the controller's {list(self.ctrl.names)}"
             )
+        self.seq = self.session.sequencer(
+            RATE_HZ, TAIL_S, require_rig=False, logger=logging.getLogger(__name__)
+        )
+        self.seq.rig_id = LOCKSTEP_RIG_ID
         self.ticks = 0
 
     # -- recording --------------------------------------------------------------------------
@@ -203,7 +205,23 @@ class LockstepTrial:
         return round((self.clock.epoch_offset_s + self.rig.clock.now_s()) * 1e9)
 
     def _record(self, topic: str, msg) -> None:
-        self.session.recorder.write(topic, serialize(msg), self.stamp_ns())
+        stamp_ns = self.stamp_ns()
+        self.session.recorder.write(topic, serialize(msg), stamp_ns)
+        # what the experiment node would learn from the same message
+        seq, now = self.seq, stamp_ns * 1e-9
+        if topic == "/tendons/tension":
+            st = msg.header.stamp
+            seq.on_tension(now, st.sec + st.nanosec * 1e-9, msg.effort)
+        elif topic == "/jr3/wrench":
+            st = msg.header.stamp
+            seq.on_wrench(now, st.sec + st.nanosec * 1e-9)
+        elif topic == "/jr3/wrench_saturated":
+            st = msg.header.stamp
+            seq.on_saturated(now, st.sec + st.nanosec * 1e-9)
+        elif topic == "/tendons/controller_state":
+            seq.on_controller_cycle(now)
+        elif topic == "/tension_controller/state":
+            seq.on_controller_state(now, json.loads(msg.data))
 
     def _record_predictions(self) -> None:
         s = self.session
@@ -216,8 +234,8 @@ class LockstepTrial:
 
     # -- stepping ---------------------------------------------------------------------------
     def run(self, progress: Callable[[dict], None] | None = None) -> dict:
-        """Run the trial to its end; returns the result of the bag's analysis."""
-        rig, ctrl, jr3 = self.rig, self.ctrl, self.jr3
+        """Run the trial to its end; returns the result (valid, reasons, qualities)."""
+        rig, ctrl, jr3, seq = self.rig, self.ctrl, self.jr3, self.seq
         dt = rig.dt_s
         per_ctrl = _steps(1.0 / ctrl.p["rate_hz"], dt, "tension_controller rate_hz")
         per_exp = _steps(1.0 / RATE_HZ, dt, "experiment rate")
@@ -225,9 +243,7 @@ class LockstepTrial:
         per_beat = _steps(ctrl.array.config.motor.heartbeat_period_s, dt, "heartbeat period")
         per_diag = _steps(ctrl.p["diagnostics_period_s"], dt, "diagnostics period")
         per_jdiag = _steps(jr3.p["diagnostics_period_s"], dt, "JR3 diagnostics period")
-        runner = self.session.runner
         steps_total = len(self.session.plan.steps)
-        settle_s = float(self.opts["pretension_settle_s"])
         self._record_predictions()
         ctrl.array.check()  # first heartbeat
         k = 0
@@ -239,27 +255,21 @@ class LockstepTrial:
             k += 1
             if k > limit:
                 raise TrialFailed("no telemetry from the simulated drivers")
-        stage, t_mark, done_at = "enable", 0.0, None
+        ctrl.publish_status()
         ctrl_dt, jr3_dt = per_ctrl * dt, per_jr3 * dt
         epoch = self.clock.epoch_offset_s
+        seq.start(epoch + rig.clock.now_s())
         while True:
             now = rig.clock.now_s()
             t = epoch + now  # the stamps' time base (the ROS time of the trial)
             if k % per_exp == 0:
-                if stage == "enable":
-                    res = ctrl.on_enable(SetBool.Request(data=True), SetBool.Response())
-                    if not res.success:
-                        raise TrialFailed(f"the controller refused to enable: {res.message}")
-                    stage, t_mark = "settle", now
-                elif stage == "settle" and now - t_mark >= settle_s - 1e-9:
-                    res = jr3.on_bias(Trigger.Request(), Trigger.Response())
-                    if not res.success:
-                        logging.getLogger(__name__).warning("JR3 tare failed: %s", res.message)
-                    runner.start(t)
-                    stage = "run"
-                tick = runner.tick(t)
+                out = seq.tick(t)
+                for what in out.requests:
+                    self._carry_out(t, what)
                 self.ticks += 1
-                sp, marker, prog = tick_messages(tick, self.names, t, self.ticks, steps_total)
+                sp, marker, prog = tick_messages(
+                    out.tick, self.names, t, self.ticks, steps_total, seq.state
+                )
                 self._record("/tendons/setpoint", sp)
                 ctrl.on_setpoint(sp)
                 if marker is not None:
@@ -268,16 +278,10 @@ class LockstepTrial:
                     self._record("/experiment/progress", prog)
                     if progress is not None:
                         progress(json.loads(prog.data))
-                if tick.state in ("done", "aborted"):
-                    done_at = now if done_at is None else done_at
-                    if now - done_at >= TAIL_S - 1e-9:
-                        break
+                if out.finished:
+                    break
             if k % per_ctrl == 0:
                 ctrl.step(now, ctrl_dt)
-                # a fault latched by the loop or the watchdog ends the plan: ramp down
-                if ctrl.loop.fault is not None and runner.state == "running":
-                    logging.getLogger(__name__).error("controller fault: %s", ctrl.loop.fault)
-                    runner.abort(t)
             if k % per_jr3 == 0:
                 jr3.step(now, jr3_dt)
             if k % per_beat == 0:
@@ -288,8 +292,16 @@ class LockstepTrial:
                 jr3.publish_diagnostics()
             rig.step()
             k += 1
-        result = self.session.finish()
-        return result
+        return self.session.finish(seq.summary())
+
+    def _carry_out(self, t: float, what: str) -> None:
+        """A request of the sequencer, answered at once (the services' own handlers)."""
+        if what == "enable":
+            res = self.ctrl.on_enable(SetBool.Request(data=True), SetBool.Response())
+            self.seq.on_enable_result(t, res.success, res.message)
+        elif what == "tare":
+            res = self.jr3.on_bias(Trigger.Request(), Trigger.Response())
+            self.seq.on_tare_result(t, res.success, res.message)
 
     def close(self) -> None:
         """Close the bag (complete up to here), the nodes and the rig. Idempotent."""
@@ -349,7 +361,7 @@ def run_lockstep_trial(req: TrialRequest, progress: Callable[[dict], None] | Non
     Raises
     ------
     TrialFailed
-        The rig did not come up or the controller refused to run.
+        The simulated drivers sent no telemetry.
     ValueError
         Bad request (unknown design or grasp, rates that do not divide the physics rate).
     """
