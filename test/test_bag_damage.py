@@ -225,6 +225,32 @@ def test_flipped_bytes_in_chunk_data_are_corrupt_chunks_and_the_rest_is_read(
             check_repaired(copy, damaged, expected, ".damaged")
 
 
+def test_a_flip_anywhere_never_raises_never_invents_and_repair_keeps_what_reads(intact, tmp_path):
+    bag, file, layout, full = intact["lz4"]
+    data = file.read_bytes()
+    everything = message_set(full)
+    rng = random.Random(SEED + 7)
+    for k in range(40):
+        at = rng.randrange(layout.size)
+        damaged = bytearray(data)
+        damaged[at] ^= 1 << rng.randrange(8)
+        copy = damaged_copy(bag, bytes(damaged), tmp_path / f"any{k}")
+        got = read_bag(copy)
+        readable = message_set(got)
+        assert readable <= everything, at
+        assert total(got) == len(readable)
+        if not got.damaged:  # nothing said: nothing lost
+            assert readable == everything, at
+        if not got.topics:
+            with pytest.raises(ValueError, match="nothing readable"):
+                repair_bag(copy, out_dir=tmp_path / f"fixed{k}")
+            continue
+        report = repair_bag(copy, out_dir=tmp_path / f"fixed{k}")
+        assert report.message_count == len(readable), (at, got.damage)
+        fixed = read_bag(tmp_path / f"fixed{k}")
+        assert not fixed.damaged and message_set(fixed) == readable
+
+
 def test_damaged_chunk_lengths_resume_at_the_chunk_index(intact, tmp_path):
     bag, file, layout, _ = intact["lz4"]
     data = file.read_bytes()
@@ -250,6 +276,34 @@ def test_damaged_chunk_lengths_resume_at_the_chunk_index(intact, tmp_path):
             assert lost[0].message_count == layout.counts[chunk]
         assert total(got) == expected
         check_repaired(copy, damaged, expected, ".damaged")
+
+
+def test_chunk_without_crc_that_does_not_parse_gives_none_of_its_messages(tmp_path):
+    from mcap.writer import CompressionType, Writer
+
+    path = tmp_path / "nocrc.mcap"
+    with path.open("wb") as f:
+        writer = Writer(f, chunk_size=4096, compression=CompressionType.NONE, enable_crcs=False)
+        writer.start("ros2", "test")
+        schema = writer.register_schema("std_msgs/msg/String", "ros2msg", b"string data")
+        channel = writer.register_channel(PHASE_TOPIC, "cdr", schema)
+        for k in range(600):
+            writer.add_message(channel, T0_NS + k, string_msg(f"message {k:04d}"), T0_NS + k)
+        writer.finish()
+    layout = Layout(path)
+    chunk = 4
+    lo, _ = layout.data_spans[chunk]
+    data = bytearray(path.read_bytes())
+    first = int.from_bytes(data[lo + 1 : lo + 9], "little")
+    second = lo + 9 + first  # the chunk's second message: its length runs past the chunk
+    data[second + 1 : second + 9] = (10**6).to_bytes(8, "little")
+    path.write_bytes(bytes(data))
+    got = read_bag(path)
+    assert [(c.kind, c.offset) for c in got.corrupt_chunks] == [("chunk", layout.offsets[chunk])]
+    assert "do not parse" in got.corrupt_chunks[0].reason
+    assert total(got) == layout.total - layout.counts[chunk]
+    assert len(got.messages[PHASE_TOPIC]) == total(got)  # none of the chunk's first message
+    assert len(scan_mcap(path).messages) == total(got)
 
 
 def test_cut_file_with_a_damaged_chunk_length_stops_there(intact, tmp_path):

@@ -13,19 +13,16 @@ real counts, so rosbag2, rosbags and Foxglove read the bag like any other.
 from __future__ import annotations
 
 import json
-import os
 import shutil
-import struct
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import yaml
-from mcap.opcode import Opcode
 from mcap.records import Attachment, Channel, Header, Message, Metadata, Schema
 from mcap.writer import CompressionType, Writer
 
-from ..analysis.bag_reader import MAGIC, CorruptChunk, McapScanner, bag_files
+from ..analysis.bag_reader import CorruptChunk, McapScanner, bag_files
 from .bag_metadata import BagInfo, TopicRecord
 from .qos import parse_qos_yaml
 
@@ -112,7 +109,8 @@ class _Salvage(McapScanner):
 def scan_mcap(path: str | Path) -> McapScan:
     """Every readable record of ``path`` in file order; a cut or damage is reported, not raised.
 
-    A file that is empty, not MCAP or unreadable gives a scan with ``header`` None.
+    A file that is empty, not MCAP or unreadable gives a scan with ``header`` None and
+    nothing in it.
     """
     s = _Salvage(Path(path)).scan()
     out = s.out
@@ -233,7 +231,8 @@ def _write_mcap(scan: McapScan, info: BagInfo, target: Path, source: Path) -> in
     written = 0
     with target.open("wb") as out:
         writer = Writer(out, compression=CompressionType.LZ4)
-        writer.start(scan.header.profile, scan.header.library)
+        header = scan.header or Header("ros2", "")  # its header record was lost
+        writer.start(header.profile, header.library)
         schema_ids = {
             sid: writer.register_schema(s.name, s.encoding, s.data)
             for sid, s in sorted(scan.schemas.items())
@@ -296,7 +295,7 @@ def _repair_file(
         n = len(scan.messages)
         return FileRepair(file, target, True, n, None), _bag_info(scan, target.name)
     backup_suffix = ".truncated" if not scan.corrupt_chunks else ".damaged"
-    if scan.header is None:  # nothing readable: keep the bytes aside, write nothing
+    if not _salvageable(scan):  # nothing readable: keep the bytes aside, write nothing
         backup = None
         if in_place:
             backup = _free_name(file.with_name(file.name + backup_suffix))
@@ -359,17 +358,22 @@ def _write_metadata(dest_dir: Path, infos: list[BagInfo]) -> Path:
     return path
 
 
-def _has_header(file: Path) -> bool:
-    """The file starts with the MCAP magic and a complete header record."""
-    try:
-        with file.open("rb") as f:
-            head = f.read(17)
-            size = os.fstat(f.fileno()).st_size
-    except OSError:
-        return False
-    if len(head) < 17 or head[:8] != MAGIC or head[8] != Opcode.HEADER:
-        return False
-    return 17 + struct.unpack_from("<Q", head, 9)[0] <= size
+class _Probe(McapScanner):
+    """Whether a file holds anything to salvage (a channel or a message), nothing kept."""
+
+    def __init__(self, file: Path) -> None:
+        super().__init__(file)
+        self.found = False
+
+    def on_channel(self, channel: Channel) -> None:
+        self.found = True
+
+    def on_message(self, channel_id, sequence, log_time_ns, publish_time_ns, data) -> None:
+        self.found = True
+
+
+def _salvageable(scan: McapScan) -> bool:
+    return bool(scan.channels or scan.messages)
 
 
 def repair_bag(
@@ -401,8 +405,9 @@ def repair_bag(
     if not bag_dir.is_dir():
         raise FileNotFoundError(f"{bag_dir}: not a bag directory (metadata.yaml and .mcap files)")
     files = bag_files(bag_dir)
-    if not any(_has_header(f) for f in files):
-        why = "; ".join(d for f in files for d in scan_mcap(f).damage) or "no MCAP header"
+    probes = [_Probe(f).scan() for f in files]
+    if not any(p.found for p in probes):
+        why = "; ".join(d for p in probes for d in p.damage) or "no channel and no message"
         raise ValueError(f"{bag_dir}: nothing readable to salvage ({why}); the bag is left as is")
     if out_dir is None:
         dest, in_place = bag_dir, True
