@@ -218,6 +218,8 @@ def _run_trial(req: TrialRequest, progress: Callable[[dict], None] | None) -> di
     def exp_line(line: str) -> None:
         if line.startswith("PROGRESS ") and progress:
             progress(json.loads(line[9:]))
+        elif line.startswith("ABORT ") and progress:
+            progress(dict(json.loads(line[6:]), event="abort"))
         elif line.startswith("RESULT "):
             result.update(json.loads(line[7:]))
 

@@ -179,6 +179,8 @@ def _run_one(req: TrialRequest, name: str = "") -> tuple[dict, float]:
 
     def progress(info: dict) -> None:
         # steps under way; the idle before and after the plan reads as step -1
+        if "event" in info:
+            return
         if queue is not None and info["step"] >= 0 and info["step"] != last[0]:
             last[0] = info["step"]
             queue.put_nowait((name, info["step"], info["steps"]))

@@ -65,6 +65,10 @@ def run(args: argparse.Namespace) -> int:
     )
 
     def progress(info: dict) -> None:
+        if info.get("event") == "abort":
+            reasons = "; ".join(info["reasons"])
+            bar.write(f"tendon-grasp demo: trial ABORTED: {reasons}", file=sys.stderr)
+            return
         bar.n = round(100 * info["progress"], 1)
         bar.set_postfix_str(f"step {info['step'] + 1}/{info['steps']} {info['phase']}")
 

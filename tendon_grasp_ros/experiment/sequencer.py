@@ -25,7 +25,6 @@ once its data is in; a rejected hold is run again up to ``max_retries`` times, t
 
 from __future__ import annotations
 
-import dataclasses
 import json
 import logging
 import math
@@ -114,11 +113,18 @@ class SupervisionRules:
 
 @dataclass(frozen=True)
 class SequencerTick:
-    """One control tick: what to publish and what to ask of the rig."""
+    """One control tick: what to publish and what to ask of the rig.
+
+    ``markers``: the phase markers to publish in order (an ``aborted`` marker with the
+    reasons when the trial is aborted at this tick, then the plan's marker, if any);
+    ``aborted``: the reasons of an abort decided at this tick (empty otherwise).
+    """
 
     tick: Tick
     requests: tuple[str, ...] = ()
     finished: bool = False
+    markers: tuple[str, ...] = ()
+    aborted: tuple[str, ...] = ()
 
 
 @dataclass
@@ -175,7 +181,8 @@ class TrialSequencer:
         self._requests: list[str] = []
         self._finish_now = False
         self._terminal_at: float | None = None
-        self._marked_abort = False
+        self._abort_marks: list[tuple[float, str]] = []
+        self._abort_marked = False
         # what the rig reported, on the engine's clock
         self._graph: list[str] | None = None if require_rig else []
         self._graph_ok_since: float | None = None if require_rig else -math.inf
@@ -232,6 +239,8 @@ class TrialSequencer:
         if reason not in self.reasons:
             self.reasons.append(reason)
             self.log.error("trial aborted: %s", reason)
+        if not self._abort_marks:
+            self._abort_marks.append((now_s, reason))
         if self.stage == "idle":
             self._enter("aborted", now_s)
             return
@@ -343,23 +352,20 @@ class TrialSequencer:
             self._enter("done" if ok else "aborted", now_s)
         if self.stage in ("done", "aborted"):
             finished = True
-        tick = self._mark_reasons(now_s, tick, finished)
-        return SequencerTick(tick, tuple(self._requests), finished)
-
-    def _mark_reasons(self, now_s: float, tick: Tick, finished: bool) -> Tick:
-        """The ``aborted`` marker carries the reasons; a trial that ends aborted before the
-        plan ran gets one too."""
-        if not self.reasons:
-            return tick
-        marker = tick.marker
-        if marker is None and finished and not self._marked_abort:
-            marker = phase_marker(-1, "aborted", t_s=now_s)
-        if marker is None or '"aborted"' not in marker:
-            return tick
-        self._marked_abort = True
-        data = json.loads(marker)
-        data["reasons"] = list(self.reasons)
-        return dataclasses.replace(tick, marker=json.dumps(data), phase="aborted")
+        markers, aborted = [], ()
+        if self._abort_marks and not self._abort_marked:
+            # the moment of the abort, with its reason (the plan's own marker follows when
+            # the ramp to the pretension has ended)
+            self._abort_marked = True
+            t_abort, _ = self._abort_marks[0]
+            aborted = tuple(self.reasons)
+            markers.append(_with_reasons(phase_marker(-1, "aborted", t_s=t_abort), aborted))
+        if tick.marker is not None:
+            marker = tick.marker
+            if self.reasons and '"aborted"' in marker:
+                marker = _with_reasons(marker, self.reasons)
+            markers.append(marker)
+        return SequencerTick(tick, tuple(self._requests), finished, tuple(markers), aborted)
 
     @property
     def state(self) -> str:
@@ -566,6 +572,12 @@ class TrialSequencer:
                 h.attempt,
                 "; ".join(reasons),
             )
+
+
+def _with_reasons(marker: str, reasons) -> str:
+    data = json.loads(marker)
+    data["reasons"] = list(reasons)
+    return json.dumps(data)
 
 
 def _age(age_s: float) -> str:

@@ -10,7 +10,7 @@ Publishes ``/tendons/setpoint`` (JointState, effort N) at 100 Hz, ``/experiment/
 ``~/start`` (Trigger: enable, settle, tare, run), ``~/pause`` (SetBool: true pauses, false
 resumes), ``~/abort`` (Trigger). With ``autostart`` it starts by itself; with
 ``exit_when_done`` it exits after the trial, printing ``RESULT {json}`` on stdout, with exit
-status 0 only when the result is valid.
+status 0 only when the result is valid. An abort prints ``ABORT {"reasons": [...]}`` at once.
 """
 
 from __future__ import annotations
@@ -116,10 +116,9 @@ def is_latched(topic: str) -> bool:
 
 
 def tick_messages(tick, names, now_s: float, ticks: int, steps: int, state: str | None = None):
-    """The messages of one tick: the set-point JointState, the phase marker (String or
-    None) and, on a marker or every tenth tick, the progress (String of JSON, or None)."""
+    """The messages of one tick: the set-point JointState and, on a marker or every tenth
+    tick, the progress (String of JSON, or None)."""
     sp = rc.joint_state(names, tick.setpoints_n, now_s)
-    marker = String(data=tick.marker) if tick.marker else None
     progress = None
     if tick.marker or ticks % 10 == 0:
         info = {
@@ -130,7 +129,7 @@ def tick_messages(tick, names, now_s: float, ticks: int, steps: int, state: str 
             "steps": steps,
         }
         progress = String(data=json.dumps(info))
-    return sp, marker, progress
+    return sp, progress
 
 
 class ExperimentNode(Node):
@@ -400,12 +399,14 @@ class ExperimentNode(Node):
         for what in out.requests:
             self._request(what)
         self.ticks += 1
-        sp, marker, progress = tick_messages(
+        sp, progress = tick_messages(
             out.tick, self.names, now, self.ticks, len(self.session.plan.steps), self.seq.state
         )
         self.pub_sp.publish(sp)
-        if marker is not None:
-            self.pub_phase.publish(marker)
+        for marker in out.markers:
+            self.pub_phase.publish(String(data=marker))
+        if out.aborted:
+            print("ABORT " + json.dumps({"reasons": list(out.aborted)}), flush=True)
         if progress is not None:
             self.pub_progress.publish(progress)
             if self.opts["progress_stdout"]:

@@ -37,7 +37,7 @@ from rclpy.parameter import Parameter
 from rclpy.serialization import serialize_message
 from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64MultiArray
+from std_msgs.msg import Float64MultiArray, String
 from std_srvs.srv import SetBool, Trigger
 
 from .. import trial_launch
@@ -267,13 +267,15 @@ class LockstepTrial:
                 for what in out.requests:
                     self._carry_out(t, what)
                 self.ticks += 1
-                sp, marker, prog = tick_messages(
+                sp, prog = tick_messages(
                     out.tick, self.names, t, self.ticks, steps_total, seq.state
                 )
                 self._record("/tendons/setpoint", sp)
                 ctrl.on_setpoint(sp)
-                if marker is not None:
-                    self._record("/experiment/phase", marker)
+                for marker in out.markers:
+                    self._record("/experiment/phase", String(data=marker))
+                if out.aborted and progress is not None:
+                    progress({"event": "abort", "reasons": list(out.aborted)})
                 if prog is not None:
                     self._record("/experiment/progress", prog)
                     if progress is not None:
