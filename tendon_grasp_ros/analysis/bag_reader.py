@@ -46,7 +46,7 @@ _HEAD_MSG = struct.Struct("<BQHxxxxQ")
 _MSG = struct.Struct("<HIQQ")
 _CHUNK_HEAD = struct.Struct("<QQQII")
 _RECORD_NAMES = {op.value: op.name.lower().replace("_", " ") for op in Opcode}
-#: What may follow one another inside a chunk or a file without being a damaged record.
+#: What decoding a damaged record body raises.
 _PARSE_ERRORS = (struct.error, ValueError, McapError, EOFError, IndexError)
 
 
@@ -359,7 +359,7 @@ class McapScanner:
                 self._unread_chunks()
         except OSError as err:
             self._flush_pending()
-            self._corrupt(0, None, None, None, f"cannot be read ({err})", "file")
+            self._damaged("file", 0, f"cannot be read ({err})")
         finally:
             self._f = None
         return self
@@ -372,15 +372,8 @@ class McapScanner:
             elif MAGIC.startswith(head):
                 self._truncate(f"ends after {len(head)} bytes, inside the MCAP magic")
             else:
-                self._corrupt(
-                    0,
-                    None,
-                    None,
-                    None,
-                    "not an MCAP file (it does not start with the MCAP "
-                    "magic bytes); nothing in it was read",
-                    "file",
-                )
+                why = "not an MCAP file (it does not start with the MCAP magic bytes)"
+                self._damaged("file", 0, f"{why}; nothing in it was read")
             return
         self._read_summary(f)
         f.seek(8)
@@ -431,7 +424,7 @@ class McapScanner:
                     if target is not None
                     else f"the remaining {self.size - pos:,} bytes were not read"
                 )
-                self._corrupt(pos, None, None, None, f"{problem}; {rest}", "framing")
+                self._damaged("framing", pos, f"{problem}; {rest}")
                 if target is None:
                     return
                 f.seek(target)
@@ -451,14 +444,10 @@ class McapScanner:
                 return
             if opcode == Opcode.FOOTER:
                 self._flush_pending()
-                self._corrupt(
-                    pos,
-                    None,
-                    None,
-                    None,
-                    "a footer without the closing magic after it (the end of the file is damaged)",
-                    "record",
+                why = (
+                    "a footer without the closing magic after it (the end of the file is damaged)"
                 )
+                self._damaged("record", pos, why)
                 return
             self._record(pos, opcode, body)
             prev, pos = pos, end
@@ -536,9 +525,7 @@ class McapScanner:
                 self.on_header(self.header)
         except _PARSE_ERRORS as err:
             name = _RECORD_NAMES.get(opcode, "?")
-            self._corrupt(
-                pos, None, None, None, f"a {name} record that does not decode ({err})", "record"
-            )
+            self._damaged("record", pos, f"a {name} record that does not decode ({err})")
 
     def _chunk(self, pos: int, body: bytes) -> None:
         self._seen_chunks.add(pos)
@@ -599,20 +586,20 @@ class McapScanner:
             p["start"], p["end"] = index.message_start_time, index.message_end_time
             if p["count"] is None:
                 p["count"] = self._index_count(index)
-        self._corrupt(p["offset"], p["start"], p["end"], p["count"], p["reason"], "chunk")
+        self._damaged("chunk", p["offset"], p["reason"], p["start"], p["end"], p["count"])
 
     def _unread_chunks(self) -> None:
         """Chunks of the intact chunk index that a broken framing left unread."""
         for offset in self._starts:
             if offset not in self._seen_chunks:
                 index = self._index[offset]
-                self._corrupt(
+                self._damaged(
+                    "chunk",
                     offset,
+                    "not read: it lies in a stretch skipped for a broken framing",
                     index.message_start_time,
                     index.message_end_time,
                     self._index_count(index),
-                    "not read: it lies in a stretch skipped for a broken framing",
-                    "chunk",
                 )
 
     def _index_count(self, index: ChunkIndex) -> int | None:
@@ -645,32 +632,18 @@ class McapScanner:
         self._end = footer = self.size - _TAIL
         opcode, length, start, _, crc = struct.unpack_from("<BQQQI", tail, 0)
         if opcode != Opcode.FOOTER or length != 20:
-            self._corrupt(footer, None, None, None, "the footer is damaged", "record")
+            self._damaged("record", footer, "the footer is damaged")
             return
         if start == 0:
             return  # no summary section
         if not 8 <= start <= footer:
-            self._corrupt(
-                footer,
-                None,
-                None,
-                None,
-                f"the footer's summary start {start:,} is "
-                "outside the file; the summary was not used",
-                "record",
-            )
+            why = f"the footer's summary start {start:,} is outside the file"
+            self._damaged("record", footer, f"{why}; the summary was not used")
             return
         f.seek(start)
         data = f.read(footer - start)
         if crc and zlib.crc32(tail[:25], zlib.crc32(data)) != crc:
-            self._corrupt(
-                start,
-                None,
-                None,
-                None,
-                "the summary section fails its CRC; it was not used",
-                "record",
-            )
+            self._damaged("record", start, "the summary section fails its CRC; it was not used")
             return
         schemas, channels, index = [], [], {}
         pos = 0
@@ -691,14 +664,8 @@ class McapScanner:
                     index[ci.chunk_start_offset] = ci
                 pos += 9 + length
         except _PARSE_ERRORS as err:
-            self._corrupt(
-                start,
-                None,
-                None,
-                None,
-                f"the summary section does not parse ({err}); it was not used",
-                "record",
-            )
+            why = f"the summary section does not parse ({err})"
+            self._damaged("record", start, f"{why}; it was not used")
             return
         for s in schemas:
             self.on_schema(s)
@@ -710,8 +677,16 @@ class McapScanner:
         self.truncated = True
         self.damage.append(f"{self.file.name}: truncated: the file {what}")
 
-    def _corrupt(self, offset, start, end, count, reason: str, kind: str) -> None:
-        c = CorruptChunk(self.file, offset, start, end, count, reason, kind)
+    def _damaged(
+        self,
+        kind: str,
+        offset: int,
+        reason: str,
+        start_ns: int | None = None,
+        end_ns: int | None = None,
+        count: int | None = None,
+    ) -> None:
+        c = CorruptChunk(self.file, offset, start_ns, end_ns, count, reason, kind)
         self.corrupt.append(c)
         self.damage.append(c.statement())
 
