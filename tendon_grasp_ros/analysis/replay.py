@@ -47,9 +47,10 @@ def replay_check(bag: BagData, topics: list[str] | None = None) -> list[str]:
     if unreadable and len(unreadable) == len(bag.files):
         raise ValueError(f"{bag.path}: not a readable bag: {_quote(bag.damage)}")
     if bag.corrupt_chunks:
+        bag_dir = bag.path if bag.path.is_dir() else bag.path.parent
         raise ValueError(
             f"{bag.path}: damaged bag, not replayed: {_quote(bag.damage)}. "
-            f"`tendon-grasp repair {bag.path} --out DIR` salvages every readable chunk into a "
+            f"`tendon-grasp repair {bag_dir} --out DIR` salvages every readable chunk into a "
             "new bag (the original is left untouched); replay that one"
         )
     chosen = sorted(bag.topics) if not topics else list(topics)
