@@ -25,8 +25,21 @@ channels:
   f2_t5: 10
   f2_t6: 11
 
+# The rig's absolute limits. No parameter, params file or service can raise a controller
+# limit above these; each is checked on load against a physical maximum hard-coded in
+# hardware/rig_config.py (load cells 100 N, motor drivers 10 A).
+limits:
+  # Most any tendon may be asked to carry (N), the bound of every set-point ceiling. 30 N is
+  # what 3 A holds at steady state (k_t / r = 0.06 / 0.006 = 10 N/A): just above the
+  # controller's 28 N ceiling and the designs' 27.5 N, far below the SML-25 load cells'
+  # 111 N. Raise it only as far as the 0.4 mm braided polyester tendon is rated.
+  tension_ceiling_n: 30.0
+  current_limit_a: 3.0      # drivers' absolute current limit (A): bounds output_max_a
+  drivers_can_push: false   # a tendon cannot push: no negative current command (output_min_a >= 0)
+
 motor:
-  current_limit_a: 3.0                    # |set-point| above this is refused (30 N in sim)
+  current_limit_a: 3.0                    # operating limit, <= limits.current_limit_a: |command|
+                                          # above it is refused by the driver
   heartbeat_period_s: 0.02                # host heartbeat and watchdog check period
   telemetry_timeout_s: 0.1                # older telemetry on an enabled channel trips it
   max_consecutive_lost_frames: 5          # counter gap above this trips (0: off)

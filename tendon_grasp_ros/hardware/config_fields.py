@@ -7,6 +7,7 @@ that every error names exactly where the bad value is and what was expected.
 from __future__ import annotations
 
 import math
+import re
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
@@ -18,6 +19,22 @@ from tendon_grasp_ros.hardware.errors import ConfigError
 _MISSING = object()
 
 
+class NumberLoader(yaml.SafeLoader):
+    """``yaml.SafeLoader`` that reads every usual float spelling as a number.
+
+    YAML 1.1 (PyYAML) makes a float only of a dotted mantissa with a signed exponent
+    (``1.0e+12``) and leaves ``1.0e12`` or ``1e12`` a *string*; here all three are floats,
+    as in YAML 1.2, so a value is validated as the number it was meant to be.
+    """
+
+
+#: Exponent forms YAML 1.1 misses: ``1e12``, ``1.0e12``, ``-2E-3``, ``.5e3``.
+_EXPONENT_FLOAT = re.compile(r"^[-+]?(?:[0-9][0-9_]*(?:\.[0-9_]*)?|\.[0-9_]+)[eE][-+]?[0-9]+$")
+NumberLoader.add_implicit_resolver(
+    "tag:yaml.org,2002:float", _EXPONENT_FLOAT, list("-+0123456789.")
+)
+
+
 def load_yaml_mapping(path: Path | str) -> dict[str, Any]:
     """Load a YAML file whose top level is a mapping; errors name the file."""
     path = Path(path)
@@ -26,7 +43,7 @@ def load_yaml_mapping(path: Path | str) -> dict[str, Any]:
     except OSError as err:
         raise ConfigError(str(path), "<file>", f"cannot be read ({err})") from err
     try:
-        data = yaml.safe_load(text)
+        data = yaml.load(text, Loader=NumberLoader)  # a SafeLoader: no object tags
     except yaml.YAMLError as err:
         raise ConfigError(str(path), "<file>", f"is not valid YAML ({err})") from err
     if not isinstance(data, dict):

@@ -2,14 +2,76 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from tendon_grasp_ros.hardware.config_fields import Section, load_yaml_mapping
+from tendon_grasp_ros.hardware.errors import ConfigError
 from tendon_grasp_ros.hardware.paths import config_file
 
 RIG_FILE = "rig.yaml"
 BUS_INTERFACES = ("socketcan", "virtual", "pcan", "kvaser", "slcan", "vector", "gs_usb")
+
+#: Physical maximum of ``limits.tension_ceiling_n`` (N): the load cells (Interface SML-25)
+#: measure up to 25 lbf = 111 N; above 100 N the loop would control on readings at the end
+#: of the cells' range, or past it.
+PHYSICAL_MAX_TENSION_N = 100.0
+#: Physical maximum of ``limits.current_limit_a`` (A): the motor drivers' peak current, also
+#: the range of the DBC's ``CurrentSetpoint`` signal (+-10 A).
+PHYSICAL_MAX_CURRENT_A = 10.0
+
+
+@dataclass(frozen=True)
+class RigLimits:
+    """The rig's absolute limits (``rig.yaml`` ``limits``); no parameter may exceed them.
+
+    ``tension_ceiling_n``: the most any tendon may be asked to carry (N), the bound of every
+    set-point ceiling. ``current_limit_a``: the drivers' absolute current limit (A), the bound
+    of the controller's output and of the driver's operating limit
+    ``motor.current_limit_a``. ``drivers_can_push``: whether a negative current command is
+    meaningful (a tendon cannot push: false on this rig). Both numbers must be finite, > 0 and
+    at most :data:`PHYSICAL_MAX_TENSION_N` / :data:`PHYSICAL_MAX_CURRENT_A`; a violation is a
+    :class:`ConfigError` naming ``source``.
+    """
+
+    tension_ceiling_n: float = 30.0
+    current_limit_a: float = 3.0
+    drivers_can_push: bool = False
+    source: str = field(default="<defaults>", compare=False)
+
+    def __post_init__(self) -> None:
+        for name, value, maximum, unit, why in (
+            ("tension_ceiling_n", self.tension_ceiling_n, PHYSICAL_MAX_TENSION_N, "N",
+             "range of the SML-25 load cells, 111 N"),
+            ("current_limit_a", self.current_limit_a, PHYSICAL_MAX_CURRENT_A, "A",
+             "peak current of the motor drivers"),
+        ):  # fmt: skip
+            if isinstance(value, bool) or not isinstance(value, (int, float)):
+                raise ConfigError(
+                    self.source, f"limits.{name}", f"expected a number, got {value!r}"
+                )
+            if not (math.isfinite(value) and value > 0):
+                raise ConfigError(
+                    self.source, f"limits.{name}", f"expected a finite number > 0, got {value}"
+                )
+            if value > maximum:
+                raise ConfigError(
+                    self.source,
+                    f"limits.{name}",
+                    f"{value} {unit} is above the physical maximum {maximum} {unit} ({why})",
+                )
+        if not isinstance(self.drivers_can_push, bool):
+            raise ConfigError(
+                self.source,
+                "limits.drivers_can_push",
+                f"expected true or false, got {self.drivers_can_push!r}",
+            )
+
+    @property
+    def output_min_a(self) -> float:
+        """The lowest current command allowed (A): 0 unless the drivers can push."""
+        return -self.current_limit_a if self.drivers_can_push else 0.0
 
 
 @dataclass(frozen=True)
@@ -25,7 +87,9 @@ class BusConfig:
 class MotorSafetyConfig:
     """Command limits, heartbeat, and the telemetry checks that trip the motor array.
 
-    A check set to 0 is disabled. ``frozen_load_cell_frames``: a tension reading that stays
+    ``current_limit_a`` is the driver's operating limit (A): a larger command is refused; it
+    is at most the rig's absolute :attr:`RigLimits.current_limit_a`. A check set to 0 is
+    disabled. ``frozen_load_cell_frames``: a tension reading that stays
     bit-identical for that many frames while the measured motor current moves by more than
     ``frozen_load_cell_current_change_a`` is a frozen load cell. ``broken_tendon_*``: tension
     below ``broken_tendon_tension_n`` while the motor current exceeds
@@ -69,6 +133,8 @@ class RigConfig:
 
     ``channels`` maps tendon name -> motor channel, in the order tensions are reported.
     ``sim_bus_channel`` is the python-can virtual channel the simulated rig listens on.
+    ``limits`` are the rig's absolute limits; ``motor.current_limit_a`` must stay within
+    them, however the configuration is built (checked on every construction and replace).
     """
 
     bus: BusConfig = field(default_factory=BusConfig)
@@ -78,6 +144,17 @@ class RigConfig:
     jr3: Jr3Config = field(default_factory=Jr3Config)
     sim_bus_channel: str = "tendon_rig_sim"
     source: str = "<defaults>"
+    limits: RigLimits = field(default_factory=RigLimits)
+
+    def __post_init__(self) -> None:
+        op = self.motor.current_limit_a
+        if not (math.isfinite(op) and 0 < op <= self.limits.current_limit_a):
+            raise ConfigError(
+                self.source,
+                "motor.current_limit_a",
+                f"expected a finite number > 0 and <= limits.current_limit_a "
+                f"({self.limits.current_limit_a} A), got {op}",
+            )
 
     @property
     def tendon_names(self) -> tuple[str, ...]:
@@ -121,9 +198,18 @@ def rig_config_from_mapping(data: dict, file: str, base_dir: Path) -> RigConfig:
     dup = {c for c in channels.values() if list(channels.values()).count(c) > 1}
     if dup:
         raise top.error("channels", f"channel(s) {sorted(dup)} used by several tendons")
+    lim = top.section("limits")
+    limits = RigLimits(
+        tension_ceiling_n=lim.number("tension_ceiling_n"),
+        current_limit_a=lim.number("current_limit_a"),
+        drivers_can_push=lim.boolean("drivers_can_push"),
+        source=file,
+    )
     m = top.section("motor")
     motor = MotorSafetyConfig(
-        current_limit_a=m.number("current_limit_a", minimum=0.0, exclusive_minimum=True),
+        current_limit_a=m.number(  # <= limits.current_limit_a: RigConfig checks it
+            "current_limit_a", limits.current_limit_a, minimum=0.0, exclusive_minimum=True
+        ),
         heartbeat_period_s=m.number("heartbeat_period_s", minimum=0.001, maximum=1.0),
         telemetry_timeout_s=m.number("telemetry_timeout_s", minimum=0.001, maximum=10.0),
         max_consecutive_lost_frames=m.integer("max_consecutive_lost_frames", 5, minimum=0),
@@ -153,4 +239,4 @@ def rig_config_from_mapping(data: dict, file: str, base_dir: Path) -> RigConfig:
         tare_samples=j.integer("tare_samples", 50, minimum=1),
     )
     sim_channel = top.section("sim").string("bus_channel")
-    return RigConfig(bus, dbc, channels, motor, jr3, sim_channel, file)
+    return RigConfig(bus, dbc, channels, motor, jr3, sim_channel, file, limits)
