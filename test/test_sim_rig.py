@@ -52,8 +52,13 @@ def ideal_config(**friction: object) -> SimConfig:
 class Driven:
     """A rig stepped by the test, driven through the real MotorArray."""
 
-    def __init__(self, sim_config: SimConfig) -> None:
-        self.rig_cfg = replace(load_rig_config(), sim_bus_channel=f"sim_{uuid.uuid4().hex}")
+    def __init__(self, sim_config: SimConfig, drivers_can_push: bool = False) -> None:
+        base = load_rig_config()
+        self.rig_cfg = replace(
+            base,
+            sim_bus_channel=f"sim_{uuid.uuid4().hex}",
+            limits=replace(base.limits, drivers_can_push=drivers_can_push),
+        )
         self.rig = SimRig(sim_config, self.rig_cfg, demo_fingers(), LOG)
         self.array = make_motor_array("sim", self.rig_cfg, LOG, watchdog=False)
         self.array.enable()
@@ -156,12 +161,16 @@ def test_step_response_rises_monotonically_to_kt_i_over_r(driven: Driven) -> Non
     assert history[10] < 0.9 * steady  # it is a dynamic response, not a jump
 
 
-def test_a_tendon_cannot_push(driven: Driven) -> None:
-    d = driven
-    d.command(np.full(12, -0.5))
-    d.rig.run_for(0.3)
-    assert np.all(d.rig.tensions_n() == 0.0)
-    assert np.all(d.rig.drives.theta_rad < 0)  # the spool unwound, the tendon went slack
+def test_a_tendon_cannot_push() -> None:
+    # drivers that could push (the rig's limits refuse a negative current otherwise)
+    d = Driven(ideal_config(), drivers_can_push=True)
+    try:
+        d.command(np.full(12, -0.5))
+        d.rig.run_for(0.3)
+        assert np.all(d.rig.tensions_n() == 0.0)
+        assert np.all(d.rig.drives.theta_rad < 0)  # the spool unwound, the tendon went slack
+    finally:
+        d.close()
 
 
 def test_broken_tendon_loses_tension(driven: Driven) -> None:

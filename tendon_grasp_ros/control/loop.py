@@ -20,6 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from tendon_grasp_ros.control.clocks import LoopClock, MonotonicClock
+from tendon_grasp_ros.log_throttle import ThrottledLogger
 
 #: Periods kept for the percentile statistics.
 TIMING_WINDOW = 2000
@@ -97,7 +98,8 @@ class FixedRateLoop:
     ----------
     callback : callable
         ``callback(now_s, dt_s)``: time of this call and time since the previous call on
-        ``clock`` (0.0 on the first call). Exceptions are logged and counted; the loop goes on.
+        ``clock`` (0.0 on the first call). Exceptions are counted and logged (at most once a
+        second); the loop goes on.
     rate_hz : float
         Loop rate (Hz), > 0.
     clock : LoopClock, optional
@@ -123,6 +125,7 @@ class FixedRateLoop:
         self.clock = clock or MonotonicClock()
         self.name = name
         self.log = logger or logging.getLogger(name)
+        self._throttled = ThrottledLogger(self.log)
         self.timing = TimingStats(self.period_s)
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
@@ -160,7 +163,7 @@ class FixedRateLoop:
                 self.callback(now, 0.0 if last is None else now - last)
             except Exception:
                 self.timing.errors += 1
-                self.log.exception("loop '%s' callback failed", self.name)
+                self._throttled.exception("callback", "loop '%s' callback failed", self.name)
             done = clock.now_s()
             # next deadline: the first one after the callback finished
             next_k = max(k + 1, math.floor((done - start) / period) + 1)

@@ -28,6 +28,15 @@ state :math:`I` is kept in amperes (it is :math:`K_i \\int e\\,dt`), so retuning
   the error drives it back out of saturation;
 * ``none``: plain integration (winds up; for comparison only).
 
+Every setting is checked against the rig's absolute limits
+(:class:`~tendon_grasp_ros.hardware.rig_config.RigLimits`, ``rig.yaml`` ``limits``) when a
+:class:`PiConfig` is made, however it is made (constructor, :meth:`PiConfig.from_flat`,
+``dataclasses.replace``), and a :class:`PiController` keeps the limits it was built with:
+every ceiling at most ``limits.tension_ceiling_n``, ``output_max_a`` at most
+``limits.current_limit_a``, ``output_min_a`` at least 0 unless the drivers can push, the
+pretension below every ceiling, every number finite. A refused setting raises
+:class:`PiConfigError` naming the parameter, the value and the limit.
+
 The time step is the measured one; a step ``dt <= 0`` does not integrate and a step longer
 than ``max_dt_s`` is clamped to it (a stall must not dump its whole duration into the
 integrator). Both are counted.
@@ -35,11 +44,30 @@ integrator). Both are counted.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from tendon_grasp_ros.hardware.rig_config import RigLimits
+
 ANTIWINDUP_MODES = ("back_calculation", "conditional_integration", "none")
+
+
+class PiConfigError(ValueError):
+    """A controller setting that is refused: the message names the parameter, the value and
+    the limit (one line, fit for ``ros2 param set`` and for a node that cannot start)."""
+
+
+def _finite(name: str, value: object, problems: list[str]) -> bool:
+    """Whether ``value`` is a finite real number; else a problem naming ``name`` is added."""
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+        problems.append(f"{name} must be a number, got {value!r}")
+        return False
+    if not math.isfinite(value):
+        problems.append(f"{name} must be a finite number, got {value}")
+        return False
+    return True
 
 
 @dataclass(frozen=True)
@@ -58,10 +86,14 @@ class MotorModel:
     spool_radius_m: float = 0.006
 
     def __post_init__(self) -> None:
-        if not self.torque_constant_nm_per_a > 0 or not self.spool_radius_m > 0:
-            raise ValueError(
-                f"motor model needs torque_constant_nm_per_a > 0 and spool_radius_m > 0, got "
-                f"{self.torque_constant_nm_per_a} and {self.spool_radius_m}"
+        k, r = self.torque_constant_nm_per_a, self.spool_radius_m
+        problems: list[str] = []
+        finite = _finite("torque_constant_nm_per_a", k, problems)
+        finite = _finite("spool_radius_m", r, problems) and finite
+        if problems or not (k > 0 and r > 0):
+            raise PiConfigError(
+                "motor model needs finite torque_constant_nm_per_a > 0 and spool_radius_m > 0, "
+                f"got {k} and {r}"
             )
 
     def feedforward_a(self, tension_n: np.ndarray) -> np.ndarray:
@@ -77,6 +109,13 @@ class PiConfig:
 
     ``tension_ceiling_n`` is a scalar or one value per tendon; ``pretension_n`` is the floor
     of every set-point, so strings never go slack (1 N in the seed paper, Sec. 2.4.3).
+    ``limits`` are the rig's absolute limits every value is checked against (the package's
+    default rig limits unless given: pass the rig config's).
+
+    Raises
+    ------
+    PiConfigError
+        Naming every refused value, its parameter and the limit.
     """
 
     kp_a_per_n: float = 0.05
@@ -94,54 +133,108 @@ class PiConfig:
     tension_ceiling_n: float | tuple[float, ...] = 25.0
     max_dt_s: float = 0.05
     motor: MotorModel = field(default_factory=MotorModel)
+    limits: RigLimits = field(default_factory=RigLimits)
 
     def __post_init__(self) -> None:
-        problems = []
+        problems: list[str] = []
+        lim = self.limits
+        if not isinstance(lim, RigLimits):
+            raise PiConfigError(f"limits must be a RigLimits, got {lim!r}")
         if self.antiwindup not in ANTIWINDUP_MODES:
             problems.append(f"antiwindup '{self.antiwindup}' is not one of {ANTIWINDUP_MODES}")
-        if self.kp_a_per_n < 0 or self.ki_a_per_n_s < 0:
-            problems.append(f"gains must be >= 0 (kp {self.kp_a_per_n}, ki {self.ki_a_per_n_s})")
-        if not self.tracking_time_constant_s > 0:
-            problems.append(
-                f"tracking_time_constant_s must be > 0, got {self.tracking_time_constant_s}"
+        finite = {
+            name: _finite(name, getattr(self, name), problems)
+            for name in (
+                "kp_a_per_n",
+                "ki_a_per_n_s",
+                "tracking_time_constant_s",
+                "reference_time_constant_s",
+                "max_output_step_a",
+                "output_min_a",
+                "output_max_a",
+                "pretension_n",
+                "max_dt_s",
             )
-        if not self.output_min_a < self.output_max_a:
-            problems.append(
-                f"output_min_a {self.output_min_a} must be below output_max_a {self.output_max_a}"
-            )
-        ceiling = np.asarray(self.tension_ceiling_n, dtype=float)
-        if self.pretension_n < 0 or np.any(ceiling < self.pretension_n):
-            problems.append(
-                f"need 0 <= pretension_n ({self.pretension_n}) <= tension_ceiling_n "
-                f"({self.tension_ceiling_n})"
-            )
-        if self.max_output_step_a < 0:
-            problems.append(f"max_output_step_a must be >= 0, got {self.max_output_step_a}")
-        if self.reference_time_constant_s < 0:
+        }
+        ok = {name for name, good in finite.items() if good}
+        for name in ("kp_a_per_n", "ki_a_per_n_s", "max_output_step_a"):
+            if name in ok and getattr(self, name) < 0:
+                problems.append(f"{name} must be >= 0, got {getattr(self, name)}")
+        if "reference_time_constant_s" in ok and self.reference_time_constant_s < 0:
             problems.append(
                 f"reference_time_constant_s must be >= 0, got {self.reference_time_constant_s}"
             )
-        if not self.max_dt_s > 0:
-            problems.append(f"max_dt_s must be > 0, got {self.max_dt_s}")
+        for name in ("tracking_time_constant_s", "max_dt_s"):
+            if name in ok and not getattr(self, name) > 0:
+                problems.append(f"{name} must be > 0, got {getattr(self, name)}")
+        source = f"in {lim.source}"
+        lo, hi = self.output_min_a, self.output_max_a
+        if "output_max_a" in ok and not 0 < hi <= lim.current_limit_a:
+            problems.append(
+                f"output_max_a {hi} A must be > 0 and at most the rig's absolute current "
+                f"limit {lim.current_limit_a} A (limits.current_limit_a {source})"
+            )
+        if "output_min_a" in ok and lo < lim.output_min_a:
+            why = (
+                f"-{lim.current_limit_a} A (limits.current_limit_a {source})"
+                if lim.drivers_can_push
+                else f"0 A: a tendon cannot push (limits.drivers_can_push false {source})"
+            )
+            problems.append(f"output_min_a {lo} A must be at least {why}")
+        if {"output_min_a", "output_max_a"} <= ok and not lo < hi:
+            problems.append(f"output_min_a {lo} must be below output_max_a {hi}")
+        ceiling = self._ceiling_values(problems)
+        if ceiling is not None:
+            above = [c for c in ceiling if c > lim.tension_ceiling_n]
+            if above:
+                problems.append(
+                    f"tension_ceiling_n {list(ceiling)}: {above[0]} N is above the rig's "
+                    f"absolute limit {lim.tension_ceiling_n} N (limits.tension_ceiling_n "
+                    f"{source})"
+                )
+            p = self.pretension_n
+            if "pretension_n" in ok and (p < 0 or any(p >= c for c in ceiling)):
+                problems.append(
+                    f"need 0 <= pretension_n ({p}) < tension_ceiling_n ({self.tension_ceiling_n})"
+                )
         if problems:
-            raise ValueError("invalid PI configuration: " + "; ".join(problems))
+            raise PiConfigError("invalid PI configuration: " + "; ".join(problems))
+
+    def _ceiling_values(self, problems: list[str]) -> tuple[float, ...] | None:
+        """The ceiling as a tuple of finite values > 0, or None (a problem is added)."""
+        raw = self.tension_ceiling_n
+        values = (raw,) if np.isscalar(raw) else tuple(np.asarray(raw, dtype=object).ravel())
+        if not values:
+            problems.append("tension_ceiling_n needs at least one value")
+            return None
+        bad = [v for v in values if not _finite("tension_ceiling_n", v, []) or not v > 0]
+        if bad:
+            problems.append(
+                f"tension_ceiling_n {list(values)}: every value must be a finite number > 0 "
+                f"(N), got {bad[0]}"
+            )
+            return None
+        return tuple(float(v) for v in values)
 
     @classmethod
-    def from_flat(cls, values: dict[str, object]) -> PiConfig:
+    def from_flat(cls, values: dict[str, object], *, limits: RigLimits) -> PiConfig:
         """Build from flat parameters: the field names, plus ``torque_constant_nm_per_a`` and
-        ``spool_radius_m`` for the motor model; a one-element ceiling list is a scalar."""
-        names = set(cls.__dataclass_fields__) - {"motor"}
+        ``spool_radius_m`` for the motor model; a one-element ceiling list is a scalar.
+        ``limits`` are the rig's (``RigConfig.limits``) the values are checked against."""
+        names = set(cls.__dataclass_fields__) - {"motor", "limits"}
         kw = {k: v for k, v in values.items() if k in names}
         ceiling = kw.get("tension_ceiling_n")
         if ceiling is not None and not np.isscalar(ceiling):
-            ceiling = tuple(float(c) for c in ceiling)
+            ceiling = tuple(ceiling)
             kw["tension_ceiling_n"] = ceiling[0] if len(ceiling) == 1 else ceiling
         motor = {k: values[k] for k in MotorModel.__dataclass_fields__ if k in values}
-        return cls(**kw, motor=MotorModel(**motor))
+        return cls(**kw, motor=MotorModel(**motor), limits=limits)
 
     def flat(self) -> dict[str, object]:
-        """The inverse of :meth:`from_flat`."""
-        out = {k: getattr(self, k) for k in self.__dataclass_fields__ if k != "motor"}
+        """The inverse of :meth:`from_flat` (without the limits)."""
+        out = {
+            k: getattr(self, k) for k in self.__dataclass_fields__ if k not in ("motor", "limits")
+        }
         return out | {k: getattr(self.motor, k) for k in MotorModel.__dataclass_fields__}
 
 
@@ -165,7 +258,8 @@ class PiController:
     n_tendons : int
         Number of tendons (length of every array).
     config : PiConfig
-        Gains and limits; replace at run time with :meth:`configure`.
+        Gains and limits; replace at run time with :meth:`configure`. Its ``limits`` (the
+        rig's absolute limits) are the controller's for good: :attr:`limits`.
     """
 
     def __init__(self, n_tendons: int, config: PiConfig | None = None) -> None:
@@ -177,13 +271,30 @@ class PiController:
         self.last_output_a: np.ndarray | None = None
         self.dt_nonpositive = 0
         self.dt_clamped = 0
-        self.configure(config or PiConfig())
+        config = config or PiConfig()
+        self.limits: RigLimits = config.limits
+        self.configure(config)
 
     def configure(self, config: PiConfig) -> None:
-        """Apply new gains/limits; the integral state is kept (bumpless), then clipped."""
+        """Apply new gains/limits; the integral state is kept (bumpless), then clipped.
+
+        Raises
+        ------
+        PiConfigError
+            If ``config`` is not a :class:`PiConfig` (every one is checked against its
+            limits), its limits are not :attr:`limits`, or the ceiling does not fit the
+            tendons; nothing is applied then.
+        """
+        if not isinstance(config, PiConfig):
+            raise PiConfigError(f"expected a PiConfig, got {type(config).__name__}")
+        if config.limits != self.limits:
+            raise PiConfigError(
+                f"the rig's limits cannot change at run time: {config.limits} differs from "
+                f"{self.limits}"
+            )
         ceiling = np.asarray(config.tension_ceiling_n, float).reshape(-1)
         if ceiling.size not in (1, self.n):
-            raise ValueError(
+            raise PiConfigError(
                 f"tension_ceiling_n needs 1 or {self.n} values (one per tendon), "
                 f"got {ceiling.size}"
             )

@@ -50,6 +50,11 @@ class TensionSample:
     fault: str | None
 
 
+def _check_setpoint_timeout(setpoint_timeout_s: float) -> None:
+    if not (math.isfinite(setpoint_timeout_s) and setpoint_timeout_s >= 0):
+        raise ValueError(f"need a finite setpoint_timeout_s >= 0, got {setpoint_timeout_s}")
+
+
 class TensionLoop:
     """PI tension control of every tendon of ``array``; thread-safe.
 
@@ -80,11 +85,9 @@ class TensionLoop:
             raise ValueError(
                 f"controller has {controller.n} tendons, the motor array {len(array.tendon_names)}"
             )
-        if not stale_telemetry_s > 0 or setpoint_timeout_s < 0:
-            raise ValueError(
-                f"need stale_telemetry_s > 0 and setpoint_timeout_s >= 0, got "
-                f"{stale_telemetry_s} and {setpoint_timeout_s}"
-            )
+        if not (math.isfinite(stale_telemetry_s) and stale_telemetry_s > 0):
+            raise ValueError(f"need a finite stale_telemetry_s > 0, got {stale_telemetry_s}")
+        _check_setpoint_timeout(setpoint_timeout_s)
         self.array = array
         self.controller = controller
         self.stale_telemetry_s = stale_telemetry_s
@@ -171,8 +174,12 @@ class TensionLoop:
         Raises
         ------
         ValueError
-            If the ceiling does not fit the tendons (nothing is applied then).
+            If the ceiling does not fit the tendons, ``config`` is beyond the controller's
+            limits (:class:`~tendon_grasp_ros.control.pi.PiConfigError`) or the timeout is not
+            finite and >= 0 (nothing is applied then).
         """
+        if setpoint_timeout_s is not None:
+            _check_setpoint_timeout(setpoint_timeout_s)
         with self._lock:
             self.controller.configure(config)
             if setpoint_timeout_s is not None:

@@ -27,6 +27,7 @@ from tendon_grasp_ros.hardware.errors import (
 from tendon_grasp_ros.hardware.protocol import STATUS_FAULT_SIGNALS, RigProtocol
 from tendon_grasp_ros.hardware.rig_config import RigConfig
 from tendon_grasp_ros.hardware.telemetry import ChannelMonitor, ChannelStats, TelemetrySample
+from tendon_grasp_ros.log_throttle import ThrottledLogger
 
 #: Poll period (s) of :meth:`MotorArray.wait_for_telemetry`.
 WAIT_POLL_S = 0.001
@@ -77,6 +78,7 @@ class MotorArray:
     ) -> None:
         self.config = config
         self.log = logger
+        self._throttled = ThrottledLogger(logger)  # messages that can repeat every check
         self.clock = clock
         self.protocol = RigProtocol(config.dbc_path)
         for name, ch in config.channels.items():
@@ -150,17 +152,27 @@ class MotorArray:
         Raises
         ------
         ValueError
-            Wrong length, unknown tendon name, non-finite value or beyond the current limit.
+            Wrong length, unknown tendon name, non-finite value, beyond the current limit
+            (``motor.current_limit_a``, at most ``limits.current_limit_a``) or negative while
+            the drivers cannot push.
         DriverFaultError
             If the array has tripped. DriverError if it is not enabled.
         """
         values = self._as_vector(currents_a)
-        limit = self.config.motor.current_limit_a
+        # the last line: the operating limit, never above the rig's absolute one
+        limits = self.config.limits
+        limit = min(self.config.motor.current_limit_a, limits.current_limit_a)
         if np.any(np.abs(values) > limit):
-            worst = self.tendon_names[int(np.argmax(np.abs(values)))]
+            i = int(np.argmax(np.abs(values)))
             raise ValueError(
-                f"current {values.max():.3f} A for '{worst}' beyond the limit {limit} A "
-                "(motor.current_limit_a)"
+                f"current {values[i]:.3f} A for '{self.tendon_names[i]}' beyond the limit "
+                f"{limit} A (motor.current_limit_a, limits.current_limit_a)"
+            )
+        if not limits.drivers_can_push and np.any(values < 0):
+            i = int(np.argmin(values))
+            raise ValueError(
+                f"current {values[i]:.3f} A for '{self.tendon_names[i]}' is negative: a tendon "
+                "cannot push (limits.drivers_can_push is false)"
             )
         with self._lock:
             self._raise_if_fault()
@@ -235,7 +247,9 @@ class MotorArray:
                 self._send_all(np.zeros(len(self.channels)), enable=False)
                 self._send(self.protocol.encode_bus_control(False, False, self._next_control()))
             except DriverIOError as err:
-                self.log.error("could not command zero after trip: %s", err.__cause__)
+                self._throttled.error(
+                    "trip-send", "could not command zero after trip: %s", err.__cause__
+                )
 
     def reset_fault(self) -> None:
         """Clear the latched fault; channels stay disabled until :meth:`enable`."""
@@ -403,7 +417,7 @@ class MotorArray:
             try:
                 self.check()
             except Exception:  # the watchdog must survive to keep tripping
-                self.log.exception("motor array watchdog step failed")
+                self._throttled.exception("watchdog", "motor array watchdog step failed")
 
     # -- lifetime ---------------------------------------------------------------------------
     def close(self) -> None:
