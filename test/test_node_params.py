@@ -7,15 +7,28 @@ context of its own; nothing here needs another process.
 from __future__ import annotations
 
 import logging
+import math
+import subprocess
+import sys
+import threading
+import time
 import uuid
 from collections.abc import Iterator
+from pathlib import Path
+from typing import ClassVar
 
+import numpy as np
 import pytest
 import rclpy
 import yaml
+from rcl_interfaces.srv import SetParameters
 from rclpy.context import Context
+from rclpy.exceptions import ParameterException
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
 from rclpy.parameter import Parameter
 
+from tendon_grasp_ros.control.pi import PiConfigError
 from tendon_grasp_ros.hardware import config_file, load_rig_config
 from tendon_grasp_ros.hardware.sim import SimRig, load_sim_config, registry
 from tendon_grasp_ros.hardware.sim.demo import demo_fingers
@@ -147,3 +160,140 @@ def test_jr3_node_loads_yaml_and_sets_the_filter_stage(ctx: Context) -> None:
         assert node.describe_parameter("filter_stage").integer_range[0].to_value == 6
     finally:
         node.destroy_node()
+
+
+# -- limits that no parameter can raise -----------------------------------------------------
+INF, NAN = math.inf, math.nan
+#: (parameter, refused value, what the refusal says besides the parameter's name)
+REFUSED = [
+    ("tension_ceiling_n", [INF], "[inf]"),
+    ("tension_ceiling_n", [NAN], "[nan]"),
+    ("tension_ceiling_n", [1e6], "above the rig's absolute limit 30.0 N"),
+    ("tension_ceiling_n", [20.0] * 11 + [31.0], "31.0 N is above the rig's absolute limit"),
+    ("output_min_a", -3.0, "-3.0 A must be at least 0 A: a tendon cannot push"),
+    ("output_max_a", 3.5, "3.5 A must be > 0 and at most the rig's absolute current limit 3.0"),
+    ("output_max_a", INF, "inf"),
+    ("output_max_a", NAN, "nan"),
+    ("kp_a_per_n", NAN, "nan"),
+    ("ki_a_per_n_s", INF, "inf"),
+    ("pretension_n", NAN, "nan"),
+    ("max_dt_s", INF, "inf"),
+    ("setpoint_timeout_s", NAN, "nan"),
+]
+
+
+def params_file(tmp_path: Path, values: dict) -> Path:
+    f = tmp_path / "bad_params.yaml"
+    f.write_text(yaml.safe_dump({"tension_controller": {"ros__parameters": values}}))
+    return f
+
+
+class KeptController(TensionControllerNode):
+    """A controller kept even when its construction fails, so the test can destroy it (a
+    node left to the garbage collector stays on the graph meanwhile)."""
+
+    made: ClassVar[list[Node]] = []
+
+    def __init__(self, **kwargs) -> None:
+        KeptController.made.append(self)
+        super().__init__(**kwargs)
+
+
+@pytest.mark.parametrize(("name", "value", "said"), REFUSED)
+def test_a_params_file_cannot_raise_a_limit(tmp_path, name: str, value, said: str) -> None:
+    context = Context()
+    extra = ["--params-file", str(params_file(tmp_path, {name: value}))]
+    rclpy.init(context=context, args=["test", "--ros-args", *rc.rig_params_files(), *extra])
+    try:
+        with pytest.raises((PiConfigError, ParameterException)) as info:
+            KeptController(context=context, parameter_overrides=SIM)
+        assert name in str(info.value) and said in str(info.value), str(info.value)
+    finally:
+        while KeptController.made:
+            Node.destroy_node(KeptController.made.pop())  # refused before any motor or loop
+        rclpy.try_shutdown(context=context)
+
+
+@pytest.mark.parametrize(("name", "value", "said"), REFUSED)
+def test_ros2_param_set_cannot_raise_a_limit(ctx: Context, name: str, value, said: str) -> None:
+    node = TensionControllerNode(context=ctx, parameter_overrides=SIM)
+    try:
+        before = node.loop.controller.config, node.loop.setpoint_timeout_s
+        param_before = list(np.atleast_1d(node.get_parameter(name).value))
+        result = node.set_parameters([Parameter(name, value=value)])[0]
+        assert not result.successful and name in result.reason, result.reason
+        assert said in result.reason, result.reason
+        assert (node.loop.controller.config, node.loop.setpoint_timeout_s) == before
+        assert list(np.atleast_1d(node.get_parameter(name).value)) == param_before
+    finally:
+        node.destroy_node()
+
+
+def test_a_set_parameters_request_over_the_service_is_refused(ctx: Context) -> None:
+    node = TensionControllerNode(context=ctx, parameter_overrides=SIM)
+    caller = Node("param_caller", context=ctx)
+    executor = SingleThreadedExecutor(context=ctx)
+    executor.add_node(node)
+    executor.add_node(caller)
+    thread = threading.Thread(target=executor.spin, daemon=True)
+    thread.start()
+    try:
+        client = caller.create_client(SetParameters, "/tension_controller/set_parameters")
+        assert client.wait_for_service(timeout_sec=10.0)
+        request = SetParameters.Request(
+            parameters=[Parameter("tension_ceiling_n", value=[1e6]).to_parameter_msg()]
+        )
+        future = client.call_async(request)
+        assert _wait(future.done, 10.0), "set_parameters not answered"
+        (result,) = future.result().results
+        assert not result.successful and "absolute limit 30.0 N" in result.reason
+        assert node.loop.controller.config.tension_ceiling_n == 28.0
+    finally:
+        executor.shutdown(timeout_sec=2.0)
+        thread.join(timeout=2.0)
+        caller.destroy_node()
+        node.destroy_node()
+
+
+def _wait(predicate, timeout_s: float) -> bool:
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if predicate():
+            return True
+        time.sleep(0.01)
+    return predicate()
+
+
+def run_controller(*ros_args: str) -> subprocess.CompletedProcess:
+    """The tension_controller as ``ros2 run`` starts it, with the package's params file."""
+    return subprocess.run(
+        [sys.executable, "-m", "tendon_grasp_ros.nodes.tension_controller", "--ros-args",
+         "--params-file", str(config_file("tension_controller.yaml")), "-p", "driver:=sim",
+         *ros_args],
+        capture_output=True, text=True, timeout=60,
+    )  # fmt: skip
+
+
+def test_a_refused_params_file_ends_the_node_with_one_line(tmp_path) -> None:
+    bad = params_file(tmp_path, {"tension_ceiling_n": [INF]})
+    done = run_controller("--params-file", str(bad))
+    assert done.returncode == 2, done.stderr
+    assert "Traceback" not in done.stderr, done.stderr
+    line = done.stderr.strip().splitlines()[-1]
+    assert line.startswith("tension_controller: cannot start: ") and "tension_ceiling_n" in line
+
+
+def test_a_rig_yaml_beyond_the_physical_maximum_ends_the_node(tmp_path) -> None:
+    text = config_file("rig.yaml").read_text()
+    old = "current_limit_a: 3.0      #"
+    assert old in text
+    bad = tmp_path / "rig.yaml"
+    bad.write_text(
+        text.replace(old, "current_limit_a: 1.0e+12  #").replace(
+            "dbc_file: tendon_rig.dbc", f"dbc_file: {config_file('tendon_rig.dbc')}"
+        )
+    )
+    done = run_controller("-p", f"rig_config:={bad}")
+    assert done.returncode == 2 and "Traceback" not in done.stderr, done.stderr
+    line = done.stderr.strip().splitlines()[-1]
+    assert str(bad) in line and "'limits.current_limit_a'" in line and "10.0 A" in line, line

@@ -246,12 +246,25 @@ def init_ros(args: Sequence[str] | None = None) -> None:
 
 
 def spin_node(factory, args: Sequence[str] | None = None) -> None:
-    """The Jazzy ``main``: init, spin the node ``factory()`` makes, clean up on any exit."""
+    """The Jazzy ``main``: init, spin the node ``factory()`` makes, clean up on any exit.
+
+    A node that refuses its configuration (a parameter beyond its range or the rig's
+    limits, a bad rig.yaml) ends the process with status 2 and the one-line reason on
+    stderr, not a traceback.
+    """
+    import sys
+    from pathlib import Path
+
     import rclpy
+    from rclpy.exceptions import ParameterException
     from rclpy.executors import ExternalShutdownException
+
+    from tendon_grasp_ros.control.pi import PiConfigError
+    from tendon_grasp_ros.hardware import ConfigError
 
     init_ros(args)
     node = None
+    status = 0
     try:
         node = factory()
         executor = make_executor()
@@ -259,10 +272,18 @@ def spin_node(factory, args: Sequence[str] | None = None) -> None:
         executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except (ConfigError, PiConfigError, ParameterException) as err:
+        name = getattr(factory, "__module__", "__main__").rsplit(".", 1)[-1]
+        if name == "__main__":  # python -m ...: the module's file names the node
+            name = Path(sys.argv[0]).stem or "node"
+        print(f"{name}: cannot start: {' '.join(str(err).split())}", file=sys.stderr)
+        status = 2
     finally:
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
+    if status:
+        raise SystemExit(status)
 
 
 def make_executor():
@@ -271,3 +292,23 @@ def make_executor():
     from rclpy.executors import SingleThreadedExecutor
 
     return SingleThreadedExecutor()
+
+
+#: Services that must not lose a request in a burst (enable, emergency stop, clear fault):
+#: reliable and KEEP_ALL on the answering side, for the requests it takes and the responses
+#: it sends. A client sending bursts needs the same for its requests and responses.
+SERVICE_QOS = QoSProfile(
+    reliability=ReliabilityPolicy.RELIABLE,
+    history=HistoryPolicy.KEEP_ALL,
+    durability=DurabilityPolicy.VOLATILE,
+)
+#: The emergency-stop topic (std_msgs/Empty) any node or button publishes to; every rig
+#: controller trips on it (motors to zero, fault latched until ``~/clear_fault``).
+ESTOP_TOPIC = "/emergency_stop"
+#: Its QoS: reliable, KEEP_ALL, volatile (an old e-stop does not trip a controller that starts
+#: later). Publish reliably: ``ros2 topic pub --once /emergency_stop std_msgs/msg/Empty``.
+ESTOP_QOS = QoSProfile(
+    reliability=ReliabilityPolicy.RELIABLE,
+    history=HistoryPolicy.KEEP_ALL,
+    durability=DurabilityPolicy.VOLATILE,
+)

@@ -19,12 +19,13 @@ from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64MultiArray, String
+from std_msgs.msg import Empty, Float64MultiArray, String
 from std_srvs.srv import SetBool, Trigger
 
 from tendon_grasp_ros.control import FixedRateLoop, PiConfig, PiController, TensionLoop
 from tendon_grasp_ros.control import loop_clock_for as clock_for
 from tendon_grasp_ros.hardware import DriverError, make_motor_array
+from tendon_grasp_ros.hardware.rig_config import PHYSICAL_MAX_CURRENT_A as MAX_A
 from tendon_grasp_ros.nodes import ros_common as rc
 from tendon_grasp_ros.nodes.ros_common import Param
 
@@ -43,8 +44,8 @@ PARAMS = (
     Param("rate_hz", 100.0, "control loop rate (Hz)", 10.0, 1000.0),
     Param("spin_margin_s", 0.002, "wall clock: wake this early, poll to the deadline (s)",
           0.0, 0.005),
-    Param("kp_a_per_n", 0.05, "proportional gain (A/N)", 0.0, 10.0, **LIVE),
-    Param("ki_a_per_n_s", 2.0, "integral gain (A/(N s))", 0.0, 100.0, **LIVE),
+    Param("kp_a_per_n", 0.05, "proportional gain (A/N); finite", 0.0, 10.0, **LIVE),
+    Param("ki_a_per_n_s", 2.0, "integral gain (A/(N s)); finite", 0.0, 100.0, **LIVE),
     Param("antiwindup", "back_calculation", "back_calculation | conditional_integration | none",
           **LIVE),
     Param("tracking_time_constant_s", 0.05, "back-calculation tracking time (s)", 1e-4, 10.0,
@@ -53,11 +54,14 @@ PARAMS = (
           "0: raw error", 0.0, 1.0, **LIVE),
     Param("max_output_step_a", 0.0, "largest change of the current command per step (A;"
           " 0: any)", 0.0, 10.0, **LIVE),
-    Param("output_min_a", 0.0, "lowest motor current command (A)", -3.0, 3.0, **LIVE),
-    Param("output_max_a", 2.0, "highest motor current command (A)", 0.0, 3.0, **LIVE),
-    Param("pretension_n", 1.0, "floor of every set-point (N)", 0.0, 10.0, **LIVE),
-    Param("tension_ceiling_n", [15.0], "set-point ceiling (N): one value or one per tendon",
+    Param("output_min_a", 0.0, "lowest motor current command (A); >= 0 unless rig.yaml"
+          " limits.drivers_can_push", -MAX_A, MAX_A, **LIVE),
+    Param("output_max_a", 2.0, "highest motor current command (A); at most rig.yaml"
+          " limits.current_limit_a", 0.0, MAX_A, **LIVE),
+    Param("pretension_n", 1.0, "floor of every set-point (N); below every ceiling", 0.0, 10.0,
           **LIVE),
+    Param("tension_ceiling_n", [15.0], "set-point ceiling (N): one value or one per tendon,"
+          " each finite, > 0 and at most rig.yaml limits.tension_ceiling_n", **LIVE),
     Param("max_dt_s", 0.05, "longest step integrated (s); longer ones are clamped", 1e-3, 1.0,
           **LIVE),
     Param("torque_constant_nm_per_a", 0.06, "feed-forward motor k_t (N m/A)", 1e-4, 10.0,
@@ -92,10 +96,12 @@ class TensionControllerNode(Node):
             cfg = replace(
                 cfg, motor=replace(cfg.motor, telemetry_timeout_s=p["telemetry_timeout_s"])
             )
+        # checked against the rig's absolute limits before any motor is touched
+        pi_config = PiConfig.from_flat(p, limits=cfg.limits)
         threads = {} if not p["lockstep"] else dict(receive_thread=False, watchdog=False)
         self.array = make_motor_array(p["driver"], cfg, rc.std_logger(self), **threads)
         self.names = self.array.tendon_names
-        ctrl = PiController(len(self.names), PiConfig.from_flat(p))
+        ctrl = PiController(len(self.names), pi_config)
         self.loop = TensionLoop(
             self.array,
             ctrl,
@@ -119,9 +125,15 @@ class TensionControllerNode(Node):
         self._status_key: tuple | None = None
         self.setpoint_publishers: list[str] = []
         self.create_timer(SETPOINT_GRAPH_PERIOD_S, self._check_setpoint_publishers)
-        self.create_service(SetBool, "~/enable", self.on_enable)
-        self.create_service(Trigger, "~/emergency_stop", self.on_emergency_stop)
-        self.create_service(Trigger, "~/clear_fault", self.on_clear_fault)
+        # KEEP_ALL: a burst of requests is answered, none dropped
+        qos = dict(qos_profile=rc.SERVICE_QOS)
+        self.create_service(SetBool, "~/enable", self.on_enable, **qos)
+        self.create_service(Trigger, "~/emergency_stop", self.on_emergency_stop, **qos)
+        self.create_service(Trigger, "~/clear_fault", self.on_clear_fault, **qos)
+        # any node or button: motors to zero and the fault latched within this callback
+        self.create_subscription(
+            Empty, rc.ESTOP_TOPIC, lambda _msg: self.loop.emergency_stop(), rc.ESTOP_QOS
+        )
         self.create_timer(p["diagnostics_period_s"], self.publish_diagnostics)
         self.add_on_set_parameters_callback(self._on_params)
         self.runner = FixedRateLoop(
@@ -233,7 +245,8 @@ class TensionControllerNode(Node):
             "setpoint_timeout_s": self.loop.setpoint_timeout_s,
         } | {q.name: q.value for q in params}
         try:
-            self.loop.configure(PiConfig.from_flat(values), values["setpoint_timeout_s"])
+            config = PiConfig.from_flat(values, limits=self.loop.controller.limits)
+            self.loop.configure(config, values["setpoint_timeout_s"])
         except (ValueError, TypeError) as err:
             return SetParametersResult(successful=False, reason=str(err))
         return SetParametersResult(successful=True)
