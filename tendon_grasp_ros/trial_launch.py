@@ -24,6 +24,8 @@ from typing import Any
 READY_LINE = "sim_rig ready"
 READY_TIMEOUT_S = 90.0
 STOP_TIMEOUT_S = 10.0
+#: After a rig process stopped, the experiment node's own result is awaited this long (s).
+RIG_GONE_GRACE_S = 15.0
 
 
 def ros_environment() -> dict[str, str]:
@@ -112,6 +114,9 @@ class TrialRequest:
     jr3_rate_hz: float = 100.0
     telemetry_rate_hz: float = 100.0
     timeout_s: float = 3600.0
+    #: the simulated rig's identity (empty: a unique one of its own); the experiment node
+    #: runs only on a rig of this id when it is given
+    rig_id: str = ""
     extra_params: dict[str, Any] = field(default_factory=dict)
     #: "nodes": the rig, theory and experiment nodes as processes over DDS;
     #: "lockstep": one process stepping rig, nodes and recorder in turn, as fast as it can
@@ -130,6 +135,7 @@ class TrialRequest:
             "ramp_up_s": self.phase_s[0],
             "hold_s": self.phase_s[1],
             "ramp_down_s": self.phase_s[2],
+            "rig_id": self.rig_id,
             **self.extra_params,
         }
 
@@ -208,6 +214,8 @@ def _run_trial(req: TrialRequest, progress: Callable[[dict], None] | None) -> di
         "-p",
         f"jr3_node:publish_rate_hz:={req.jr3_rate_hz}",
     ]
+    if req.rig_id:
+        rig_args += ["-p", f"sim_rig:rig_id:={req.rig_id}"]
     ready = threading.Event()
     result: dict = {}
 
@@ -252,13 +260,21 @@ def _run_trial(req: TrialRequest, progress: Callable[[dict], None] | None) -> di
         )
         procs.append(exp)
         deadline = time.monotonic() + req.timeout_s
+        stopped: dict[str, float] = {}
         while exp.alive():
-            if time.monotonic() > deadline:
+            now = time.monotonic()
+            if now > deadline:
                 raise TrialFailed(f"the trial did not finish in {req.timeout_s:.0f} s")
             for p in procs[:2]:
                 if not p.alive():
-                    raise TrialFailed(f"{p.name} stopped:\n" + "\n".join(p.lines))
-            time.sleep(0.2)
+                    stopped.setdefault(p.name, now)
+            # The experiment node notices a stopped rig by itself and ends the trial
+            # (aborted, bag closed, result invalid); it is given that long to say so.
+            if stopped and now - min(stopped.values()) > RIG_GONE_GRACE_S:
+                name = min(stopped, key=stopped.get)
+                proc = next(p for p in procs if p.name == name)
+                raise TrialFailed(f"{name} stopped:\n" + "\n".join(proc.lines))
+            time.sleep(0.05)
         exp.reader.join(timeout=5.0)
         if not result:
             raise TrialFailed(

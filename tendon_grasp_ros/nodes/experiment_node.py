@@ -26,6 +26,7 @@ from rclpy.clock import Clock, ClockType
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rclpy.serialization import serialize_message
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, String
 from std_srvs.srv import SetBool, Trigger
@@ -62,6 +63,9 @@ RIG_TOPICS = (
     "/jr3/wrench",
     *STATE_TOPICS,
 )
+#: A rig id seen on a state topic within this long (wall s) is a rig on the graph (the rig
+#: nodes publish their state every diagnostics period, 1 s by default).
+RIG_ID_WINDOW_S = 3.0
 #: One server each.
 RIG_SERVICES = (
     "/tension_controller/enable",
@@ -168,6 +172,7 @@ class ExperimentNode(Node):
         self._tension_index: tuple[tuple[str, ...], list[int]] | None = None
         self.wall_seen = {"tension": -1.0, "wrench": -1.0}
         self.rig_states: dict[str, dict | None] = {"tension_controller": None, "jr3_node": None}
+        self.rig_ids_seen: dict[str, float] = {}  # rig id -> wall time of its last state
         self.finished: dict | None = None
         self.ticks = 0
         rec = self.session.recorder
@@ -256,15 +261,19 @@ class ExperimentNode(Node):
         self.seq.on_controller_cycle(self.now_s())
 
     def _on_controller_state(self, data: bytes) -> None:
-        state = _json_state(data)
+        state = self._rig_state("tension_controller", data)
         if state is not None:
-            self.rig_states["tension_controller"] = state
             self.seq.on_controller_state(self.now_s(), state)
 
     def _on_jr3_state(self, data: bytes) -> None:
+        self._rig_state("jr3_node", data)
+
+    def _rig_state(self, node: str, data: bytes) -> dict | None:
         state = _json_state(data)
         if state is not None:
-            self.rig_states["jr3_node"] = state
+            self.rig_states[node] = state
+            self.rig_ids_seen[str(state.get("rig_id"))] = time.monotonic()
+        return state
 
     def _check_graph(self) -> None:
         """Exactly one publisher of each rig stream, one server of each rig service, one
@@ -327,7 +336,11 @@ class ExperimentNode(Node):
         }
         found = set(ids.values())
         want = self.opts["rig_id"]
-        if len(found) > 1:
+        now = time.monotonic()
+        recent = sorted(r for r, t in self.rig_ids_seen.items() if now - t <= RIG_ID_WINDOW_S)
+        if len(recent) > 1:
+            problems.append(f"more than one rig on the graph: rig ids {', '.join(recent)}")
+        elif len(found) > 1:
             problems.append(f"rig id mismatch between the rig's nodes: {ids}")
         elif want and found and found != {want}:
             problems.append(f"rig id {found.pop()} is not the configured rig_id {want}")
@@ -412,6 +425,14 @@ class ExperimentNode(Node):
             if self.opts["progress_stdout"]:
                 print("PROGRESS " + progress.data, flush=True)
         if out.finished:
+            # This tick's markers cannot come back through the subscription before the
+            # bag closes (a trial ended at once, its rig gone): record them directly.
+            for marker in out.markers:
+                self.session.recorder.write(
+                    "/experiment/phase",
+                    serialize_message(String(data=marker)),
+                    self.get_clock().now().nanoseconds,
+                )
             self._finish()
 
     def _finish(self) -> None:

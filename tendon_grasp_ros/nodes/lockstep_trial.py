@@ -164,7 +164,7 @@ class LockstepTrial:
             common = [
                 Parameter("driver", value="sim"),
                 Parameter("lockstep", value=True),
-                Parameter("rig_id", value=LOCKSTEP_RIG_ID),
+                Parameter("rig_id", value=req.rig_id or LOCKSTEP_RIG_ID),
             ]
             taps = set(self.topics)
             ctrl_cls = _tapped(TensionControllerNode, taps, self._record)
@@ -197,7 +197,7 @@ class LockstepTrial:
         self.seq = self.session.sequencer(
             RATE_HZ, TAIL_S, require_rig=False, logger=logging.getLogger(__name__)
         )
-        self.seq.rig_id = LOCKSTEP_RIG_ID
+        self.seq.rig_id = req.rig_id or LOCKSTEP_RIG_ID
         self.ticks = 0
 
     # -- recording --------------------------------------------------------------------------

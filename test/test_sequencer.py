@@ -1,0 +1,272 @@
+"""The trial sequencer against a scripted rig: every way a trial can go wrong ends it
+aborted with its reason, and a spoiled hold is run again."""
+
+import json
+
+import numpy as np
+import pytest
+
+from tendon_grasp_ros.analysis.hold_validation import HoldRules
+from tendon_grasp_ros.experiment.plan import PlanStep, TrialPlan
+from tendon_grasp_ros.experiment.runner import TrialRunner
+from tendon_grasp_ros.experiment.sequencer import SupervisionRules, TrialSequencer
+
+DT = 0.01
+NAMES = ["a", "b"]
+
+
+def plan(steps: int = 4) -> TrialPlan:
+    return TrialPlan(
+        tendon_names=NAMES,
+        steps=[PlanStep((k, 0), [2.0 + k, 3.0], [0.0] * 6) for k in range(steps)],
+        pretension_n=1.0,
+        ramp_up_s=0.2,
+        hold_s=0.6,
+        ramp_down_s=0.2,
+        ceilings_n=[20.0, 20.0],
+    )
+
+
+class ScriptedRig:
+    """Answers the sequencer's requests and streams what a healthy rig streams; ``spoil``
+    and ``silence`` change it from a given time on."""
+
+    def __init__(self, seq: TrialSequencer) -> None:
+        self.seq = seq
+        self.enabled = False
+        self.fault = None
+        self.tension_error = lambda t, step: 0.0
+        self.streams_from = {"tension": 0.0, "wrench": 0.0}
+        self.silent_after = {"tension": np.inf, "wrench": np.inf, "cycles": np.inf}
+        self.saturated = lambda t: False
+        self.graph: list[str] = []
+        self.enable_ok = True
+        self.markers: list[dict] = []
+        self.setpoints = np.ones(len(NAMES))
+
+    def state(self, t: float) -> None:
+        self.seq.on_controller_state(
+            t, {"enabled": self.enabled, "fault": self.fault, "rig_id": "scripted"}
+        )
+
+    def run(self, t_end: float = 60.0, events=()) -> float:
+        """Step at 100 Hz until the trial finishes (or ``t_end``); returns the end time."""
+        seq, t = self.seq, 1000.0
+        events = sorted(events, key=lambda e: e[0])
+        self.state(t)
+        seq.start(t)
+        while t < 1000.0 + t_end:
+            while events and t - 1000.0 >= events[0][0]:
+                events.pop(0)[1](self, t)
+            seq.on_graph(t, self.graph, "scripted")
+            if t < 1000.0 + self.silent_after["cycles"]:
+                seq.on_controller_cycle(t)
+            if t < 1000.0 + self.silent_after["tension"]:
+                step = seq.runner.order[seq.runner.slot] if 0 <= seq.runner.slot < len(
+                    seq.runner.order
+                ) else -1  # fmt: skip
+                err = self.tension_error(t - 1000.0, step)
+                seq.on_tension(t, t, self.setpoints + np.array([err, 0.0]))
+            if t < 1000.0 + self.silent_after["wrench"]:
+                if self.saturated(t - 1000.0):
+                    seq.on_saturated(t, t)
+                else:
+                    seq.on_wrench(t, t)
+            out = seq.tick(t)
+            self.setpoints = out.tick.setpoints_n
+            self.markers += [json.loads(m) for m in out.markers]
+            for what in out.requests:
+                if what == "enable":
+                    self.enabled = self.enable_ok
+                    seq.on_enable_result(t, self.enable_ok, "ok" if self.enable_ok else "no")
+                    self.state(t)
+                elif what == "tare":
+                    seq.on_tare_result(t, True, "tared")
+            if out.finished:
+                return t - 1000.0
+            t = round(t + DT, 6)
+        raise AssertionError("the trial did not finish")
+
+
+def make(steps: int = 4, **rules) -> tuple[TrialSequencer, ScriptedRig]:
+    hold_rules = HoldRules(
+        **{k: rules.pop(k) for k in list(rules) if k in HoldRules.__dataclass_fields__}
+    )
+    seq = TrialSequencer(
+        TrialRunner(plan(steps)),
+        hold_rules,
+        SupervisionRules(settle_s=0.2, graph_stable_s=0.1, **rules),
+        require_rig=True,
+    )
+    return seq, ScriptedRig(seq)
+
+
+def test_an_undisturbed_trial_runs_every_hold_once_and_is_done():
+    seq, rig = make()
+    rig.run()
+    assert seq.stage == "done" and seq.reasons == []
+    assert seq.accepted_holds == {0: 1, 1: 1, 2: 1, 3: 1}
+    assert seq.rejected_holds == [] and seq.runner.order == [0, 1, 2, 3]
+    holds = [m for m in rig.markers if m["phase"] == "hold"]
+    assert [m["step"] for m in holds] == [0, 1, 2, 3]
+    assert all("t" in m for m in rig.markers)
+
+
+def fault(rig: ScriptedRig, t: float) -> None:
+    rig.fault, rig.enabled = "emergency stop requested", False
+    rig.state(t)
+
+
+def test_a_latched_fault_aborts_at_the_next_tick_with_its_reason():
+    seq, rig = make()
+    rig.run(events=[(1.7, fault)])
+    assert seq.stage == "aborted"
+    assert seq.reasons == ["controller fault: emergency stop requested"]
+    first = next(m for m in rig.markers if m["phase"] == "aborted")
+    assert first["reasons"] == seq.reasons
+    assert 0 <= first["t"] - 1001.7 <= DT + 1e-9  # decided at the tick after the news
+    assert rig.markers[-1]["phase"] == "aborted"  # the ramp to the pretension ended too
+
+
+@pytest.mark.parametrize(
+    "stream, words",
+    [("tension", "no /tendons/tension sample"), ("wrench", "no /jr3/wrench sample")],
+)
+def test_a_silent_stream_aborts_after_the_liveness_limit(stream, words):
+    seq, rig = make(liveness_periods=20)
+    rig.silent_after[stream] = 1.5
+    end_of_stream = None
+
+    def note(r, t):
+        nonlocal end_of_stream
+        end_of_stream = t
+
+    rig.run(events=[(1.5, note)])
+    assert seq.stage == "aborted" and words in seq.reasons[0], seq.reasons
+    aborted_at = next(m["t"] for m in rig.markers if m["phase"] == "aborted")
+    last_sample = end_of_stream - DT
+    assert 0.2 - 1e-6 <= aborted_at - last_sample <= 0.2 + 2 * DT
+
+
+def test_a_starved_controller_aborts():
+    seq, rig = make(min_controller_rate_fraction=0.5)
+    rig.silent_after["cycles"] = 1.0
+    rig.run()
+    assert seq.stage == "aborted" and "tension controller ran at" in seq.reasons[0]
+
+
+def test_a_disabled_controller_aborts():
+    def disable(r, t):
+        r.enabled = False
+        r.state(t)
+
+    seq, rig = make()
+    rig.run(events=[(1.5, disable)])
+    assert seq.reasons == ["the tension controller was disabled during the trial"]
+
+
+def test_a_refused_enable_aborts_before_anything_ran():
+    seq, rig = make()
+    rig.enable_ok = False
+    rig.run()
+    assert seq.stage == "aborted" and "refused to enable" in seq.reasons[0]
+    assert [m["phase"] for m in rig.markers] == ["aborted"]
+
+
+def test_a_second_rig_refuses_the_start_and_aborts_a_running_trial():
+    seq, rig = make()
+    rig.graph = ["more than one publisher of /jr3/wrench: /jr3_node, /jr3_node"]
+    rig.run()
+    assert seq.reasons == [
+        "start refused: more than one publisher of /jr3/wrench: /jr3_node, /jr3_node"
+    ]
+    assert not rig.enabled  # never enabled
+
+    def second(r, t):
+        r.graph = ["more than one rig on the graph: rig ids a, b"]
+
+    seq, rig = make()
+    rig.run(events=[(2.0, second)])
+    assert seq.stage == "aborted" and "rig ids a, b" in seq.reasons[0]
+
+
+def test_a_rig_that_never_comes_up_is_reported():
+    seq, rig = make(rig_wait_s=1.0)
+    rig.graph = ["no publisher of /tendons/tension"]
+    rig.run()
+    assert "did not come up in 1 s" in seq.reasons[0]
+    assert "no publisher of /tendons/tension" in seq.reasons[0]
+
+
+def test_a_hold_off_its_setpoint_is_rejected_and_run_again():
+    seq, rig = make()
+    first = []
+
+    def error(t, step):  # the first hold of step 1 only
+        if step == 1 and not first:
+            return 2.0 if seq.runner.attempt == 1 else 0.0
+        return 0.0
+
+    rig.tension_error = error
+    rig.run()
+    assert seq.stage == "done" and seq.reasons == []
+    assert [(h["step"], h["attempt"]) for h in seq.rejected_holds] == [(1, 1)]
+    assert "a 2.000 N" in seq.rejected_holds[0]["reasons"][0]
+    assert seq.runner.order == [0, 1, 1, 2, 3]
+    assert seq.accepted_holds[1] == 2
+    assert [m.get("attempt") for m in rig.markers if m["step"] == 1][-1] == 2
+
+
+def test_a_hold_that_stays_spoiled_is_excluded_after_its_retries():
+    seq, rig = make(max_retries=2)
+    rig.tension_error = lambda t, step: 2.0 if step == 2 else 0.0
+    rig.run()
+    assert seq.runner.order == [0, 1, 2, 2, 2, 3]
+    assert [h["attempt"] for h in seq.rejected_holds] == [1, 2, 3]
+    assert seq.excluded_steps == [2] and seq.stage == "done"
+
+
+def test_a_short_saturation_spoils_a_hold_a_long_one_aborts():
+    seq, rig = make(saturation_abort_s=0.1)
+    rig.saturated = lambda t: 1.70 <= t < 1.75  # step 1's hold
+    rig.run()
+    assert seq.stage == "done"
+    assert [h["step"] for h in seq.rejected_holds] == [1]
+    assert "saturated" in seq.rejected_holds[0]["reasons"][0]
+
+    seq, rig = make(saturation_abort_s=0.1)
+    rig.saturated = lambda t: t >= 1.7
+    rig.run()
+    assert seq.stage == "aborted" and "the JR3 saturated for" in seq.reasons[0]
+
+
+def test_an_abort_at_once_ends_the_trial_without_a_ramp():
+    def gone(r, t):
+        r.seq.abort(t, "the rig stopped", at_once=True)
+
+    seq, rig = make()
+    end = rig.run(events=[(1.5, gone)])
+    assert seq.stage == "aborted" and end == pytest.approx(1.5, abs=2 * DT)
+
+
+def test_an_operator_abort_and_commands_out_of_order():
+    seq, rig = make()
+    with pytest.raises(RuntimeError, match="cannot pause"):
+        seq.pause(0.0)
+
+    def abort(r, t):
+        r.seq.abort(t, "aborted by the operator (~/abort)")
+
+    rig.run(events=[(1.2, abort)])
+    assert seq.reasons == ["aborted by the operator (~/abort)"]
+    with pytest.raises(RuntimeError, match="cannot start"):
+        seq.start(0.0)
+
+
+def test_rules_refuse_values_out_of_range():
+    with pytest.raises(ValueError, match="liveness_periods"):
+        SupervisionRules(liveness_periods=float("nan"))
+    with pytest.raises(ValueError, match="max_retries"):
+        HoldRules(max_retries=-1)
+    with pytest.raises(ValueError, match="unknown hold rule"):
+        HoldRules.from_dict({"tolerance": 1.0})

@@ -1,0 +1,312 @@
+"""A disturbed trial says so: the nodes over DDS (separate processes), faults injected while
+the trial runs. Every case must end with ``valid: false``, its reasons and a readable bag,
+or, for a disturbance that only spoils a hold, with that hold rejected and run again.
+"""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import pytest
+from trial_config import PHASES, SETTLE_S, sim_config
+
+from tendon_grasp_ros.analysis.bag_reader import read_bag
+from tendon_grasp_ros.experiment.run_info import PHASE_TOPIC, parse_phase_marker
+from tendon_grasp_ros.trial_launch import NodeProcess, TrialRequest, ros_environment, run_trial
+
+rclpy = pytest.importorskip("rclpy")
+
+STEPS = 8
+CONTROL_PERIOD_S = 0.01
+#: Real time: the rig's loops then keep their rates on a busy two-core machine too (faster
+#: than real time they fall short, and the trial says so).
+REAL_TIME_FACTOR = 1.0
+
+
+@pytest.fixture(scope="module")
+def ros():
+    """An rclpy node of this test, spun in a thread, to inject faults as an operator would."""
+    from rclpy.context import Context
+    from rclpy.executors import SingleThreadedExecutor
+
+    ctx = Context()
+    rclpy.init(context=ctx)
+    node = rclpy.create_node("test_trial_integrity", context=ctx)
+    executor = SingleThreadedExecutor(context=ctx)
+    executor.add_node(node)
+    thread = threading.Thread(target=executor.spin, daemon=True)
+    thread.start()
+    yield node
+    executor.shutdown(timeout_sec=2.0)
+    node.destroy_node()
+    rclpy.shutdown(context=ctx)
+    thread.join(timeout=2.0)
+
+
+def call(node, srv_type, name: str, request, timeout_s: float = 10.0):
+    client = node.create_client(srv_type, name)
+    try:
+        deadline = time.monotonic() + timeout_s
+        while not client.service_is_ready():
+            assert time.monotonic() < deadline, f"no server of {name}"
+            time.sleep(0.05)
+        future = client.call_async(request)
+        while not future.done():
+            assert time.monotonic() < deadline, f"no answer from {name}"
+            time.sleep(0.01)
+        return future.result()
+    finally:
+        node.destroy_client(client)
+
+
+def set_rig_param(node, name: str, value) -> None:
+    from rcl_interfaces.srv import SetParameters
+    from rclpy.parameter import Parameter
+
+    req = SetParameters.Request(parameters=[Parameter(name, value=value).to_parameter_msg()])
+    res = call(node, SetParameters, "/sim_rig/set_parameters", req)
+    assert res.results[0].successful, res.results[0].reason
+
+
+class Trial:
+    """``run_trial`` of the nodes engine in a thread; progress and abort events kept with
+    their wall times, and a hook called once at a chosen step and phase."""
+
+    def __init__(self, tmp_path: Path, name: str, at=None, hook=None, **kw) -> None:
+        self.rig_id = f"test-{name}-{os.getpid()}"
+        self.req = TrialRequest(
+            max_steps=STEPS,
+            real_time_factor=REAL_TIME_FACTOR,
+            output_dir=str(tmp_path / "runs"),
+            bag_name=name,
+            sim_config=kw.pop("sim", "") or sim_config(tmp_path, name, noise=False),
+            phase_s=PHASES,
+            timeout_s=240.0,
+            rig_id=self.rig_id,
+            extra_params={"settle_s": SETTLE_S, **kw.pop("params", {})},
+            **kw,
+        )
+        self.at, self.hook = at, hook
+        self.hook_at: float | None = None
+        self.abort_at: float | None = None
+        self.aborts: list = []
+        self.result: dict | None = None
+        self.error: BaseException | None = None
+        self.thread = threading.Thread(target=self._run, daemon=True)
+
+    def _progress(self, info: dict) -> None:
+        if info.get("event") == "abort":
+            self.abort_at = self.abort_at or time.monotonic()
+            self.aborts.append(info["reasons"])
+            return
+        step, phase = self.at or (None, None)
+        due = self.hook and self.hook_at is None and info["step"] >= step
+        if due and (phase is None or info["phase"] == phase):
+            self.hook_at = time.monotonic()
+            threading.Thread(target=self.hook, args=(self,), daemon=True).start()
+
+    def _run(self) -> None:
+        try:
+            self.result = run_trial(self.req, self._progress)
+        except BaseException as err:  # reported by wait()
+            self.error = err
+
+    def run(self) -> dict:
+        self.thread.start()
+        self.thread.join(timeout=300.0)
+        assert not self.thread.is_alive(), "the trial did not end in 300 s"
+        if self.error is not None:
+            raise self.error
+        return self.result
+
+
+def markers(bag_dir: str) -> list[tuple[int, dict]]:
+    bag = read_bag(bag_dir, [PHASE_TOPIC])
+    return [(t, parse_phase_marker(m.data)) for t, m in bag.decode(PHASE_TOPIC)]
+
+
+def assert_invalid_with_readable_bag(r: dict, *words: str) -> None:
+    assert r["valid"] is False and r["state"] == "aborted", r["reasons"]
+    text = " ".join(r["reasons"])
+    for w in words:
+        assert w in text, r["reasons"]
+    bag = read_bag(r["bag"])
+    assert not bag.truncated and not getattr(bag, "damage", [])
+    assert json.loads((Path(r["bag"]) / "result.json").read_text())["valid"] is False
+    first_abort = next(m for _, m in markers(r["bag"]) if m["phase"] == "aborted")
+    assert first_abort["reasons"] == r["reasons"][: len(first_abort["reasons"])]
+
+
+def fault_to_abort_s(bag_dir: str) -> float:
+    """From the first controller state with a fault reaching the experiment node (its log
+    time, on the node's clock) to the abort it decided (the 'aborted' marker's time)."""
+    bag = read_bag(bag_dir, ["/tension_controller/state", PHASE_TOPIC])
+    fault_ns = min(
+        t for t, m in bag.decode("/tension_controller/state") if json.loads(m.data)["fault"]
+    )
+    abort_t = min(m["t"] for _, m in markers(bag_dir) if m["phase"] == "aborted")
+    return abort_t - fault_ns * 1e-9
+
+
+def test_emergency_stop_mid_trial_fails_the_demo(ros, tmp_path):
+    """The demo as a user runs it; an e-stop from another node during step 3."""
+    from std_srvs.srv import Trigger
+
+    out = tmp_path / "runs"
+    env = ros_environment()
+    demo = subprocess.Popen(
+        [sys.executable, "-m", "tendon_grasp_ros.cli", "demo", "--steps", str(STEPS),
+         "--out", str(out), "--no-progress", "--real-time-factor", str(REAL_TIME_FACTOR)],
+        env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+        start_new_session=True,
+    )  # fmt: skip
+    try:
+        progress = []
+        from std_msgs.msg import String
+
+        sub = ros.create_subscription(
+            String, "/experiment/progress", lambda m: progress.append(json.loads(m.data)), 10
+        )
+        deadline = time.monotonic() + 120.0
+        while not any(p["step"] >= 2 and p["state"] == "running" for p in progress):
+            assert demo.poll() is None, demo.stdout.read()
+            assert time.monotonic() < deadline, "the demo trial never reached step 3"
+            time.sleep(0.02)
+        ros.destroy_subscription(sub)
+        res = call(ros, Trigger, "/tension_controller/emergency_stop", Trigger.Request())
+        assert res.success
+        text, _ = demo.communicate(timeout=120.0)
+    finally:
+        if demo.poll() is None:
+            os.killpg(demo.pid, signal.SIGINT)
+            demo.wait(timeout=30.0)
+    assert demo.returncode == 1, text
+    assert "INVALID" in text and "emergency stop" in text, text
+    bag = next(p for p in out.iterdir() if p.is_dir() and p.name != "logs")
+    r = json.loads((bag / "result.json").read_text())
+    assert_invalid_with_readable_bag(r, "controller fault")
+    assert -1e-3 <= fault_to_abort_s(str(bag)) <= 2 * CONTROL_PERIOD_S + 0.002
+
+
+FINGER_1 = [f"f1_t{k}" for k in range(1, 7)]
+
+
+@pytest.mark.parametrize(
+    "fault, value, words",
+    [
+        ("fault_broken_tendons", ["f1_t2"], "controller fault"),
+        # Frozen cells of every tendon of finger 1, with the load cells' noise on (a
+        # reading that never changes is then a frozen cell, not a steady tension), so some
+        # frozen tendon ramps in this step and the controller sees its current move.
+        ("fault_frozen_load_cells", FINGER_1, "controller fault"),
+    ],
+)
+def test_a_rig_fault_mid_trial_aborts_it(ros, tmp_path, fault, value, words):
+    name = fault.split("_")[1]
+    trial = Trial(
+        tmp_path, name, at=(2, "ramp_up"), hook=lambda t: set_rig_param(ros, fault, value),
+        sim=sim_config(tmp_path, name, noise=True),
+    )  # fmt: skip
+    r = trial.run()
+    assert trial.hook_at is not None
+    assert_invalid_with_readable_bag(r, words)
+    assert -1e-3 <= fault_to_abort_s(r["bag"]) <= 2 * CONTROL_PERIOD_S + 0.002
+
+
+def sim_rig_pid(rig_id: str) -> int:
+    for entry in Path("/proc").iterdir():
+        if entry.name.isdigit():
+            try:
+                cmd = (entry / "cmdline").read_bytes().split(b"\0")
+            except OSError:
+                continue
+            if (
+                b"tendon_grasp_ros.nodes.sim_rig" in cmd
+                and f"sim_rig:rig_id:={rig_id}".encode() in cmd
+            ):
+                return int(entry.name)
+    raise AssertionError(f"no sim_rig process of rig {rig_id}")
+
+
+def test_killing_the_rig_mid_trial_aborts_within_a_second(tmp_path):
+    def kill(trial: Trial) -> None:
+        pid = sim_rig_pid(trial.rig_id)
+        trial.killed_at = time.monotonic()
+        os.kill(pid, signal.SIGKILL)
+
+    trial = Trial(tmp_path, "killed", at=(2, "hold"), hook=kill)
+    r = trial.run()
+    # Whichever check notices first (the wall-clock liveness, or the last simulated second
+    # short of controller cycles) gives the reason; the abort must come within a second.
+    assert_invalid_with_readable_bag(r)
+    assert trial.abort_at is not None
+    assert trial.abort_at - trial.killed_at < 1.0
+
+
+def start_extra_rig(tmp_path: Path, name: str) -> NodeProcess:
+    rig = NodeProcess(
+        "extra_rig",
+        ["tendon_grasp_ros.nodes.sim_rig", "--real-time-factor", str(REAL_TIME_FACTOR),
+         "--ros-args",
+         "-p", f"sim_rig:rig_id:={name}"],
+        ros_environment(), tmp_path / f"{name}.log",
+    )  # fmt: skip
+    deadline = time.monotonic() + 60.0
+    while not any(line.startswith("sim_rig ready") for line in list(rig.lines)):
+        assert rig.alive() and time.monotonic() < deadline, "\n".join(rig.lines)
+        time.sleep(0.05)
+    return rig
+
+
+@pytest.mark.parametrize("when", ["before", "during"])
+def test_a_second_rig_on_the_domain_is_refused(tmp_path, when):
+    extra_id = f"extra-{when}-{os.getpid()}"
+    extra = [start_extra_rig(tmp_path, extra_id)] if when == "before" else []
+    try:
+        hook = (
+            (lambda t: extra.append(start_extra_rig(tmp_path, extra_id))) if extra == [] else None
+        )
+        trial = Trial(tmp_path, f"second_{when}", at=(1, None), hook=hook)
+        r = trial.run()
+    finally:
+        for p in extra:
+            p.stop()
+    # Before: refused as soon as the foreign rig is seen (its id is not the trial's, or it
+    # doubles the rig's publishers); during: the running trial is aborted.
+    words = ("start refused",) if when == "before" else ("more than one",)
+    assert_invalid_with_readable_bag(r, *words)
+    text = " ".join(r["reasons"])
+    assert extra_id in text and trial.rig_id in text, r["reasons"]
+    if when == "before":
+        assert r["holds_used"] == 0  # never enabled
+
+
+def test_a_spoiled_hold_is_rejected_and_run_again(ros, tmp_path):
+    """A short JR3 overload (someone leans on the object) during one hold: that hold does
+    not count, the step runs again, and the run stays valid."""
+
+    def bump(trial: Trial) -> None:
+        set_rig_param(ros, "fault_external_wrench", [0.0, 0.0, 400.0, 0.0, 0.0, 0.0])
+        time.sleep(0.03)
+        set_rig_param(ros, "fault_external_wrench", [0.0] * 6)
+
+    trial = Trial(
+        tmp_path, "bumped", at=(2, "hold"), hook=bump,
+        params={"saturation_abort_s": 1.0},
+    )  # fmt: skip
+    r = trial.run()
+    assert r["valid"], r["reasons"]
+    assert r["retries"] >= 1
+    rejected = r["online_rejected_holds"]
+    assert [h["step"] for h in rejected] == [2], rejected
+    assert "saturated" in " ".join(rejected[0]["reasons"])
+    # the offline analysis judges the bag's holds the same way
+    assert [(h["step"], h["attempt"]) for h in r["rejected_holds"]] == [(2, 1)]
+    assert r["holds_used"] == STEPS
+    attempts = [m.get("attempt") for _, m in markers(r["bag"]) if m["step"] == 2]
+    assert 2 in attempts
