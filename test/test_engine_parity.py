@@ -1,0 +1,81 @@
+"""The lockstep engine is a fast simulation of the rig path, not another program: the same
+request on both engines gives the same topics, the same phase markers, the same message
+rates over the plan, and the same measured quality."""
+
+import pytest
+from trial_config import PHASES, SETTLE_S, UNIFORM_EFFICIENCY, uniform_loss_config
+
+from tendon_grasp_ros.analysis.bag_reader import read_bag
+from tendon_grasp_ros.experiment.run_info import PHASE_TOPIC, parse_phase_marker
+from tendon_grasp_ros.trial_launch import TrialRequest, run_trial
+
+pytest.importorskip("rclpy")
+
+STEPS = 8
+#: Streams whose rates over the plan must agree, and how closely (fraction). The tension
+#: stream carries new telemetry only: on the nodes the 100 Hz telemetry and the 100 Hz loop
+#: beat against each other on two threads and about one tick in five finds nothing new,
+#: while in lockstep they are in phase; every other stream is one message per period.
+RATE_TOLERANCE = {
+    "/tendons/setpoint": 0.05,
+    "/tendons/motor_command": 0.05,
+    "/tendons/controller_state": 0.05,
+    "/jr3/wrench": 0.05,
+    "/tendons/tension": 0.30,
+}
+
+
+@pytest.fixture(scope="module")
+def both(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("parity")
+    sim = uniform_loss_config(tmp)
+    out = {}
+    for engine in ("lockstep", "nodes"):
+        out[engine] = run_trial(
+            TrialRequest(
+                max_steps=STEPS,
+                real_time_factor=1.0,
+                output_dir=str(tmp / "runs"),
+                bag_name=engine,
+                sim_config=sim,
+                phase_s=PHASES,
+                extra_params={"settle_s": SETTLE_S},
+                timeout_s=240.0,
+                engine=engine,
+            )
+        )
+    return out
+
+
+def plan_span(bag) -> tuple[int, int, list[tuple[int, str, int]]]:
+    markers = [(t, parse_phase_marker(m.data)) for t, m in bag.decode(PHASE_TOPIC)]
+    seq = [(m["step"], m["phase"], m.get("attempt", 1)) for _, m in markers]
+    return markers[0][0], markers[-1][0], seq
+
+
+def test_both_engines_measure_the_same_quality(both):
+    lock, nodes = both["lockstep"], both["nodes"]
+    for r in (lock, nodes):
+        assert r["valid"], r["reasons"]
+        assert r["holds_used"] == STEPS
+        assert r["quality_ratio"] == pytest.approx(UNIFORM_EFFICIENCY, abs=0.03)
+    assert nodes["measured_quality"] == pytest.approx(lock["measured_quality"], rel=0.02)
+    assert nodes["measured_volume_root"] == pytest.approx(lock["measured_volume_root"], rel=0.02)
+
+
+def test_both_engines_record_the_same_topics_markers_and_rates(both):
+    bags = {e: read_bag(r["bag"]) for e, r in both.items()}
+    assert set(bags["lockstep"].topics) == set(bags["nodes"].topics)
+    spans = {e: plan_span(b) for e, b in bags.items()}
+    assert spans["lockstep"][2] == spans["nodes"][2]  # every marker, in order
+    for topic, tol in RATE_TOLERANCE.items():
+        rates = {}
+        for e, bag in bags.items():
+            t0, t1, _ = spans[e]
+            n = sum(1 for t, _ in bag.messages[topic] if t0 <= t <= t1)
+            rates[e] = n / ((t1 - t0) * 1e-9)
+        print(f"{topic}: lockstep {rates['lockstep']:.1f} Hz, nodes {rates['nodes']:.1f} Hz")
+        assert rates["nodes"] == pytest.approx(rates["lockstep"], rel=tol), topic
+    for topic in bags["lockstep"].topics:
+        if topic.startswith("/theory/"):
+            assert bags["lockstep"].count(topic) == bags["nodes"].count(topic) == 1, topic
