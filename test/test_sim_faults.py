@@ -233,20 +233,26 @@ def probe(rig) -> Iterator[Probe]:
 def enable_and_drive(p: Probe, target_n: float = 5.0) -> None:
     """Enable this module's controller and pull ``VICTIM`` to ``target_n`` (N)."""
     msg = JointState(name=[VICTIM], effort=[target_n])
+    i = NAMES.index(VICTIM)
     # Right after a fault is cleared the telemetry may need a moment to be fresh again.
     assert wait_for(
         lambda: p.call(SetBool, "/tension_controller/enable", SetBool.Request(data=True)).success,
         5.0,
         poll_s=0.2,
     ), "the controller did not enable"
-    i = NAMES.index(VICTIM)
 
     def tracking() -> bool:
         p.setpoint.publish(msg)
         recent = p.since("/tendons/tension", time.monotonic() - 0.2)
         return bool(recent) and abs(recent[-1].effort[i] - target_n) < 0.1 * target_n
 
-    assert wait_for(tracking, 5.0, poll_s=0.05), "tension did not follow the set-point"
+    if not wait_for(tracking, 5.0, poll_s=0.05):
+        tension = [m.effort[i] for m in p.since("/tendons/tension", time.monotonic() - 1.0)]
+        cmd = [m.effort[i] for m in p.since("/tendons/motor_command", time.monotonic() - 1.0)]
+        raise AssertionError(
+            f"tension did not follow the set-point: {tension[-5:]} N, {cmd[-5:]} A, "
+            f"fault {p.motor_fault(time.monotonic() - 3.0)!r}"
+        )
     cmd = p.since("/tendons/motor_command", time.monotonic() - 0.2)
     assert cmd and cmd[-1].effort[i] > 0.1, "the controller does not drive"
 
@@ -315,6 +321,16 @@ def test_fault_trips_the_controller(probe: Probe, name: str, text: str, reason: 
     assert res.success and name in res.message
     assert probe.param_get("/sim_rig", name) in ([], False)
     assert probe.call(Trigger, "/tension_controller/clear_fault", Trigger.Request()).success
+    if name == "fault_broken_tendons":
+        # Mended, the tendon is stretched by all its free-running spool wound up and yanks
+        # the spool back: the drivers latch Overspeed until the next EnableAll, and
+        # telemetry sent before they see it still reports it, which trips the controller.
+        # One enable clears the latch (tripped or not).
+        probe.call(SetBool, "/tension_controller/enable", SetBool.Request(data=True))
+        time.sleep(0.2)
+        off = probe.call(SetBool, "/tension_controller/enable", SetBool.Request(data=False))
+        assert off.success, off.message
+        assert probe.call(Trigger, "/tension_controller/clear_fault", Trigger.Request()).success
     enable_and_drive(probe)  # the rig is whole again
 
 
