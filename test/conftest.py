@@ -1,15 +1,376 @@
-"""Test-wide setup. DDS discovery must stay on this host, on a domain of this run alone.
+"""Test-wide setup: DDS discovery on this host only, on a ROS domain of this run alone.
 
-This runs before any test module imports rclpy, so every ROS process a test starts
-(in-process or as a child, which inherits the environment) follows the network rule.
+This runs before any test module imports rclpy, so every ROS process a test starts (in
+this process or as a child, which inherits the environment) follows the network rule:
+``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` and the domain chosen here in
+``ROS_DOMAIN_ID``.
+
+Choosing the domain
+    A guard process (this file run as a script) joins ``PROBE_WIDTH`` candidate domains at
+    once (from a pid-derived start in 1..101, never 0 nor 42 and 57, the scripts' defaults)
+    and lists the nodes it sees on each for ``DISCOVERY_WINDOW_S``. The first candidate
+    without a node is the run's. When all are busy, another round tries other domains;
+    after ``PROBE_ROUNDS`` rounds the session stops, naming the nodes found.
+    ``TENDON_GRASP_TEST_DOMAIN_ID`` forces a domain, which is still checked: the session
+    stops, naming the nodes, if any is there. The window: Fast DDS participants on this
+    host mostly discover each other within 0.2 s, but about a third of the time the first
+    announcements are missed and discovery waits for the periodic one (every 3 s), up to
+    3.3 s measured; hence 4 s. The probe runs while pytest collects the tests.
+
+Watching the domain
+    The guard then stays on the chosen domain (its hidden node ``_test_guard_<pid>`` shows
+    the domain taken to the probes of other runs) and follows the graph. After each test
+    module it is asked what it saw, and the module's last test errors, naming the node, if
+    a node is foreign (not started by this run, or left running by it), that is when:
+
+    * its name is none of ours, in the root namespace: the package's nodes
+      (``PACKAGE_NODES`` and the names the nodes in ``tendon_grasp_ros/nodes`` give
+      themselves) and the node names the test files create (``Node("...")``,
+      ``create_node("...")``, read from them);
+    * at the end of the module two nodes have one name: a module stops what it started;
+    * it was there at the end of a module more than ``LINGER_S`` ago and has been ever
+      since: a process of ours is stopped at the end of its module, and one that was killed
+      leaves the graph within the 20 s DDS lease.
+
+    Each foreign node is reported once. A query costs a pipe round trip (0.3 s more when a
+    node other than the guard is there).
 """
 
+from __future__ import annotations
+
+import json
 import os
+import queue
+import re
+import signal
+import subprocess
 import sys
+import tempfile
+import threading
+import time
+from collections import Counter
+from pathlib import Path
+
+import pytest
 
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-os.environ["ROS_DOMAIN_ID"] = os.environ.get(
-    "TENDON_GRASP_TEST_DOMAIN_ID", str(1 + os.getpid() % 100)
-)
 # ROS 2 wheels in a venv: ament_index looks for packages under the venv prefix.
 os.environ.setdefault("AMENT_PREFIX_PATH", sys.prefix)
+
+DISCOVERY_WINDOW_S = 4.0  # see the module docstring
+PROBE_WIDTH = 3  # domains probed at once
+PROBE_ROUNDS = 3
+RESERVED_DOMAINS = {0, 42, 57}  # the ROS default and the scripts' defaults
+DOMAIN_STRIDE = 37  # coprime with 101: the candidates go through 1..101
+POLL_S = 0.25  # the guard's graph poll
+SETTLE_S = 0.3  # before a second look when nodes are there (a stopped one leaving)
+LINGER_S = 30.0  # > the 20 s participant lease of Fast DDS, with a margin
+GUARD_NAME = f"_test_guard_{os.getpid()}"
+FORCE_ENV = "TENDON_GRASP_TEST_DOMAIN_ID"
+PACKAGE_NODES = (
+    "tension_controller",
+    "jr3_node",
+    "sim_rig",
+    "experiment_node",
+    "theory_node",
+    "replay_node",
+)
+HERE = Path(__file__).resolve().parent
+
+
+def candidate_domains(start: int, count: int) -> list[int]:
+    """``count`` domains in 1..101 from a ``start``-derived one, none of ``RESERVED_DOMAINS``."""
+    out: list[int] = []
+    k = 0
+    while len(out) < count and k < 101:
+        d = 1 + (start + k * DOMAIN_STRIDE) % 101
+        if d not in RESERVED_DOMAINS and d not in out:
+            out.append(d)
+        k += 1
+    return out
+
+
+def known_node_names() -> set[str]:
+    """The package's node names and the node names the test files create."""
+    names = set(PACKAGE_NODES)
+    for path in (HERE.parent / "tendon_grasp_ros" / "nodes").glob("*.py"):
+        names.update(re.findall(r"super\(\)\.__init__\(\s*[\"'](\w+)[\"']", path.read_text()))
+    for path in HERE.glob("*.py"):
+        names.update(re.findall(r"(?:\bNode|create_node)\(\s*[\"'](\w+)[\"']", path.read_text()))
+    return names
+
+
+# -- the guard process ----------------------------------------------------------------------
+def _emit(doc: dict) -> None:
+    print(json.dumps(doc), flush=True)
+
+
+def guard_main(argv: list[str]) -> None:
+    """``conftest.py WINDOW_S NAME DOMAIN...``: probe the domains, then watch the first free
+    one, answering ``check`` lines on stdin with what it saw (JSON lines on stdout)."""
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.node import Node
+
+    window, name, domains = float(argv[0]), argv[1], [int(d) for d in argv[2:]]
+    joined: dict[int, tuple[Context, Node]] = {}
+    for d in domains:
+        ctx = Context()
+        rclpy.init(context=ctx, domain_id=d)
+        node = Node(name, context=ctx, enable_rosout=False, start_parameter_services=False)
+        joined[d] = (ctx, node)
+
+    def others(node: Node) -> list[str]:
+        return sorted(
+            f"{ns.rstrip('/')}/{n}" for n, ns in node.get_node_names_and_namespaces() if n != name
+        )
+
+    seen: dict[int, set[str]] = {d: set() for d in domains}
+    deadline = time.monotonic() + window
+    while time.monotonic() < deadline and not all(seen.values()):
+        for d, (_, node) in joined.items():
+            seen[d].update(others(node))
+        time.sleep(0.05)
+    chosen = next((d for d in domains if not seen[d]), None)
+    for d, (ctx, node) in joined.items():
+        if d != chosen:
+            node.destroy_node()
+            rclpy.shutdown(context=ctx)
+    _emit({"probe": {str(d): sorted(seen[d]) for d in domains}, "domain": chosen})
+    if chosen is None:
+        return
+    ctx, node = joined[chosen]
+    commands: queue.Queue[str] = queue.Queue()
+
+    def read_stdin() -> None:
+        for line in sys.stdin:
+            commands.put(line.strip())
+        commands.put("quit")  # the test run is gone
+
+    threading.Thread(target=read_stdin, daemon=True).start()
+    since: dict[str, float] = {}  # name -> continuously present since (monotonic s)
+    seen_now: set[str] = set()
+
+    def poll() -> list[str]:
+        now, names = time.monotonic(), others(node)
+        for n in set(since) - set(names):
+            del since[n]
+        for n in names:
+            since.setdefault(n, now)
+        seen_now.update(names)
+        return names
+
+    while True:
+        try:
+            cmd = commands.get(timeout=POLL_S)
+        except queue.Empty:
+            poll()
+            continue
+        if cmd != "check":
+            break
+        names = poll()
+        if names:
+            time.sleep(SETTLE_S)
+            names = poll()
+        _emit({"now": time.monotonic(), "nodes": names, "since": since, "seen": sorted(seen_now)})
+        seen_now.clear()
+    node.destroy_node()
+    rclpy.try_shutdown(context=ctx)
+
+
+# -- the test run's side --------------------------------------------------------------------
+class DomainGuard:
+    """The guard process of a probe round, read by a thread."""
+
+    def __init__(self, domains: list[int]) -> None:
+        self.domains = domains
+        # a file, not a pipe nobody reads, which could fill up; closed by close()
+        self.stderr = tempfile.TemporaryFile("w+")  # noqa: SIM115
+        self.proc = subprocess.Popen(
+            [sys.executable, __file__, str(DISCOVERY_WINDOW_S), GUARD_NAME, *map(str, domains)],
+            stdin=subprocess.PIPE,
+            stdout=subprocess.PIPE,
+            stderr=self.stderr,
+            text=True,
+            env=dict(os.environ, PYTHONUNBUFFERED="1"),
+            start_new_session=True,  # Ctrl-C stops the run, which then stops its guard
+        )
+        self.lines: queue.Queue[str] = queue.Queue()
+        self.answered = False
+        threading.Thread(target=self._read, daemon=True).start()
+
+    def _read(self) -> None:
+        for line in self.proc.stdout:
+            self.lines.put(line)
+
+    def answer(self, timeout_s: float) -> dict:
+        """The next JSON line of the guard; RuntimeError if none comes within ``timeout_s``."""
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            try:
+                doc = json.loads(self.lines.get(timeout=0.1))
+                self.answered = True
+                return doc
+            except queue.Empty:
+                if self.proc.poll() is not None and self.lines.empty():
+                    break
+        raise RuntimeError(f"the ROS domain guard did not answer in {timeout_s} s{self._why()}")
+
+    def _why(self) -> str:
+        if self.proc.poll() is None:
+            return " (still running)"
+        self.stderr.seek(0)
+        return f"; it exited with {self.proc.returncode}: {self.stderr.read()[-2000:]}"
+
+    def check(self) -> dict:
+        try:
+            self.proc.stdin.write("check\n")
+            self.proc.stdin.flush()
+        except OSError as err:
+            raise RuntimeError(f"the ROS domain guard is gone ({err}){self._why()}") from err
+        return self.answer(10.0)
+
+    def close(self) -> None:
+        """Stop the guard: at once while it probes (SIGINT: rclpy leaves the graph), or
+        when it has read ``quit``."""
+        if self.proc.poll() is None:
+            try:
+                if self.answered:
+                    self.proc.stdin.write("quit\n")
+                    self.proc.stdin.close()
+                else:
+                    self.proc.send_signal(signal.SIGINT)
+                self.proc.wait(5.0)
+            except (OSError, subprocess.TimeoutExpired):
+                self.proc.kill()
+                self.proc.wait(5.0)
+        self.stderr.close()
+
+
+class DomainWatch:
+    """The run's domain: chosen by probing, then watched after every test module."""
+
+    def __init__(self) -> None:
+        forced = os.environ.get(FORCE_ENV)
+        if forced is not None and not (forced.isdigit() and 0 <= int(forced) <= 232):
+            raise pytest.UsageError(f"{FORCE_ENV}={forced!r}: give a ROS domain id, 0..232")
+        self.forced = int(forced) if forced is not None else None
+        all_domains = candidate_domains(os.getpid(), PROBE_ROUNDS * PROBE_WIDTH)
+        self.rounds = (
+            [[self.forced]]
+            if self.forced is not None
+            else [
+                all_domains[i : i + PROBE_WIDTH]
+                for i in range(0, PROBE_ROUNDS * PROBE_WIDTH, PROBE_WIDTH)
+            ]
+        )
+        self.guard: DomainGuard | None = DomainGuard(self.rounds[0])  # meanwhile pytest collects
+        self.domain: int | None = None
+        self.waited_s = 0.0
+        self.known = known_node_names() | {GUARD_NAME}
+        self.check_times: list[float] = []
+        self.reported: set[str] = set()
+
+    def resolve(self) -> int:
+        """The free domain (probing more rounds if needed); ``pytest.exit`` if none is."""
+        t0 = time.monotonic()
+        busy: dict[str, list[str]] = {}
+        for i, domains in enumerate(self.rounds):
+            if i:
+                self.guard = DomainGuard(domains)
+            try:
+                result = self.guard.answer(DISCOVERY_WINDOW_S + 30.0)
+            except RuntimeError as err:
+                self.close()
+                pytest.exit(str(err), returncode=pytest.ExitCode.USAGE_ERROR)
+            busy.update({d: names for d, names in result["probe"].items() if names})
+            if result["domain"] is not None:
+                self.domain = result["domain"]
+                break
+            self.guard.close()
+        self.waited_s = time.monotonic() - t0
+        if self.domain is None:
+            self.guard = None
+            found = "; ".join(f"domain {d}: {', '.join(n)}" for d, n in busy.items())
+            if self.forced is not None:
+                msg = (
+                    f"{FORCE_ENV}={self.forced}: ROS domain {self.forced} is in use by nodes "
+                    f"this test run did not start ({found}). Stop them, or choose another "
+                    f"domain (or unset {FORCE_ENV} to let the run find a free one)."
+                )
+            else:
+                msg = (
+                    f"no free ROS domain for the tests after {PROBE_ROUNDS} rounds of "
+                    f"{PROBE_WIDTH}: {found}. Stop those graphs or set {FORCE_ENV} to a free "
+                    "domain."
+                )
+            pytest.exit(msg, returncode=pytest.ExitCode.USAGE_ERROR)
+        os.environ["ROS_DOMAIN_ID"] = str(self.domain)
+        return self.domain
+
+    def foreign(self) -> list[str]:
+        """Nodes on the domain that this run did not start (or left running), not yet
+        reported, each with the reason (the rules of the module docstring)."""
+        if self.guard is None:
+            return []
+        a = self.guard.check()
+        now, counts = a["now"], Counter(a["nodes"])
+        found: dict[str, str] = {}
+        for n in sorted(set(a["seen"]) | set(counts)):
+            if n.removeprefix("/") not in self.known:  # ours are all in the root namespace
+                found[n] = "a node name no test or node of this package uses"
+        for n, c in counts.items():
+            if c > 1:
+                found.setdefault(n, f"{c} nodes of this name left at the end of the module")
+            first = a["since"][n]  # continuously present since (the guard's clock)
+            if any(first < t < now - LINGER_S for t in self.check_times):
+                found.setdefault(n, f"there for {now - first:.0f} s, across module ends")
+        self.check_times.append(now)
+        out = [f"{n} ({why})" for n, why in found.items() if n not in self.reported]
+        self.reported.update(found)
+        return out
+
+    def close(self) -> None:
+        if self.guard is not None:
+            self.guard.close()
+            self.guard = None
+
+
+def pytest_collection_finish(session: pytest.Session) -> None:
+    if session.config.option.collectonly:
+        WATCH.close()
+        return
+    domain = WATCH.resolve()
+    reporter = session.config.pluginmanager.get_plugin("terminalreporter")
+    if reporter is not None:
+        how = "given" if WATCH.forced is not None else "free"
+        reporter.write_line(
+            f"ROS domain {domain} ({how}: no node on it; probed in {WATCH.waited_s:.1f} s)"
+        )
+
+
+@pytest.hookimpl(wrapper=True)
+def pytest_runtest_teardown(item: pytest.Item, nextitem: pytest.Item | None):
+    result = yield
+    module = getattr(item, "module", None)
+    if nextitem is None or getattr(nextitem, "module", None) is not module:
+        foreign = WATCH.foreign()
+        if foreign:
+            where = getattr(module, "__name__", item.nodeid)
+            raise RuntimeError(
+                f"foreign nodes on this run's ROS domain {WATCH.domain} after {where}: "
+                f"{'; '.join(foreign)}. Another graph shares the domain (or a test left a "
+                "node running); results that rely on DDS are suspect. If a name is a node "
+                "of ours, add it to PACKAGE_NODES in test/conftest.py."
+            )
+    return result
+
+
+def pytest_unconfigure(config: pytest.Config) -> None:
+    WATCH.close()
+
+
+if __name__ == "__main__":
+    guard_main(sys.argv[1:])
+else:
+    WATCH = DomainWatch()  # the probe starts now, while pytest collects
