@@ -191,8 +191,9 @@ def _run_trial(req: TrialRequest, progress: Callable[[dict], None] | None) -> di
         tag = f"{time.strftime('%Y%m%d_%H%M%S')}_{req.grasp}_{design}"
     else:
         tag = req.bag_name
-    sim_time = req.real_time_factor != 1.0
-    common = ["-p", f"use_sim_time:={str(sim_time).lower()}"]
+    # The simulated rig's time (its /clock) at every real-time factor: the experiment
+    # node's phase markers and the rig's sample stamps then share one time base.
+    common = ["-p", "use_sim_time:=true"]
     study = ["--study", req.study] if req.study else []
     design = ["--design", req.design] if req.design else []
     rig_args = [

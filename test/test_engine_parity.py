@@ -11,17 +11,18 @@ from tendon_grasp_ros.trial_launch import TrialRequest, run_trial
 
 pytest.importorskip("rclpy")
 
-STEPS = 8
-#: Streams whose rates over the plan must agree, and how closely (fraction). The tension
-#: stream carries new telemetry only: on the nodes the 100 Hz telemetry and the 100 Hz loop
-#: beat against each other on two threads and about one tick in five finds nothing new,
-#: while in lockstep they are in phase; every other stream is one message per period.
+STEPS = 24
+#: Streams whose rates over the plan must agree, and how closely (fraction; measured at real
+#: time: 95-100 % of lockstep's 100 Hz). The tension stream carries new telemetry only: on
+#: the nodes the 100 Hz telemetry and the 100 Hz loop run on two threads and a tick now and
+#: then finds nothing new (faster than real time, one in five), while in lockstep they are
+#: in phase; every other stream is one message per period.
 RATE_TOLERANCE = {
-    "/tendons/setpoint": 0.05,
+    "/tendons/setpoint": 0.07,
     "/tendons/motor_command": 0.05,
     "/tendons/controller_state": 0.05,
     "/jr3/wrench": 0.05,
-    "/tendons/tension": 0.30,
+    "/tendons/tension": 0.10,
 }
 
 

@@ -277,7 +277,8 @@ def test_a_second_rig_on_the_domain_is_refused(tmp_path, when):
         for p in extra:
             p.stop()
     # Before: refused as soon as the foreign rig is seen (its id is not the trial's, or it
-    # doubles the rig's publishers); during: the running trial is aborted.
+    # doubles the rig's publishers); during: the running trial is aborted (the second
+    # rig's /clock or its start-up load may trip another check first: it is named anyway).
     words = ("start refused",) if when == "before" else ("more than one",)
     assert_invalid_with_readable_bag(r, *words)
     text = " ".join(r["reasons"])

@@ -254,8 +254,8 @@ class TrialSequencer:
     def on_graph(self, now_s: float, problems: list[str], rig_id: str | None = None) -> None:
         """The graph check of the engine: the problems found (empty: one proper rig)."""
         self._graph = list(problems)
-        if rig_id is not None:
-            self.rig_id = rig_id
+        if rig_id is not None and self.stage in ("idle", "waiting"):
+            self.rig_id = rig_id  # the rig the trial runs on, fixed once it is enabled
         if problems:
             self._graph_ok_since = None
         elif self._graph_ok_since is None:
@@ -323,6 +323,12 @@ class TrialSequencer:
             self._wait_for_rig(now_s)
         if self.stage in SUPERVISED:
             self._supervise(now_s)
+        elif self.stage == "tail" and self._graph and self.reasons:
+            # aborted for another reason meanwhile: a second rig is still named (its clock
+            # or its load may be what tripped the first check)
+            graph = "; ".join(self._graph)
+            if not any(graph in r for r in self.reasons):
+                self.reasons.append("rig graph: " + graph)
         if self.stage == "enabling" and "enable" not in self._pending:
             if now_s - self._stage_at > REQUEST_TIMEOUT_S:
                 self.abort(now_s, f"no answer to the enable request in {REQUEST_TIMEOUT_S} s")

@@ -262,7 +262,9 @@ class ExperimentNode(Node):
 
     def _on_controller_state(self, data: bytes) -> None:
         state = self._rig_state("tension_controller", data)
-        if state is not None:
+        rig = self.seq.rig_id
+        # another rig's controller is not this trial's (the graph check reports that rig)
+        if state is not None and (rig is None or state.get("rig_id") == rig):
             self.seq.on_controller_state(self.now_s(), state)
 
     def _on_jr3_state(self, data: bytes) -> None:

@@ -4,8 +4,8 @@ tension_controller and jr3_node nodes (real driver code, ``driver: sim``) in one
 Usage: ``sim_rig [--study F] [--grasp grasp_1] [--design NAME] [--sim-config F]
 [--rig-config F] [--real-time-factor 1.0] [--ros-args ...]``. The nodes read
 ``config/tension_controller.yaml`` and ``config/jr3.yaml``; ``--ros-args`` after them
-override (``-p jr3_node:publish_rate_hz:=200.0``). Away from real time the loops run on the
-simulated clock and ``/clock`` is published for the other processes (``use_sim_time``). Prints
+override (``-p jr3_node:publish_rate_hz:=200.0``). The loops run on the simulated clock,
+and ``/clock`` is published for the other processes (``use_sim_time``), at real time too. Prints
 ``sim_rig ready`` (flushed, with the rig id) once telemetry flows and the loops run.
 
 The node ``sim_rig`` (:mod:`tendon_grasp_ros.nodes.sim_faults`) offers the rig's fault
@@ -117,7 +117,10 @@ def main(args: list[str] | None = None) -> None:
     ns = parse_args(remove_ros_args(argv)[1:])
     logging.basicConfig(level=logging.INFO, format="[%(levelname)s] [%(name)s]: %(message)s")
     rig, names = build_rig(ns)
-    sim_time = ns.real_time_factor != 1.0
+    # /clock at every real-time factor: the rig stamps its samples with its simulated
+    # clock, which falls behind the wall clock when the machine is busy, so the other
+    # processes must keep the same time (use_sim_time) for their stamps to compare.
+    sim_time = True
     # Telemetry ages are counted in simulated time. Faster than real time, the same wall
     # time of a starved thread is that many more simulated seconds: scale the staleness
     # limits so the tolerance in wall time stays what it is at real time.
