@@ -245,6 +245,20 @@ def init_ros(args: Sequence[str] | None = None) -> None:
     signal.signal(signal.SIGTERM, interrupt)
 
 
+#: Longest wait of the executor (s): a signal's handler runs only when the wait returns, so
+#: a node with nothing to wake it (the theory node, once it has published) still stops on
+#: Ctrl-C or SIGTERM within this long.
+SPIN_WAKE_S = 0.2
+
+
+def spin(executor) -> None:
+    """Spin ``executor`` until shutdown, waking every :data:`SPIN_WAKE_S` for signals."""
+    import rclpy
+
+    while rclpy.ok(context=executor.context):
+        executor.spin_once(timeout_sec=SPIN_WAKE_S)
+
+
 def spin_node(factory, args: Sequence[str] | None = None) -> None:
     """The Jazzy ``main``: init, spin the node ``factory()`` makes, clean up on any exit.
 
@@ -269,7 +283,7 @@ def spin_node(factory, args: Sequence[str] | None = None) -> None:
         node = factory()
         executor = make_executor()
         executor.add_node(node)
-        executor.spin()
+        spin(executor)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except (ConfigError, PiConfigError, ParameterException) as err:

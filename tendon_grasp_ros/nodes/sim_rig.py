@@ -174,7 +174,7 @@ def main(args: list[str] | None = None) -> None:
             f"factor {ns.real_time_factor}",
             flush=True,
         )
-        executor.spin()
+        rc.spin(executor)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
