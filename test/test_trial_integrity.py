@@ -311,3 +311,67 @@ def test_a_spoiled_hold_is_rejected_and_run_again(ros, tmp_path):
     assert r["holds_used"] == STEPS
     attempts = [m.get("attempt") for _, m in markers(r["bag"]) if m["step"] == 2]
     assert 2 in attempts
+
+
+def test_the_controller_refuses_setpoints_from_two_publishers(ros, tmp_path):
+    """Two nodes sending set-points: the controller (which this test started) names them
+    in its state and lets every tendon fall back to the pretension until one is left."""
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import String
+    from std_srvs.srv import SetBool
+
+    from tendon_grasp_ros.nodes import ros_common as rc
+
+    rig = start_extra_rig(tmp_path, f"setpoints-{os.getpid()}")
+    names = [f"f{f}_t{t}" for f in (1, 2) for t in range(1, 7)]
+    tension, state = {}, {}
+    subs = [
+        ros.create_subscription(
+            JointState, "/tendons/tension",
+            lambda m: tension.update(zip(m.name, m.effort)), 10,
+        ),
+        ros.create_subscription(
+            String, "/tension_controller/state",
+            lambda m: state.update(json.loads(m.data)), rc.LATCHED_QOS,
+        ),
+    ]  # fmt: skip
+    first = ros.create_publisher(JointState, "/tendons/setpoint", 10)
+    second_node = rclpy.create_node("test_second_setpoints", context=ros.context)
+    second = None
+    stop = threading.Event()
+
+    def send() -> None:
+        while not stop.is_set():
+            for pub in (first, second):
+                if pub is not None:
+                    pub.publish(rc.joint_state(names, [5.0] * len(names), 0.0))
+            time.sleep(0.02)
+
+    sender = threading.Thread(target=send, daemon=True)
+    sender.start()
+
+    def wait(predicate, what: str, timeout_s: float = 20.0) -> None:
+        deadline = time.monotonic() + timeout_s
+        while not predicate():
+            assert time.monotonic() < deadline, f"{what}; state {state}, tension {tension}"
+            time.sleep(0.02)
+
+    try:
+        assert call(ros, SetBool, "/tension_controller/enable", SetBool.Request(data=True)).success
+        wait(lambda: tension.get("f1_t1", 0.0) > 4.5, "the set-points were not followed")
+        second = second_node.create_publisher(JointState, "/tendons/setpoint", 10)
+        wait(lambda: len(state.get("setpoint_publishers", [])) == 2, "two publishers unseen")
+        assert "/test_second_setpoints" in state["setpoint_publishers"]
+        wait(lambda: tension["f1_t1"] < 1.5, "the tendons did not fall back to the pretension")
+        second_node.destroy_publisher(second)
+        second = None
+        wait(lambda: tension["f1_t1"] > 4.5, "one publisher again, but not followed")
+    finally:
+        stop.set()
+        sender.join(timeout=2.0)
+        call(ros, SetBool, "/tension_controller/enable", SetBool.Request(data=False))
+        for sub in subs:
+            ros.destroy_subscription(sub)
+        ros.destroy_publisher(first)
+        second_node.destroy_node()
+        rig.stop()
