@@ -7,13 +7,14 @@ load, and every error names the file, the key, what is wrong and what is expecte
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
-import yaml
 
+from .config_loader import ConfigError, Section, load_yaml_mapping
 from .paths import config_dir
 from .theory import DHLink, FingerContact, GraspEvaluation, fingertip_jacobian
 from .theory.grasp import ContactGeometry, GraspModel
@@ -21,14 +22,40 @@ from .theory.kinematics import check_posture
 from .theory.tendons import LARGE_PULLEY_M, SMALL_PULLEY_M, moment_arm_matrix
 
 PULLEY_CODES = {"L": LARGE_PULLEY_M, "S": SMALL_PULLEY_M}
+# ConfigError (tendon_grasp_ros.config_loader) is the package's one configuration error; it
+# stays importable from here (``from tendon_grasp_ros.study import ConfigError``).
 
+# Ranges of the study's values (SI units), each documented next to the values in
+# config/finger.yaml, grasps.yaml and designs.yaml. They bound what is physical for a
+# human-sized tendon-driven finger on the rig; beyond them a value is a typo, not a design.
 
-class ConfigError(ValueError):
-    """A configuration file is missing a key or holds a value that cannot be used."""
-
-
-def _fail(source: str, key: str, problem: str, expected: str) -> ConfigError:
-    return ConfigError(f"{source}: {key}: {problem}; expected {expected}")
+#: Joints of a finger: the model and the rig's fingers have 3 (abduction, MCP, PIP).
+FINGER_JOINTS = 3
+#: D-H link length ``a_m`` in [0, 0.2] m and offset ``d_m`` in [-0.2, 0.2] m: the finger's
+#: links are 15-50 mm; a link of more than 20 cm is not a finger's.
+MAX_LINK_M = 0.2
+#: Every angle (D-H twist and offset, posture, base orientation) in [-180, 180] deg.
+MAX_ANGLE_DEG = 180.0
+#: Each component of the fingertip offset in [-0.05, 0.05] m (the fingertip ball).
+MAX_TIP_OFFSET_M = 0.05
+#: Coulomb friction coefficient in (0, 2]: 0.5 in the paper; rubber on plastic reaches ~1.5,
+#: nothing on the rig grips like mu > 2.
+MAX_MU = 2.0
+#: Faces of the friction pyramid in [3, 64] (GraspIt: 8); more only costs time.
+CONE_FACES_RANGE = (3, 64)
+#: Distance of a contact point from the object centre (the JR3 origin) in [0.001, 0.2] m:
+#: on the object's surface (the printed object is 40 mm wide), within the fingers' reach.
+CONTACT_RADIUS_RANGE_M = (0.001, 0.2)
+#: Torque scaling length ``L`` in (0, 0.5] m: an object radius.
+MAX_TORQUE_SCALE_M = 0.5
+#: Fingers of a grasp: the rig has two (rig.yaml channels f1_*, f2_*), and one point contact
+#: cannot resist every wrench (its quality would be 0).
+GRASP_FINGERS = 2
+#: A pulley radius (m) given as a number: in (0, 0.05] (the rig's are 8 and 4.4 mm).
+MAX_PULLEY_RADIUS_M = 0.05
+#: Maximal tension of one tendon, and their sum ``tension_sum_n``: in (0, 1000] N (the
+#: designs use 60 N per finger; the rig's limit is 30 N per tendon, rig.yaml limits).
+MAX_TENSION_N = 1000.0
 
 
 @dataclass(frozen=True)
@@ -103,72 +130,23 @@ class Study:
 # --------------------------------------------------------------------------- readers
 
 
-def _read_yaml(path: Path) -> dict[str, Any]:
-    try:
-        text = path.read_text()
-    except OSError as err:
-        raise ConfigError(
-            f"{path}: cannot read the file ({err.strerror}); check the path"
-        ) from err
-    try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as err:
-        raise ConfigError(f"{path}: not valid YAML ({err}); fix the syntax") from err
-    if not isinstance(data, dict):
-        raise ConfigError(f"{path}: the top level must be a mapping of keys to values")
-    return data
+def _fail(source: str, key: str, problem: str, expected: str) -> ConfigError:
+    return ConfigError(source, key, problem, expected)
 
 
-def _section(study: dict, key: str, base: Path, source: str) -> tuple[dict, str]:
-    if key not in study:
-        raise _fail(source, key, "missing", f"a mapping or the path of a YAML file with '{key}'")
-    value = study[key]
-    if isinstance(value, str):
-        path = (base / value).resolve()
-        data = _read_yaml(path)
-        if key not in data:
-            raise _fail(str(path), key, "missing", f"a top-level '{key}' mapping")
-        return data[key], str(path)
-    return value, source
-
-
-def _array(value: Any, source: str, key: str, shape: tuple | None, what: str) -> np.ndarray:
-    try:
-        arr = np.asarray(value, dtype=float)
-    except (TypeError, ValueError) as err:
-        raise _fail(source, key, f"not numeric ({value!r})", what) from err
-    if shape is not None and arr.shape != shape:
-        raise _fail(source, key, f"has shape {list(arr.shape)}", f"{what} of shape {list(shape)}")
-    if not np.all(np.isfinite(arr)):
-        raise _fail(source, key, "holds a non-finite number", what)
-    return arr
-
-
-_REQUIRED = object()
-
-
-def _field(
-    mapping: Any,
-    name: str,
-    source: str,
-    prefix: str,
-    shape: tuple | None,
-    what: str,
-    default: Any = _REQUIRED,
-) -> np.ndarray:
-    """``mapping[name]`` (or ``default``) as a validated array; errors name ``prefix.name``."""
-    key = f"{prefix}.{name}"
-    if default is _REQUIRED:
-        value = _require(mapping, name, source, f"{key}: {what}")
-    else:
-        value = mapping.get(name, default) if isinstance(mapping, dict) else default
-    return _array(value, source, key, shape, what)
-
-
-def _require(mapping: Any, key: str, source: str, expected: str) -> Any:
-    if not isinstance(mapping, dict) or key not in mapping:
-        raise _fail(source, key, "missing", expected)
-    return mapping[key]
+def _included(top: Section, key: str, base: Path) -> tuple[Any, str]:
+    """The ``key`` section of the study: inline, or the ``key`` of the file it names."""
+    what = f"a mapping, or the path (relative to the study) of a YAML file with '{key}'"
+    value = top.raw(key, expected=what)
+    if isinstance(value, Mapping):
+        return value, top.file
+    if not isinstance(value, str) or not value.strip():
+        raise top.error(key, f"expected {what}, got {value!r}")
+    path = (base / value).resolve()
+    inc = Section(load_yaml_mapping(path), str(path))
+    inner = inc.raw(key, expected=f"a top-level '{key}' mapping")
+    inc.done()
+    return inner, str(path)
 
 
 def rpy_matrix(rpy_rad: np.ndarray) -> np.ndarray:
@@ -185,165 +163,232 @@ def rpy_matrix(rpy_rad: np.ndarray) -> np.ndarray:
 
 
 def parse_finger(data: Any, source: str) -> FingerGeometry:
-    links_raw = _require(data, "links", source, "a list of D-H links")
-    if not isinstance(links_raw, list) or len(links_raw) != 3:
-        raise _fail(source, "finger.links", "is not a list of 3 links", "3 D-H links")
+    """The ``finger`` mapping of ``source``: 3 D-H links, tip offset and joint names."""
+    sec = Section(data, source, "finger")
     links = []
-    for i, link in enumerate(links_raw):
-        key = f"finger.links[{i}]"
-        a = _field(link, "a_m", source, key, (), "a number")
-        alpha = _field(link, "alpha_deg", source, key, (), "a number", 0.0)
-        d = _field(link, "d_m", source, key, (), "a number", 0.0)
-        off = _field(link, "theta_offset_deg", source, key, (), "a number", 0.0)
-        links.append(DHLink(float(a), float(np.radians(alpha)), float(d), float(np.radians(off))))
-    tip = _field(data, "tip_offset_m", source, "finger", (3,), "a 3-vector (m)", [0.0] * 3)
-    names = data.get("joint_names", ["abduction", "mcp_flexion", "pip_flexion"])
-    return FingerGeometry(links, tip, list(names))
+    angle = dict(minimum=-MAX_ANGLE_DEG, maximum=MAX_ANGLE_DEG, unit="deg")
+    for link in sec.sections("links", min_items=FINGER_JOINTS, max_items=FINGER_JOINTS):
+        a = link.number("a_m", minimum=0.0, maximum=MAX_LINK_M, unit="m")
+        alpha = link.number("alpha_deg", 0.0, **angle)
+        d = link.number("d_m", 0.0, minimum=-MAX_LINK_M, maximum=MAX_LINK_M, unit="m")
+        off = link.number("theta_offset_deg", 0.0, **angle)
+        link.done()
+        links.append(DHLink(a, float(np.radians(alpha)), d, float(np.radians(off))))
+    tip = sec.vector(
+        "tip_offset_m", 3, [0.0] * 3, minimum=-MAX_TIP_OFFSET_M, maximum=MAX_TIP_OFFSET_M,
+        unit="m",
+    )  # fmt: skip
+    names = sec.strings(
+        "joint_names", ["abduction", "mcp_flexion", "pip_flexion"], length=FINGER_JOINTS
+    )
+    sec.done()
+    return FingerGeometry(links, np.array(tip), list(names))
+
+
+def _direction(sec: Section, name: str, what: str) -> np.ndarray:
+    """A non-zero 3-vector of finite length (only its direction counts)."""
+    v = np.array(sec.vector(name, 3, what=what))
+    with np.errstate(over="ignore"):
+        norm = float(np.linalg.norm(v))
+    if not (norm > 1e-9 and np.isfinite(norm)):
+        problem = "is the zero vector" if not norm > 1e-9 else "is too long to normalise"
+        raise sec.error(name, f"{problem} ({v.tolist()})", f"a non-zero {what}")
+    return v
 
 
 def parse_grasp(name: str, data: Any, finger: FingerGeometry, source: str) -> GraspSpec:
-    key = f"grasps.{name}"
-    mu = float(_field(data, "mu", source, key, (), "a number", 0.5))
-    if not mu > 0:
-        raise _fail(
-            source, f"{key}.mu", f"is {mu}", "a coefficient of friction > 0 (0.5 in the paper)"
-        )
-    faces = data.get("cone_faces", 8)
-    if not isinstance(faces, int) or faces < 3:
-        raise _fail(source, f"{key}.cone_faces", f"is {faces!r}", "an integer >= 3 (8 by default)")
-    scale = data.get("torque_scale_m")
-    if scale is not None:
-        scale = float(_array(scale, source, f"{key}.torque_scale_m", (), "a length"))
-        if not scale > 0:
-            raise _fail(source, f"{key}.torque_scale_m", f"is {scale}", "a length > 0 (m)")
-    fingers = _require(data, "fingers", source, f"{key}.fingers: a list of finger placements")
-    if not isinstance(fingers, list) or not fingers:
-        raise _fail(source, f"{key}.fingers", "is empty or not a list", "a list of placements")
+    """The grasp ``name`` of the ``grasps`` mapping of ``source``."""
+    sec = Section(data, source, f"grasps.{name}")
+    description = sec.text("description", "")
+    mu = sec.number(  # no default: friction is a property of the object and fingertips
+        "mu", minimum=0.0, maximum=MAX_MU, exclusive_minimum=True
+    )
+    faces = sec.integer("cone_faces", 8, minimum=CONE_FACES_RANGE[0], maximum=CONE_FACES_RANGE[1])
+    scale = None
+    if sec.has("torque_scale_m"):
+        scale = sec.number(
+            "torque_scale_m", minimum=0.0, maximum=MAX_TORQUE_SCALE_M, exclusive_minimum=True,
+            unit="m",
+        )  # fmt: skip
     placements = []
-    for i, f in enumerate(fingers):
-        fk = f"{key}.fingers[{i}]"
-        q = np.radians(_field(f, "posture_deg", source, fk, (3,), "3 joint angles (deg)"))
-        rpy = _field(f, "base_rpy_deg", source, fk, (3,), "roll, pitch, yaw (deg)", [0, 0, 0])
-        rot = rpy_matrix(np.radians(rpy))
-        p = _field(f, "contact_point_m", source, fk, (3,), "a 3-vector (m)")
-        n = _field(f, "contact_normal", source, fk, (3,), "a 3-vector into the object")
-        if np.linalg.norm(n) < 1e-12:
-            raise _fail(
-                source,
-                f"{fk}.contact_normal",
-                "is the zero vector",
-                "a non-zero vector pointing into the object",
+    angle = dict(minimum=-MAX_ANGLE_DEG, maximum=MAX_ANGLE_DEG, unit="deg")
+    for i, f in enumerate(
+        sec.sections("fingers", min_items=GRASP_FINGERS, max_items=GRASP_FINGERS)
+    ):
+        fname = f.string("name", f"finger_{i + 1}")
+        q = np.radians(f.vector("posture_deg", 3, what="(joint angles)", **angle))
+        rot = rpy_matrix(
+            np.radians(f.vector("base_rpy_deg", 3, what="(roll, pitch, yaw)", **angle))
+        )
+        p = np.array(f.vector("contact_point_m", 3, unit="m"))
+        lo, hi = CONTACT_RADIUS_RANGE_M
+        if not lo <= np.linalg.norm(p) <= hi:
+            raise f.error(
+                "contact_point_m",
+                f"is {np.linalg.norm(p):g} m from the object centre ({p.tolist()})",
+                f"a point on the object's surface, {lo:g} to {hi:g} m from its centre",
             )
-        t = f.get("tangent")
-        t = None if t is None else _array(t, source, f"{fk}.tangent", (3,), "a 3-vector")
+        n = _direction(f, "contact_normal", "vector pointing into the object")
+        if not float(n @ p) < 0:
+            raise f.error(
+                "contact_normal",
+                f"{n.tolist()} points away from the object centre at the contact {p.tolist()}",
+                "a normal pointing into the object (towards its centre)",
+            )
+        t = None
+        if f.has("tangent"):
+            t = _direction(f, "tangent", "vector across the contact normal")
+            if np.linalg.norm(np.cross(t, n)) < 1e-6 * np.linalg.norm(t) * np.linalg.norm(n):
+                raise f.error(
+                    "tangent", f"{t.tolist()} is parallel to the contact normal",
+                    "a vector across the contact normal",
+                )  # fmt: skip
+        f.done()
         J = rot @ fingertip_jacobian(finger.links, q, finger.tip_offset_m)
         try:
             check_posture(J)
         except ValueError as err:
-            raise _fail(source, f"{fk}.posture_deg", str(err), "a non-singular posture") from err
-        placements.append(
-            FingerPlacement(
-                str(f.get("name", f"finger_{i + 1}")), q, rot, p, n / np.linalg.norm(n), t
-            )
-        )
-    return GraspSpec(name, placements, mu, faces, scale, str(data.get("description", "")))
+            raise f.error("posture_deg", str(err), "a non-singular posture") from err
+        placements.append(FingerPlacement(fname, q, rot, p, n / np.linalg.norm(n), t))
+    sec.done()
+    return GraspSpec(name, placements, mu, faces, scale, description)
 
 
-def parse_design(name: str, data: Any, source: str, joints: int = 3) -> Design:
-    key = f"designs.{name}"
-    signs = _array(
-        _require(data, "routing", source, f"{key}.routing: a sign matrix"),
-        source,
-        f"{key}.routing",
-        None,
-        "a joints x tendons matrix of -1, 0, +1",
-    )
-    if signs.ndim != 2 or signs.shape[0] != joints or signs.shape[1] < joints:
-        raise _fail(
-            source,
-            f"{key}.routing",
-            f"has shape {list(signs.shape)}",
-            f"{joints} rows (joints, from the base) and at least {joints} columns",
-        )
-    bad = ~np.isin(signs, (-1, 0, 1))
-    if bad.any():
-        r, c = np.argwhere(bad)[0]
-        raise _fail(
-            source,
-            f"{key}.routing[{r}][{c}]",
-            f"is {signs[r, c]:g}",
-            "-1, 0 or +1 (the sign of the joint torque when the tendon pulls)",
-        )
-    radii = _parse_pulleys(data.get("pulleys", "L"), signs, source, f"{key}.pulleys")
+def parse_design(name: str, data: Any, source: str, joints: int = FINGER_JOINTS) -> Design:
+    """The design ``name`` of the ``designs`` mapping of ``source``."""
+    sec = Section(data, source, f"designs.{name}")
+    key = sec.prefix
+    description = sec.text("description", "")
+    signs = _routing(sec, joints)
+    radii = _parse_pulleys(sec, signs)
     n = signs.shape[1]
-    if "max_tensions_n" in data and "tension_sum_n" in data:
-        raise _fail(source, key, "gives both max_tensions_n and tension_sum_n", "only one")
-    if "max_tensions_n" in data:
-        F = _array(
-            data["max_tensions_n"],
-            source,
-            f"{key}.max_tensions_n",
-            (n,),
-            f"{n} tensions (N), one per tendon",
-        )
-    elif "tension_sum_n" in data:
-        total = float(_array(data["tension_sum_n"], source, f"{key}.tension_sum_n", (), "N"))
-        F = np.full(n, total / n)
-    else:
-        raise _fail(source, key, "gives no tensions", "max_tensions_n or tension_sum_n (N)")
-    if np.any(F <= 0):
+    tension = dict(minimum=0.0, maximum=MAX_TENSION_N, exclusive_minimum=True, unit="N")
+    given = [k for k in ("max_tensions_n", "tension_sum_n") if sec.has(k)]
+    if len(given) == 2:
         raise _fail(
-            source, f"{key}.max_tensions_n", f"holds {F.min():g} N", "every maximal tension > 0 N"
+            source, key, "gives both max_tensions_n and tension_sum_n", "only one of the two"
         )
-    return Design(name, signs.astype(int), radii, F, str(data.get("description", "")))
+    if not given:
+        raise _fail(
+            source,
+            key,
+            "gives no tensions",
+            "max_tensions_n (one per tendon) or tension_sum_n (N)",
+        )
+    if given[0] == "max_tensions_n":
+        F = np.array(sec.vector("max_tensions_n", n, what="(N, one per tendon)", **tension))
+    else:
+        F = np.full(n, sec.number("tension_sum_n", **tension) / n)
+    sec.done()
+    return Design(name, signs, radii, F, description)
 
 
-def _parse_pulleys(value: Any, signs: np.ndarray, source: str, key: str) -> np.ndarray:
-    expected = "'L' or 'S' for all, or a matrix like the routing of L, S (or radii in m)"
+def _routing(sec: Section, joints: int) -> np.ndarray:
+    """The routing sign matrix: ``joints`` rows, N+1 to 2N columns of -1, 0, +1."""
+    lo, hi = joints + 1, 2 * joints
+    what = (
+        f"{joints} rows (joints, from the base) of {lo} to {hi} entries (tendons: N+1 to 2N), "
+        "each -1, 0 or +1"
+    )
+    value = sec.raw("routing", expected=f"a sign matrix of {what}")
+    if not isinstance(value, list) or not all(isinstance(r, list) for r in value):
+        raise sec.error("routing", f"is {value!r}, not a matrix", what)
+    rows = value
+    widths = sorted({len(r) for r in rows})
+    width = widths[0] if len(widths) == 1 else None
+    if len(rows) != joints or width is None or not lo <= width <= hi:
+        shape = [len(rows), width if width is not None else "ragged"]
+        raise sec.error("routing", f"has shape {shape}", what)
+    for r, row in enumerate(rows):
+        for c, v in enumerate(row):
+            if isinstance(v, bool) or v not in (-1, 0, 1) or not isinstance(v, int):
+                raise sec.error(
+                    f"routing[{r}][{c}]", f"is {v!r}",
+                    "-1, 0 or +1 (the sign of the joint torque when the tendon pulls)",
+                )  # fmt: skip
+    signs = np.array(rows, dtype=int)
+    for c in range(signs.shape[1]):
+        if not signs[:, c].any():
+            raise sec.error(
+                "routing", f"tendon {c + 1} (column {c}) crosses no joint",
+                "every tendon crossing at least one joint",
+            )  # fmt: skip
+    return signs
+
+
+def _parse_pulleys(sec: Section, signs: np.ndarray) -> np.ndarray:
+    """Pulley radii (m), joints x tendons, from ``pulleys`` (no default: a design's own)."""
+    expected = (
+        "'L' (8 mm) or 'S' (4.4 mm) for all, or a matrix like the routing of L, S or radii "
+        f"in (0, {MAX_PULLEY_RADIUS_M:g}] m, '-' where the tendon does not cross the joint"
+    )
+    value = sec.raw("pulleys", expected=expected)
+    rows, cols = signs.shape
     if isinstance(value, str):
-        value = [[value] * signs.shape[1]] * signs.shape[0]
-    if not isinstance(value, list) or len(value) != signs.shape[0]:
-        raise _fail(source, key, "does not match the routing's rows", expected)
+        value = [[value] * cols] * rows
+    if not isinstance(value, list) or len(value) != rows:
+        got = f"{len(value)} rows" if isinstance(value, list) else repr(value)
+        raise sec.error("pulleys", f"does not match the routing's {rows} rows ({got})", expected)
     radii = np.zeros(signs.shape)
     for r, row in enumerate(value):
-        if not isinstance(row, list) or len(row) != signs.shape[1]:
-            raise _fail(source, f"{key}[{r}]", "does not match the routing's columns", expected)
+        if not isinstance(row, list) or len(row) != cols:
+            raise sec.error(
+                f"pulleys[{r}]", f"does not match the routing's {cols} columns ({row!r})", expected
+            )
         for c, v in enumerate(row):
-            if signs[r, c] == 0:
-                continue
+            crosses = signs[r, c] != 0
             if isinstance(v, str) and v.upper() in PULLEY_CODES:
-                radii[r, c] = PULLEY_CODES[v.upper()]
-            elif isinstance(v, (int, float)) and v > 0:
-                radii[r, c] = float(v)
+                radius = PULLEY_CODES[v.upper()]
+            elif isinstance(v, str) and v == "-" and not crosses:
+                radius = 0.0
+            elif (
+                not isinstance(v, bool)
+                and isinstance(v, (int, float))
+                and 0 < v <= MAX_PULLEY_RADIUS_M
+            ):
+                radius = float(v)
             else:
-                raise _fail(
-                    source,
-                    f"{key}[{r}][{c}]",
-                    f"is {v!r} where the tendon crosses the joint",
-                    "L (8 mm), S (4.4 mm) or a radius > 0 in m",
-                )
+                where = "where the tendon crosses the joint" if crosses else ""
+                raise sec.error(f"pulleys[{r}][{c}]", f"is {v!r} {where}".rstrip(), expected)
+            radii[r, c] = radius if crosses else 0.0
     return radii
 
 
 def load_study(path: str | Path | None = None, design: str | None = None) -> Study:
-    """Load and validate a study file (default: the package's `config/study.yaml`)."""
+    """Load and validate a study file (default: the package's `config/study.yaml`).
+
+    Raises
+    ------
+    ConfigError
+        Naming the file, the key, the value, what is wrong and what is expected: a file
+        that cannot be read or is not YAML, a key given twice or not known, a value missing
+        or out of its range (the ranges are documented in the YAML files).
+    """
     path = Path(path) if path is not None else config_dir() / "study.yaml"
     source = str(path)
-    data = _read_yaml(path)
+    data = load_yaml_mapping(path)
+    top = Section(data, source)
     base = path.resolve().parent
-    finger_raw, fsrc = _section(data, "finger", base, source)
+    finger_raw, fsrc = _included(top, "finger", base)
     finger = parse_finger(finger_raw, fsrc)
-    grasps_raw, gsrc = _section(data, "grasps", base, source)
-    if not isinstance(grasps_raw, dict) or not grasps_raw:
-        raise _fail(gsrc, "grasps", "is empty or not a mapping", "grasp name -> grasp")
+    grasps_raw, gsrc = _included(top, "grasps", base)
+    grasps_sec = Section(grasps_raw, gsrc, "grasps")
+    if not grasps_raw:
+        raise _fail(gsrc, "grasps", "is empty", "grasp name -> grasp")
     grasps = [parse_grasp(str(k), v, finger, gsrc) for k, v in grasps_raw.items()]
-    designs_raw, dsrc = _section(data, "designs", base, source)
-    if not isinstance(designs_raw, dict) or not designs_raw:
-        raise _fail(dsrc, "designs", "is empty or not a mapping", "design name -> design")
+    grasps_sec.allow(*grasps_raw)
+    designs_raw, dsrc = _included(top, "designs", base)
+    Section(designs_raw, dsrc, "designs")
+    if not designs_raw:
+        raise _fail(dsrc, "designs", "is empty", "design name -> design")
     designs = {
         str(k): parse_design(str(k), v, dsrc, len(finger.links)) for k, v in designs_raw.items()
     }
-    chosen = design or data.get("design") or next(iter(designs))
+    default = top.raw("design", None)
+    if default is not None and (not isinstance(default, str) or not default):
+        raise top.error("design", f"is {default!r}", "the name of one of the designs")
+    top.done()
+    chosen = design or default or next(iter(designs))
     if chosen not in designs:
         raise _fail(
             source,

@@ -75,18 +75,23 @@ def grasps_with(grasp, finger, **changes):
             "designs.naive_2n.routing[0][2]",
             "-1, 0 or +1",
         ),
-        ({"designs": designs_with(tension_sum_n=-60.0)}, "designs.naive_2n.max_tensions_n", "> 0"),
+        (
+            {"designs": designs_with(tension_sum_n=-60.0)},
+            "designs.naive_2n.tension_sum_n",
+            "(0, 1000] N",
+        ),
         (
             {
                 "designs": {
                     "naive_2n": {
                         "routing": [[1, -1, 1, -1], [0, 1, -1, 1], [0, 0, 1, -1]],
+                        "pulleys": "L",
                         "max_tensions_n": [10, 0, 10, 10],
                     }
                 }
             },
-            "designs.naive_2n.max_tensions_n",
-            "> 0",
+            "designs.naive_2n.max_tensions_n[1]",
+            "(0, 1000] N",
         ),
         ({"designs": designs_with(max_tensions_n=[10, 10])}, "designs.naive_2n", "only one"),
         (
@@ -102,7 +107,7 @@ def grasps_with(grasp, finger, **changes):
                 }
             },
             "grasps.grasp_1.mu",
-            "> 0",
+            "in (0, 2]",
         ),
         (
             {"grasps": grasps_with("grasp_2", 1, contact_normal=[0, 0, 0])},
@@ -117,7 +122,7 @@ def grasps_with(grasp, finger, **changes):
         (
             {"grasps": grasps_with("grasp_1", 0, posture_deg=[0, 10])},
             "grasps.grasp_1.fingers[0].posture_deg",
-            "shape",
+            "a list of 3 numbers",
         ),
         ({"design": "nope"}, "design", "not defined"),
     ],
@@ -128,7 +133,7 @@ def test_bad_input_names_file_key_and_fix(tmp_path, kwargs, key, words):
         load_study(path)
     msg = str(info.value)
     assert str(path) in msg
-    assert f"{key}:" in msg
+    assert f"key '{key}':" in msg
     assert re.search(re.escape(words), msg)
     assert "expected" in msg
 

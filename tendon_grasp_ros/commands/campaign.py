@@ -10,10 +10,10 @@ import sys
 import time
 from pathlib import Path
 
-import yaml
-
 from ..analysis.run_analysis import analyze_run
+from ..config_loader import Section, load_yaml_mapping
 from ..paths import config_dir
+from ..study import Study, load_study
 from ..trial_launch import ENGINES, TerminateAsInterrupt, TrialFailed, TrialRequest, run_trial
 from .analyze import summarize
 
@@ -146,13 +146,26 @@ def _run_parallel(todo, jobs: int, report, show_progress: bool) -> None:
         queue.close()
 
 
-def load_campaign(path: str | None) -> tuple[list[str], list[str]]:
+def load_campaign(path: str | None, study: Study | None = None) -> tuple[list[str], list[str]]:
+    """The designs and grasps of a campaign file (default: the package's campaign.yaml).
+
+    ``campaign: {designs: [...], grasps: [...]}``: each a non-empty list of names, each
+    once, each defined in ``study`` (default: the package's study, which the trials use).
+
+    Raises
+    ------
+    ConfigError
+        Naming the file, the key, the value and what is expected.
+    """
     file = Path(path) if path else config_dir() / "campaign.yaml"
-    data = yaml.safe_load(file.read_text()) or {}
-    c = data.get("campaign")
-    if not isinstance(c, dict) or not c.get("designs") or not c.get("grasps"):
-        raise ValueError(f"{file}: campaign: needs 'designs' and 'grasps' lists")
-    return [str(d) for d in c["designs"]], [str(g) for g in c["grasps"]]
+    top = Section(load_yaml_mapping(file), str(file))
+    c = top.section("campaign")
+    study = study if study is not None else load_study()
+    designs = c.strings("designs", choices=study.designs)
+    grasps = c.strings("grasps", choices=[g.name for g in study.grasps])
+    c.done()
+    top.done()
+    return designs, grasps
 
 
 def _result_row(bag: Path) -> dict:

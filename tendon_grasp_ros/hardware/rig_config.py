@@ -175,7 +175,11 @@ def load_rig_config(path: Path | str | None = None) -> RigConfig:
 
 
 def rig_config_from_mapping(data: dict, file: str, base_dir: Path) -> RigConfig:
-    """Validate a parsed rig mapping; relative paths resolve against ``base_dir``."""
+    """Validate a parsed rig mapping; relative paths resolve against ``base_dir``.
+
+    Every key is read with its range (documented next to the value in ``config/rig.yaml``);
+    a key no reader knows is refused, naming the closest known one.
+    """
     top = Section(data, file)
     b = top.section("bus")
     bus = BusConfig(
@@ -183,21 +187,24 @@ def rig_config_from_mapping(data: dict, file: str, base_dir: Path) -> RigConfig:
         channel=b.string("channel"),
         bitrate_bps=b.integer("bitrate_bps", 1_000_000, minimum=10_000, maximum=8_000_000),
     )
+    b.done()
     dbc = Path(top.string("dbc_file"))
     dbc = dbc if dbc.is_absolute() else base_dir / dbc
     if not dbc.is_file():
-        raise top.error("dbc_file", f"file {dbc} does not exist; give a path to the DBC")
+        raise top.error("dbc_file", f"file {dbc} does not exist", "the path of the DBC file")
     ch = top.section("channels")
     channels: dict[str, int] = {}
     for name in ch.data:
         if not isinstance(name, str):
-            raise ch.error(str(name), "tendon names must be strings")
+            raise ch.error(str(name), "is not a name", "tendon names (strings) as keys")
         channels[name] = ch.integer(name, minimum=0, maximum=63)
     if not channels:
-        raise top.error("channels", "is empty; map each tendon name to a motor channel")
+        raise top.error("channels", "is empty", "each tendon name mapped to a motor channel")
     dup = {c for c in channels.values() if list(channels.values()).count(c) > 1}
     if dup:
-        raise top.error("channels", f"channel(s) {sorted(dup)} used by several tendons")
+        raise top.error(
+            "channels", f"channel(s) {sorted(dup)} used by several tendons", "one per tendon"
+        )
     lim = top.section("limits")
     limits = RigLimits(
         tension_ceiling_n=lim.number("tension_ceiling_n"),
@@ -205,38 +212,54 @@ def rig_config_from_mapping(data: dict, file: str, base_dir: Path) -> RigConfig:
         drivers_can_push=lim.boolean("drivers_can_push"),
         source=file,
     )
+    lim.done()
     m = top.section("motor")
+    amps = dict(minimum=0.0, maximum=PHYSICAL_MAX_CURRENT_A, unit="A")
+    frames = dict(minimum=0, maximum=10_000)
     motor = MotorSafetyConfig(
         current_limit_a=m.number(  # <= limits.current_limit_a: RigConfig checks it
             "current_limit_a", limits.current_limit_a, minimum=0.0, exclusive_minimum=True
         ),
-        heartbeat_period_s=m.number("heartbeat_period_s", minimum=0.001, maximum=1.0),
-        telemetry_timeout_s=m.number("telemetry_timeout_s", minimum=0.001, maximum=10.0),
-        max_consecutive_lost_frames=m.integer("max_consecutive_lost_frames", 5, minimum=0),
-        frozen_load_cell_frames=m.integer("frozen_load_cell_frames", 40, minimum=0),
+        heartbeat_period_s=m.number("heartbeat_period_s", minimum=0.001, maximum=1.0, unit="s"),
+        telemetry_timeout_s=m.number("telemetry_timeout_s", minimum=0.001, maximum=10.0, unit="s"),
+        max_consecutive_lost_frames=m.integer("max_consecutive_lost_frames", 5, **frames),
+        frozen_load_cell_frames=m.integer("frozen_load_cell_frames", 40, **frames),
         frozen_load_cell_current_change_a=m.number(
-            "frozen_load_cell_current_change_a", 0.1, minimum=0.0
+            "frozen_load_cell_current_change_a", 0.1, **amps
         ),
-        broken_tendon_tension_n=m.number("broken_tendon_tension_n", 0.2, minimum=0.0),
-        broken_tendon_current_a=m.number("broken_tendon_current_a", 0.3, minimum=0.0),
-        broken_tendon_frames=m.integer("broken_tendon_frames", 20, minimum=0),
+        broken_tendon_tension_n=m.number(
+            "broken_tendon_tension_n", 0.2, minimum=0.0, maximum=PHYSICAL_MAX_TENSION_N, unit="N"
+        ),
+        broken_tendon_current_a=m.number("broken_tendon_current_a", 0.3, **amps),
+        broken_tendon_frames=m.integer("broken_tendon_frames", 20, **frames),
     )
+    m.done()
     if motor.heartbeat_period_s >= motor.telemetry_timeout_s:
-        raise m.error("heartbeat_period_s", "must be shorter than telemetry_timeout_s")
+        raise m.error(
+            "heartbeat_period_s",
+            f"{motor.heartbeat_period_s} s is not shorter than telemetry_timeout_s "
+            f"({motor.telemetry_timeout_s} s)",
+            "a heartbeat period below the telemetry timeout",
+        )
     j = top.section("jr3")
+    unit = dict(minimum=0.0, maximum=100.0, exclusive_minimum=True)
     jr3 = Jr3Config(
         device=j.string("device"),
         sensor_index=j.integer("sensor_index", 0, minimum=0, maximum=3),
         filter_stage=j.integer("filter_stage", 2, minimum=0, maximum=6),
-        force_unit_n=j.number("force_unit_n", 1.0, minimum=0.0, exclusive_minimum=True),
-        torque_unit_nm=j.number("torque_unit_nm", 0.1, minimum=0.0, exclusive_minimum=True),
+        force_unit_n=j.number("force_unit_n", 1.0, **unit, unit="N"),
+        torque_unit_nm=j.number("torque_unit_nm", 0.1, **unit, unit="N m"),
         ioctl_commands_per_sensor=j.integer(
             "ioctl_commands_per_sensor", 10, minimum=10, maximum=11
         ),
         near_saturation_fraction=j.number(
             "near_saturation_fraction", 0.9, minimum=0.0, maximum=1.0, exclusive_minimum=True
         ),
-        tare_samples=j.integer("tare_samples", 50, minimum=1),
+        tare_samples=j.integer("tare_samples", 50, minimum=1, maximum=100_000),
     )
-    sim_channel = top.section("sim").string("bus_channel")
+    j.done()
+    sim = top.section("sim")
+    sim_channel = sim.string("bus_channel")
+    sim.done()
+    top.done()
     return RigConfig(bus, dbc, channels, motor, jr3, sim_channel, file, limits)

@@ -107,37 +107,36 @@ def load_sim_config(path: Path | str | None = None) -> SimConfig:
     return sim_config_from_mapping(load_yaml_mapping(path), str(path))
 
 
-def _vec3(sec: Section, name: str, *, positive: bool) -> tuple[float, float, float]:
-    value = sec.raw(name)
-    if not isinstance(value, list) or len(value) != 3:
-        raise sec.error(name, f"expected a list of 3 numbers [x, y, z], got {value!r}")
-    sub = Section(dict(enumerate(value)), sec.file, sec.key(name))
-    return tuple(
-        sub.number(i, minimum=0.0, exclusive_minimum=True)
-        if positive  # type: ignore
-        else sub.number(i)
-        for i in range(3)
-    )
-
-
 def sim_config_from_mapping(data: dict, file: str) -> SimConfig:
-    """Validate a parsed ``sim.yaml`` mapping."""
+    """Validate a parsed ``sim.yaml`` mapping.
+
+    Every key is read with its range (documented next to the value in ``config/sim.yaml``);
+    a key no reader knows is refused, naming the closest known one.
+    """
     top = Section(data, file)
     pos = {"minimum": 0.0, "exclusive_minimum": True}
     m = top.section("motor")
     motor = MotorParams(
-        torque_constant_nm_per_a=m.number("torque_constant_nm_per_a", **pos),
-        spool_radius_m=m.number("spool_radius_m", minimum=0.0005, maximum=0.1),
-        rotor_inertia_kg_m2=m.number("rotor_inertia_kg_m2", **pos),
-        viscous_damping_nm_s_per_rad=m.number("viscous_damping_nm_s_per_rad", minimum=0.0),
-        current_time_constant_s=m.number("current_time_constant_s", minimum=0.0),
-        overspeed_rad_per_s=m.number("overspeed_rad_per_s", **pos),
+        torque_constant_nm_per_a=m.number(
+            "torque_constant_nm_per_a", **pos, maximum=10.0, unit="N m/A"
+        ),
+        spool_radius_m=m.number("spool_radius_m", minimum=0.0005, maximum=0.1, unit="m"),
+        rotor_inertia_kg_m2=m.number("rotor_inertia_kg_m2", **pos, maximum=0.01, unit="kg m^2"),
+        viscous_damping_nm_s_per_rad=m.number(
+            "viscous_damping_nm_s_per_rad", minimum=0.0, maximum=1.0, unit="N m s/rad"
+        ),
+        current_time_constant_s=m.number(
+            "current_time_constant_s", minimum=0.0, maximum=0.1, unit="s"
+        ),
+        overspeed_rad_per_s=m.number("overspeed_rad_per_s", **pos, maximum=10_000.0, unit="rad/s"),
     )
+    m.done()
     t = top.section("tendon")
     tendon = TendonParams(
-        stiffness_n_per_m=t.number("stiffness_n_per_m", **pos),
-        damping_n_s_per_m=t.number("damping_n_s_per_m", minimum=0.0),
+        stiffness_n_per_m=t.number("stiffness_n_per_m", **pos, maximum=1e6, unit="N/m"),
+        damping_n_s_per_m=t.number("damping_n_s_per_m", minimum=0.0, maximum=1000.0, unit="N s/m"),
     )
+    t.done()
     f = top.section("friction")
     friction = FrictionParams(
         model=f.string("model", choices=FRICTION_MODELS),
@@ -145,30 +144,55 @@ def sim_config_from_mapping(data: dict, file: str) -> SimConfig:
         pulley_efficiency=f.number("pulley_efficiency", 0.97, **pos, maximum=1.0),
         base_pulleys=f.integer("base_pulleys", 0, minimum=0, maximum=50),
     )
+    f.done()
     lc = top.section("load_cell")
     load_cell = LoadCellParams(
-        noise_std_n=lc.number("noise_std_n", minimum=0.0),
-        offset_n=lc.number("offset_n", 0.0),
-        resolution_n=lc.number("resolution_n", minimum=0.0),
+        noise_std_n=lc.number("noise_std_n", minimum=0.0, maximum=10.0, unit="N"),
+        offset_n=lc.number("offset_n", 0.0, minimum=-100.0, maximum=100.0, unit="N"),
+        resolution_n=lc.number("resolution_n", minimum=0.0, maximum=1.0, unit="N"),
     )
+    lc.done()
     j = top.section("jr3")
+    force_fs = j.vector("force_full_scale_n", 3, **pos, maximum=10_000.0, unit="N")
+    torque_fs = j.vector("torque_full_scale_nm", 3, **pos, maximum=1000.0, unit="N m")
     jr3 = Jr3SimParams(
-        force_full_scale_n=_vec3(j, "force_full_scale_n", positive=True),
-        torque_full_scale_nm=_vec3(j, "torque_full_scale_nm", positive=True),
-        force_noise_std_n=j.number("force_noise_std_n", minimum=0.0),
-        torque_noise_std_nm=j.number("torque_noise_std_nm", minimum=0.0),
-        force_bias_n=_vec3(j, "force_bias_n", positive=False),
-        torque_bias_nm=_vec3(j, "torque_bias_nm", positive=False),
+        force_full_scale_n=force_fs,
+        torque_full_scale_nm=torque_fs,
+        force_noise_std_n=j.number("force_noise_std_n", minimum=0.0, maximum=100.0, unit="N"),
+        torque_noise_std_nm=j.number("torque_noise_std_nm", minimum=0.0, maximum=10.0, unit="N m"),
+        force_bias_n=_bias(j, "force_bias_n", force_fs, "N"),
+        torque_bias_nm=_bias(j, "torque_bias_nm", torque_fs, "N m"),
         near_saturation_fraction=j.number("near_saturation_fraction", 0.9, **pos, maximum=1.0),
         filter_stage=j.integer("filter_stage", 0, minimum=0, maximum=6),
     )
+    j.done()
     fw = top.section("firmware")
     firmware = FirmwareParams(
-        telemetry_rate_hz=fw.number("telemetry_rate_hz", minimum=1.0, maximum=10_000.0),
-        heartbeat_timeout_s=fw.number("heartbeat_timeout_s", minimum=0.0),
+        telemetry_rate_hz=fw.number("telemetry_rate_hz", minimum=1.0, maximum=10_000.0, unit="Hz"),
+        heartbeat_timeout_s=fw.number("heartbeat_timeout_s", minimum=0.0, maximum=60.0, unit="s"),
     )
-    rate = top.number("physics_rate_hz", minimum=100.0, maximum=100_000.0)
+    fw.done()
+    rate = top.number("physics_rate_hz", minimum=100.0, maximum=100_000.0, unit="Hz")
     if firmware.telemetry_rate_hz > rate:
-        raise fw.error("telemetry_rate_hz", f"must not exceed physics_rate_hz ({rate})")
-    seed = top.integer("seed", 0, minimum=0)
+        raise fw.error(
+            "telemetry_rate_hz",
+            f"{firmware.telemetry_rate_hz} Hz exceeds physics_rate_hz ({rate} Hz)",
+            "a telemetry rate at most the physics rate",
+        )
+    seed = top.integer("seed", 0, minimum=0, maximum=2**32 - 1)
+    top.done()
     return SimConfig(rate, seed, motor, tendon, friction, load_cell, jr3, firmware)
+
+
+def _bias(
+    sec: Section, name: str, full_scale: tuple[float, ...], unit: str
+) -> tuple[float, float, float]:
+    """A bias vector, each axis within that axis' full scale."""
+    bias = sec.vector(name, 3, unit=unit)
+    for i, (b, fs) in enumerate(zip(bias, full_scale)):
+        if abs(b) > fs:
+            raise sec.error(
+                f"{name}[{i}]",
+                f"expected a bias within the full scale of its axis ({fs:g} {unit}), got {b:g}",
+            )
+    return bias  # type: ignore[return-value]
