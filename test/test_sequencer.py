@@ -43,6 +43,9 @@ class ScriptedRig:
         self.enable_ok = True
         self.markers: list[dict] = []
         self.setpoints = np.ones(len(NAMES))
+        self.cycle_every = lambda t: 1
+        self.stall = (np.inf, np.inf)
+        self.backlog: list[float] = []
 
     def state(self, t: float) -> None:
         self.seq.on_controller_state(
@@ -59,8 +62,21 @@ class ScriptedRig:
             while events and t - 1000.0 >= events[0][0]:
                 events.pop(0)[1](self, t)
             seq.on_graph(t, self.graph, "scripted")
-            if t < 1000.0 + self.silent_after["cycles"]:
-                seq.on_controller_cycle(t)
+            stalled = self.stall[0] <= t - 1000.0 < self.stall[1]
+            if stalled:  # this process held up: the rig goes on, nothing is read, no tick
+                self.backlog.append(t)
+                t = round(t + DT, 6)
+                continue
+            if self.backlog:  # the timer fires first, then what came meanwhile is read
+                assert not seq.tick(t).finished
+                for tb in self.backlog:
+                    seq.on_tension(t, tb, self.setpoints)
+                    seq.on_wrench(t, tb)
+                    seq.on_controller_cycle(t, tb)
+                self.backlog = []
+            k = round((t - 1000.0) / DT)
+            if t < 1000.0 + self.silent_after["cycles"] and k % self.cycle_every(t - 1000.0) == 0:
+                seq.on_controller_cycle(t, t)
             if t < 1000.0 + self.silent_after["tension"]:
                 step = seq.runner.order[seq.runner.slot] if 0 <= seq.runner.slot < len(
                     seq.runner.order
@@ -150,9 +166,18 @@ def test_a_silent_stream_aborts_after_the_liveness_limit(stream, words):
 
 def test_a_starved_controller_aborts():
     seq, rig = make(min_controller_rate_fraction=0.5)
-    rig.silent_after["cycles"] = 1.0
+    rig.cycle_every = lambda t: 1 if t < 1.0 else 3  # from 1 s on at a third of its rate
     rig.run()
     assert seq.stage == "aborted" and "tension controller ran at" in seq.reasons[0]
+
+
+def test_a_late_tick_is_not_a_dead_rig():
+    """The experiment itself held up for 0.5 s (longer than the liveness limit): at its
+    next tick the samples it missed are still unread; it judges the rig after reading them."""
+    seq, rig = make(liveness_periods=20)
+    rig.stall = (1.5, 2.0)
+    rig.run()
+    assert seq.stage == "done" and seq.reasons == []
 
 
 def test_a_disabled_controller_aborts():

@@ -55,6 +55,8 @@ SUPERVISED = ("enabling", "settling", "taring", "running")
 REQUEST_TIMEOUT_S = 10.0
 #: Graph problems that refuse a start at once (others may resolve as nodes come up).
 FATAL_GRAPH_PROBLEMS = ("more than one", "rig id")
+#: A tick this long (s) after the one before is late: its process was held up.
+LATE_TICK_S = 0.05
 #: Stamps kept for the stream rates.
 RATE_SAMPLES = 400
 
@@ -192,8 +194,9 @@ class TrialSequencer:
         self._last_tension = -math.inf
         self._last_wrench = -math.inf
         self._saturated_since: float | None = None
-        self._cycles = 0
-        self._window_start: float | None = None
+        self._cycles: deque[float] = deque()  # controller period stamps, last rate window
+        self._running_since: float | None = None
+        self._last_tick: float | None = None
         # samples for the hold checks, on the samples' stamps
         self._t_stamps: list[float] = []
         self._t_values: list[np.ndarray] = []
@@ -267,26 +270,32 @@ class TrialSequencer:
         if state.get("enabled") and self._enable_confirmed:
             self._seen_enabled = True
 
-    def on_controller_cycle(self, now_s: float) -> None:
-        """One controller period (a ``/tendons/controller_state`` message)."""
-        self._cycles += 1
+    def on_controller_cycle(self, now_s: float, stamp_s: float) -> None:
+        """One controller period: a ``/tendons/motor_command`` message, stamped by the loop.
+
+        The rate is counted on those stamps, the loop's own time, so a delivery that comes
+        in bursts (a busy network or a busy experiment node) is not a slow controller."""
+        c = self._cycles
+        c.append(stamp_s)
+        while c and c[0] < stamp_s - self.rules.rate_window_s:
+            c.popleft()
 
     def on_tension(self, now_s: float, stamp_s: float, tensions_n) -> None:
-        self._last_tension = now_s
+        self._last_tension = max(now_s, stamp_s)
         self._t_rate.append(stamp_s)
         if self._collecting():
             self._t_stamps.append(stamp_s)
             self._t_values.append(np.asarray(tensions_n, dtype=float))
 
     def on_wrench(self, now_s: float, stamp_s: float) -> None:
-        self._last_wrench = now_s
+        self._last_wrench = max(now_s, stamp_s)
         self._saturated_since = None
         self._w_rate.append(stamp_s)
         if self._collecting():
             self._w_stamps.append(stamp_s)
 
     def on_saturated(self, now_s: float, stamp_s: float) -> None:
-        self._last_wrench = now_s  # the sensor is talking
+        self._last_wrench = max(now_s, stamp_s)  # the sensor is talking
         if self._saturated_since is None:
             self._saturated_since = now_s
         if self._collecting():
@@ -312,16 +321,20 @@ class TrialSequencer:
             self.abort(now_s, f"the JR3 tare failed: {message}")
             return
         self.runner.start(now_s)
-        self._window_start, self._cycles = now_s, 0
+        self._running_since = now_s
         self._enter("running", now_s)
 
     # -- the tick ---------------------------------------------------------------------------
     def tick(self, now_s: float) -> SequencerTick:
         """Advance to ``now_s``: supervise, check holds, step the plan."""
         self._requests = []
-        if self.stage == "waiting":
+        # A tick long after the last one: this process was held up, and the samples it
+        # missed meanwhile are still waiting to be read; judge the rig at the next tick.
+        late = self._last_tick is not None and now_s - self._last_tick > LATE_TICK_S
+        self._last_tick = now_s
+        if self.stage == "waiting" and not late:
             self._wait_for_rig(now_s)
-        if self.stage in SUPERVISED:
+        if self.stage in SUPERVISED and not late:
             self._supervise(now_s)
         elif self.stage == "tail" and self._graph and self.reasons:
             # aborted for another reason meanwhile: a second rig is still named (its clock
@@ -471,18 +484,18 @@ class TrialSequencer:
                     f"the JR3 saturated for {span:.3f} s (limit {r.saturation_abort_s} s)",
                 )
                 return
-        if self.stage == "running" and self._window_start is not None:
-            span = now_s - self._window_start
-            if span >= r.rate_window_s:
-                rate = self._cycles / span
-                if rate < r.min_controller_rate_fraction * r.control_rate_hz:
-                    self.abort(
-                        now_s,
-                        f"the tension controller ran at {rate:.1f} Hz of"
-                        f" {r.control_rate_hz:.0f} Hz over {span:.2f} s",
-                    )
-                    return
-                self._window_start, self._cycles = now_s, 0
+        c = self._cycles
+        started = self._running_since is not None and now_s - self._running_since
+        if self.stage == "running" and started and started >= r.rate_window_s and len(c) > 1:
+            span = c[-1] - c[0]
+            rate = (len(c) - 1) / max(span, r.rate_window_s)
+            if rate < r.min_controller_rate_fraction * r.control_rate_hz:
+                self.abort(
+                    now_s,
+                    f"the tension controller ran at {rate:.1f} Hz of"
+                    f" {r.control_rate_hz:.0f} Hz over its last {r.rate_window_s:.1f} s",
+                )
+                return
 
     def _follow_holds(self, now_s: float, tick: Tick) -> None:
         """Open a hold when one begins, close its segment when it is left."""

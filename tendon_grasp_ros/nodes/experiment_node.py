@@ -182,7 +182,7 @@ class ExperimentNode(Node):
             "/tendons/tension": self._on_tension,
             "/jr3/wrench": self._on_wrench,
             "/jr3/wrench_saturated": self._on_saturated,
-            "/tendons/controller_state": self._on_cycle,
+            "/tendons/motor_command": self._on_cycle,
             "/tension_controller/state": self._on_controller_state,
             "/jr3_node/state": self._on_jr3_state,
         }
@@ -257,8 +257,8 @@ class ExperimentNode(Node):
         self.wall_seen["wrench"] = time.monotonic()
         self.seq.on_saturated(self.now_s(), header_stamp_s(data))
 
-    def _on_cycle(self, _data: bytes) -> None:
-        self.seq.on_controller_cycle(self.now_s())
+    def _on_cycle(self, data: bytes) -> None:
+        self.seq.on_controller_cycle(self.now_s(), header_stamp_s(data))
 
     def _on_controller_state(self, data: bytes) -> None:
         state = self._rig_state("tension_controller", data)

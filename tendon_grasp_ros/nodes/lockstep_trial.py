@@ -218,8 +218,9 @@ class LockstepTrial:
         elif topic == "/jr3/wrench_saturated":
             st = msg.header.stamp
             seq.on_saturated(now, st.sec + st.nanosec * 1e-9)
-        elif topic == "/tendons/controller_state":
-            seq.on_controller_cycle(now)
+        elif topic == "/tendons/motor_command":
+            st = msg.header.stamp
+            seq.on_controller_cycle(now, st.sec + st.nanosec * 1e-9)
         elif topic == "/tension_controller/state":
             seq.on_controller_state(now, json.loads(msg.data))
 
