@@ -264,40 +264,69 @@ def spin_node(factory, args: Sequence[str] | None = None) -> None:
 
     A node that refuses its configuration (a parameter beyond its range or the rig's
     limits, a bad rig.yaml) ends the process with status 2 and the one-line reason on
-    stderr, not a traceback.
+    stderr, not a traceback. Every ``--params-file`` of the arguments is checked first
+    (:mod:`tendon_grasp_ros.nodes.params_check`), so a bad file is named with the parameter
+    before rclpy parses it.
     """
     import sys
-    from pathlib import Path
 
     import rclpy
-    from rclpy.exceptions import ParameterException
     from rclpy.executors import ExternalShutdownException
 
-    from tendon_grasp_ros.control.pi import PiConfigError
-    from tendon_grasp_ros.hardware import ConfigError
+    from tendon_grasp_ros.nodes.params_check import check_params_args
 
-    init_ros(args)
+    name = node_name_of(factory)
     node = None
     status = 0
     try:
+        check_params_args(sys.argv if args is None else args, [name])
+        init_ros(args)
         node = factory()
         executor = make_executor()
         executor.add_node(node)
         spin(executor)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
-    except (ConfigError, PiConfigError, ParameterException) as err:
-        name = getattr(factory, "__module__", "__main__").rsplit(".", 1)[-1]
-        if name == "__main__":  # python -m ...: the module's file names the node
-            name = Path(sys.argv[0]).stem or "node"
-        print(f"{name}: cannot start: {' '.join(str(err).split())}", file=sys.stderr)
-        status = 2
+    except startup_errors() as err:
+        status = refuse_start(name, err)
     finally:
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
     if status:
         raise SystemExit(status)
+
+
+def node_name_of(factory) -> str:
+    """The node's name as its module names it (``python -m ...``: the module's file)."""
+    import sys
+    from pathlib import Path
+
+    name = getattr(factory, "__module__", "__main__").rsplit(".", 1)[-1]
+    if name == "__main__":
+        name = Path(sys.argv[0]).stem or "node"
+    return name
+
+
+def startup_errors() -> tuple[type[Exception], ...]:
+    """Errors that end a node at start with one line and status 2: a refused configuration
+    (ConfigError, PiConfigError, a parameter rclpy refuses) or ROS arguments rcl cannot
+    parse (RCLError)."""
+    from rclpy.exceptions import ParameterException
+    from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+
+    from tendon_grasp_ros.control.pi import PiConfigError
+    from tendon_grasp_ros.hardware import ConfigError
+
+    return (ConfigError, PiConfigError, ParameterException, _rclpy.RCLError)
+
+
+def refuse_start(name: str, err: BaseException) -> int:
+    """Print ``<name>: cannot start: <reason>`` (one line) on stderr; returns the status, 2."""
+    import sys
+
+    print(f"{name}: cannot start: {' '.join(str(err).split())}", file=sys.stderr)
+    return 2
 
 
 def make_executor():

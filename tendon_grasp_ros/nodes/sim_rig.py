@@ -33,6 +33,7 @@ from tendon_grasp_ros.control import FixedRateLoop, MonotonicClock, sim_loop_clo
 from tendon_grasp_ros.hardware.sim import SimRig, load_sim_config
 from tendon_grasp_ros.nodes import ros_common as rc
 from tendon_grasp_ros.nodes.jr3_node import Jr3Node
+from tendon_grasp_ros.nodes.params_check import check_params_args
 from tendon_grasp_ros.nodes.sim_faults import SimFaultsNode
 from tendon_grasp_ros.nodes.tension_controller import TensionControllerNode
 from tendon_grasp_ros.study import load_study
@@ -111,12 +112,22 @@ def build_rig(ns: argparse.Namespace, *, receive_thread: bool = True) -> tuple[S
 
 
 def main(args: list[str] | None = None) -> None:
+    """Run the simulated rig; a refused configuration (a params file, the study, sim or rig
+    config, an option) ends it with status 2 and one line on stderr."""
     argv = sys.argv if args is None else ["sim_rig", *args]
-    files = ["--ros-args", *rc.rig_params_files(), "--"]
-    rc.init_ros([argv[0], *files, *argv[1:]])
+    ros_argv = [argv[0], "--ros-args", *rc.rig_params_files(), "--", *argv[1:]]
+    try:
+        check_params_args(ros_argv, ["tension_controller", "jr3_node"])
+        rc.init_ros(ros_argv)
+    except rc.startup_errors() as err:
+        raise SystemExit(rc.refuse_start("sim_rig", err)) from None
     ns = parse_args(remove_ros_args(argv)[1:])
     logging.basicConfig(level=logging.INFO, format="[%(levelname)s] [%(name)s]: %(message)s")
-    rig, names = build_rig(ns)
+    try:
+        rig, names = build_rig(ns)
+    except ValueError as err:  # ConfigError of the study, sim or rig config; a bad option
+        rclpy.try_shutdown()
+        raise SystemExit(rc.refuse_start("sim_rig", err)) from None
     # /clock at every real-time factor: the rig stamps its samples with its simulated
     # clock, which falls behind the wall clock when the machine is busy, so the other
     # processes must keep the same time (use_sim_time) for their stamps to compare.
@@ -135,6 +146,7 @@ def main(args: list[str] | None = None) -> None:
     )
     nodes: list[Node] = []
     clock_loop = None
+    status = 0
     # One thread: the control and JR3 loops run on their own threads; the executor only
     # serves set-points, services and parameters, and a single-threaded one costs least.
     executor = rc.make_executor()
@@ -177,6 +189,8 @@ def main(args: list[str] | None = None) -> None:
         rc.spin(executor)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except rc.startup_errors() as err:  # a parameter a node refused
+        status = rc.refuse_start("sim_rig", err)
     finally:
         if clock_loop is not None:
             clock_loop.stop()
@@ -185,6 +199,8 @@ def main(args: list[str] | None = None) -> None:
         rig.close()
         executor.shutdown(timeout_sec=1.0)
         rclpy.try_shutdown()
+    if status:
+        raise SystemExit(status)
 
 
 def clock_publisher(node: Node, rig: SimRig, real_time_factor: float) -> FixedRateLoop:

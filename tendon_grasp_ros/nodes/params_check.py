@@ -1,0 +1,417 @@
+"""Check ROS params files against the nodes' parameter tables before rclpy reads them.
+
+rclpy parses a ``--params-file`` in ``rclpy.init`` and checks its values only when a node
+declares them: a bad file ends in ``RCLError: Couldn't parse params file`` or an
+``InvalidParameterValueException`` traceback, neither naming the file. Here each file is
+read with the package's strict YAML loader (:mod:`tendon_grasp_ros.config_loader`) and every
+parameter of a node this package knows (``tension_controller``, ``jr3_node``,
+``theory_node``) is checked against the node's table of :class:`~.ros_common.Param`: its type
+(a double is written with a dot: ``100.0``), its range, its choices, finite numbers, and a
+name the node declares (unknown names with a did-you-mean). Sections ``<node>:``,
+``/<node>:``, ``/<ns>/<node>:``, nested namespaces and the wildcards ``/**:`` / ``/*:`` are
+understood. Then the node's own consistency checks run on the values the file gives (the
+rig config it names loads, tendon names and channels match, the PI settings are within the
+rig's limits), so a refused file is one :class:`ConfigError` naming the file, the parameter
+(``tension_controller.ros__parameters.rate_hz``), the value and what is expected.
+"""
+
+from __future__ import annotations
+
+import difflib
+import importlib
+import math
+from collections.abc import Callable, Iterable, Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+from tendon_grasp_ros.config_loader import ConfigError, load_yaml_mapping
+from tendon_grasp_ros.nodes.ros_common import Param
+
+#: Parameters every rclpy node declares itself.
+STANDARD_PARAMS = (
+    Param("use_sim_time", False, "use the /clock topic"),
+    Param("start_type_description_service", True, "offer the type description service"),
+)
+#: Parameter name prefixes rclpy handles itself (QoS overrides of publishers/subscriptions).
+STANDARD_PREFIXES = ("qos_overrides.",)
+
+#: The theory node's parameters (declared in :mod:`tendon_grasp_ros.nodes.theory_node`).
+THEORY_PARAMS = (
+    Param("study", "", "study YAML path; empty: the package's config/study.yaml"),
+    Param("design", "", "design name; empty: the study's default design"),
+    Param("grasp", "", "grasp name; empty: every grasp of the study"),
+    Param("frame_id", "jr3_sensor", "frame of the force-set marker"),
+    Param("marker_scale_m_per_n", 0.005, "marker length per newton (m/N)", 1e-6, 1.0),
+)
+
+
+@dataclass(frozen=True)
+class NodeTable:
+    """What a node accepts: its parameters, string choices and a consistency check.
+
+    ``check(values, refuse)`` gets the node's values (defaults, then the file's) and calls
+    ``refuse(param, message)`` (which raises) for a refused combination.
+    """
+
+    node: str
+    params: tuple[Param, ...]
+    choices: Mapping[str, tuple[str, ...]] = field(default_factory=dict)
+    non_empty: tuple[str, ...] = ()
+    check: Callable[[dict[str, Any], Callable[[str, str], None]], None] | None = None
+
+    def param(self, name: str) -> Param | None:
+        for p in (*self.params, *STANDARD_PARAMS):
+            if p.name == name:
+                return p
+        return None
+
+    @property
+    def names(self) -> list[str]:
+        return [p.name for p in (*self.params, *STANDARD_PARAMS)]
+
+
+# --------------------------------------------------------------------------- node checks
+
+
+def _rig_check(values: dict[str, Any], problem: Callable[[str, str], None]):
+    """The rig config named by ``rig_config`` ("" = the package's), or None if refused."""
+    from tendon_grasp_ros.hardware import load_rig_config
+
+    path = values.get("rig_config", "")
+    try:
+        return load_rig_config(path or None)
+    except ConfigError as err:
+        problem("rig_config", f"names a rig configuration that is refused ({err})")
+    return None
+
+
+def _controller_check(values: dict[str, Any], problem: Callable[[str, str], None]) -> None:
+    from tendon_grasp_ros.control.pi import PiConfig, PiConfigError
+
+    cfg = _rig_check(values, problem)
+    if cfg is None:
+        return
+    names = [n for n in values["tendon_names"] if n]
+    chans = [c for c in values["motor_channels"] if c >= 0]
+    bad = [c for c in values["motor_channels"] if not (c == -1 or 0 <= c <= 63)]
+    if bad:
+        problem("motor_channels", f"holds {bad[0]}; expected channels 0..63, or [-1]")
+        return
+    if names and chans and len(names) != len(chans):
+        problem(
+            "motor_channels",
+            f"gives {len(chans)} channels for {len(names)} tendon_names; expected one per name",
+        )
+        return
+    if names and not chans:
+        unknown = [n for n in names if n not in cfg.channels]
+        if unknown:
+            problem(
+                "tendon_names",
+                f"{unknown[0]!r} is not in {cfg.source} channels; expected names of "
+                f"{', '.join(cfg.channels)} (or give motor_channels)",
+            )
+            return
+    tendons = len(names) if names else len(cfg.channels)
+    ceiling = values["tension_ceiling_n"]
+    if len(ceiling) not in (1, tendons):
+        problem(
+            "tension_ceiling_n",
+            f"has {len(ceiling)} values for {tendons} tendons; expected one value or one per "
+            "tendon",
+        )
+        return
+    try:
+        PiConfig.from_flat(values, limits=cfg.limits)
+    except PiConfigError as err:
+        named = [p.name for p in _tables()["tension_controller"].params if p.name in str(err)]
+        problem(named[0] if named else "tension_ceiling_n", str(err))
+
+
+def _jr3_check(values: dict[str, Any], problem: Callable[[str, str], None]) -> None:
+    _rig_check(values, problem)
+
+
+def _theory_check(values: dict[str, Any], problem: Callable[[str, str], None]) -> None:
+    from tendon_grasp_ros.study import load_study
+
+    try:
+        study = load_study(values["study"] or None)
+    except (ConfigError, ValueError) as err:
+        problem("study", f"names a study that is refused ({err})")
+        return
+    if values["design"] and values["design"] not in study.designs:
+        problem(
+            "design",
+            f"{values['design']!r} is not a design of {study.source}; expected one of "
+            + ", ".join(study.designs),
+        )
+    grasps = [g.name for g in study.grasps]
+    if values["grasp"] and values["grasp"] not in grasps:
+        problem(
+            "grasp",
+            f"{values['grasp']!r} is not a grasp of {study.source}; expected one of "
+            + ", ".join(grasps),
+        )
+
+
+class _Refused(Exception):
+    """A node check refused ``(param, message)``."""
+
+
+def _refuse(name: str, message: str) -> None:
+    raise _Refused(name, message)
+
+
+_TABLES: dict[str, NodeTable] = {}
+
+
+def _tables() -> dict[str, NodeTable]:
+    """The parameter tables of the package's nodes (imported on first use)."""
+    if not _TABLES:
+        from tendon_grasp_ros.control.pi import ANTIWINDUP_MODES
+        from tendon_grasp_ros.hardware.factory import JR3S, MOTOR_ARRAYS
+        from tendon_grasp_ros.hardware.rig_config import BUS_INTERFACES
+
+        tc = importlib.import_module("tendon_grasp_ros.nodes.tension_controller")
+        jr3 = importlib.import_module("tendon_grasp_ros.nodes.jr3_node")
+        _TABLES["tension_controller"] = NodeTable(
+            "tension_controller",
+            tuple(tc.PARAMS),
+            {
+                "driver": tuple(MOTOR_ARRAYS),
+                "antiwindup": ANTIWINDUP_MODES,
+                "can_interface": ("", *BUS_INTERFACES),
+            },
+            check=_controller_check,
+        )
+        _TABLES["jr3_node"] = NodeTable(
+            "jr3_node",
+            tuple(jr3.PARAMS),
+            {"driver": tuple(JR3S)},
+            non_empty=("frame_id",),
+            check=_jr3_check,
+        )
+        _TABLES["theory_node"] = NodeTable(
+            "theory_node", THEORY_PARAMS, non_empty=("frame_id",), check=_theory_check
+        )
+    return _TABLES
+
+
+def known_nodes() -> list[str]:
+    """Names of the nodes whose parameters are checked."""
+    return list(_tables())
+
+
+# --------------------------------------------------------------------------- values
+
+
+def _kind(value: Any) -> str:
+    if isinstance(value, bool):
+        return "bool"
+    if isinstance(value, int):
+        return "int"
+    if isinstance(value, float):
+        return "float"
+    if isinstance(value, str):
+        return "str"
+    if isinstance(value, list):
+        return "list"
+    return type(value).__name__
+
+
+_WORDS = {
+    "bool": "true or false",
+    "int": "an integer",
+    "float": "a floating-point number (with a dot: 100.0, not 100)",
+    "str": "a string (quoted if it looks like a number)",
+}
+
+
+def _show(value: Any) -> str:
+    text = repr(value)
+    return text if len(text) <= 60 else text[:57] + "..."
+
+
+def _check_value(p: Param, value: Any, choices: Sequence[str] | None, non_empty: bool) -> str:
+    """Why ``value`` is refused for parameter ``p`` ("" if it is fine)."""
+    want = _kind(p.default)
+    if want == "list":
+        inner = _kind(p.default[0]) if p.default else "str"
+        what = {
+            "str": "a list of one or more strings",
+            "int": "a list of one or more integers",
+            "float": "a list of one or more floating-point numbers (100.0, not 100)",
+            "bool": "a list of one or more true/false",
+        }[inner]
+        if not isinstance(value, list) or not value:
+            return f"expected {what}, got {_show(value)}"
+        for i, v in enumerate(value):
+            if _kind(v) != inner:
+                return f"[{i}] is {_show(v)}; expected {what}"
+            if inner == "float" and not math.isfinite(v):
+                return f"[{i}] is {v}; expected {what}, each finite"
+        return ""
+    if _kind(value) != want:
+        return f"expected {_WORDS[want]}, got {_show(value)}"
+    if want == "float" and not math.isfinite(value):
+        return f"expected a finite number, got {value}"
+    if want in ("int", "float") and p.low is not None:
+        lo, hi = p.low, p.high
+        if not lo <= value <= hi:
+            return f"expected a value in [{lo:g}, {hi:g}], got {value:g}"
+    if want == "str":
+        if choices is not None and value not in choices:
+            close = difflib.get_close_matches(value, [c for c in choices if c], n=1)
+            hint = f" (did you mean '{close[0]}'?)" if close else ""
+            shown = ", ".join(repr(c) for c in choices)
+            return f"expected one of {shown}, got {value!r}{hint}"
+        if non_empty and not value:
+            return "expected a non-empty string, got ''"
+    return ""
+
+
+# --------------------------------------------------------------------------- the file
+
+
+def _flatten(params: Mapping, prefix: str = "") -> Iterable[tuple[str, Any]]:
+    """Nested parameter mappings as dotted names (``qos_overrides./topic.depth``)."""
+    for name, value in params.items():
+        full = f"{prefix}{name}"
+        if isinstance(value, Mapping):
+            yield from _flatten(value, f"{full}.")
+        else:
+            yield full, value
+
+
+def _sections(data: Mapping, file: str, path: tuple[str, ...] = ()):
+    """``(node path, key path, parameters)`` of every ``ros__parameters`` of the file."""
+    for key, value in data.items():
+        here = (*path, str(key))
+        if key == "ros__parameters":
+            if not isinstance(value, Mapping):
+                raise ConfigError(
+                    file, ".".join(here), f"is {_show(value)}, not a mapping",
+                    "parameter names mapped to values",
+                )  # fmt: skip
+            yield path, ".".join(here), value
+        elif isinstance(value, Mapping):
+            yield from _sections(value, file, here)
+        else:
+            raise ConfigError(
+                file,
+                ".".join(here),
+                f"is {_show(value)} outside any ros__parameters",
+                "<node>: {ros__parameters: {name: value}} (or '/**:' for every node)",
+            )
+
+
+def _node_name(path: tuple[str, ...]) -> str:
+    parts = [p for seg in path for p in seg.split("/") if p]
+    return parts[-1] if parts else ""
+
+
+def check_params_file(file: str, nodes: Sequence[str] | None = None) -> dict[str, dict]:
+    """Check the params file ``file`` for the package's nodes; returns node -> its values.
+
+    ``nodes``: the nodes of the process that reads the file (default: every node the
+    package knows); a wildcard section (``/**``) applies to each of them. A section for a
+    node the package does not know is left to that node, unless its name is close to a
+    known one (a typo: refused with a did-you-mean).
+
+    Raises
+    ------
+    ConfigError
+        Naming the file, ``<node>.ros__parameters.<param>``, the value and what is expected.
+    """
+    tables = _tables()
+    mine = list(nodes) if nodes is not None else list(tables)
+    data = load_yaml_mapping(file)
+    given: dict[str, dict[str, Any]] = {}
+    found = False
+    for path, key, params in _sections(data, file):
+        found = True
+        node = _node_name(path)
+        if not node:
+            raise ConfigError(file, key, "is not under a node name", "<node>: ros__parameters")
+        wildcard = "*" in node
+        if wildcard:
+            targets = [n for n in mine if n in tables]
+        elif node in tables:
+            targets = [node]
+        else:
+            close = difflib.get_close_matches(node, list(tables), n=1, cutoff=0.75)
+            if close:
+                raise ConfigError(
+                    file,
+                    ".".join(path),
+                    f"names node {node!r}, which is not a node of this package; did you mean "
+                    f"'{close[0]}'?",
+                    "a node name: " + ", ".join(tables),
+                )
+            continue  # another node's section
+        for name, value in _flatten(params):
+            pkey = f"{key}.{name}"
+            if name.startswith(STANDARD_PREFIXES):
+                continue
+            owners = [t for t in (tables[n] for n in targets) if t.param(name) is not None]
+            if not owners:
+                if wildcard and not targets:
+                    continue
+                known = sorted({n for t in targets for n in tables[t].names})
+                close = difflib.get_close_matches(name, known, n=1)
+                hint = f"did you mean '{close[0]}'? " if close else ""
+                raise ConfigError(
+                    file,
+                    pkey,
+                    f"is not a parameter of {', '.join(targets)}; {hint}known: "
+                    + ", ".join(known),
+                    "only declared parameters (check the spelling)",
+                )
+            for t in owners:
+                p = t.param(name)
+                why = _check_value(p, value, t.choices.get(name), name in t.non_empty)
+                if why:
+                    raise ConfigError(file, pkey, f"{why} ({p.description})")
+                given.setdefault(t.node, {})[name] = (value, pkey)
+    if not found:
+        raise ConfigError(
+            file, "<top level>", "has no ros__parameters", "<node>: {ros__parameters: {...}}"
+        )
+    out = {}
+    for node, params in given.items():
+        table = tables[node]
+        values = {p.name: p.default for p in table.params}
+        values.update({name: v for name, (v, _) in params.items()})
+        if table.check is not None:
+            try:
+                table.check(values, _refuse)
+            except _Refused as refused:
+                name, message = refused.args
+                key, value = f"{node}.ros__parameters.{name}", values.get(name)
+                if name in params:
+                    value, key = params[name]
+                raise ConfigError(file, key, f"{_show(value)}: {message}") from None
+        out[node] = values
+    return out
+
+
+def params_files(argv: Sequence[str]) -> list[str]:
+    """The ``--params-file`` arguments inside the ``--ros-args`` blocks of ``argv``."""
+    files, in_ros, it = [], False, iter(argv)
+    for arg in it:
+        if arg == "--ros-args":
+            in_ros = True
+        elif arg == "--":
+            in_ros = False
+        elif in_ros and arg == "--params-file":
+            path = next(it, None)
+            if path is not None:
+                files.append(path)
+    return files
+
+
+def check_params_args(argv: Sequence[str], nodes: Sequence[str] | None = None) -> None:
+    """:func:`check_params_file` of every params file in ``argv``, for ``nodes``."""
+    for file in params_files(argv):
+        check_params_file(file, nodes)
