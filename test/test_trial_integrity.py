@@ -23,6 +23,10 @@ rclpy = pytest.importorskip("rclpy")
 
 STEPS = 8
 CONTROL_PERIOD_S = 0.01
+#: The news-to-abort bound: two control periods, plus one tick of the simulated clock the
+#: experiment node keeps (/clock moves in steps of 5 ms of simulated time), since both the
+#: news and the abort are timed on that clock.
+ABORT_BOUND_S = 2 * CONTROL_PERIOD_S + 0.005
 #: Real time: the rig's loops then keep their rates on a busy two-core machine too (faster
 #: than real time they fall short, and the trial says so).
 REAL_TIME_FACTOR = 1.0
@@ -190,7 +194,7 @@ def test_emergency_stop_mid_trial_fails_the_demo(ros, tmp_path):
     bag = next(p for p in out.iterdir() if p.is_dir() and p.name != "logs")
     r = json.loads((bag / "result.json").read_text())
     assert_invalid_with_readable_bag(r, "controller fault")
-    assert -1e-3 <= fault_to_abort_s(str(bag)) <= 2 * CONTROL_PERIOD_S + 0.002
+    assert -1e-3 <= fault_to_abort_s(str(bag)) <= ABORT_BOUND_S
 
 
 FINGER_1 = [f"f1_t{k}" for k in range(1, 7)]
@@ -215,7 +219,7 @@ def test_a_rig_fault_mid_trial_aborts_it(ros, tmp_path, fault, value, words):
     r = trial.run()
     assert trial.hook_at is not None
     assert_invalid_with_readable_bag(r, words)
-    assert -1e-3 <= fault_to_abort_s(r["bag"]) <= 2 * CONTROL_PERIOD_S + 0.002
+    assert -1e-3 <= fault_to_abort_s(r["bag"]) <= ABORT_BOUND_S
 
 
 def sim_rig_pid(rig_id: str) -> int:

@@ -188,6 +188,7 @@ class TrialSequencer:
         # what the rig reported, on the engine's clock
         self._graph: list[str] | None = None if require_rig else []
         self._graph_ok_since: float | None = None if require_rig else -math.inf
+        self._fatal_since: float | None = None
         self._controller: dict[str, Any] | None = None
         self._seen_enabled = False
         self._enable_confirmed = False
@@ -424,8 +425,16 @@ class TrialSequencer:
         if problems is None:
             problems = ["no graph check yet"]
         extra = [p for p in problems if p.startswith(FATAL_GRAPH_PROBLEMS)]
-        if extra:
+        if not extra:
+            self._fatal_since = None
+        elif self._fatal_since is None:
+            self._fatal_since = now_s
+        # A second rig refuses the start once the graph has shown it for graph_stable_s:
+        # by then discovery has named its nodes and its rig id is in.
+        if extra and now_s - self._fatal_since >= self.rules.graph_stable_s - 1e-9:
             self.abort(now_s, "start refused: " + "; ".join(extra))
+            return
+        if extra:
             return
         alive = now_s - self._last_tension <= self.rules.liveness_s
         stable = (
