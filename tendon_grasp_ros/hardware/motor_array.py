@@ -31,8 +31,11 @@ from tendon_grasp_ros.log_throttle import ThrottledLogger
 
 #: Poll period (s) of :meth:`MotorArray.wait_for_telemetry`.
 WAIT_POLL_S = 0.001
-#: Status bits of bus-wide latches that ``EnableAll`` clears.
-BUS_LATCH_SIGNALS = ("WatchdogTripped", "EStopActive")
+#: Status bits of the latches that ``EnableAll`` clears (the drivers' Overspeed latch too: a
+#: mended tendon yanks its spool back and latches it, and the frames sent before the drivers
+#: saw the enable still carry it). A latch that outlives the enable trips as before; the
+#: drivers cut an overspeeding motor themselves meanwhile.
+BUS_LATCH_SIGNALS = ("WatchdogTripped", "EStopActive", "Overspeed")
 
 
 class MotorArray:
