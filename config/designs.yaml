@@ -2,15 +2,18 @@
 # columns = tendons; +1/-1 the sign of the joint torque when the tendon pulls, 0 where the
 # tendon does not cross the joint. pulleys: L (8 mm) or S (4.4 mm) per entry, or one letter
 # for all. Tensions: max_tensions_n per tendon, or tension_sum_n split evenly.
+#
+# Every value is checked on load against the range in its comment (SI units; a key without
+# "default" is required); the ranges of naive_2n hold for every design.
 designs:
   naive_2n:
     description: Naive 2N design of Sec. 2.3.1, large pulleys, even tensions (60 N per finger).
-    routing:
-      - [1, -1, 1, -1, 1, -1]
+    routing:            # 3 rows of 4 to 6 tendons (N+1 to 2N); each tendon crosses a joint
+      - [1, -1, 1, -1, 1, -1]   # each of {-1, 0, 1}
       - [0, 0, 1, -1, 1, -1]
       - [0, 0, 0, 0, 1, -1]
-    pulleys: L
-    tension_sum_n: 60.0
+    pulleys: L          # L, S or a radius in (0, 0.05] m each; '-' where no tendon crosses
+    tension_sum_n: 60.0  # (0, 1000] N; or max_tensions_n, (0, 1000] N each (one of the two)
 
   # The designs of the paper's experiments (Sec. 2.4): the best routing of each family and the
   # naive 2N design, each with its optimized pulley sizes, with even and with optimized

@@ -11,18 +11,22 @@
 #   fixed-axis roll-pitch-yaw (R = Rz(yaw) Ry(pitch) Rx(roll)). The base position follows
 #   from the posture and the contact point, so it is not given.
 # mu: Coulomb friction (0.5 in the paper); cone_faces: friction pyramid faces (GraspIt: 8);
-# torque_scale_m: torque scaling length L (omitted: the largest contact radius).
+# torque_scale_m: torque scaling length L, (0, 0.5] m (omitted: the largest contact radius).
+# tangent (optional): a 3-vector across the normal, the first edge of the friction pyramid.
+#
+# Every value is checked on load against the range in its comment (SI units, angles in deg;
+# a key without "default" is required); the ranges of grasp_1 hold for every grasp.
 grasps:
   grasp_1:
-    description: Opposition pinch (Fig. 2, grasp 1)
-    mu: 0.5
-    cone_faces: 8
-    fingers:
-      - name: finger_1
-        posture_deg: [0.0, 40.0, 60.0]
-        base_rpy_deg: [0.0, 0.0, 180.0]
-        contact_point_m: [-0.020, 0.0, 0.0]
-        contact_normal: [1.0, 0.0, 0.0]
+    description: Opposition pinch (Fig. 2, grasp 1)  # free text, default ""
+    mu: 0.5             # (0, 2]; required: friction depends on object and fingertip
+    cone_faces: 8       # [3, 64], default 8
+    fingers:            # exactly 2 (the rig's two fingers; one contact cannot hold)
+      - name: finger_1                          # default finger_<k>
+        posture_deg: [0.0, 40.0, 60.0]          # [-180, 180] deg each; not singular
+        base_rpy_deg: [0.0, 0.0, 180.0]         # [-180, 180] deg each; roll, pitch, yaw
+        contact_point_m: [-0.020, 0.0, 0.0]     # [-0.2, 0.2] m each, 0.001-0.2 m from the centre
+        contact_normal: [1.0, 0.0, 0.0]         # [-1, 1] each, not zero; into the object
       - name: finger_2
         posture_deg: [0.0, 40.0, 60.0]
         base_rpy_deg: [0.0, 0.0, 0.0]

@@ -186,13 +186,10 @@ def parse_finger(data: Any, source: str) -> FingerGeometry:
 
 
 def _direction(sec: Section, name: str, what: str) -> np.ndarray:
-    """A non-zero 3-vector of finite length (only its direction counts)."""
-    v = np.array(sec.vector(name, 3, what=what))
-    with np.errstate(over="ignore"):
-        norm = float(np.linalg.norm(v))
-    if not (norm > 1e-9 and np.isfinite(norm)):
-        problem = "is the zero vector" if not norm > 1e-9 else "is too long to normalise"
-        raise sec.error(name, f"{problem} ({v.tolist()})", f"a non-zero {what}")
+    """A non-zero 3-vector of components in [-1, 1] (only its direction counts)."""
+    v = np.array(sec.vector(name, 3, minimum=-1.0, maximum=1.0, what=what))
+    if not np.linalg.norm(v) > 1e-6:
+        raise sec.error(name, f"is the zero vector ({v.tolist()})", f"a non-zero {what}")
     return v
 
 
@@ -220,8 +217,8 @@ def parse_grasp(name: str, data: Any, finger: FingerGeometry, source: str) -> Gr
         rot = rpy_matrix(
             np.radians(f.vector("base_rpy_deg", 3, what="(roll, pitch, yaw)", **angle))
         )
-        p = np.array(f.vector("contact_point_m", 3, unit="m"))
         lo, hi = CONTACT_RADIUS_RANGE_M
+        p = np.array(f.vector("contact_point_m", 3, minimum=-hi, maximum=hi, unit="m"))
         if not lo <= np.linalg.norm(p) <= hi:
             raise f.error(
                 "contact_point_m",

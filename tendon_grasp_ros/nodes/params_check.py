@@ -91,18 +91,27 @@ def _controller_check(values: dict[str, Any], problem: Callable[[str, str], None
     cfg = _rig_check(values, problem)
     if cfg is None:
         return
+    if values["tendon_names"] != [""] and "" in values["tendon_names"]:
+        problem("tendon_names", "mixes '' with names; expected [''] (every tendon) or names")
+    if values["motor_channels"] != [-1] and not all(
+        0 <= c <= 63 for c in values["motor_channels"]
+    ):
+        problem("motor_channels", "expected [-1] (channels from rig.yaml) or channels 0..63")
     names = [n for n in values["tendon_names"] if n]
     chans = [c for c in values["motor_channels"] if c >= 0]
-    bad = [c for c in values["motor_channels"] if not (c == -1 or 0 <= c <= 63)]
-    if bad:
-        problem("motor_channels", f"holds {bad[0]}; expected channels 0..63, or [-1]")
-        return
+    if chans and not names:
+        problem(
+            "motor_channels",
+            "gives channels without tendon_names; expected [-1], or tendon_names as well",
+        )
     if names and chans and len(names) != len(chans):
         problem(
             "motor_channels",
             f"gives {len(chans)} channels for {len(names)} tendon_names; expected one per name",
         )
-        return
+    if len(set(names)) != len(names) or len(set(chans)) != len(chans):
+        problem("tendon_names" if len(set(names)) != len(names) else "motor_channels",
+                "repeats an entry; expected each tendon and channel once")  # fmt: skip
     if names and not chans:
         unknown = [n for n in names if n not in cfg.channels]
         if unknown:
@@ -111,7 +120,6 @@ def _controller_check(values: dict[str, Any], problem: Callable[[str, str], None
                 f"{unknown[0]!r} is not in {cfg.source} channels; expected names of "
                 f"{', '.join(cfg.channels)} (or give motor_channels)",
             )
-            return
     tendons = len(names) if names else len(cfg.channels)
     ceiling = values["tension_ceiling_n"]
     if len(ceiling) not in (1, tendons):
@@ -120,7 +128,6 @@ def _controller_check(values: dict[str, Any], problem: Callable[[str, str], None
             f"has {len(ceiling)} values for {tendons} tendons; expected one value or one per "
             "tendon",
         )
-        return
     try:
         PiConfig.from_flat(values, limits=cfg.limits)
     except PiConfigError as err:
