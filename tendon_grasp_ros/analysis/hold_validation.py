@@ -56,15 +56,7 @@ class HoldRules:
     }
 
     def __post_init__(self) -> None:
-        for f in fields(self):
-            value = getattr(self, f.name)
-            low, high = self.RANGES[f.name]
-            if isinstance(value, bool) or not isinstance(value, (int, float)):
-                raise ValueError(f"hold rule {f.name}: expected a number, got {value!r}")
-            if not (math.isfinite(value) and low <= value <= high):
-                raise ValueError(
-                    f"hold rule {f.name} = {value}: expected a finite value in [{low}, {high}]"
-                )
+        check_ranges(self, "hold rule")
 
     def as_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -77,6 +69,20 @@ class HoldRules:
         if unknown:
             raise ValueError(f"unknown hold rule(s) {unknown}; known: {sorted(known)}")
         return cls(**data)
+
+
+def check_ranges(rules: Any, what: str) -> None:
+    """Every field of the dataclass ``rules`` a finite number within ``rules.RANGES``
+    (inclusive); ValueError naming ``what``, the field, the value and the range."""
+    for f in fields(rules):
+        value = getattr(rules, f.name)
+        low, high = rules.RANGES[f.name]
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ValueError(f"{what} {f.name}: expected a number, got {value!r}")
+        if not (math.isfinite(value) and low <= value <= high):
+            raise ValueError(
+                f"{what} {f.name} = {value}: expected a finite value in [{low}, {high}]"
+            )
 
 
 def rate_hz(stamps_s: np.ndarray) -> float | None:

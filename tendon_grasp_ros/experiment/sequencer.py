@@ -29,12 +29,12 @@ import json
 import logging
 import math
 from collections import deque
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field
 from typing import Any, ClassVar
 
 import numpy as np
 
-from ..analysis.hold_validation import HoldRules, check_hold, rate_hz
+from ..analysis.hold_validation import HoldRules, check_hold, check_ranges, rate_hz
 from .run_info import phase_marker
 from .runner import Tick, TrialRunner
 
@@ -97,16 +97,7 @@ class SupervisionRules:
     }
 
     def __post_init__(self) -> None:
-        for f in fields(self):
-            value = getattr(self, f.name)
-            low, high = self.RANGES[f.name]
-            if isinstance(value, bool) or not isinstance(value, (int, float)):
-                raise ValueError(f"supervision rule {f.name}: expected a number, got {value!r}")
-            if not (math.isfinite(value) and low <= value <= high):
-                raise ValueError(
-                    f"supervision rule {f.name} = {value}: expected a finite value in"
-                    f" [{low}, {high}]"
-                )
+        check_ranges(self, "supervision rule")
 
     @property
     def liveness_s(self) -> float:
