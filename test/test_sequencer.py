@@ -295,3 +295,15 @@ def test_rules_refuse_values_out_of_range():
         HoldRules(max_retries=-1)
     with pytest.raises(ValueError, match="unknown hold rule"):
         HoldRules.from_dict({"tolerance": 1.0})
+
+
+def test_a_plan_too_small_to_compare_is_refused(tmp_path):
+    from tendon_grasp_ros.experiment.session import TrialSession, TrialSettings
+
+    # 8 informative pairs of grasp 1 leave the origin outside their set: the trial could
+    # only measure 0 against a predicted 0
+    with pytest.raises(ValueError, match="8 vertex pairs cannot be compared"):
+        TrialSession(TrialSettings(max_steps=8, output_dir=str(tmp_path)))
+    session = TrialSession(TrialSettings(max_steps=12, output_dir=str(tmp_path)))
+    session.recorder.close()
+    assert session.planned_quality > 0

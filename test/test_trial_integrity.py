@@ -21,7 +21,7 @@ from tendon_grasp_ros.trial_launch import NodeProcess, TrialRequest, ros_environ
 
 rclpy = pytest.importorskip("rclpy")
 
-STEPS = 8
+STEPS = 12  # the smallest informative plan of grasp 1 whose predicted quality is > 0
 CONTROL_PERIOD_S = 0.01
 #: The news-to-abort bound: two control periods, plus one tick of the simulated clock the
 #: experiment node keeps (/clock moves in steps of 5 ms of simulated time), since both the

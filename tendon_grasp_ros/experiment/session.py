@@ -13,11 +13,13 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import yaml
 
 from .. import __version__
 from ..analysis.hold_validation import HoldRules
 from ..study import evaluate_design, load_study
+from .measured import experimental_quality
 from .plan import TrialPlan, informative_pairs, plan_from_study
 from .recorder import BagRecorder
 from .run_info import PLAN_RECORD, PREDICTION_RECORD, RULES_RECORD, Prediction
@@ -82,6 +84,28 @@ class TrialSettings:
         )
 
 
+def _plan_quality(plan: TrialPlan, prediction: Prediction) -> float:
+    """The predicted quality of the plan's vertex pairs; a plan whose pairs leave the origin
+    outside their set (quality 0) could only measure 0 against 0, and is refused."""
+    W = np.array([step.predicted_wrench for step in plan.steps], dtype=float)
+    W[:, 3:] *= prediction.torque_scale_m  # the theory's scaled torques to N m
+    problem = None
+    try:
+        q = experimental_quality(W, prediction.basis, prediction.torque_scale_m).quality
+    except ValueError as err:
+        problem = str(err)
+    else:
+        if q <= 0:
+            problem = "the origin lies outside the set of its pairs (quality 0)"
+    if problem:
+        raise ValueError(
+            f"a plan of {len(plan.steps)} vertex pairs cannot be compared with its"
+            f" prediction: {problem}; run more steps (max_steps, the demo's --steps) or every"
+            " pair (max_steps 0)"
+        )
+    return float(q)
+
+
 class TrialSession:
     """Plan and prediction of a trial, its runner and its bag."""
 
@@ -115,6 +139,7 @@ class TrialSession:
             max_steps=s.max_steps or None,
             shuffle_seed=None if s.shuffle_seed < 0 else s.shuffle_seed,
         )
+        self.planned_quality = _plan_quality(self.plan, self.prediction)
         self.runner = TrialRunner(self.plan)
         self.hold_rules = s.hold_rules()
         name = s.bag_name or time.strftime("%Y%m%d_%H%M%S") + f"_{s.grasp}_{design.name}"
