@@ -82,7 +82,7 @@ class SupervisionRules:
     settle_s: float = 1.0
     tail_s: float = 0.3
     rig_wait_s: float = 60.0
-    graph_stable_s: float = 1.0
+    graph_stable_s: float = 4.0
 
     RANGES: ClassVar[dict[str, tuple[float, float]]] = {
         "control_rate_hz": (1.0, 1000.0),
@@ -323,6 +323,9 @@ class TrialSequencer:
         # A tick long after the last one: this process was held up, and the samples it
         # missed meanwhile are still waiting to be read; judge the rig at the next tick.
         late = self._last_tick is not None and now_s - self._last_tick > LATE_TICK_S
+        if self._last_tick is not None and now_s < self._last_tick - 1e-6:
+            back = self._last_tick - now_s
+            self.abort(now_s, f"the clock went back by {back:.3f} s (more than one /clock?)")
         self._last_tick = now_s
         if self.stage == "waiting" and not late:
             self._wait_for_rig(now_s)
