@@ -323,7 +323,8 @@ class TrialSequencer:
         # A tick long after the last one: this process was held up, and the samples it
         # missed meanwhile are still waiting to be read; judge the rig at the next tick.
         late = self._last_tick is not None and now_s - self._last_tick > LATE_TICK_S
-        if self._last_tick is not None and now_s < self._last_tick - 1e-6:
+        went_back = self._last_tick is not None and now_s < self._last_tick - 1e-6
+        if went_back and self.stage in SUPERVISED:  # (before: the graph check refuses)
             back = self._last_tick - now_s
             self.abort(now_s, f"the clock went back by {back:.3f} s (more than one /clock?)")
         self._last_tick = now_s
