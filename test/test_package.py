@@ -127,3 +127,20 @@ def test_console_entry_point_runs():
         check=True,
     ).stdout
     assert "fitness" in out and "grasp_1" in out
+
+
+def test_no_code_reaches_outside_the_repository():
+    """A user's clone has only the repository: no test, bench or module names an absolute
+    path of a development machine or a folder beside the repository."""
+    import re
+
+    root = Path(__file__).resolve().parents[1]
+    pattern = re.compile(r"""["'](/work/|/farm/|/home/|/root/)|\.\./shared""")
+    offenders = []
+    for folder in ("test", "bench", "tendon_grasp_ros", "scripts"):
+        for path in sorted((root / folder).rglob("*")):
+            if path.suffix in (".py", ".sh", ".yaml", ".cfg") and path.is_file():
+                for k, line in enumerate(path.read_text().splitlines(), 1):
+                    if pattern.search(line) and "pattern = re.compile" not in line:
+                        offenders.append(f"{path.relative_to(root)}:{k}: {line.strip()}")
+    assert offenders == []
