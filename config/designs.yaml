@@ -5,7 +5,7 @@
 #
 # Every value is checked on load against the range in its comment (SI units; a key without
 # "default" is required); the ranges of naive_2n hold for every design.
-designs:
+designs:                # one or more designs, by name
   naive_2n:
     description: Naive 2N design of Sec. 2.3.1, large pulleys, even tensions (60 N per finger).
     routing:            # 3 rows of 4 to 6 tendons (N+1 to 2N); each tendon crosses a joint
@@ -40,7 +40,7 @@ designs:
       - [L, L, S, S]
       - [-, S, L, L]
       - [-, -, L, S]
-    max_tensions_n: [17.0756, 2.6182, 26.464, 13.8422]
+    max_tensions_n: [17.0756, 2.6182, 26.464, 13.8422]  # (0, 1000] N each, one per tendon
   best_n2_pulleys:
     description: best N+2 routing, optimized pulleys, even tensions
     routing:

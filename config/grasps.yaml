@@ -16,7 +16,7 @@
 #
 # Every value is checked on load against the range in its comment (SI units, angles in deg;
 # a key without "default" is required); the ranges of grasp_1 hold for every grasp.
-grasps:
+grasps:                 # one or more grasps, by name
   grasp_1:
     description: Opposition pinch (Fig. 2, grasp 1)  # free text, default ""
     mu: 0.5             # (0, 2]; required: friction depends on object and fingertip

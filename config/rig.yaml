@@ -13,7 +13,7 @@ dbc_file: tendon_rig.dbc    # frame layout; an existing file, relative to this f
 # Tendon name -> motor channel (MotorCommand_NN / MotorTelemetry_NN in the DBC), each
 # channel [0, 63] and used once. Order here is the order in which tensions are reported.
 # Finger 1 then finger 2.
-channels:
+channels:                   # one or more tendons, by name
   f1_t1: 0                  # [0, 63]
   f1_t2: 1
   f1_t3: 2

@@ -168,8 +168,9 @@ def load_yaml(path: Path | str) -> Any:
         not line.strip() or line.lstrip().startswith("#") for line in text.splitlines()
     ):
         raise ConfigError(file, "<file>", "is empty", "a YAML mapping of keys to values")
-    loader = StrictLoader(text)
+    loader = None
     try:
+        loader = StrictLoader(text)  # checks the characters: a NUL is refused here
         node = loader.get_single_node()
         if node is None:
             raise ConfigError(file, "<file>", "is empty", "a YAML mapping of keys to values")
@@ -187,7 +188,8 @@ def load_yaml(path: Path | str) -> Any:
             file, "<file>", "is nested too deeply", "a configuration mapping"
         ) from None
     finally:
-        loader.dispose()
+        if loader is not None:
+            loader.dispose()
 
 
 def load_yaml_mapping(path: Path | str) -> dict[str, Any]:
@@ -207,7 +209,10 @@ def load_yaml_mapping(path: Path | str) -> dict[str, Any]:
 
 
 def _num(x: float) -> str:
-    return f"{x:g}"
+    """``8000000`` not ``8e+06``, ``0.0005`` not ``5e-04``; ``1e+12`` stays short."""
+    if float(x).is_integer() and abs(x) < 1e10:
+        return str(int(x))
+    return f"{x:g}" if abs(x) >= 1e-4 or x == 0 else f"{x:.3g}"
 
 
 def range_text(
@@ -317,7 +322,10 @@ class Section:
         if name in self.data:
             return self.data[name]
         if default is _MISSING:
-            raise self.error(name, "is missing", expected)
+            others = [str(k) for k in self.data if k not in self.known]
+            close = difflib.get_close_matches(str(name), others, n=1, cutoff=0.6)
+            hint = f" (did you mean it by '{close[0]}'?)" if close else ""
+            raise self.error(name, f"is missing{hint}", expected)
         return default
 
     # -- nested --------------------------------------------------------------------------
@@ -451,7 +459,9 @@ class Section:
             exclusive_maximum=exclusive_maximum, unit=unit,
         )  # fmt: skip
         whole = f"a list of {length} numbers{' ' + what if what else ''}"
-        if rng:
+        if rng.startswith("("):  # a unit only
+            whole += f" {rng}"
+        elif rng:
             whole += f", each {rng}"
         value = self.raw(name, default, whole)
         if not isinstance(value, list) or len(value) != length:
