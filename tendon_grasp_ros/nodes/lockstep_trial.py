@@ -199,6 +199,7 @@ class LockstepTrial:
         )
         self.seq.rig_id = req.rig_id or LOCKSTEP_RIG_ID
         self.ticks = 0
+        self.tick = None  # the runner's Tick of the last experiment tick
 
     # -- recording --------------------------------------------------------------------------
     def stamp_ns(self) -> int:
@@ -234,8 +235,19 @@ class LockstepTrial:
             self._record(topic, msg)
 
     # -- stepping ---------------------------------------------------------------------------
-    def run(self, progress: Callable[[dict], None] | None = None) -> dict:
-        """Run the trial to its end; returns the result (valid, reasons, qualities)."""
+    def run(
+        self,
+        progress: Callable[[dict], None] | None = None,
+        on_tick: Callable[[LockstepTrial, float], None] | None = None,
+    ) -> dict:
+        """Run the trial to its end; returns the result (valid, reasons, qualities).
+
+        ``on_tick(trial, t)``, if given, is called at every experiment tick once its
+        messages are recorded, with the tick's time ``t`` on the stamps' base (s) and
+        ``trial.tick`` the runner's :class:`~tendon_grasp_ros.experiment.runner.Tick` (step,
+        phase): e.g. to inject a fault into ``trial.rig.faults`` at a chosen step. What it
+        does acts from this instant on (the controller ticks next, at the same time).
+        """
         rig, ctrl, jr3, seq = self.rig, self.ctrl, self.jr3, self.seq
         dt = rig.dt_s
         per_ctrl = _steps(1.0 / ctrl.p["rate_hz"], dt, "tension_controller rate_hz")
@@ -281,6 +293,9 @@ class LockstepTrial:
                     self._record("/experiment/progress", prog)
                     if progress is not None:
                         progress(json.loads(prog.data))
+                self.tick = out.tick
+                if on_tick is not None:
+                    on_tick(self, t)
                 if out.finished:
                     break
             if k % per_ctrl == 0:
@@ -358,8 +373,13 @@ def ros_context():
             signal.signal(sig, handler)
 
 
-def run_lockstep_trial(req: TrialRequest, progress: Callable[[dict], None] | None = None) -> dict:
+def run_lockstep_trial(
+    req: TrialRequest,
+    progress: Callable[[dict], None] | None = None,
+    on_tick: Callable[[LockstepTrial, float], None] | None = None,
+) -> dict:
     """Run ``req`` in lockstep in this process; the result of the bag's analysis.
+    ``on_tick``: see :meth:`LockstepTrial.run`.
 
     Raises
     ------
@@ -371,6 +391,6 @@ def run_lockstep_trial(req: TrialRequest, progress: Callable[[dict], None] | Non
     with ros_context():
         trial = LockstepTrial(req)
         try:
-            return trial.run(progress)
+            return trial.run(progress, on_tick)
         finally:
             trial.close()
