@@ -583,3 +583,45 @@ def test_a_grasp_with_one_finger_and_a_binary_study_are_refused(tmp_path, capsys
     assert cli_main(["quality", str(tmp_path / "study.yaml")]) == 2
     err = capsys.readouterr().err
     assert f"{tmp_path / 'study.yaml'}: key '<file>': is not UTF-8 text" in err, err
+
+
+@pytest.mark.parametrize(
+    ("text", "said"),
+    [
+        ("/tension_controller:\n  ros__parameters:\n    rate_hz: 5000.0\n",
+         "key '/tension_controller.ros__parameters.rate_hz': expected a value in [10, 1000]"),
+        ("lab:\n  tension_controller:\n    ros__parameters:\n      rate_hz: 100\n",
+         "key 'lab.tension_controller.ros__parameters.rate_hz': expected a floating-point"),
+        ("/**:\n  ros__parameters:\n    use_sim_time: true\n    rate_hz: 1.0\n",
+         "key '/**.ros__parameters.rate_hz': expected a value in [10, 1000]"),
+        ("/**:\n  ros__parameters:\n    rate_hzz: 100.0\n", "did you mean 'rate_hz'?"),
+        ("tension_controler:\n  ros__parameters:\n    rate_hz: 100.0\n",
+         "did you mean 'tension_controller'?"),
+        ("tension_controller:\n  ros__parameters:\n    tendon_names: [f1_t1, f1_t2]\n"
+         "    motor_channels: [0]\n", "expected one per name"),
+        ("tension_controller:\n  ros__parameters:\n    tension_ceiling_n: [28.0, 28.0]\n",
+         "has 2 values for 12 tendons"),
+        ("tension_controller:\n  ros__parameters:\n    rate_hz: [1, a]\n",
+         "expected a floating-point number"),
+        ("theory_node:\n  ros__parameters:\n    design: best_2n_optimised\n",
+         "'best_2n_optimised' is not a design of"),
+    ],
+)  # fmt: skip
+def test_params_file_sections_and_checks(tmp_path, text: str, said: str) -> None:
+    f = tmp_path / "params.yaml"
+    f.write_text(text)
+    with pytest.raises(ValueError) as info:
+        check_params_file(str(f), ["tension_controller", "theory_node"])
+    assert str(f) in str(info.value) and said in str(info.value), str(info.value)
+
+
+def test_params_file_sections_that_are_fine(tmp_path) -> None:
+    f = tmp_path / "params.yaml"
+    f.write_text(
+        "/**:\n  ros__parameters:\n    use_sim_time: true\n"
+        "experiment_node:\n  ros__parameters:\n    anything: 1\n"  # another node's
+        "/lab/tension_controller:\n  ros__parameters:\n    rate_hz: 200.0\n"
+        "    qos_overrides:\n      /tendons/tension:\n        publisher:\n          depth: 10\n"
+    )
+    values = check_params_file(str(f), ["tension_controller"])
+    assert values["tension_controller"]["rate_hz"] == 200.0

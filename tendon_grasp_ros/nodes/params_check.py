@@ -363,16 +363,18 @@ def check_params_file(file: str, nodes: Sequence[str] | None = None) -> dict[str
                 continue
             owners = [t for t in (tables[n] for n in targets) if t.param(name) is not None]
             if not owners:
-                if wildcard and not targets:
+                # a wildcard section is shared by every node: a parameter another node of
+                # the package declares is that node's; only names no node knows are refused
+                scope = list(tables) if wildcard else targets
+                if wildcard and any(tables[n].param(name) for n in scope):
                     continue
-                known = sorted({n for t in targets for n in tables[t].names})
+                known = sorted({n for t in scope for n in tables[t].names})
                 close = difflib.get_close_matches(name, known, n=1)
                 hint = f"did you mean '{close[0]}'? " if close else ""
                 raise ConfigError(
                     file,
                     pkey,
-                    f"is not a parameter of {', '.join(targets)}; {hint}known: "
-                    + ", ".join(known),
+                    f"is not a parameter of {', '.join(scope)}; {hint}known: " + ", ".join(known),
                     "only declared parameters (check the spelling)",
                 )
             for t in owners:
