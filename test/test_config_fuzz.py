@@ -604,7 +604,7 @@ def test_a_grasp_with_one_finger_and_a_binary_study_are_refused(tmp_path, capsys
         ("tension_controller:\n  ros__parameters:\n    rate_hz: [1, a]\n",
          "expected a floating-point number"),
         ("theory_node:\n  ros__parameters:\n    design: best_2n_optimised\n",
-         "'best_2n_optimised' is not a design of"),
+         "'best_2n_optimised': is not a design of"),
     ],
 )  # fmt: skip
 def test_params_file_sections_and_checks(tmp_path, text: str, said: str) -> None:

@@ -150,15 +150,13 @@ def _theory_check(values: dict[str, Any], problem: Callable[[str, str], None]) -
     if values["design"] and values["design"] not in study.designs:
         problem(
             "design",
-            f"{values['design']!r} is not a design of {study.source}; expected one of "
-            + ", ".join(study.designs),
+            f"is not a design of {study.source}; expected one of " + ", ".join(study.designs),
         )
     grasps = [g.name for g in study.grasps]
     if values["grasp"] and values["grasp"] not in grasps:
         problem(
             "grasp",
-            f"{values['grasp']!r} is not a grasp of {study.source}; expected one of "
-            + ", ".join(grasps),
+            f"is not a grasp of {study.source}; expected one of " + ", ".join(grasps),
         )
 
 
