@@ -92,6 +92,8 @@ class ScriptedRig:
             self.setpoints = out.tick.setpoints_n
             self.markers += [json.loads(m) for m in out.markers]
             for what in out.requests:
+                if what == "enable" and self.enable_ok is None:
+                    continue  # never answered
                 if what == "enable":
                     self.enabled = self.enable_ok
                     seq.on_enable_result(t, self.enable_ok, "ok" if self.enable_ok else "no")
@@ -196,6 +198,13 @@ def test_a_refused_enable_aborts_before_anything_ran():
     rig.run()
     assert seq.stage == "aborted" and "refused to enable" in seq.reasons[0]
     assert [m["phase"] for m in rig.markers] == ["aborted"]
+
+
+def test_an_unanswered_enable_aborts():
+    seq, rig = make()
+    rig.enable_ok = None
+    rig.run()
+    assert seq.reasons == ["no answer to the enable request in 10.0 s"]
 
 
 def test_a_second_rig_refuses_the_start_and_aborts_a_running_trial():

@@ -338,7 +338,7 @@ class TrialSequencer:
             graph = "; ".join(self._graph)
             if not any(graph in r for r in self.reasons):
                 self.reasons.append("rig graph: " + graph)
-        if self.stage == "enabling" and "enable" not in self._pending:
+        if self.stage == "enabling":
             if now_s - self._stage_at > REQUEST_TIMEOUT_S:
                 self.abort(now_s, f"no answer to the enable request in {REQUEST_TIMEOUT_S} s")
         elif self.stage == "settling" and now_s - self._stage_at >= self.rules.settle_s - 1e-9:
