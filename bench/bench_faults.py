@@ -552,13 +552,14 @@ def answer_table(runs: list[Run]) -> list[str]:
 
 
 def _first_reasons(runs: list[Run]) -> dict[tuple[str, str], str]:
-    """The abort reason of the first run of each row (what tripped)."""
+    """The abort reason of each row's first run with the fault injected (what tripped)."""
     out: dict[tuple[str, str], str] = {}
-    for r in runs:
+    for r in sorted(runs, key=lambda r: r.injected_s is None):  # stable: injected first
         key = (r.fault, r.engine)
         if key not in out:
             out[key] = (r.reasons[0] if r.reasons else "no reason given")[:150]
-    return out
+    order = dict.fromkeys((r.fault, r.engine) for r in runs)  # the table's order
+    return {key: out[key] for key in order}
 
 
 if __name__ == "__main__":
