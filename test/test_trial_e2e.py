@@ -20,13 +20,17 @@ from trial_config import (
 
 from tendon_grasp_ros.analysis.bag_reader import read_bag
 from tendon_grasp_ros.experiment.repair import repair_bag
-from tendon_grasp_ros.trial_launch import TrialRequest, ros_environment, run_trial
+from tendon_grasp_ros.trial_launch import NodeProcess, TrialRequest, ros_environment, run_trial
+
+#: Real time: on a busy two-core machine the simulated rig's loops keep their rates (at
+#: twice real time they fall below half of it, and the trial is rightly aborted).
+REAL_TIME_FACTOR = 1.0
 
 
 def trial(tmp_path, name, sim, **kw):
     req = TrialRequest(
         max_steps=STEPS,
-        real_time_factor=2.0,
+        real_time_factor=REAL_TIME_FACTOR,
         output_dir=str(tmp_path / "runs"),
         bag_name=name,
         sim_config=sim,
@@ -122,20 +126,18 @@ def test_interrupted_recording_stays_readable(tmp_path):
     """Ctrl-C ends the trial with a complete bag; kill -9 leaves one that reads to the cut."""
     env = ros_environment()
     out = tmp_path / "runs"
-    rig = subprocess.Popen(
-        [sys.executable, "-m", "tendon_grasp_ros.nodes.sim_rig", "--real-time-factor", "2"],
-        env=env,
-        stdout=subprocess.PIPE,
-        stderr=subprocess.STDOUT,
-        text=True,
-        start_new_session=True,
+    rig = NodeProcess(
+        "sim_rig",
+        ["tendon_grasp_ros.nodes.sim_rig", "--real-time-factor", str(REAL_TIME_FACTOR)],
+        env,
+        tmp_path / "sim_rig.log",
     )
-    procs = [rig]
+    procs = []
     try:
-        deadline = time.monotonic() + 90
-        for line in rig.stdout:
-            if line.startswith("sim_rig ready") or time.monotonic() > deadline:
-                break
+        deadline = time.monotonic() + 90  # checked whether or not the rig prints anything
+        while not any(line.startswith("sim_rig ready") for line in list(rig.lines)):
+            assert rig.alive() and time.monotonic() < deadline, "\n".join(rig.lines)
+            time.sleep(0.05)
         for name, sig in (("sigint", signal.SIGINT), ("sigkill", signal.SIGKILL)):
             exp = subprocess.Popen(
                 [
@@ -186,6 +188,7 @@ def test_interrupted_recording_stays_readable(tmp_path):
                     p.wait(timeout=15)
                 except subprocess.TimeoutExpired:
                     os.killpg(p.pid, signal.SIGKILL)
+        rig.stop()
 
 
 def test_campaign_on_the_nodes_engine(tmp_path):
@@ -195,7 +198,8 @@ def test_campaign_on_the_nodes_engine(tmp_path):
     cmd = [
         sys.executable, "-m", "tendon_grasp_ros.cli", "campaign", "--out", str(out),
         "--engine", "nodes", "--designs", "naive_2n", "--grasps", "grasp_1",
-        "--steps", str(STEPS), "--real-time-factor", "2", "--phases", *map(str, PHASES),
+        "--steps", str(STEPS), "--real-time-factor", str(REAL_TIME_FACTOR),
+        "--phases", *map(str, PHASES),
     ]  # fmt: skip
     proc = subprocess.run(cmd, env=ros_environment(), capture_output=True, text=True, timeout=300)
     # one test: no regression to fit, but the run is analysed and summarized
