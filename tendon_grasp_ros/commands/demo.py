@@ -30,8 +30,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--real-time-factor",
         type=float,
-        default=2.0,
-        help="simulated seconds per wall second (default %(default)s)",
+        default=1.0,
+        help="simulated seconds per wall second (default %(default)s: the rig's own pace;"
+        " faster, a busy machine starves the simulated rig and the trial is aborted)",
     )
     p.add_argument(
         "--engine",
