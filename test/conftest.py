@@ -148,15 +148,34 @@ def guard_main(argv: list[str]) -> None:
         commands.put("quit")  # the test run is gone
 
     threading.Thread(target=read_stdin, daemon=True).start()
-    since: dict[str, float] = {}  # name -> continuously present since (monotonic s)
+    # One node instance is told from the next of the same name by the endpoint of its
+    # /rosout publisher (every rclpy node has one), so back-to-back trials, each with its
+    # own experiment_node, do not read as one node that lingers.
+    present: dict[str, float] = {}  # instance -> continuously present since (monotonic s)
+    since: dict[str, float] = {}  # name -> since of its oldest instance now present
     seen_now: set[str] = set()
+
+    def instances(names: list[str]) -> list[str]:
+        gids: dict[str, set[str]] = {}
+        try:
+            for info in node.get_publishers_info_by_topic("/rosout"):
+                n = f"{info.node_namespace.rstrip('/')}/{info.node_name}"
+                gids.setdefault(n, set()).add(bytes(info.endpoint_gid).hex())
+        except Exception:  # a graph query failing as a node leaves: names alone, this poll
+            gids = {}
+        return [f"{n}#{g}" for n in names for g in sorted(gids.get(n) or {""})]
 
     def poll() -> list[str]:
         now, names = time.monotonic(), others(node)
-        for n in set(since) - set(names):
-            del since[n]
-        for n in names:
-            since.setdefault(n, now)
+        keys = instances(names)
+        for k in set(present) - set(keys):
+            del present[k]
+        for k in keys:
+            present.setdefault(k, now)
+        since.clear()
+        for k, t in present.items():
+            n = k.split("#", 1)[0]
+            since[n] = min(t, since.get(n, t))
         seen_now.update(names)
         return names
 

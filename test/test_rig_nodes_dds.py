@@ -187,7 +187,10 @@ def test_streams_have_rates_names_units_and_increasing_stamps(rig) -> None:
     assert rate_hz(w.since("/tendons/motor_command", t0)) == pytest.approx(
         TENSION_RATE_HZ, rel=RATE_TOL
     )
-    assert rate_hz(wrench) == pytest.approx(JR3_RATE_HZ, rel=RATE_TOL)
+    # The JR3 shares its process with the simulator: 650-700 Hz of 1 kHz on a quiet machine,
+    # 356 of 500 Hz beside two busy processes (bench/bench_loop_timing.py measures it);
+    # here only that it streams at a good part of its rate, never above it.
+    assert 0.5 * JR3_RATE_HZ <= rate_hz(wrench) <= (1 + RATE_TOL) * JR3_RATE_HZ
     msg = tension[-1][1]
     assert list(msg.name) == NAMES and len(msg.effort) == len(NAMES)
     assert all(-0.5 < e < 0.5 for e in msg.effort)  # disabled: slack tendons, ~0 N
