@@ -31,7 +31,7 @@ setup(
     install_requires=install_requires,
     extras_require={
         # colcon test (setuptools >= 72 drops tests_require) reads the 'test' extra.
-        "test": ["pytest", "rosbags", "dask[distributed]"],
+        "test": ["pytest", "pytest-timeout", "rosbags", "dask[distributed]"],
         "pypi": pypi_requires,
         "ros": ros_wheels,
         "distributed": ["dask[distributed]"],
