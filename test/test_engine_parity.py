@@ -16,14 +16,14 @@ STEPS = 24
 #: real time: 95-100 % of lockstep's 100 Hz, the set-points 92 % on a busy machine, where the
 #: experiment node's timer skips the ticks its process was held up for. The tension stream
 #: carries new telemetry only: on the nodes the 100 Hz telemetry and the 100 Hz loop run on
-#: two threads and a tick now and then finds nothing new (faster than real time, one in
-#: five), while in lockstep they are in phase; every other stream is one message a period.
+#: two threads and a tick now and then finds nothing new (87-98 % at real time, one in five
+#: faster), while in lockstep they are in phase; every other stream is one message a period.
 RATE_TOLERANCE = {
     "/tendons/setpoint": 0.10,
     "/tendons/motor_command": 0.05,
     "/tendons/controller_state": 0.05,
     "/jr3/wrench": 0.05,
-    "/tendons/tension": 0.10,
+    "/tendons/tension": 0.20,
 }
 
 

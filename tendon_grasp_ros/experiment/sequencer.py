@@ -55,6 +55,9 @@ SUPERVISED = ("enabling", "settling", "taring", "running")
 REQUEST_TIMEOUT_S = 10.0
 #: Graph problems that refuse a start at once (others may resolve as nodes come up).
 FATAL_GRAPH_PROBLEMS = ("more than one", "rig id")
+#: The tail of a trial aborted for its graph (s): time for discovery to identify the other
+#: rig's nodes and for its state (its rig id) to arrive, so the reasons name it.
+GRAPH_TAIL_S = 3.0
 #: A tick this long (s) after the one before is late: its process was held up.
 LATE_TICK_S = 0.05
 #: Stamps kept for the stream rates.
@@ -355,12 +358,13 @@ class TrialSequencer:
         terminal = self.runner.state in ("done", "aborted", "ready")
         if self.stage == "tail" and self._terminal_at is None and terminal:
             self._terminal_at = now_s
+        # aborted for the graph: stay a little longer, so discovery can name the other rig
+        tail_s = self.rules.tail_s
+        if self.reasons and self.reasons[0].startswith(("rig graph:", "start refused")):
+            tail_s = max(tail_s, GRAPH_TAIL_S)
         if self.stage == "tail" and (
             self._finish_now
-            or (
-                self._terminal_at is not None
-                and now_s - self._terminal_at >= self.rules.tail_s - 1e-9
-            )
+            or (self._terminal_at is not None and now_s - self._terminal_at >= tail_s - 1e-9)
         ):
             self._run_checks(now_s, final=True)
             ok = self.runner.state == "done" and not self.reasons

@@ -284,10 +284,7 @@ class ExperimentNode(Node):
             return  # (no simulated time yet)
         problems: list[str] = []
         for topic in RIG_TOPICS:
-            nodes = sorted(
-                f"{i.node_namespace.rstrip('/')}/{i.node_name}"
-                for i in self.get_publishers_info_by_topic(topic)
-            )
+            nodes = sorted(_node_name(i) for i in self.get_publishers_info_by_topic(topic))
             if not nodes:
                 problems.append(f"no publisher of {topic}")
             elif len(nodes) > 1:
@@ -453,6 +450,13 @@ class ExperimentNode(Node):
             + ("" if r["valid"] else f"; INVALID: {'; '.join(r['reasons'])}")
             + f"; bag {self.session.bag_dir}"
         )
+
+
+def _node_name(info) -> str:
+    """The node of a graph endpoint, or a word for one discovery has not named yet."""
+    if info.node_name.startswith("_NODE_NAME_UNKNOWN"):
+        return "(a node not yet identified)"
+    return f"{info.node_namespace.rstrip('/')}/{info.node_name}"
 
 
 def _json_state(data: bytes) -> dict | None:
