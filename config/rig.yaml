@@ -46,16 +46,27 @@ motor:
   heartbeat_period_s: 0.02                # [0.001, 1] s, < telemetry_timeout_s; host heartbeat
   telemetry_timeout_s: 0.1                # [0.001, 10] s; older telemetry of an enabled
                                           # channel trips it
+  telemetry_skew_s: 0.012                 # [0, 10] s, default 0.012; a channel whose latest
+                                          # frame is this much older than the bus's newest
+                                          # trips (0: off): more than one telemetry period of
+                                          # the drivers (5 ms at 200 Hz), on bus timestamps
   max_consecutive_lost_frames: 5          # [0, 10000], default 5; a counter gap above this
                                           # trips (0: off)
-  frozen_load_cell_frames: 40             # [0, 10000], default 40; identical tension for this
-                                          # many frames ... (0: off)
+  frozen_load_cell_frames: 10             # [0, 10000], default 10; identical tension for this
+                                          # many frames ... (0: off); with 0.01 N of noise at
+                                          # 0.002 N resolution, 10 equal readings in a row
+                                          # happen by chance about once in 1e11 frames
   frozen_load_cell_current_change_a: 0.1  # [0, 10] A, default 0.1; ... while motor current
                                           # moved by more than this
   broken_tendon_tension_n: 0.2            # [0, 100] N, default 0.2; tension below this ...
   broken_tendon_current_a: 0.3            # [0, 10] A, default 0.3; ... with current above this
   broken_tendon_frames: 20                # [0, 10000], default 20; ... for this many frames
                                           # trips (0: off)
+  broken_tendon_taut_n: 1.0               # [0, 100] N, default 1.0; a tendon that read at
+                                          # least this just before it went slack ...
+  broken_tendon_sudden_frames: 2          # [0, 10000], default 2; ... trips after this many
+                                          # slack, driven frames (0: off): a taut tendon does
+                                          # not go slack within 10 ms unless it breaks
 
 jr3:
   device: /dev/jr3                # character device of the jr3pci kernel driver

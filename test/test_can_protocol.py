@@ -116,3 +116,22 @@ def test_rig_config_errors_name_file_and_key(tmp_path: Path, old: str, new: str,
     with pytest.raises(ConfigError) as info:
         load_rig_config(bad)
     assert str(bad) in str(info.value) and f"'{key}'" in str(info.value)
+
+
+# -- CAN error frames (linux/can/error.h) ----------------------------------------------------
+def test_error_frames_read_as_socketcan_defines_them() -> None:
+    from tendon_grasp_ros.hardware.can_errors import error_frame, read_error_frame
+
+    # values of linux/can/error.h: CAN_ERR_ACK 0x20, CAN_ERR_CRTL 0x04,
+    # CAN_ERR_CRTL_TX_PASSIVE 0x20, CAN_ERR_BUSOFF 0x40, CAN_ERR_LOSTARB 0x02,
+    # CAN_ERR_CRTL_RX_WARNING 0x04, CAN_ERR_CRTL_RX_OVERFLOW 0x01
+    no_ack = read_error_frame(error_frame(0x20 | 0x04, 0x20))
+    assert no_ack.fatal and "no acknowledgement" in no_ack.text and "passive" in no_ack.text
+    assert read_error_frame(error_frame(0x40)).fatal
+    assert read_error_frame(error_frame(0x04, 0x01)).fatal  # a received frame was lost
+    lost_arb = read_error_frame(error_frame(0x02))
+    assert not lost_arb.fatal and "arbitration" in lost_arb.text
+    assert not read_error_frame(error_frame(0x04, 0x04)).fatal  # a warning level only
+    assert not read_error_frame(error_frame(0x200)).fatal  # a class this driver does not know
+    frame = error_frame(0x40)
+    assert frame.is_error_frame and frame.dlc == 8

@@ -1,5 +1,5 @@
-"""The fault campaign's targets on the lockstep engine (``bench/bench_faults.py``, a few of
-its faults once each): every trial aborted and invalid, every bag readable, no tension above
+"""The fault campaign's targets on the lockstep engine (``bench/bench_faults.py``, every
+fault once): every trial aborted and invalid, every bag readable, no tension above
 the controller's ceiling, the motors at zero within two control periods of the fault.
 
 The runs and the measurements are the bench's own (loaded from ``bench/``), so the suite
@@ -25,7 +25,7 @@ def _load_bench():
 
 
 bench = _load_bench()
-FAULTS = ["estop", "bus_off", "broken_tendon"]
+FAULTS = list(bench.FAULTS)  # every fault the simulator has, once each
 
 
 @pytest.fixture(scope="module")
@@ -53,27 +53,17 @@ def test_a_fault_aborts_the_trial_and_leaves_a_readable_invalid_bag(campaign, fa
     assert r.highest_n <= ceiling_n, (r.max_tension_n, r.true_max_tension_n)
 
 
+FROZEN_MISS = pytest.mark.xfail(
+    strict=True,
+    reason="known miss: a frozen load cell reads true at the moment it freezes; it is told"
+    " only once the current has moved under an unchanged reading (rig.yaml"
+    " frozen_load_cell_frames 10 at 200 Hz: 50 ms at the least)",
+)
+
+
 @pytest.mark.parametrize(
     "fault",
-    [
-        "estop",
-        pytest.param(
-            "bus_off",
-            marks=pytest.mark.xfail(
-                strict=True,
-                reason="known miss: bus-off is noticed when the telemetry is older than the"
-                " controller's stale_telemetry_s (0.05 s): 6 periods",
-            ),
-        ),
-        pytest.param(
-            "broken_tendon",
-            marks=pytest.mark.xfail(
-                strict=True,
-                reason="known miss: the broken-tendon check needs rig.yaml"
-                " motor.broken_tendon_frames (20) telemetry frames: 20 periods",
-            ),
-        ),
-    ],
+    [pytest.param(f, marks=FROZEN_MISS) if f == "frozen_load_cells" else f for f in FAULTS],
 )
 def test_the_motors_are_at_zero_within_two_control_periods(campaign, fault):
     r = campaign[fault]

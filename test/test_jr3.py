@@ -84,9 +84,23 @@ def test_filter_stage_selects_the_ioctl() -> None:
     assert jr3.read().force_n[0] == pytest.approx(400 * 100 / 16384)
     jr3.filter_stage = 6
     assert jr3.read().force_n[0] == pytest.approx(700 * 100 / 16384)
-    assert dev.calls[-1] == 7
+    assert dev.calls[-2:] == [7, 1]  # the stage's filter, then the raw data for saturation
     with pytest.raises(ValueError, match=r"0\.\.6"):
         jr3.filter_stage = 7
+
+
+def test_saturation_is_flagged_on_the_raw_data_not_the_filtered() -> None:
+    """An overload shows at once in the raw data; the selected low-pass (here still near
+    zero) would show it only once it has crept up to full scale."""
+    dev = FakeJr3Device()
+    jr3 = make(dev, filter_stage=4)
+    dev.counts[4] = [100, 0, 0, 0, 0, 0]  # filtered: far below full scale
+    dev.counts[0] = [16384, 0, 0, 0, 0, 0]  # raw: at full scale on fx
+    w = jr3.read()
+    assert w.saturated and w.near_saturation
+    assert w.force_n[0] == pytest.approx(100 * 100 / 16384)  # the wrench is the filtered one
+    dev.counts[0] = [100, 0, 0, 0, 0, 0]
+    assert not jr3.read().saturated
 
 
 def test_bias_tare_set_and_read_back() -> None:

@@ -6,6 +6,7 @@ import logging
 import time
 import uuid
 from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
 from dataclasses import replace
 
 import can
@@ -67,10 +68,12 @@ class Bench:
         )
 
 
-@pytest.fixture
-def bench() -> Iterator[Bench]:
+@contextmanager
+def make_bench(**motor: object) -> Iterator[Bench]:
+    """A rig and its driver; ``motor``: rig.yaml ``motor`` values to change."""
     channel = f"test_ma_{uuid.uuid4().hex}"
     rig_cfg = replace(load_rig_config(), sim_bus_channel=channel)
+    rig_cfg = replace(rig_cfg, motor=replace(rig_cfg.motor, **motor))
     rig = SimRig(load_sim_config(), rig_cfg, demo_fingers(), LOG)
     array = make_motor_array("sim", rig_cfg, LOG, watchdog=False)
     try:
@@ -78,6 +81,12 @@ def bench() -> Iterator[Bench]:
     finally:
         array.close()
         rig.close()
+
+
+@pytest.fixture
+def bench() -> Iterator[Bench]:
+    with make_bench() as b:
+        yield b
 
 
 def enabled_at(b: Bench, current_a: float) -> None:
@@ -184,29 +193,44 @@ def _bus_off(b: Bench) -> None:
     b.rig.faults.bus_off()
 
 
+NO_SKEW = {"telemetry_skew_s": 0.0}  # the slower checks behind the skew check
+
+
 @pytest.mark.parametrize(
-    ("inject", "reason"),
+    ("inject", "reason", "motor"),
     [
-        (_drop_many, "10 consecutive telemetry frames lost"),
-        (_silence, "stale"),
-        (_delay, "stale"),
-        (_break, "tendon broken"),
-        (_freeze, "load cell frozen"),
-        (_bus_off, "stale"),
+        (_drop_many, "silent or late", {}),
+        (_drop_many, "10 consecutive telemetry frames lost", NO_SKEW),
+        (_silence, "silent or late", {}),
+        (_silence, "stale", NO_SKEW),
+        (_delay, "silent or late", {}),
+        (_delay, "stale", NO_SKEW),
+        (_break, "after it was taut: tendon broken", {}),
+        (_break, "for 20 frames after it was taut", {"broken_tendon_sudden_frames": 0}),
+        (_freeze, "load cell frozen", {}),
+        (_bus_off, "no acknowledgement", {}),
     ],
     ids=[
         "dropped-frames",
+        "dropped-frames-counter",
         "silent-channel",
+        "silent-channel-timeout",
         "delayed-frames",
+        "delayed-frames-timeout",
         "broken-tendon",
+        "broken-tendon-window",
         "frozen-load-cell",
         "bus-off",
     ],
 )
 def test_injected_fault_trips_to_zero(
-    bench: Bench, inject: Callable[[Bench], None], reason: str
+    inject: Callable[[Bench], None], reason: str, motor: dict
 ) -> None:
-    b = bench
+    with make_bench(**motor) as b:
+        _trips_to_zero(b, inject, reason)
+
+
+def _trips_to_zero(b: Bench, inject: Callable[[Bench], None], reason: str) -> None:
     enabled_at(b, 0.5)
     b.advance(0.3)
     assert b.array.fault is None
@@ -216,11 +240,13 @@ def test_injected_fault_trips_to_zero(
         if b.array.fault:
             break
         b.advance(CHUNK_S, skip=skip)
-    assert b.array.fault is not None and reason in b.array.fault
+        if inject is _bus_off:  # let the bus threads carry the host's frame and the error
+            wait_until(lambda: b.array.error_frames > 0, 0.05)
+    assert b.array.fault is not None and reason in b.array.fault, b.array.fault
     if inject is _bus_off:
-        # The drivers no longer hear the host: their own heartbeat watchdog stops them.
-        b.rig.run_for(b.rig.config.firmware.heartbeat_timeout_s + 0.05)
-        assert b.rig.firmware.watchdog_tripped
+        # The drivers no longer hear the host: gone bus-off, they stop their motors.
+        b.rig.run_for(0.002)
+        assert not b.rig.firmware.bus_enabled
         assert np.all(b.rig.firmware.drive_currents_a() == 0)
     else:
         assert wait_until(b.motors_at_zero)

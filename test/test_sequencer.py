@@ -46,6 +46,7 @@ class ScriptedRig:
         self.cycle_every = lambda t: 1
         self.stall = (np.inf, np.inf)
         self.backlog: list[float] = []
+        self.requests: list[tuple[float, str]] = []
 
     def state(self, t: float) -> None:
         self.seq.on_controller_state(
@@ -92,6 +93,11 @@ class ScriptedRig:
             self.setpoints = out.tick.setpoints_n
             self.markers += [json.loads(m) for m in out.markers]
             for what in out.requests:
+                self.requests.append((t - 1000.0, what))
+                if what == "disable":
+                    self.enabled = False
+                    seq.on_disable_result(t, True, "disabled")
+                    self.state(t)
                 if what == "enable" and self.enable_ok is None:
                     continue  # never answered
                 if what == "enable":
@@ -272,6 +278,30 @@ def test_a_short_saturation_spoils_a_hold_a_long_one_aborts():
     rig.saturated = lambda t: t >= 1.7
     rig.run()
     assert seq.stage == "aborted" and "the JR3 saturated for" in seq.reasons[0]
+
+
+def test_the_first_saturated_sample_aborts_by_default():
+    seq, rig = make()
+    rig.saturated = lambda t: 1.70 <= t < 1.71  # one sample
+    rig.run()
+    assert seq.stage == "aborted" and "the JR3 saturated" in seq.reasons[0]
+    assert ("disable" in [w for _, w in rig.requests]) and not rig.enabled
+
+
+def test_an_abort_disables_the_controller_it_enabled_at_once_and_only_then():
+    """An aborted trial leaves no motor driven: the abort asks the controller it enabled to
+    disable, in the same tick; a trial that never asked for an enable asks nothing."""
+    seq, rig = make()
+    rig.run(events=[(1.5, lambda r, t: r.seq.abort(t, "operator"))])
+    disables = [t for t, w in rig.requests if w == "disable"]
+    assert disables == [pytest.approx(1.5, abs=DT / 2)], rig.requests
+    assert not rig.enabled and seq.stage == "aborted"
+
+    seq, rig = make()
+    rig.graph = ["more than one /tension_controller"]  # refused before any enable
+    rig.run()
+    assert seq.stage == "aborted"
+    assert [w for _, w in rig.requests] == [], rig.requests
 
 
 def test_an_abort_at_once_ends_the_trial_without_a_ramp():

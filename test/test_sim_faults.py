@@ -291,8 +291,8 @@ def test_bad_values_are_refused_with_a_reason(probe: Probe) -> None:
     [
         ("fault_broken_tendons", f"[{VICTIM}]", "tendon broken"),
         ("fault_frozen_load_cells", f"[{VICTIM}]", "load cell frozen"),
-        ("fault_silent_tendons", f"[{VICTIM}]", "older than|stale"),
-        ("fault_bus_off", "true", "older than|stale"),
+        ("fault_silent_tendons", f"[{VICTIM}]", "silent or late|older than|stale"),
+        ("fault_bus_off", "true", "no acknowledgement|older than|stale"),
     ],
     ids=["broken-tendon", "frozen-load-cell", "silent-tendon", "bus-off"],
 )

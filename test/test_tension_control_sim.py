@@ -4,6 +4,7 @@ controller ticked at 100 Hz of simulated time, the rig stepped by the test."""
 from __future__ import annotations
 
 import logging
+import re
 import time
 import uuid
 from collections.abc import Callable, Iterator, Sequence
@@ -187,16 +188,32 @@ def test_channel_faults_zero_every_motor_and_latch(bench: SimBench, fault: str) 
         bench.loop.enable()
 
 
-def test_bus_off_trips_host_and_firmware_watchdog_zeroes(bench: SimBench) -> None:
+def test_bus_off_trips_host_and_the_drivers_stop(bench: SimBench) -> None:
     bench.start()
     bench.loop.set_setpoints({n: 5.0 for n in bench.names}, bench.rig.clock.now_s())
     bench.run(0.3)
     bench.rig.faults.bus_off()
     samples = bench.run(0.1, quiet=True)
-    assert samples[-1].fault is not None and "older than" in samples[-1].fault
+    # no driver acknowledges the host's frames: its controller's error frame trips it (the
+    # telemetry timeout is the slower line behind)
+    assert samples[-1].fault is not None
+    assert re.search("no acknowledgement|older than", samples[-1].fault), samples[-1].fault
     assert np.all(samples[-1].current_a == ZERO_A)
-    # bus-off: the drivers no longer hear the zero command; their heartbeat watchdog does it
-    bench.run(0.6, quiet=True)
+    # bus-off, the drivers no longer hear the zero command: they stop their motors themselves
+    assert not bench.rig.firmware.bus_enabled and bench.motors_at_zero()
+
+
+def test_lost_heartbeat_stops_the_drivers(bench: SimBench) -> None:
+    """The drivers' own watchdog: a host that stops sending heartbeats (hung, unplugged)
+    leaves no motor driven after ``heartbeat_timeout_s``."""
+    bench.start()
+    bench.loop.set_setpoints({n: 5.0 for n in bench.names}, bench.rig.clock.now_s())
+    bench.run(0.3)
+    assert bench.rig.firmware.driven().all()
+    timeout = bench.rig.config.firmware.heartbeat_timeout_s
+    bench.rig.run_for(timeout * 0.8)  # no host step: no heartbeat, no command
+    assert not bench.rig.firmware.watchdog_tripped
+    bench.rig.run_for(timeout * 0.4)
     assert bench.rig.firmware.watchdog_tripped and bench.motors_at_zero()
 
 

@@ -8,13 +8,15 @@ phase markers and progress of each control tick, and the requests the engine mus
     idle -> waiting (for one rig on the graph) -> enabling -> settling (at the pretension)
          -> taring -> running (the plan, holds checked as they end) -> tail -> done
 
-and from any stage after ``idle``: a problem -> abort (ramp to the pretension) -> tail ->
-``aborted``, the reasons kept. A problem is anything that makes the measurement untrue:
+and from any stage after ``idle``: a problem -> abort (the set-points back to the pretension,
+and the controller disabled if this trial enabled it, so every motor is at zero at once) ->
+tail -> ``aborted``, the reasons kept. A problem is anything that makes the measurement untrue:
 
 * a latched controller fault, or the controller disabled after it was enabled;
 * no ``/tendons/tension`` or ``/jr3/wrench`` sample for ``liveness_periods`` control periods;
-* the JR3 saturated for ``saturation_abort_s`` or longer (shorter saturation spoils a hold,
-  which is then rejected and retried);
+* the JR3 saturated (a reading beyond its full scale: the sensor overloaded, the wrench
+  unknown), by default at the first such sample; with ``saturation_abort_s`` > 0 only when
+  it lasts that long (shorter saturation spoils a hold, which is then rejected and retried);
 * the controller running below ``min_controller_rate_fraction`` of its rate;
 * the rig's graph not what it must be (two rigs, a missing node, a foreign rig id);
 * a refused enable or a failed tare.
@@ -81,7 +83,7 @@ class SupervisionRules:
     liveness_periods: float = 20.0
     min_controller_rate_fraction: float = 0.5
     rate_window_s: float = 1.0
-    saturation_abort_s: float = 0.1
+    saturation_abort_s: float = 0.0
     settle_s: float = 1.0
     tail_s: float = 0.3
     rig_wait_s: float = 60.0
@@ -174,7 +176,9 @@ class TrialSequencer:
         self.rig_id: str | None = None
         self._stage_at = 0.0
         self._pending: set[str] = set()
-        self._requests: list[str] = []
+        self._requests: list[str] = []  # drained by the next tick
+        self._enable_requested = False
+        self._disable_requested = False
         self._finish_now = False
         self._terminal_at: float | None = None
         self._abort_marks: list[tuple[float, str]] = []
@@ -228,9 +232,11 @@ class TrialSequencer:
             raise RuntimeError(f"cannot {what}: the trial is {self.stage}")
 
     def abort(self, now_s: float, reason: str, *, at_once: bool = False) -> None:
-        """Abort with ``reason``: ramp every tendon to the pretension, then end ``aborted``.
+        """Abort with ``reason``: the set-points back to the pretension and, if this trial
+        asked the controller to enable, a request to disable it (motors at zero: an aborted
+        trial leaves no motor driven); then end ``aborted``.
 
-        ``at_once``: end now, with no ramp (the rig is gone, nothing would carry it out).
+        ``at_once``: end now (the rig is gone, nothing would carry a request out).
         """
         if self.stage in ("done", "aborted"):
             return
@@ -244,6 +250,9 @@ class TrialSequencer:
             return
         if self.runner.state in ("running", "paused"):
             self.runner.abort(now_s)
+        if self._enable_requested and not self._disable_requested and not at_once:
+            self._disable_requested = True
+            self._requests.append("disable")
         if self.stage != "tail":
             self._enter("tail", now_s)
         self._finish_now |= at_once
@@ -308,6 +317,11 @@ class TrialSequencer:
             self._seen_enabled = True
         self._enter("settling", now_s)
 
+    def on_disable_result(self, now_s: float, ok: bool, message: str) -> None:
+        """The answer to the disable request of an abort (the trial is aborted already)."""
+        if not ok:
+            self.log.error("the tension controller refused to disable: %s", message)
+
     def on_tare_result(self, now_s: float, ok: bool, message: str) -> None:
         self._pending.discard("tare")
         if self.stage != "taring":
@@ -322,7 +336,6 @@ class TrialSequencer:
     # -- the tick ---------------------------------------------------------------------------
     def tick(self, now_s: float) -> SequencerTick:
         """Advance to ``now_s``: supervise, check holds, step the plan."""
-        self._requests = []
         # A tick long after the last one: this process was held up, and the samples it
         # missed meanwhile are still waiting to be read; judge the rig at the next tick.
         late = self._last_tick is not None and now_s - self._last_tick > LATE_TICK_S
@@ -384,7 +397,8 @@ class TrialSequencer:
             if self.reasons and '"aborted"' in marker:
                 marker = _with_reasons(marker, self.reasons)
             markers.append(marker)
-        return SequencerTick(tick, tuple(self._requests), finished, tuple(markers), aborted)
+        requests, self._requests = tuple(self._requests), []
+        return SequencerTick(tick, requests, finished, tuple(markers), aborted)
 
     @property
     def state(self) -> str:
@@ -413,6 +427,7 @@ class TrialSequencer:
         self.stage, self._stage_at = stage, now_s
 
     def _request(self, what: str) -> None:
+        self._enable_requested |= what == "enable"
         self._pending.add(what)
         self._requests.append(what)
 
@@ -487,10 +502,12 @@ class TrialSequencer:
         if self._saturated_since is not None:
             span = now_s - self._saturated_since
             if span >= r.saturation_abort_s:
-                self.abort(
-                    now_s,
-                    f"the JR3 saturated for {span:.3f} s (limit {r.saturation_abort_s} s)",
+                how = (
+                    f"for {span:.3f} s (limit {r.saturation_abort_s} s)"
+                    if r.saturation_abort_s > 0
+                    else "(a reading beyond its full scale; saturation_abort_s 0)"
                 )
+                self.abort(now_s, f"the JR3 saturated {how}")
                 return
         c = self._cycles
         started = self._running_since is not None and now_s - self._running_since

@@ -88,12 +88,18 @@ class Jr3(abc.ABC):
         self._stage = check_filter_stage(stage)
 
     def read(self) -> Wrench:
-        """The latest wrench of the selected stage, bias removed, with saturation flags."""
+        """The latest wrench of the selected stage, bias removed, with saturation flags.
+
+        The flags are read on the unfiltered stage 0, as the sensor's DSP flags saturation on
+        its raw data: a low-pass of a reading clipped at full scale only creeps towards it
+        (tens of milliseconds at 125 Hz), and an overload must be seen at its first sample.
+        """
         if self._closed:
             raise DriverError("JR3 is closed")
         stamp_s, raw = self._read_biased(self._stage)
+        unfiltered = raw if self._stage == 0 else self._read_biased(0)[1]
         force_fs, torque_fs = self.full_scales()
-        ratio = np.abs(raw) / np.concatenate([force_fs, torque_fs])
+        ratio = np.abs(unfiltered) / np.concatenate([force_fs, torque_fs])
         w = raw - self._bias
         return Wrench(
             stamp_s=stamp_s,

@@ -1,9 +1,12 @@
 """Driver of the motor array: current commands out, load-cell telemetry in, over one CAN bus.
 
 Safety rule: the array never leaves a motor driven when it cannot talk to it. On close, on
-an error it cannot recover from, on stale telemetry, on a counter gap, a driver fault bit, a
-frozen load cell or a broken tendon it *trips*: it commands zero current with the enable bit
-cleared on every channel, sends a bus-wide disable, and latches the reason until
+an error it cannot recover from, on stale telemetry, on a channel that falls silent while the
+others report (skew of the frames' bus timestamps), on a CAN error frame that means the
+drivers cannot be reached (no acknowledgement, bus-off, error-passive, overflow), on a
+counter gap, a driver fault bit, a frozen load cell or a broken tendon it *trips*: it
+commands zero current with the enable bit cleared on every channel, sends a bus-wide
+disable, and latches the reason until
 :meth:`MotorArray.reset_fault`.
 """
 
@@ -18,6 +21,7 @@ from typing import Self
 import can
 import numpy as np
 
+from tendon_grasp_ros.hardware.can_errors import read_error_frame
 from tendon_grasp_ros.hardware.errors import (
     DriverError,
     DriverFaultError,
@@ -108,6 +112,9 @@ class MotorArray:
         self._monitors = {ch: ChannelMonitor(modulus, config.motor) for ch in self.channels}
         self._lock = threading.RLock()
         self._counters = {ch: 0 for ch in self.channels}
+        #: bus timestamp of each channel's latest frame since the last enable
+        self._bus_stamps: dict[int, float] = {}
+        self.error_frames = 0
         self._control_counter = 0
         self._heartbeat_counter = 0
         self._enabled = False
@@ -133,6 +140,7 @@ class MotorArray:
             self._raise_if_fault()
             self._enabled = True
             self._enabled_since_s = self.clock()
+            self._bus_stamps.clear()
             self._send(self.protocol.encode_bus_control(True, False, self._next_control()))
             self._send_all(np.zeros(len(self.channels)), enable=True)
 
@@ -263,6 +271,9 @@ class MotorArray:
 
     # -- telemetry --------------------------------------------------------------------------
     def _on_frame(self, frame: can.Message) -> None:
+        if frame.is_error_frame:
+            self._on_error_frame(frame)
+            return
         decoded = self.protocol.decode(frame)
         if decoded is None or decoded.kind != "telemetry" or decoded.channel not in self._monitors:
             return
@@ -278,8 +289,9 @@ class MotorArray:
             counter=int(s["Counter"]),
         )
         with self._lock:
-            _, fault = self._monitors[decoded.channel].accept(sample)
+            newer, fault = self._monitors[decoded.channel].accept(sample)
             self._updated.notify_all()
+            silent = self._check_skew(decoded.channel, frame.timestamp) if newer else None
             # Frames sent before the drivers saw EnableAll still report the bus-wide latches
             # that EnableAll clears; trip on those only once they outlive the enable.
             stale_latch = (
@@ -289,6 +301,34 @@ class MotorArray:
             )
         if fault and self._enabled and not stale_latch:
             self.trip(f"channel {decoded.channel} ({sample.tendon}): {fault}")
+        elif silent and self._enabled:
+            self.trip(silent)
+
+    def _check_skew(self, channel: int, bus_stamp_s: float) -> str | None:
+        """A channel silent while the others report: its latest frame older than the newest
+        by more than ``telemetry_skew_s``, on the frames' bus timestamps (the kernel's receive
+        time on SocketCAN), which a host that reads its socket late does not shift."""
+        stamps = self._bus_stamps
+        stamps[channel] = bus_stamp_s
+        limit = self.config.motor.telemetry_skew_s
+        if not (limit and self._enabled) or len(stamps) < len(self.channels):
+            return None  # a channel not heard since the enable: the telemetry timeout's case
+        oldest = min(stamps, key=stamps.__getitem__)
+        skew = bus_stamp_s - stamps[oldest]
+        if skew <= limit:
+            return None
+        return (
+            f"telemetry of '{self._tendon_of[oldest]}' (channel {oldest}) {skew:.3f} s behind "
+            f"the bus's newest frame (limit {limit} s): the channel is silent or late"
+        )
+
+    def _on_error_frame(self, frame: can.Message) -> None:
+        report = read_error_frame(frame)
+        self.error_frames += 1
+        if report.fatal and self._enabled:
+            self.trip(report.text)
+        else:
+            self._throttled.warning("error-frame", "%s", report.text)
 
     def poll(self) -> int:
         """Take every frame waiting on the bus (without a receive thread); returns the count."""

@@ -93,18 +93,27 @@ class MotorSafetyConfig:
     bit-identical for that many frames while the measured motor current moves by more than
     ``frozen_load_cell_current_change_a`` is a frozen load cell. ``broken_tendon_*``: tension
     below ``broken_tendon_tension_n`` while the motor current exceeds
-    ``broken_tendon_current_a`` for that many frames is a broken or slipped tendon.
+    ``broken_tendon_current_a`` for that many frames is a broken or slipped tendon; a tendon
+    that read at least ``broken_tendon_taut_n`` just before it went slack (a taut tendon does
+    not lose its tension within a frame or two unless it breaks) trips after
+    ``broken_tendon_sudden_frames`` such frames. ``telemetry_skew_s``: a channel whose latest
+    frame is older than the newest frame of the bus by more than this (on the frames' bus
+    timestamps, so a host that reads its socket late sees no skew) has gone silent while the
+    others report.
     """
 
     current_limit_a: float = 3.0
     heartbeat_period_s: float = 0.02
     telemetry_timeout_s: float = 0.1
+    telemetry_skew_s: float = 0.012
     max_consecutive_lost_frames: int = 5
-    frozen_load_cell_frames: int = 40
+    frozen_load_cell_frames: int = 10
     frozen_load_cell_current_change_a: float = 0.1
     broken_tendon_tension_n: float = 0.2
     broken_tendon_current_a: float = 0.3
     broken_tendon_frames: int = 20
+    broken_tendon_taut_n: float = 1.0
+    broken_tendon_sudden_frames: int = 2
 
 
 @dataclass(frozen=True)
@@ -222,8 +231,9 @@ def rig_config_from_mapping(data: dict, file: str, base_dir: Path) -> RigConfig:
         ),
         heartbeat_period_s=m.number("heartbeat_period_s", minimum=0.001, maximum=1.0, unit="s"),
         telemetry_timeout_s=m.number("telemetry_timeout_s", minimum=0.001, maximum=10.0, unit="s"),
+        telemetry_skew_s=m.number("telemetry_skew_s", 0.012, minimum=0.0, maximum=10.0, unit="s"),
         max_consecutive_lost_frames=m.integer("max_consecutive_lost_frames", 5, **frames),
-        frozen_load_cell_frames=m.integer("frozen_load_cell_frames", 40, **frames),
+        frozen_load_cell_frames=m.integer("frozen_load_cell_frames", 10, **frames),
         frozen_load_cell_current_change_a=m.number(
             "frozen_load_cell_current_change_a", 0.1, **amps
         ),
@@ -232,6 +242,10 @@ def rig_config_from_mapping(data: dict, file: str, base_dir: Path) -> RigConfig:
         ),
         broken_tendon_current_a=m.number("broken_tendon_current_a", 0.3, **amps),
         broken_tendon_frames=m.integer("broken_tendon_frames", 20, **frames),
+        broken_tendon_taut_n=m.number(
+            "broken_tendon_taut_n", 1.0, minimum=0.0, maximum=PHYSICAL_MAX_TENSION_N, unit="N"
+        ),
+        broken_tendon_sudden_frames=m.integer("broken_tendon_sudden_frames", 2, **frames),
     )
     m.done()
     if motor.heartbeat_period_s >= motor.telemetry_timeout_s:

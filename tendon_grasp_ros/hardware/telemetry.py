@@ -56,6 +56,7 @@ class ChannelMonitor:
         self._frozen_frames = 0
         self._frozen_current_a = 0.0
         self._broken_frames = 0
+        self._taut_before_slack = False
 
     def accept(self, sample: TelemetrySample) -> tuple[bool, str | None]:
         """Account for ``sample``; returns (is newer than the last sample, fault reason)."""
@@ -97,10 +98,22 @@ class ChannelMonitor:
             )
         slack = s.tension_n < cfg.broken_tendon_tension_n
         driven = abs(s.current_a) > cfg.broken_tendon_current_a
-        self._broken_frames = self._broken_frames + 1 if (slack and driven) else 0
-        if cfg.broken_tendon_frames and self._broken_frames >= cfg.broken_tendon_frames:
+        if slack and driven:
+            if self._broken_frames == 0:  # a slack run begins: was the tendon taut before?
+                self._taut_before_slack = (
+                    prev is not None and prev.tension_n >= cfg.broken_tendon_taut_n
+                )
+            self._broken_frames += 1
+        else:
+            self._broken_frames = 0
+        n = self._broken_frames
+        sudden = cfg.broken_tendon_sudden_frames
+        if (cfg.broken_tendon_frames and n >= cfg.broken_tendon_frames) or (
+            sudden and self._taut_before_slack and n >= sudden
+        ):
+            before = " after it was taut" if self._taut_before_slack else ""
             return (
                 f"tension {s.tension_n:.3f} N with motor current {s.current_a:.3f} A for "
-                f"{self._broken_frames} frames: tendon broken or off its pulley"
+                f"{n} frames{before}: tendon broken or off its pulley"
             )
         return None

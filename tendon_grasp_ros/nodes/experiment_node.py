@@ -96,7 +96,8 @@ DESCRIPTIONS = {
     "max_hold_retries": "a step with a rejected hold is run again this often",
     "liveness_periods": "no tension or JR3 sample for this many control periods aborts",
     "min_controller_rate_fraction": "the controller below this fraction of its rate aborts",
-    "saturation_abort_s": "JR3 saturated this long aborts (shorter: the hold is rejected)",
+    "saturation_abort_s": "JR3 saturated this long aborts (s; 0: the first saturated sample;"
+    " shorter: the hold is rejected)",
     "rig_wait_s": "the rig must come up within this long after the start (s)",
 }
 
@@ -383,13 +384,14 @@ class ExperimentNode(Node):
             res.success, res.message = False, f"the trial has already ended ({self.seq.stage})"
             return res
         self.seq.abort(self.now_s(), "aborted by the operator (~/abort)")
-        res.success, res.message = True, "aborting: ramping every tendon to the pretension"
+        res.success, res.message = True, "aborting: the controller is disabled, motors at zero"
         return res
 
     def _request(self, what: str) -> None:
         client, request, report = {
             "enable": (self.enable, SetBool.Request(data=True), self.seq.on_enable_result),
             "tare": (self.tare, Trigger.Request(), self.seq.on_tare_result),
+            "disable": (self.enable, SetBool.Request(data=False), self.seq.on_disable_result),
         }[what]
 
         def done(future) -> None:

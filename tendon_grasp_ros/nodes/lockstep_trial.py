@@ -317,6 +317,9 @@ class LockstepTrial:
         if what == "enable":
             res = self.ctrl.on_enable(SetBool.Request(data=True), SetBool.Response())
             self.seq.on_enable_result(t, res.success, res.message)
+        elif what == "disable":
+            res = self.ctrl.on_enable(SetBool.Request(data=False), SetBool.Response())
+            self.seq.on_disable_result(t, res.success, res.message)
         elif what == "tare":
             res = self.jr3.on_bias(Trigger.Request(), Trigger.Response())
             self.seq.on_tare_result(t, res.success, res.message)

@@ -132,7 +132,7 @@ class TensionControllerNode(Node):
         self.create_service(Trigger, "~/clear_fault", self.on_clear_fault, **qos)
         # any node or button: motors to zero and the fault latched within this callback
         self.create_subscription(
-            Empty, rc.ESTOP_TOPIC, lambda _msg: self.loop.emergency_stop(), rc.ESTOP_QOS
+            Empty, rc.ESTOP_TOPIC, lambda _msg: self.emergency_stop(), rc.ESTOP_QOS
         )
         self.create_timer(p["diagnostics_period_s"], self.publish_diagnostics)
         self.add_on_set_parameters_callback(self._on_params)
@@ -229,8 +229,15 @@ class TensionControllerNode(Node):
             res.success, res.message = False, str(err)
         return res
 
-    def on_emergency_stop(self, req: Trigger.Request, res: Trigger.Response) -> Trigger.Response:
+    def emergency_stop(self) -> None:
+        """Motors to zero and the fault latched; the zero command is published at once, not
+        at the next control period, so the record shows when the motors were stopped."""
         self.loop.emergency_stop()
+        t = self.clock.epoch_offset_s + self.clock.now_s()
+        self.pub_cmd.publish(rc.joint_state(self.names, np.zeros(len(self.names)), t))
+
+    def on_emergency_stop(self, req: Trigger.Request, res: Trigger.Response) -> Trigger.Response:
+        self.emergency_stop()
         res.success, res.message = True, "emergency stop: motors at zero, fault latched"
         return res
 

@@ -9,7 +9,11 @@ Semantics (the contract a real driver must meet too):
 * the heartbeat watchdog latches every channel off when no ``Heartbeat`` arrived for
   ``heartbeat_timeout_s`` (simulated time) while enabled;
 * a channel whose shaft exceeds ``overspeed_rad_per_s`` latches an ``Overspeed`` fault;
-* telemetry of every channel is sent at ``telemetry_rate_hz`` with a rolling counter.
+* telemetry of every channel is sent at ``telemetry_rate_hz`` with a rolling counter,
+  stamped with the simulated time it is sent at (the bus timestamp a SocketCAN host gets);
+* drivers gone bus-off stop driving their motors at once (their abort-connection reaction)
+  and no longer acknowledge: every frame the host sends meanwhile is counted in
+  :attr:`SimFirmware.unacknowledged`, which the rig reports to the host as an error frame.
 """
 
 from __future__ import annotations
@@ -69,10 +73,13 @@ class SimFirmware(can.Listener):
         self._delayed: list[tuple[float, int, can.Message]] = []
         self._seq = 0
         self._drive_a = np.zeros(n)
+        self.unacknowledged = 0
 
     # -- bus side ---------------------------------------------------------------------------
     def on_message_received(self, msg: can.Message) -> None:
         if self.faults.state.bus_off:
+            if not msg.is_error_frame:
+                self.unacknowledged += 1
             return
         decoded = self.protocol.decode(msg)
         if decoded is None:
@@ -139,6 +146,10 @@ class SimFirmware(can.Listener):
             ):
                 self.watchdog_tripped = True
                 self.log.warning("simulated drivers: heartbeat lost, motors disabled")
+            if fs.bus_off and self.bus_enabled:
+                self.bus_enabled = False  # a driver gone bus-off stops its motor
+                self._refresh()
+                self.log.warning("simulated drivers: bus-off, motors disabled")
             speeding = np.abs(omega_rad_s).max() > self.overspeed_rad_per_s
             if speeding or self.watchdog_tripped:
                 self.overspeed |= np.abs(omega_rad_s) > self.overspeed_rad_per_s
@@ -186,6 +197,7 @@ class SimFirmware(can.Listener):
                     status,
                     counters[i],
                 )
+                frame.timestamp = now_s
                 delay = fs.delay_s.get(i, 0.0)
                 if delay > 0:
                     self._seq += 1

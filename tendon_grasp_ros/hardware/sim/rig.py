@@ -19,6 +19,7 @@ from typing import Self
 import can
 import numpy as np
 
+from tendon_grasp_ros.hardware.can_errors import CONTROLLER, NO_ACK, TX_PASSIVE, error_frame
 from tendon_grasp_ros.hardware.errors import DriverIOError
 from tendon_grasp_ros.hardware.protocol import RigProtocol
 from tendon_grasp_ros.hardware.rig_config import RigConfig
@@ -110,7 +111,8 @@ class SimRig:
             logger,
         )
         self.bus_channel = bus_channel or rig_config.sim_bus_channel
-        self.bus = SimBus(channel=self.bus_channel)
+        # the firmware stamps its frames with the simulated time: keep those stamps
+        self.bus = SimBus(channel=self.bus_channel, preserve_timestamps=True)
         self._notifier = (
             can.Notifier(self.bus, [self.firmware], timeout=0.05) if receive_thread else None
         )
@@ -158,7 +160,13 @@ class SimRig:
             readings = self.load_cells.reading_n
         self.wrench_n_nm = self.W @ d.tension_n + fs.external_wrench
         self.jr3.update(now, self.wrench_n_nm)
-        for frame in self.firmware.tick(now, readings, d.current_a, d.omega_rad_s):
+        frames = self.firmware.tick(now, readings, d.current_a, d.omega_rad_s)
+        if self.firmware.unacknowledged:
+            # no driver acknowledged the host's frames: its controller reports it (error
+            # frames on SocketCAN), and goes error-passive after 16 such failed transmissions
+            self.firmware.unacknowledged = 0
+            frames.append(error_frame(NO_ACK | CONTROLLER, TX_PASSIVE, timestamp=now))
+        for frame in frames:
             try:
                 self.bus.send(frame)
             except can.CanError as err:
