@@ -8,12 +8,15 @@ package_name = "tendon_grasp_ros"
 
 # Libraries that Ubuntu ships as python3-* packages (declared in package.xml too), so a
 # colcon build on a ROS install finds them already present.
-install_requires = ["setuptools", "numpy", "scipy", "PyYAML", "python-can"]
+# python-can >= 4: hardware/sim/bus.py relies on the virtual interface's internals
+# (can.interfaces.virtual.channels_lock and VirtualBus.channel, the list of receive queues).
+install_requires = ["setuptools", "numpy", "scipy", "PyYAML", "python-can>=4.0"]
 
 # Libraries from PyPI only, and the ROS 2 Jazzy wheels for a plain Python 3.11 venv.
 pypi_requires = [
     "cantools>=39",
     "mcap>=1.1",
+    "rosbags>=0.9",  # message definitions and CDR of bags at run time (bag/reader.py)
     "tqdm",
     "matplotlib",
 ]
@@ -31,7 +34,7 @@ setup(
     install_requires=install_requires,
     extras_require={
         # colcon test (setuptools >= 72 drops tests_require) reads the 'test' extra.
-        "test": ["pytest", "pytest-timeout", "rosbags", "dask[distributed]"],
+        "test": ["pytest", "pytest-timeout", "dask[distributed]"],
         "pypi": pypi_requires,
         "ros": ros_wheels,
         "distributed": ["dask[distributed]"],

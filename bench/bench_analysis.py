@@ -11,19 +11,16 @@ Usage: python bench/bench_analysis.py [--steps 81 441] [--bags runs/campaign]
 """
 
 import argparse
-import sys
 import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "test"))
-from synthetic_trial import TS, T, predicted_pairs, string_msg, wrench_msg
-
 from tendon_grasp_ros.analysis.run_analysis import analyze_run
-from tendon_grasp_ros.experiment.recorder import BagRecorder
-from tendon_grasp_ros.experiment.run_info import PREDICTION_RECORD, phase_marker
+from tendon_grasp_ros.bag.recorder import BagRecorder
+from tendon_grasp_ros.bag.run_info import PREDICTION_RECORD, phase_marker
+from tendon_grasp_ros.experiment.synthetic import TS, T, predicted_pairs, string_msg, wrench_msg
 
 CAMPAIGN_STEPS = 4374
 STEP_S = 2.0

@@ -14,7 +14,7 @@ import time
 from pathlib import Path
 
 from tendon_grasp_ros.cli import main as cli
-from tendon_grasp_ros.study import StudyFitness, load_study
+from tendon_grasp_ros.design.study import StudyFitness, load_study
 from tendon_grasp_ros.theory.pulley_search import search_pulley_sizes
 from tendon_grasp_ros.theory.routings import NAIVE_2N
 

@@ -59,8 +59,8 @@ os.environ.setdefault("ROS_DOMAIN_ID", "62")
 
 import yaml
 
-from tendon_grasp_ros.analysis.bag_reader import read_bag
-from tendon_grasp_ros.paths import config_file
+from tendon_grasp_ros.bag.reader import read_bag
+from tendon_grasp_ros.common.paths import config_file
 
 CONTROL_PERIOD_S = 0.01
 #: Targets.
@@ -284,6 +284,9 @@ class Ros:
         rclpy.init(context=self.ctx)
         self.node = rclpy.create_node("bench_faults", context=self.ctx)
         self.clock_s: float | None = None
+        #: the rig's clock when the last request or e-stop message was sent
+        self.sent_s: float | None = None
+        self.clients: dict = {}
         self.node.create_subscription(Clock, "/clock", self._on_clock, 10)
         self.estop = self.node.create_publisher(Empty, rc.ESTOP_TOPIC, rc.ESTOP_QOS)
         self.executor = SingleThreadedExecutor(context=self.ctx)
@@ -295,21 +298,28 @@ class Ros:
         self.clock_s = msg.clock.sec + msg.clock.nanosec * 1e-9
 
     def call(self, srv_type, name: str, request, timeout_s: float = 10.0):
-        client = self.node.create_client(srv_type, name)
-        try:
-            deadline = time.monotonic() + timeout_s
-            while not client.service_is_ready():
-                if time.monotonic() > deadline:
-                    raise RuntimeError(f"no server of {name}")
-                time.sleep(0.01)
-            future = client.call_async(request)
-            while not future.done():
-                if time.monotonic() > deadline:
-                    raise RuntimeError(f"no answer from {name}")
-                time.sleep(0.001)
-            return future.result()
-        finally:
-            self.node.destroy_client(client)
+        """Call a service; :attr:`sent_s` is the rig's clock when the request went out (the
+        client is made and matched beforehand, so its discovery is not counted)."""
+        client = self.clients.get(name)
+        if client is None:
+            client = self.clients[name] = self.node.create_client(srv_type, name)
+        deadline = time.monotonic() + timeout_s
+        while not client.service_is_ready():
+            if time.monotonic() > deadline:
+                raise RuntimeError(f"no server of {name}")
+            time.sleep(0.01)
+        self.sent_s = self.clock_s
+        future = client.call_async(request)
+        while not future.done():
+            if time.monotonic() > deadline:
+                raise RuntimeError(f"no answer from {name}")
+            time.sleep(0.001)
+        return future.result()
+
+    def ready(self, srv_type, name: str) -> None:
+        """Make the client of ``name`` now, so a later call finds it matched."""
+        if name not in self.clients:
+            self.clients[name] = self.node.create_client(srv_type, name)
 
     def set_rig_param(self, name: str, value) -> None:
         from rcl_interfaces.srv import SetParameters
@@ -323,6 +333,7 @@ class Ros:
     def publish_estop(self) -> None:
         from std_msgs.msg import Empty
 
+        self.sent_s = self.clock_s
         self.estop.publish(Empty())
 
     def close(self) -> None:
@@ -335,7 +346,7 @@ class Ros:
 
 
 def run_nodes(fault: Fault, run: Run, req, ros: Ros) -> None:
-    from tendon_grasp_ros.trial_launch import run_trial
+    from tendon_grasp_ros.launch.trial import run_trial
 
     step, phase = fault.at
     ros.clock_s = None
@@ -354,7 +365,9 @@ def run_nodes(fault: Fault, run: Run, req, ros: Ros) -> None:
                         raise RuntimeError("no subscriber of /emergency_stop")
                     time.sleep(0.01)
                 run.injected_s = ros.clock_s
+            ros.sent_s = None
             fault.nodes(ros)
+            run.injected_s = ros.sent_s if ros.sent_s is not None else run.injected_s
             if fault.name != "estop_topic":  # a message has no answer
                 run.answered_s = ros.clock_s
         except Exception as err:  # reported with the run
@@ -380,7 +393,7 @@ def run_nodes(fault: Fault, run: Run, req, ros: Ros) -> None:
 
 # -- the campaign ---------------------------------------------------------------------------
 def campaign(args, out: Path, log: Callable[[str], None]) -> list[Run]:
-    from tendon_grasp_ros.trial_launch import TrialRequest
+    from tendon_grasp_ros.experiment.request import TrialRequest
 
     runs: list[Run] = []
     ros = Ros() if "nodes" in args.engines else None
@@ -397,10 +410,12 @@ def campaign(args, out: Path, log: Callable[[str], None]) -> list[Run]:
                         output_dir=str(out / "runs"),
                         bag_name=tag,
                         sim_config=sim_config(out, k),
-                        phase_s=tuple(args.phases),
+                        ramp_up_s=args.phases[0],
+                        hold_s=args.phases[1],
+                        ramp_down_s=args.phases[2],
                         timeout_s=300.0,
                         rig_id=f"bench-faults-{os.getpid()}-{tag}" if engine == "nodes" else "",
-                        extra_params={"settle_s": SETTLE_S},
+                        settle_s=SETTLE_S,
                         engine=engine,
                     )
                     t0 = time.perf_counter()

@@ -13,7 +13,7 @@ import time
 
 import numpy as np
 
-from tendon_grasp_ros.study import StudyFitness, design_fitness, evaluate_design, load_study
+from tendon_grasp_ros.design.study import StudyFitness, design_fitness, evaluate_design, load_study
 
 
 def timed(fn, repeat: int) -> np.ndarray:

@@ -32,12 +32,12 @@ from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 
 from tendon_grasp_ros.control import PiConfig, PiController
+from tendon_grasp_ros.design.study import load_study
 from tendon_grasp_ros.hardware.sim import SimRig, load_sim_config
+from tendon_grasp_ros.hardware.sim.fingers import sim_fingers
 from tendon_grasp_ros.nodes import ros_common as rc
 from tendon_grasp_ros.nodes.jr3_node import Jr3Node
 from tendon_grasp_ros.nodes.tension_controller import TensionControllerNode
-from tendon_grasp_ros.study import load_study
-from tendon_grasp_ros.trial_setup import sim_fingers
 
 RATE_HZ = 100.0
 TIMING_S = 10.0

@@ -17,7 +17,7 @@ from pathlib import Path
 
 from rosbags.highlevel import AnyReader
 
-from tendon_grasp_ros.experiment.recorder import BagRecorder
+from tendon_grasp_ros.bag.recorder import BagRecorder
 
 MESSAGES = 200_000
 # Byte sizes of the rig's messages in CDR: 6-tendon JointState (names, effort) and a wrench.

@@ -6,7 +6,7 @@ import argparse
 import importlib
 import sys
 
-from . import __version__
+from tendon_grasp_ros import __version__
 
 #: Subcommand modules under tendon_grasp_ros.commands, each with a ``register(subparsers)``.
 COMMANDS = ["quality", "routings", "reproduce", "demo", "campaign", "analyze", "repair"]

@@ -4,15 +4,15 @@ import json
 
 import numpy as np
 import pytest
-from synthetic_trial import write_trial
 
-from tendon_grasp_ros.analysis.bag_reader import read_bag
 from tendon_grasp_ros.analysis.hold_validation import HoldRules
 from tendon_grasp_ros.analysis.holds import hold_statistics, hold_windows
 from tendon_grasp_ros.analysis.run_analysis import analyze_run, zero_intercept_fit
 from tendon_grasp_ros.analysis.slices import force_slice
+from tendon_grasp_ros.bag.reader import read_bag
+from tendon_grasp_ros.bag.run_info import phase_marker
 from tendon_grasp_ros.cli import main
-from tendon_grasp_ros.experiment.run_info import phase_marker
+from tendon_grasp_ros.experiment.synthetic import write_trial
 
 
 @pytest.fixture(scope="module")
@@ -182,7 +182,7 @@ def test_analyze_command(bags, tmp_path, capsys):
 
 
 def test_fast_wrench_decoding_matches_rosbags(bags):
-    from tendon_grasp_ros.experiment.cdr import wrench_stamped_values
+    from tendon_grasp_ros.bag.cdr import wrench_stamped_values
 
     bag = read_bag(bags["loss_2"])
     for (_, data), (_, msg) in zip(bag.messages["/jr3/wrench"][:50], bag.decode("/jr3/wrench")):

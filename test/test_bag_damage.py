@@ -18,13 +18,13 @@ import yaml
 from mcap.reader import make_reader
 from mcap.records import Message
 from mcap.stream_reader import StreamReader, breakup_chunk
-from synthetic_trial import string_msg, wrench_msg
 
-from tendon_grasp_ros.analysis.bag_reader import bag_files, mcap_file, read_bag
 from tendon_grasp_ros.analysis.replay import replay_check, replay_schedule
-from tendon_grasp_ros.experiment.recorder import BagRecorder
-from tendon_grasp_ros.experiment.repair import REPAIR_RECORD, repair_bag, scan_mcap
-from tendon_grasp_ros.experiment.run_info import PHASE_TOPIC, WRENCH_TOPIC, phase_marker
+from tendon_grasp_ros.bag.reader import bag_files, mcap_file, read_bag
+from tendon_grasp_ros.bag.recorder import BagRecorder
+from tendon_grasp_ros.bag.repair import REPAIR_RECORD, repair_bag, scan_mcap
+from tendon_grasp_ros.bag.run_info import PHASE_TOPIC, WRENCH_TOPIC, phase_marker
+from tendon_grasp_ros.experiment.synthetic import string_msg, wrench_msg
 
 SEED = 12
 T0_NS = 7 * 10**9

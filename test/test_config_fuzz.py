@@ -40,11 +40,11 @@ from yaml.nodes import MappingNode, ScalarNode, SequenceNode
 
 from tendon_grasp_ros.cli import main as cli_main
 from tendon_grasp_ros.commands.campaign import load_campaign
-from tendon_grasp_ros.config_loader import StrictLoader
+from tendon_grasp_ros.common.config_loader import StrictLoader
+from tendon_grasp_ros.common.paths import config_dir
 from tendon_grasp_ros.hardware import load_rig_config
 from tendon_grasp_ros.hardware.sim import load_sim_config
 from tendon_grasp_ros.nodes.params_check import check_params_file
-from tendon_grasp_ros.paths import config_dir
 
 SEED = 20240612
 CONFIG = config_dir()

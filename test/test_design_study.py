@@ -6,13 +6,13 @@ import numpy as np
 import pytest
 
 from tendon_grasp_ros.cli import main
-from tendon_grasp_ros.design_study import (
+from tendon_grasp_ros.design.design_study import (
     ResultsFile,
     StudySettings,
     evaluate_routings,
     study_fingerprint,
 )
-from tendon_grasp_ros.study import StudyFitness, load_study
+from tendon_grasp_ros.design.study import StudyFitness, load_study
 from tendon_grasp_ros.theory.routings import enumerate_routings
 
 

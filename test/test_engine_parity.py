@@ -5,9 +5,10 @@ rates over the plan, and the same measured quality."""
 import pytest
 from trial_config import PHASES, SETTLE_S, UNIFORM_EFFICIENCY, uniform_loss_config
 
-from tendon_grasp_ros.analysis.bag_reader import read_bag
-from tendon_grasp_ros.experiment.run_info import PHASE_TOPIC, parse_phase_marker
-from tendon_grasp_ros.trial_launch import TrialRequest, run_trial
+from tendon_grasp_ros.bag.reader import read_bag
+from tendon_grasp_ros.bag.run_info import PHASE_TOPIC, parse_phase_marker
+from tendon_grasp_ros.experiment.request import TrialRequest
+from tendon_grasp_ros.launch.trial import run_trial
 
 pytest.importorskip("rclpy")
 
@@ -40,8 +41,10 @@ def both(tmp_path_factory):
                 output_dir=str(tmp / "runs"),
                 bag_name=engine,
                 sim_config=sim,
-                phase_s=PHASES,
-                extra_params={"settle_s": SETTLE_S},
+                ramp_up_s=PHASES[0],
+                hold_s=PHASES[1],
+                ramp_down_s=PHASES[2],
+                settle_s=SETTLE_S,
                 timeout_s=240.0,
                 engine=engine,
             )

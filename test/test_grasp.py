@@ -5,7 +5,7 @@ import itertools
 import numpy as np
 import pytest
 
-from tendon_grasp_ros.study import evaluate_design, grasp_contacts, load_study
+from tendon_grasp_ros.design.study import evaluate_design, grasp_contacts, load_study
 from tendon_grasp_ros.theory import FingerContact, evaluate_grasp, moment_arm_matrix
 from tendon_grasp_ros.theory.tendons import LARGE_PULLEY_M, SMALL_PULLEY_M
 

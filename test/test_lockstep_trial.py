@@ -17,10 +17,12 @@ from trial_config import (
     uniform_loss_config,
 )
 
-from tendon_grasp_ros.analysis.bag_reader import read_bag
-from tendon_grasp_ros.experiment.cdr import encode_joint_state
+from tendon_grasp_ros.bag.cdr import encode_joint_state
+from tendon_grasp_ros.bag.reader import read_bag
+from tendon_grasp_ros.common.ros_env import ros_environment
+from tendon_grasp_ros.experiment.request import TrialRequest
 from tendon_grasp_ros.hardware.sim.bus import SimBus
-from tendon_grasp_ros.trial_launch import TrialRequest, ros_environment, run_trial
+from tendon_grasp_ros.launch.trial import run_trial
 
 
 def lockstep(tmp_path, name, sim, **kw):
@@ -30,8 +32,10 @@ def lockstep(tmp_path, name, sim, **kw):
         output_dir=str(tmp_path / "runs"),
         bag_name=name,
         sim_config=sim,
-        phase_s=PHASES,
-        extra_params={"settle_s": SETTLE_S},
+        ramp_up_s=PHASES[0],
+        hold_s=PHASES[1],
+        ramp_down_s=PHASES[2],
+        settle_s=SETTLE_S,
         engine="lockstep",
         **kw,
     )
@@ -90,7 +94,7 @@ def _typestore():
 
 @pytest.mark.parametrize("frame_id", ["", "jr3_sensor", "abc"])
 def test_wrench_stamped_bytes_equal_an_independent_serializer(frame_id):
-    from tendon_grasp_ros.experiment.cdr import encode_wrench_stamped
+    from tendon_grasp_ros.bag.cdr import encode_wrench_stamped
 
     ts = _typestore()
     T = ts.types
@@ -114,7 +118,7 @@ def test_wrench_stamped_bytes_equal_an_independent_serializer(frame_id):
      ([("x", 0, 0)], [])],
 )  # fmt: skip
 def test_multi_array_bytes_equal_an_independent_serializer(dims, data):
-    from tendon_grasp_ros.experiment.cdr import encode_float64_multi_array
+    from tendon_grasp_ros.bag.cdr import encode_float64_multi_array
 
     ts = _typestore()
     T = ts.types
@@ -326,8 +330,8 @@ def test_a_rig_fault_in_a_lockstep_trial_stops_the_motors_and_aborts(tmp_path, f
     from tendon_grasp_ros.nodes.lockstep_trial import LockstepTrial, ros_context
 
     req = TrialRequest(
-        max_steps=STEPS, output_dir=str(tmp_path), bag_name="fault", phase_s=PHASES,
-        engine="lockstep",
+        max_steps=STEPS, output_dir=str(tmp_path), bag_name="fault", ramp_up_s=PHASES[0],
+        hold_s=PHASES[1], ramp_down_s=PHASES[2], engine="lockstep",
     )  # fmt: skip
     with ros_context():
         trial = LockstepTrial(req)
@@ -351,11 +355,9 @@ def test_a_rig_fault_in_a_lockstep_trial_stops_the_motors_and_aborts(tmp_path, f
     assert not bag.truncated and bag.count("/experiment/phase") < 3 * STEPS + 1
 
 
-def test_lockstep_rejects_unknown_parameters(tmp_path):
-    with pytest.raises(ValueError, match="unknown trial parameter"):
-        run_trial(
-            TrialRequest(output_dir=str(tmp_path), engine="lockstep", extra_params={"nope": 1})
-        )
+def test_a_request_refuses_unknown_settings_and_engines(tmp_path):
+    with pytest.raises(TypeError, match="nope"):
+        TrialRequest(output_dir=str(tmp_path), engine="lockstep", nope=1)
     with pytest.raises(ValueError, match="unknown engine"):
         run_trial(TrialRequest(output_dir=str(tmp_path), engine="warp"))
 

@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from tendon_grasp_ros.experiment.measured import experimental_quality, scaled_wrenches
-from tendon_grasp_ros.study import evaluate_design, load_study
+from tendon_grasp_ros.analysis.measured import experimental_quality, scaled_wrenches
+from tendon_grasp_ros.design.study import evaluate_design, load_study
 
 
 @pytest.fixture(scope="module")

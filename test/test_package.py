@@ -11,7 +11,7 @@ import pytest
 
 import tendon_grasp_ros
 from tendon_grasp_ros.cli import main
-from tendon_grasp_ros.paths import config_dir
+from tendon_grasp_ros.common.paths import config_dir
 
 ROOT = Path(__file__).resolve().parents[1]
 PKG = ROOT / "tendon_grasp_ros"

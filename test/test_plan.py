@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
+from tendon_grasp_ros.design.study import evaluate_design, grasp_geometry, load_study
 from tendon_grasp_ros.experiment.plan import PHASES, TrialPlan, build_plan, plan_from_study
-from tendon_grasp_ros.study import evaluate_design, grasp_geometry, load_study
 from tendon_grasp_ros.theory import fingertip_force
 
 

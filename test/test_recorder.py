@@ -15,10 +15,10 @@ from mcap.reader import NonSeekingReader, make_reader
 from rosbags.highlevel import AnyReader
 from rosbags.typesys import Stores, get_typestore
 
-from tendon_grasp_ros.experiment.bag_metadata import read_metadata_yaml
-from tendon_grasp_ros.experiment.qos import QosProfile, parse_qos_yaml, qos_profiles_yaml
-from tendon_grasp_ros.experiment.recorder import BagRecorder
-from tendon_grasp_ros.experiment.repair import repair_bag, scan_mcap
+from tendon_grasp_ros.bag.metadata import read_metadata_yaml
+from tendon_grasp_ros.bag.qos import QosProfile, parse_qos_yaml, qos_profiles_yaml
+from tendon_grasp_ros.bag.recorder import BagRecorder
+from tendon_grasp_ros.bag.repair import repair_bag, scan_mcap
 
 rclpy = pytest.importorskip("rclpy")
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue  # noqa: E402
@@ -273,7 +273,7 @@ def test_bad_use_raises_clear_errors(tmp_path):
 
 CHILD = """
 import sys, time
-from tendon_grasp_ros.experiment.recorder import BagRecorder
+from tendon_grasp_ros.bag.recorder import BagRecorder
 bag, data = sys.argv[1], bytes.fromhex(sys.argv[2])
 rec = BagRecorder(bag, config={"run": "killed"}, flush_period_s=0.2)
 rec.add_topic("/experiment/phase", "std_msgs/msg/String")

@@ -8,12 +8,12 @@ import time
 
 import numpy as np
 import pytest
-from synthetic_trial import string_msg, wrench_msg
 
-from tendon_grasp_ros.analysis.bag_reader import read_bag
 from tendon_grasp_ros.analysis.replay import loop_schedule, replay_schedule
-from tendon_grasp_ros.experiment.recorder import BagRecorder
-from tendon_grasp_ros.experiment.run_info import PHASE_TOPIC, WRENCH_TOPIC, phase_marker
+from tendon_grasp_ros.bag.reader import read_bag
+from tendon_grasp_ros.bag.recorder import BagRecorder
+from tendon_grasp_ros.bag.run_info import PHASE_TOPIC, WRENCH_TOPIC, phase_marker
+from tendon_grasp_ros.experiment.synthetic import string_msg, wrench_msg
 
 SPACING_NS = 20_000_000
 

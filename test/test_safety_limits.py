@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 from test_tension_control_sim import SimBench
 
+from tendon_grasp_ros.common.log_throttle import ThrottledLogger
 from tendon_grasp_ros.control import MotorModel, PiConfig, PiController
 from tendon_grasp_ros.control.pi import PiConfigError
 from tendon_grasp_ros.hardware import ConfigError, config_dir, load_rig_config
@@ -24,7 +25,6 @@ from tendon_grasp_ros.hardware.rig_config import (
     RigLimits,
 )
 from tendon_grasp_ros.hardware.sim import load_sim_config
-from tendon_grasp_ros.log_throttle import ThrottledLogger
 
 INF, NAN = math.inf, math.nan
 RIG_YAML = config_dir() / "rig.yaml"

@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 import yaml
 
-from tendon_grasp_ros.paths import config_dir
-from tendon_grasp_ros.study import ConfigError, design_fitness, load_study
+from tendon_grasp_ros.common.paths import config_dir
+from tendon_grasp_ros.design.study import ConfigError, design_fitness, load_study
 
 
 def read(name):

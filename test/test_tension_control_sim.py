@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 
 from tendon_grasp_ros.control import PiConfig, PiController, TensionLoop, TensionSample
+from tendon_grasp_ros.design.study import load_study
 from tendon_grasp_ros.hardware import (
     DriverError,
     DriverFaultError,
@@ -21,8 +22,7 @@ from tendon_grasp_ros.hardware import (
     make_motor_array,
 )
 from tendon_grasp_ros.hardware.sim import SimRig, load_sim_config
-from tendon_grasp_ros.study import load_study
-from tendon_grasp_ros.trial_setup import sim_fingers
+from tendon_grasp_ros.hardware.sim.fingers import sim_fingers
 
 LOG = logging.getLogger("test_tension_control_sim")
 PERIOD_S = 0.01  # 100 Hz control

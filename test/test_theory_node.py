@@ -7,7 +7,7 @@ import time
 import numpy as np
 import pytest
 
-from tendon_grasp_ros.study import evaluate_design, load_study
+from tendon_grasp_ros.design.study import evaluate_design, load_study
 
 rclpy = pytest.importorskip("rclpy")
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402

@@ -18,9 +18,11 @@ from trial_config import (
     uniform_loss_config,
 )
 
-from tendon_grasp_ros.analysis.bag_reader import read_bag
-from tendon_grasp_ros.experiment.repair import repair_bag
-from tendon_grasp_ros.trial_launch import NodeProcess, TrialRequest, ros_environment, run_trial
+from tendon_grasp_ros.bag.reader import read_bag
+from tendon_grasp_ros.bag.repair import repair_bag
+from tendon_grasp_ros.common.ros_env import ros_environment
+from tendon_grasp_ros.experiment.request import TrialRequest
+from tendon_grasp_ros.launch.trial import NodeProcess, run_trial
 
 #: Real time: on a busy two-core machine the simulated rig's loops keep their rates (at
 #: twice real time they fall below half of it, and the trial is rightly aborted).
@@ -34,8 +36,10 @@ def trial(tmp_path, name, sim, **kw):
         output_dir=str(tmp_path / "runs"),
         bag_name=name,
         sim_config=sim,
-        phase_s=PHASES,
-        extra_params={"settle_s": SETTLE_S},
+        ramp_up_s=PHASES[0],
+        hold_s=PHASES[1],
+        ramp_down_s=PHASES[2],
+        settle_s=SETTLE_S,
         timeout_s=300.0,
         **kw,
     )

@@ -15,9 +15,11 @@ from pathlib import Path
 import pytest
 from trial_config import PHASES, SETTLE_S, sim_config
 
-from tendon_grasp_ros.analysis.bag_reader import read_bag
-from tendon_grasp_ros.experiment.run_info import PHASE_TOPIC, parse_phase_marker
-from tendon_grasp_ros.trial_launch import NodeProcess, TrialRequest, ros_environment, run_trial
+from tendon_grasp_ros.bag.reader import read_bag
+from tendon_grasp_ros.bag.run_info import PHASE_TOPIC, parse_phase_marker
+from tendon_grasp_ros.common.ros_env import ros_environment
+from tendon_grasp_ros.experiment.request import TrialRequest
+from tendon_grasp_ros.launch.trial import NodeProcess, run_trial
 
 rclpy = pytest.importorskip("rclpy")
 
@@ -89,10 +91,13 @@ class Trial:
             output_dir=str(tmp_path / "runs"),
             bag_name=name,
             sim_config=kw.pop("sim", "") or sim_config(tmp_path, name, noise=False),
-            phase_s=PHASES,
+            ramp_up_s=PHASES[0],
+            hold_s=PHASES[1],
+            ramp_down_s=PHASES[2],
             timeout_s=240.0,
             rig_id=self.rig_id,
-            extra_params={"settle_s": SETTLE_S, **kw.pop("params", {})},
+            settle_s=SETTLE_S,
+            **kw.pop("params", {}),
             **kw,
         )
         self.at, self.hook = at, hook

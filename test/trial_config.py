@@ -5,7 +5,7 @@ from pathlib import Path
 import pytest
 import yaml
 
-from tendon_grasp_ros.paths import config_dir
+from tendon_grasp_ros.common.paths import config_dir
 
 STEPS = 24
 PHASES = (0.3, 0.6, 0.3)  # ramp up, hold, ramp down (s)

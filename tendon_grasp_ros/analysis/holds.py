@@ -11,8 +11,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..experiment.run_info import parse_phase_marker
-from .hold_validation import DEFAULT_SETTLE_S, analysed_spans
+from tendon_grasp_ros.analysis.hold_validation import DEFAULT_SETTLE_S, analysed_spans
+from tendon_grasp_ros.bag.run_info import parse_phase_marker
 
 __all__ = ["DEFAULT_SETTLE_S", "HoldReport", "HoldStatistics", "HoldWindow", "hold_windows"]
 

@@ -6,8 +6,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .run_analysis import RunAnalysis, zero_intercept_fit
-from .slices import force_slice
+from tendon_grasp_ros.analysis.run_analysis import RunAnalysis, zero_intercept_fit
+from tendon_grasp_ros.analysis.slices import force_slice
 
 
 def _pyplot():

@@ -10,7 +10,7 @@ import heapq
 from collections.abc import Iterator
 from dataclasses import dataclass
 
-from .bag_reader import BagData
+from tendon_grasp_ros.bag.reader import BagData
 
 
 @dataclass(frozen=True)

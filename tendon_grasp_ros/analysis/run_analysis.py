@@ -9,9 +9,22 @@ from pathlib import Path
 
 import numpy as np
 
-from ..experiment.cdr import header_stamp_s, joint_state_values, wrench_stamped_values
-from ..experiment.measured import experimental_quality
-from ..experiment.run_info import (
+from tendon_grasp_ros.analysis.hold_validation import HoldRules, check_hold, rate_hz
+from tendon_grasp_ros.analysis.holds import (
+    HoldReport,
+    HoldStatistics,
+    HoldWindow,
+    hold_statistics,
+    hold_windows,
+)
+from tendon_grasp_ros.analysis.measured import experimental_quality
+from tendon_grasp_ros.bag.cdr import (
+    header_stamp_s,
+    joint_state_values,
+    wrench_stamped_values,
+)
+from tendon_grasp_ros.bag.reader import BagData, read_bag
+from tendon_grasp_ros.bag.run_info import (
     PHASE_TOPIC,
     PLAN_RECORD,
     PREDICTION_RECORD,
@@ -21,9 +34,6 @@ from ..experiment.run_info import (
     WRENCH_TOPIC,
     Prediction,
 )
-from .bag_reader import BagData, read_bag
-from .hold_validation import HoldRules, check_hold, rate_hz
-from .holds import HoldReport, HoldStatistics, HoldWindow, hold_statistics, hold_windows
 
 
 @dataclass

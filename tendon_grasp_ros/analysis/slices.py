@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial import ConvexHull, HalfspaceIntersection, QhullError
 
-from ..experiment.measured import scaled_wrenches
+from tendon_grasp_ros.analysis.measured import scaled_wrenches
 
 
 def force_slice(

@@ -8,9 +8,9 @@ import json
 import sys
 from pathlib import Path
 
-from ..analysis.holds import DEFAULT_SETTLE_S
-from ..analysis.plots import force_slice_plot, parity_plot
-from ..analysis.run_analysis import analyze_run, zero_intercept_fit
+from tendon_grasp_ros.analysis.holds import DEFAULT_SETTLE_S
+from tendon_grasp_ros.analysis.plots import force_slice_plot, parity_plot
+from tendon_grasp_ros.analysis.run_analysis import analyze_run, zero_intercept_fit
 
 PAPER = {"quality_slope": 0.70, "volume_slope": 0.91}
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import signal
@@ -10,12 +11,18 @@ import sys
 import time
 from pathlib import Path
 
-from ..analysis.run_analysis import analyze_run
-from ..config_loader import Section, load_yaml_mapping
-from ..paths import config_dir
-from ..study import Study, load_study
-from ..trial_launch import ENGINES, TerminateAsInterrupt, TrialFailed, TrialRequest, run_trial
-from .analyze import summarize
+from tendon_grasp_ros.analysis.run_analysis import analyze_run
+from tendon_grasp_ros.commands.analyze import summarize
+from tendon_grasp_ros.common.config_loader import Section, load_yaml_mapping
+from tendon_grasp_ros.common.paths import config_dir
+from tendon_grasp_ros.design.study import Study, load_study
+from tendon_grasp_ros.launch.trial import (
+    ENGINES,
+    TerminateAsInterrupt,
+    TrialFailed,
+    TrialRequest,
+    run_trial,
+)
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -72,6 +79,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
+#: The first item of a worker's message on the progress queue when it starts (with its pid).
+WORKER_STARTED = "\0worker"
+
+
 def _run_parallel(todo, jobs: int, report, show_progress: bool) -> None:
     """Run lockstep tests on ``jobs`` worker processes, reporting each as it finishes, with
     a bar of the steps done across the tests (each test counts once it starts)."""
@@ -90,6 +101,7 @@ def _run_parallel(todo, jobs: int, report, show_progress: bool) -> None:
         bar_format="{desc}: {n_fmt}/{total_fmt} steps |{bar}| {elapsed}<{remaining}",
     )  # fmt: skip
     done_steps: dict[str, tuple[int, int]] = {}
+    workers: set[int] = set()  # pids, each worker reports its own as it starts
     stop = threading.Event()
     lock = threading.Lock()
 
@@ -105,10 +117,13 @@ def _run_parallel(todo, jobs: int, report, show_progress: bool) -> None:
 
         while not stop.is_set():
             try:
-                name, step, steps = queue.get(timeout=0.2)
+                item = queue.get(timeout=0.2)
             except (q.Empty, OSError, ValueError):
                 continue
-            update(name, step, steps)
+            if item[0] == WORKER_STARTED:
+                workers.add(item[1])
+            else:
+                update(*item)
 
     follower = threading.Thread(target=follow, name="campaign-progress", daemon=True)
     follower.start()
@@ -135,9 +150,9 @@ def _run_parallel(todo, jobs: int, report, show_progress: bool) -> None:
                     f.cancel()
                 # A terminal's Ctrl-C reaches the workers too, a SIGTERM to this process
                 # does not: pass it on, so each worker closes the bag of its test.
-                for proc in list(getattr(pool, "_processes", {}).values()):
-                    if proc.is_alive():
-                        os.kill(proc.pid, signal.SIGINT)
+                for pid in list(workers):
+                    with contextlib.suppress(ProcessLookupError):
+                        os.kill(pid, signal.SIGINT)
                 raise
     finally:
         stop.set()
@@ -183,6 +198,7 @@ _progress_queue = None  # a worker's queue of (test, step, steps) for the parent
 def _init_worker(progress_queue) -> None:
     global _progress_queue
     _progress_queue = progress_queue
+    progress_queue.put((WORKER_STARTED, os.getpid(), 0))
 
 
 def _run_one(req: TrialRequest, name: str = "") -> tuple[dict, float]:
@@ -238,7 +254,9 @@ def run(args: argparse.Namespace) -> int:
                     real_time_factor=args.real_time_factor,
                     output_dir=str(out),
                     bag_name=name,
-                    phase_s=tuple(args.phases),
+                    ramp_up_s=args.phases[0],
+                    hold_s=args.phases[1],
+                    ramp_down_s=args.phases[2],
                     sim_config=args.sim_config,
                     engine=args.engine,
                 ),

@@ -5,7 +5,8 @@ from __future__ import annotations
 import argparse
 import sys
 
-from ..trial_launch import ENGINES, TrialFailed, TrialRequest, run_trial
+from tendon_grasp_ros.experiment.request import ENGINES, TrialFailed, TrialRequest
+from tendon_grasp_ros.launch.trial import run_trial
 
 QUICK_STEPS = 24
 

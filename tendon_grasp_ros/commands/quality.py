@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 
-from ..study import evaluate_design, load_study
+from tendon_grasp_ros.design.study import evaluate_design, load_study
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:

@@ -7,8 +7,7 @@ import sys
 import time
 from pathlib import Path
 
-from ..design_plots import write_figures
-from ..design_study import (
+from tendon_grasp_ros.design.design_study import (
     FAMILIES,
     NAIVE,
     ResultsFile,
@@ -20,8 +19,9 @@ from ..design_study import (
     study_fingerprint,
     summary_rows,
 )
-from ..study import StudyFitness, load_study
-from ..theory.routings import enumerate_routings
+from tendon_grasp_ros.design.plots import write_figures
+from tendon_grasp_ros.design.study import StudyFitness, load_study
+from tendon_grasp_ros.theory.routings import enumerate_routings
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:

@@ -19,8 +19,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from tendon_grasp_ros.common.log_throttle import ThrottledLogger
 from tendon_grasp_ros.control.clocks import LoopClock, MonotonicClock
-from tendon_grasp_ros.log_throttle import ThrottledLogger
 
 #: Periods kept for the percentile statistics.
 TIMING_WINDOW = 2000

@@ -1,8 +1,8 @@
-"""Trial plans, sequencing and MCAP recording.
+"""Trials: what is asked, planned and sequenced, and the session that records it.
 
+- :mod:`.request`: :class:`~.request.TrialSettings` and :class:`~.request.TrialRequest`.
 - :mod:`.plan`: ramp-hold-ramp trial plans over the vertex pairs of the object force sets.
-- :mod:`.recorder`: :class:`~.recorder.BagRecorder`, a rosbag2-compatible MCAP bag writer.
-- :mod:`.repair`: reading and completing bags whose recording was interrupted.
-- :mod:`.measured`: quality of a measured grasp wrench set in the predicted subspace.
-- :mod:`.msg_definitions`, :mod:`.qos`, :mod:`.bag_metadata`: what rosbag2 stores with a bag.
+- :mod:`.runner`, :mod:`.sequencer`: the plan's clock and the one trial state machine.
+- :mod:`.session`: plan, prediction, recorder and final analysis of one trial.
+- :mod:`.synthetic`: bags of synthetic trials with a known answer.
 """

@@ -20,7 +20,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from ..theory import GraspEvaluation
+from tendon_grasp_ros.theory import GraspEvaluation
 
 PHASES = ("ramp_up", "hold", "ramp_down", "idle")
 PLAN_FORMAT = "tendon_grasp_ros/trial_plan/1"
@@ -238,8 +238,8 @@ def build_plan(
 
 def plan_from_study(study, grasp: str, design=None, **kwargs) -> TrialPlan:
     """:func:`build_plan` for one grasp of a study (default: its selected design)."""
-    from ..study import evaluate_design
-    from ..trial_setup import finger_tendon_names
+    from tendon_grasp_ros.design.study import evaluate_design
+    from tendon_grasp_ros.hardware.sim.fingers import finger_tendon_names
 
     design = design or study.selected
     evaluations = evaluate_design(study, design)

@@ -11,8 +11,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .plan import TIME_EPS_S, TrialPlan
-from .run_info import phase_marker
+from tendon_grasp_ros.bag.run_info import phase_marker
+from tendon_grasp_ros.experiment.plan import TIME_EPS_S, TrialPlan
 
 STATES = ("ready", "running", "paused", "aborting", "done", "aborted")
 

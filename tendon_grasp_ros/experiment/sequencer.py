@@ -36,9 +36,9 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from ..analysis.hold_validation import HoldRules, check_hold, check_ranges, rate_hz
-from .run_info import phase_marker
-from .runner import Tick, TrialRunner
+from tendon_grasp_ros.analysis.hold_validation import HoldRules, check_hold, check_ranges, rate_hz
+from tendon_grasp_ros.bag.run_info import phase_marker
+from tendon_grasp_ros.experiment.runner import Tick, TrialRunner
 
 STAGES = (
     "idle",

@@ -9,79 +9,28 @@ from __future__ import annotations
 import json
 import logging
 import time
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import yaml
 
-from .. import __version__
-from ..analysis.hold_validation import HoldRules
-from ..study import evaluate_design, load_study
-from .measured import experimental_quality
-from .plan import TrialPlan, informative_pairs, plan_from_study
-from .recorder import BagRecorder
-from .run_info import PLAN_RECORD, PREDICTION_RECORD, RULES_RECORD, Prediction
-from .runner import TrialRunner
-from .sequencer import SupervisionRules, TrialSequencer
+from tendon_grasp_ros import __version__
+from tendon_grasp_ros.analysis.measured import experimental_quality
+from tendon_grasp_ros.bag.recorder import BagRecorder
+from tendon_grasp_ros.bag.run_info import (
+    PLAN_RECORD,
+    PREDICTION_RECORD,
+    RULES_RECORD,
+    Prediction,
+)
+from tendon_grasp_ros.design.study import evaluate_design, load_study
+from tendon_grasp_ros.experiment.plan import TrialPlan, informative_pairs, plan_from_study
+from tendon_grasp_ros.experiment.request import TrialSettings
+from tendon_grasp_ros.experiment.runner import TrialRunner
+from tendon_grasp_ros.experiment.sequencer import TrialSequencer
 
 SUBSETS = ("informative", "first", "random")
-
-
-@dataclass
-class TrialSettings:
-    """What a trial runs: the study, its grasp and design, phase timing, the subset, and the
-    rules that decide whether its result can be trusted (defaults from :class:`HoldRules`
-    and :class:`SupervisionRules`, where each is explained)."""
-
-    study: str = ""
-    grasp: str = "grasp_1"
-    design: str = ""
-    pretension_n: float = 1.0
-    ramp_up_s: float = 0.5
-    hold_s: float = 1.0
-    ramp_down_s: float = 0.5
-    rest_s: float = 0.0
-    max_steps: int = 0  # 0: every vertex pair
-    subset: str = "informative"  # with max_steps: informative | first | random
-    shuffle_seed: int = -1  # < 0: plan order (finger 1 major); random subsets need one
-    output_dir: str = "runs"
-    bag_name: str = ""  # empty: <time>_<grasp>_<design>
-    settle_s: float = HoldRules.settle_s  # dropped at the start of each hold (s)
-    pretension_settle_s: float = SupervisionRules.settle_s  # at the pretension before taring
-    rig_id: str = ""  # the rig to run on; empty: the one rig on the graph, whatever its id
-    tension_tolerance_n: float = HoldRules.tension_tolerance_n
-    tension_tolerance_fraction: float = HoldRules.tension_tolerance_fraction
-    min_sample_fraction: float = HoldRules.min_sample_fraction
-    min_valid_hold_fraction: float = HoldRules.min_valid_fraction
-    max_hold_retries: int = HoldRules.max_retries
-    liveness_periods: float = SupervisionRules.liveness_periods
-    min_controller_rate_fraction: float = SupervisionRules.min_controller_rate_fraction
-    saturation_abort_s: float = SupervisionRules.saturation_abort_s
-    rig_wait_s: float = SupervisionRules.rig_wait_s
-    extra: dict[str, Any] = field(default_factory=dict)
-
-    def hold_rules(self) -> HoldRules:
-        return HoldRules(
-            settle_s=self.settle_s,
-            tension_tolerance_n=self.tension_tolerance_n,
-            tension_tolerance_fraction=self.tension_tolerance_fraction,
-            min_sample_fraction=self.min_sample_fraction,
-            min_valid_fraction=self.min_valid_hold_fraction,
-            max_retries=self.max_hold_retries,
-        )
-
-    def supervision_rules(self, control_rate_hz: float, tail_s: float) -> SupervisionRules:
-        return SupervisionRules(
-            control_rate_hz=control_rate_hz,
-            liveness_periods=self.liveness_periods,
-            min_controller_rate_fraction=self.min_controller_rate_fraction,
-            saturation_abort_s=self.saturation_abort_s,
-            settle_s=self.pretension_settle_s,
-            tail_s=tail_s,
-            rig_wait_s=self.rig_wait_s,
-        )
 
 
 def _plan_quality(plan: TrialPlan, prediction: Prediction) -> float:
@@ -185,7 +134,7 @@ class TrialSession:
         sequencer's :meth:`~TrialSequencer.summary`. The result is valid only when both the
         trial ran to its end undisturbed and the bag's analysis finds it valid; it is also
         written to ``result.json`` in the bag directory."""
-        from ..analysis.run_analysis import analyze_run
+        from tendon_grasp_ros.analysis.run_analysis import analyze_run
 
         self.recorder.close()
         run = analyze_run(self.bag_dir)

@@ -21,6 +21,7 @@ from typing import Self
 import can
 import numpy as np
 
+from tendon_grasp_ros.common.log_throttle import ThrottledLogger
 from tendon_grasp_ros.hardware.can_errors import read_error_frame
 from tendon_grasp_ros.hardware.errors import (
     DriverError,
@@ -31,7 +32,6 @@ from tendon_grasp_ros.hardware.errors import (
 from tendon_grasp_ros.hardware.protocol import STATUS_FAULT_SIGNALS, RigProtocol
 from tendon_grasp_ros.hardware.rig_config import RigConfig
 from tendon_grasp_ros.hardware.telemetry import ChannelMonitor, ChannelStats, TelemetrySample
-from tendon_grasp_ros.log_throttle import ThrottledLogger
 
 #: Poll period (s) of :meth:`MotorArray.wait_for_telemetry`.
 WAIT_POLL_S = 0.001

@@ -32,10 +32,11 @@ from std_msgs.msg import Float64MultiArray, String
 from std_srvs.srv import SetBool, Trigger
 from visualization_msgs.msg import MarkerArray
 
-from ..experiment.cdr import header_stamp_s, joint_state_values
-from ..experiment.sequencer import SUPERVISED
-from ..experiment.session import TrialSession, TrialSettings
-from . import ros_common as rc
+from tendon_grasp_ros.bag.cdr import header_stamp_s, joint_state_values
+from tendon_grasp_ros.experiment.request import TrialSettings
+from tendon_grasp_ros.experiment.sequencer import SUPERVISED
+from tendon_grasp_ros.experiment.session import TrialSession
+from tendon_grasp_ros.nodes import ros_common as rc
 
 RATE_HZ = 100.0
 TAIL_S = 0.3  # recording goes on this long after the last phase

@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import dataclasses
 import json
 import logging
 import math
@@ -40,21 +41,28 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, String
 from std_srvs.srv import SetBool, Trigger
 
-from .. import trial_launch
-from ..experiment.cdr import (
+from tendon_grasp_ros.bag.cdr import (
     encode_float64_multi_array,
     encode_joint_state,
     encode_wrench_stamped,
 )
-from ..experiment.session import TrialSession, TrialSettings
-from ..study import evaluate_design
-from ..trial_launch import TrialFailed, TrialRequest
-from . import ros_common as rc
-from .experiment_node import RATE_HZ, STREAMS, TAIL_S, is_latched, theory_topics, tick_messages
-from .jr3_node import Jr3Node
-from .sim_rig import build_rig
-from .tension_controller import TensionControllerNode
-from .theory_node import FRAME_ID, MARKER_SCALE_M_PER_N, prediction_messages
+from tendon_grasp_ros.common.ros_env import ros_environment
+from tendon_grasp_ros.design.study import evaluate_design
+from tendon_grasp_ros.experiment.request import TrialFailed, TrialRequest
+from tendon_grasp_ros.experiment.session import TrialSession
+from tendon_grasp_ros.nodes import ros_common as rc
+from tendon_grasp_ros.nodes.experiment_node import (
+    RATE_HZ,
+    STREAMS,
+    TAIL_S,
+    is_latched,
+    theory_topics,
+    tick_messages,
+)
+from tendon_grasp_ros.nodes.jr3_node import Jr3Node
+from tendon_grasp_ros.nodes.sim_rig import build_rig
+from tendon_grasp_ros.nodes.tension_controller import TensionControllerNode
+from tendon_grasp_ros.nodes.theory_node import FRAME_ID, MARKER_SCALE_M_PER_N, prediction_messages
 
 #: Simulated bound on the first telemetry after start-up (s).
 TELEMETRY_WAIT_S = 1.0
@@ -90,7 +98,7 @@ def _tapped(cls, topics: set[str], sink):
 
 def serialize(msg) -> bytes:
     """CDR bytes of a ROS message as DDS sends them (the rig's streams by the exact
-    encoders of :mod:`~tendon_grasp_ros.experiment.cdr`, others by rclpy)."""
+    encoders of :mod:`~tendon_grasp_ros.bag.cdr`, others by rclpy)."""
     encode = ENCODERS.get(type(msg))
     return encode(msg) if encode is not None else serialize_message(msg)
 
@@ -123,22 +131,11 @@ ENCODERS: dict[type, Callable[[Any], bytes]] = {
 }
 
 
-def settings_for(req: TrialRequest) -> TrialSettings:
-    """The trial settings of a request; ValueError on unknown extras (as the experiment
-    node refuses undeclared parameters)."""
-    fields = set(TrialSettings.__dataclass_fields__) - {"extra"}
-    params = req.trial_params()
-    unknown = sorted(set(params) - fields)
-    if unknown:
-        raise ValueError(f"unknown trial parameter(s) {unknown}; use one of {sorted(fields)}")
-    return TrialSettings(**params, extra={"engine": "lockstep"})
-
-
 class LockstepTrial:
     """One trial; :meth:`run` steps it to the end and returns the result."""
 
     def __init__(self, req: TrialRequest) -> None:
-        settings = settings_for(req)
+        settings = dataclasses.replace(req.settings(), extra={"engine": "lockstep"})
         ns = argparse.Namespace(
             study=req.study or None,
             design=req.design or None,
@@ -349,7 +346,7 @@ def ros_context():
     """rclpy for the nodes of this process, with the network rule applied; shut down again
     if it was started here. In the main thread SIGINT and SIGTERM raise KeyboardInterrupt
     meanwhile, so the bag is closed on the way out."""
-    env = trial_launch.ros_environment()
+    env = ros_environment()
     for k in ("ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_DOMAIN_ID", "AMENT_PREFIX_PATH"):
         os.environ[k] = env[k]
     if rclpy.ok():

@@ -3,7 +3,7 @@
 rclpy parses a ``--params-file`` in ``rclpy.init`` and checks its values only when a node
 declares them: a bad file ends in ``RCLError: Couldn't parse params file`` or an
 ``InvalidParameterValueException`` traceback, neither naming the file. Here each file is
-read with the package's strict YAML loader (:mod:`tendon_grasp_ros.config_loader`) and every
+read with the package's strict YAML loader (:mod:`tendon_grasp_ros.common.config_loader`) and every
 parameter of a node this package knows (``tension_controller``, ``jr3_node``,
 ``theory_node``) is checked against the node's table of :class:`~.ros_common.Param`: its type
 (a double is written with a dot: ``100.0``), its range, its choices, finite numbers, and a
@@ -24,8 +24,8 @@ from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
-from tendon_grasp_ros.config_loader import ConfigError, load_yaml_mapping
-from tendon_grasp_ros.nodes.ros_common import Param
+from tendon_grasp_ros.common.config_loader import ConfigError, load_yaml_mapping
+from tendon_grasp_ros.nodes.params import Param
 
 #: Parameters every rclpy node declares itself.
 STANDARD_PARAMS = (
@@ -140,7 +140,7 @@ def _jr3_check(values: dict[str, Any], problem: Callable[[str, str], None]) -> N
 
 
 def _theory_check(values: dict[str, Any], problem: Callable[[str, str], None]) -> None:
-    from tendon_grasp_ros.study import load_study
+    from tendon_grasp_ros.design.study import load_study
 
     try:
         study = load_study(values["study"] or None)

@@ -20,10 +20,10 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-from ..analysis.bag_reader import read_bag
-from ..analysis.replay import loop_schedule, replay_check, replay_schedule
-from ..experiment.qos import parse_qos_yaml
-from . import ros_common as rc
+from tendon_grasp_ros.analysis.replay import loop_schedule, replay_check, replay_schedule
+from tendon_grasp_ros.bag.qos import parse_qos_yaml
+from tendon_grasp_ros.bag.reader import read_bag
+from tendon_grasp_ros.nodes import ros_common as rc
 
 
 def message_class(type_name: str):

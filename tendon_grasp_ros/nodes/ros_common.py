@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import logging
 from collections.abc import Sequence
-from dataclasses import dataclass, replace
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -18,6 +18,7 @@ from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
 from tendon_grasp_ros.control import LoopTiming, TensionLoop
 from tendon_grasp_ros.hardware import RigConfig, load_rig_config
+from tendon_grasp_ros.nodes.params import Param
 
 #: High-rate streams (tensions, commands, controller state, wrenches): reliable, so the
 #: recorder and ``ros2 topic echo`` (both reliable by default) receive them; volatile.
@@ -47,18 +48,6 @@ LATCHED_QOS = QoSProfile(
 DIAGNOSTICS_QOS = QoSProfile(
     reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST, depth=10
 )
-
-
-@dataclass(frozen=True)
-class Param:
-    """A parameter to declare: default, description, optional range (inclusive)."""
-
-    name: str
-    default: Any
-    description: str
-    low: float | None = None
-    high: float | None = None
-    read_only: bool = True
 
 
 def declare(node: Node, params: Sequence[Param]) -> dict[str, Any]:

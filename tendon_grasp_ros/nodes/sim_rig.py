@@ -30,14 +30,14 @@ from rclpy.utilities import remove_ros_args
 from rosgraph_msgs.msg import Clock
 
 from tendon_grasp_ros.control import FixedRateLoop, MonotonicClock, sim_loop_clock
+from tendon_grasp_ros.design.study import load_study
 from tendon_grasp_ros.hardware.sim import SimRig, load_sim_config
+from tendon_grasp_ros.hardware.sim.fingers import sim_fingers
 from tendon_grasp_ros.nodes import ros_common as rc
 from tendon_grasp_ros.nodes.jr3_node import Jr3Node
 from tendon_grasp_ros.nodes.params_check import check_params_args
 from tendon_grasp_ros.nodes.sim_faults import SimFaultsNode
 from tendon_grasp_ros.nodes.tension_controller import TensionControllerNode
-from tendon_grasp_ros.study import load_study
-from tendon_grasp_ros.trial_setup import sim_fingers
 
 READY = "sim_rig ready"
 CLOCK_RATE_HZ = 250.0  # least wall rate of /clock away from real time

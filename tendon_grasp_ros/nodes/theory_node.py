@@ -25,11 +25,11 @@ from std_msgs.msg import String
 from std_srvs.srv import Trigger
 from visualization_msgs.msg import MarkerArray
 
-from ..experiment.measured import force_portion_triangles
-from ..study import evaluate_design, load_study
-from ..trial_setup import finger_tendon_names
-from . import ros_common as rc
-from .msg_convert import array_to_multiarray, triangle_marker
+from tendon_grasp_ros.analysis.measured import force_portion_triangles
+from tendon_grasp_ros.design.study import evaluate_design, load_study
+from tendon_grasp_ros.hardware.sim.fingers import finger_tendon_names
+from tendon_grasp_ros.nodes import ros_common as rc
+from tendon_grasp_ros.nodes.msg_convert import array_to_multiarray, triangle_marker
 
 LATCHED = QoSProfile(
     depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL

@@ -20,9 +20,9 @@ import numpy as np
 from scipy.optimize import linprog, lsq_linear
 from scipy.spatial import QhullError
 
-from .friction import FrictionPyramid
-from .polytope import Faces3D, faces_3d, span_basis, unique_points
-from .tendons import force_map
+from tendon_grasp_ros.theory.friction import FrictionPyramid
+from tendon_grasp_ros.theory.polytope import Faces3D, faces_3d, span_basis, unique_points
+from tendon_grasp_ros.theory.tendons import force_map
 
 #: Relative tolerance (to the largest force) for geometric tests on force sets.
 FORCE_RTOL = 1e-9

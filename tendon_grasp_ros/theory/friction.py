@@ -16,7 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .polytope import cross3
+from tendon_grasp_ros.theory.polytope import cross3
 
 #: Default coefficient of friction (seed paper Sec. 2.2).
 DEFAULT_MU = 0.5

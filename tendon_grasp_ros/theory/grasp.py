@@ -23,10 +23,20 @@ from itertools import product
 
 import numpy as np
 
-from .force_sets import ObjectForceSet, compute_feasible_force_set, intersect_with_cone
-from .friction import DEFAULT_CONE_FACES, DEFAULT_MU, friction_pyramid
-from .kinematics import check_posture
-from .polytope import cross3, generalized_cross, hull_in_span, inradius_from_hull, span_basis
+from tendon_grasp_ros.theory.force_sets import (
+    ObjectForceSet,
+    compute_feasible_force_set,
+    intersect_with_cone,
+)
+from tendon_grasp_ros.theory.friction import DEFAULT_CONE_FACES, DEFAULT_MU, friction_pyramid
+from tendon_grasp_ros.theory.kinematics import check_posture
+from tendon_grasp_ros.theory.polytope import (
+    cross3,
+    generalized_cross,
+    hull_in_span,
+    inradius_from_hull,
+    span_basis,
+)
 
 #: Candidate normals shorter than this (from unit direction vectors) are dependent sets.
 NORMAL_TOL = 1e-9

@@ -22,12 +22,12 @@ from typing import Any
 
 import numpy as np
 
-from . import __version__
-from .study import Study, StudyFitness
-from .theory.pulley_search import TENSION_SUM_N, search_pulley_sizes
-from .theory.routings import BASE_PATTERNS, NAIVE_2N, enumerate_routings
-from .theory.tendons import LARGE_PULLEY_M, SMALL_PULLEY_M, moment_arm_matrix
-from .theory.tension_search import search_tension_distribution
+from tendon_grasp_ros import __version__
+from tendon_grasp_ros.design.study import Study, StudyFitness
+from tendon_grasp_ros.theory.pulley_search import TENSION_SUM_N, search_pulley_sizes
+from tendon_grasp_ros.theory.routings import BASE_PATTERNS, NAIVE_2N, enumerate_routings
+from tendon_grasp_ros.theory.tendons import LARGE_PULLEY_M, SMALL_PULLEY_M, moment_arm_matrix
+from tendon_grasp_ros.theory.tension_search import search_tension_distribution
 
 FAMILIES = tuple(BASE_PATTERNS)
 NAIVE = "naive 2N"

@@ -17,7 +17,7 @@ from typing import NamedTuple
 import numpy as np
 from scipy.spatial import ConvexHull, QhullError
 
-from ..theory.polytope import hull_in_span, inradius_from_hull
+from tendon_grasp_ros.theory.polytope import hull_in_span, inradius_from_hull
 
 
 class MeasuredQuality(NamedTuple):

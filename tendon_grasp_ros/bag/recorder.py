@@ -28,10 +28,14 @@ from typing import Any
 import yaml
 from mcap.writer import LIBRARY_IDENTIFIER, CompressionType, Writer
 
-from .. import __version__
-from .bag_metadata import BagInfo, TopicRecord
-from .msg_definitions import message_definition, normalize_type_name, type_hash
-from .qos import QosProfile, make_qos, qos_profiles_yaml
+from tendon_grasp_ros import __version__
+from tendon_grasp_ros.bag.metadata import BagInfo, TopicRecord
+from tendon_grasp_ros.bag.msg_definitions import (
+    message_definition,
+    normalize_type_name,
+    type_hash,
+)
+from tendon_grasp_ros.bag.qos import QosProfile, make_qos, qos_profiles_yaml
 
 COMPRESSION = {"lz4": CompressionType.LZ4, "none": CompressionType.NONE}
 #: Name of the MCAP metadata record (and attachment prefix) holding the run configuration.

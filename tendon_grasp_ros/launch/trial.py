@@ -9,7 +9,6 @@ unset). Every process is stopped on success, failure or Ctrl-C.
 from __future__ import annotations
 
 import json
-import os
 import signal
 import subprocess
 import sys
@@ -17,25 +16,17 @@ import threading
 import time
 from collections import deque
 from collections.abc import Callable
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
+
+from tendon_grasp_ros.common.ros_env import ros_environment
+from tendon_grasp_ros.experiment.request import ENGINES, TrialFailed, TrialRequest
 
 READY_LINE = "sim_rig ready"
 READY_TIMEOUT_S = 90.0
 STOP_TIMEOUT_S = 10.0
 #: After a rig process stopped, the experiment node's own result is awaited this long (s).
 RIG_GONE_GRACE_S = 15.0
-
-
-def ros_environment() -> dict[str, str]:
-    """This process's environment with the network rule applied."""
-    env = dict(os.environ)
-    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-    env.setdefault("ROS_DOMAIN_ID", "42")
-    env.setdefault("AMENT_PREFIX_PATH", sys.prefix)
-    env["PYTHONUNBUFFERED"] = "1"
-    return env
 
 
 class NodeProcess:
@@ -98,55 +89,6 @@ class NodeProcess:
         return self.proc.poll()
 
 
-@dataclass
-class TrialRequest:
-    """One trial: study, grasp, design, subset and timing, and where its bag goes."""
-
-    grasp: str = "grasp_1"
-    design: str = ""
-    study: str = ""
-    max_steps: int = 24
-    real_time_factor: float = 2.0
-    output_dir: str = "runs"
-    bag_name: str = ""
-    sim_config: str = ""
-    phase_s: tuple[float, float, float] = (0.5, 1.0, 0.5)
-    jr3_rate_hz: float = 100.0
-    telemetry_rate_hz: float = 100.0
-    timeout_s: float = 3600.0
-    #: the simulated rig's identity (empty: a unique one of its own); the experiment node
-    #: runs only on a rig of this id when it is given
-    rig_id: str = ""
-    extra_params: dict[str, Any] = field(default_factory=dict)
-    #: "nodes": the rig, theory and experiment nodes as processes over DDS;
-    #: "lockstep": one process stepping rig, nodes and recorder in turn, as fast as it can
-    engine: str = "nodes"
-
-    def trial_params(self) -> dict[str, Any]:
-        """The experiment node's trial parameters (TrialSettings fields) of this request,
-        then ``extra_params`` on top."""
-        return {
-            "grasp": self.grasp,
-            "design": self.design,
-            "study": self.study,
-            "max_steps": self.max_steps,
-            "output_dir": self.output_dir,
-            "bag_name": self.bag_name,
-            "ramp_up_s": self.phase_s[0],
-            "hold_s": self.phase_s[1],
-            "ramp_down_s": self.phase_s[2],
-            "rig_id": self.rig_id,
-            **self.extra_params,
-        }
-
-
-ENGINES = ("nodes", "lockstep")
-
-
-class TrialFailed(RuntimeError):
-    """A trial's processes failed; the message carries the last lines of their output."""
-
-
 class TerminateAsInterrupt:
     """While active, SIGTERM raises KeyboardInterrupt, so the children are stopped too."""
 
@@ -174,7 +116,7 @@ def run_trial(req: TrialRequest, progress: Callable[[dict], None] | None = None)
         raise ValueError(f"unknown engine '{req.engine}'; choose one of {ENGINES}")
     with TerminateAsInterrupt():
         if req.engine == "lockstep":
-            from .nodes.lockstep_trial import run_lockstep_trial
+            from tendon_grasp_ros.nodes.lockstep_trial import run_lockstep_trial
 
             return run_lockstep_trial(req, progress)
         return _run_trial(req, progress)
@@ -185,7 +127,7 @@ def _run_trial(req: TrialRequest, progress: Callable[[dict], None] | None) -> di
     logs = Path(req.output_dir) / "logs"
     logs.mkdir(parents=True, exist_ok=True)
     if not req.bag_name:
-        from .study import load_study
+        from tendon_grasp_ros.design.study import load_study
 
         design = req.design or load_study(req.study or None).design
         tag = f"{time.strftime('%Y%m%d_%H%M%S')}_{req.grasp}_{design}"
@@ -246,12 +188,11 @@ def _run_trial(req: TrialRequest, progress: Callable[[dict], None] | None) -> di
             theory += ["-p", f"{k}:={_param(getattr(req, k))}"]
         procs.append(NodeProcess("theory_node", theory, env, logs / f"{tag}_theory.log"))
         params = {
-            **req.trial_params(),
+            **req.node_params(),
             "bag_name": tag,
             "autostart": True,
             "exit_when_done": True,
             "progress_stdout": True,
-            **req.extra_params,
         }
         exp_args = ["tendon_grasp_ros.nodes.experiment_node", "--ros-args", *common]
         for k, v in params.items():

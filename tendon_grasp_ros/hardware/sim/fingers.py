@@ -6,8 +6,8 @@ the first ``n`` channels named ``f{k}_t1 .. f{k}_tn`` for a design of ``n`` tend
 
 from __future__ import annotations
 
-from .hardware.sim.statics import SimFinger
-from .study import Design, Study, grasp_geometry
+from tendon_grasp_ros.design.study import Design, Study, grasp_geometry
+from tendon_grasp_ros.hardware.sim.statics import SimFinger
 
 
 def finger_tendon_names(finger_index: int, tendon_count: int) -> tuple[str, ...]:

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import yaml
 
-from .qos import QosProfile
+from tendon_grasp_ros.bag.qos import QosProfile
 
 BAG_FORMAT_VERSION = 9
 ROS_DISTRO = "jazzy"

@@ -1,4 +1,4 @@
-"""Bags of synthetic grasp trials with a known answer, for the analysis tests.
+"""Bags of synthetic grasp trials with a known answer, for the analysis tests and benchmarks.
 
 Each step holds the predicted wrench of one vertex pair scaled by ``efficiency`` (the loss a
 real rig shows), with optional noise; markers (with their stamp times), the plan, the
@@ -13,10 +13,9 @@ from pathlib import Path
 import numpy as np
 from rosbags.typesys import Stores, get_typestore
 
-from tendon_grasp_ros.experiment.cdr import encode_joint_state
-from tendon_grasp_ros.experiment.plan import plan_from_study
-from tendon_grasp_ros.experiment.recorder import BagRecorder
-from tendon_grasp_ros.experiment.run_info import (
+from tendon_grasp_ros.bag.cdr import encode_joint_state
+from tendon_grasp_ros.bag.recorder import BagRecorder
+from tendon_grasp_ros.bag.run_info import (
     PHASE_TOPIC,
     PLAN_RECORD,
     PREDICTION_RECORD,
@@ -26,7 +25,8 @@ from tendon_grasp_ros.experiment.run_info import (
     Prediction,
     phase_marker,
 )
-from tendon_grasp_ros.study import evaluate_design, load_study
+from tendon_grasp_ros.design.study import evaluate_design, load_study
+from tendon_grasp_ros.experiment.plan import plan_from_study
 
 TS = get_typestore(Stores.ROS2_JAZZY)
 T = TS.types

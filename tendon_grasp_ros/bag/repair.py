@@ -2,7 +2,7 @@
 
 An interrupted MCAP file has no summary or footer, and may end inside a record; a damaged
 one has chunks whose data no longer matches their CRC. :func:`scan_mcap` reads either with
-the package's one MCAP reader (:class:`~tendon_grasp_ros.analysis.bag_reader.McapScanner`,
+the package's one MCAP reader (:class:`~tendon_grasp_ros.bag.reader.McapScanner`,
 the reader of the analysis too): every record up to a cut, every chunk that passes its
 checks, and a list of what was skipped. :func:`repair_bag` writes what is readable into a
 new complete file (chunks, indexes, summary, final ``rosbag2`` record, and a record of what
@@ -22,9 +22,9 @@ import yaml
 from mcap.records import Attachment, Channel, Header, Message, Metadata, Schema
 from mcap.writer import CompressionType, Writer
 
-from ..analysis.bag_reader import CorruptChunk, McapScanner, bag_files
-from .bag_metadata import BagInfo, TopicRecord
-from .qos import parse_qos_yaml
+from tendon_grasp_ros.bag.metadata import BagInfo, TopicRecord
+from tendon_grasp_ros.bag.qos import parse_qos_yaml
+from tendon_grasp_ros.bag.reader import CorruptChunk, McapScanner, bag_files
 
 #: Name of the metadata record a repaired file carries: what the repair skipped, from where.
 REPAIR_RECORD = "tendon_grasp_ros_repair"
@@ -36,7 +36,7 @@ class McapScan:
 
     ``complete``: the file has its footer and closing magic. ``truncated``: it ends early.
     ``corrupt_chunks`` and ``damage``: what was skipped, as for
-    :class:`~tendon_grasp_ros.analysis.bag_reader.BagData`.
+    :class:`~tendon_grasp_ros.bag.reader.BagData`.
     """
 
     header: Header | None = None

@@ -14,16 +14,16 @@ from typing import Any
 
 import numpy as np
 
-from .config_loader import ConfigError, Section, load_yaml_mapping
-from .paths import config_dir
-from .theory import DHLink, FingerContact, GraspEvaluation, fingertip_jacobian
-from .theory.grasp import ContactGeometry, GraspModel
-from .theory.kinematics import check_posture
-from .theory.tendons import LARGE_PULLEY_M, SMALL_PULLEY_M, moment_arm_matrix
+from tendon_grasp_ros.common.config_loader import ConfigError, Section, load_yaml_mapping
+from tendon_grasp_ros.common.paths import config_dir
+from tendon_grasp_ros.theory import DHLink, FingerContact, GraspEvaluation, fingertip_jacobian
+from tendon_grasp_ros.theory.grasp import ContactGeometry, GraspModel
+from tendon_grasp_ros.theory.kinematics import check_posture
+from tendon_grasp_ros.theory.tendons import LARGE_PULLEY_M, SMALL_PULLEY_M, moment_arm_matrix
 
 PULLEY_CODES = {"L": LARGE_PULLEY_M, "S": SMALL_PULLEY_M}
-# ConfigError (tendon_grasp_ros.config_loader) is the package's one configuration error; it
-# stays importable from here (``from tendon_grasp_ros.study import ConfigError``).
+# ConfigError (tendon_grasp_ros.common.config_loader) is the package's one configuration error; it
+# stays importable from here (``from tendon_grasp_ros.design.study import ConfigError``).
 
 # Ranges of the study's values (SI units), each documented next to the values in
 # config/finger.yaml, grasps.yaml and designs.yaml. They bound what is physical for a

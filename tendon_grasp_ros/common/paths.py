@@ -18,7 +18,7 @@ def config_dir() -> Path:
     """
     env = os.environ.get("TENDON_GRASP_CONFIG_DIR")
     candidates = [Path(env)] if env else []
-    candidates.append(Path(__file__).resolve().parents[1] / "config")
+    candidates.append(Path(__file__).resolve().parents[2] / "config")
     try:
         from ament_index_python.packages import get_package_share_directory
 

@@ -1,0 +1,106 @@
+"""What a trial is asked to run: one request type for both engines and every command.
+
+:class:`TrialSettings` is what the experiment node runs (its parameters, one per field):
+the study, grasp, design, phase timing, subset, and the rules that decide whether the result
+can be trusted. :class:`TrialRequest` is a :class:`TrialSettings` plus where it runs: the
+engine, the simulated rig (real-time factor, sim config, rates) and a time limit.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from typing import Any
+
+from tendon_grasp_ros.analysis.hold_validation import HoldRules
+from tendon_grasp_ros.experiment.sequencer import SupervisionRules
+
+#: "nodes": the rig, theory and experiment nodes as processes over DDS; "lockstep": one
+#: process stepping rig, nodes and recorder in turn, as fast as it can.
+ENGINES = ("nodes", "lockstep")
+
+
+class TrialFailed(RuntimeError):
+    """A trial's processes failed; the message carries the last lines of their output."""
+
+
+@dataclass
+class TrialSettings:
+    """What a trial runs: the study, its grasp and design, phase timing, the subset, and the
+    rules that decide whether its result can be trusted (defaults from :class:`HoldRules`
+    and :class:`SupervisionRules`, where each is explained)."""
+
+    study: str = ""
+    grasp: str = "grasp_1"
+    design: str = ""
+    pretension_n: float = 1.0
+    ramp_up_s: float = 0.5
+    hold_s: float = 1.0
+    ramp_down_s: float = 0.5
+    rest_s: float = 0.0
+    max_steps: int = 0  # 0: every vertex pair
+    subset: str = "informative"  # with max_steps: informative | first | random
+    shuffle_seed: int = -1  # < 0: plan order (finger 1 major); random subsets need one
+    output_dir: str = "runs"
+    bag_name: str = ""  # empty: <time>_<grasp>_<design>
+    settle_s: float = HoldRules.settle_s  # dropped at the start of each hold (s)
+    pretension_settle_s: float = SupervisionRules.settle_s  # at the pretension before taring
+    rig_id: str = ""  # the rig to run on; empty: the one rig on the graph, whatever its id
+    tension_tolerance_n: float = HoldRules.tension_tolerance_n
+    tension_tolerance_fraction: float = HoldRules.tension_tolerance_fraction
+    min_sample_fraction: float = HoldRules.min_sample_fraction
+    min_valid_hold_fraction: float = HoldRules.min_valid_fraction
+    max_hold_retries: int = HoldRules.max_retries
+    liveness_periods: float = SupervisionRules.liveness_periods
+    min_controller_rate_fraction: float = SupervisionRules.min_controller_rate_fraction
+    saturation_abort_s: float = SupervisionRules.saturation_abort_s
+    rig_wait_s: float = SupervisionRules.rig_wait_s
+    extra: dict[str, Any] = field(default_factory=dict)
+
+    def hold_rules(self) -> HoldRules:
+        return HoldRules(
+            settle_s=self.settle_s,
+            tension_tolerance_n=self.tension_tolerance_n,
+            tension_tolerance_fraction=self.tension_tolerance_fraction,
+            min_sample_fraction=self.min_sample_fraction,
+            min_valid_fraction=self.min_valid_hold_fraction,
+            max_retries=self.max_hold_retries,
+        )
+
+    def supervision_rules(self, control_rate_hz: float, tail_s: float) -> SupervisionRules:
+        return SupervisionRules(
+            control_rate_hz=control_rate_hz,
+            liveness_periods=self.liveness_periods,
+            min_controller_rate_fraction=self.min_controller_rate_fraction,
+            saturation_abort_s=self.saturation_abort_s,
+            settle_s=self.pretension_settle_s,
+            tail_s=tail_s,
+            rig_wait_s=self.rig_wait_s,
+        )
+
+
+@dataclass
+class TrialRequest(TrialSettings):
+    """One trial (every :class:`TrialSettings` field) and where it runs."""
+
+    engine: str = "nodes"
+    real_time_factor: float = 2.0
+    sim_config: str = ""
+    jr3_rate_hz: float = 100.0
+    telemetry_rate_hz: float = 100.0
+    timeout_s: float = 3600.0
+
+    def settings(self) -> TrialSettings:
+        """The trial's own settings (what the experiment node is given)."""
+        names = [f.name for f in dataclasses.fields(TrialSettings)]
+        return TrialSettings(**{k: getattr(self, k) for k in names})
+
+    def node_params(self) -> dict[str, Any]:
+        """The experiment node's parameters of this request: the settings that differ from
+        the node's defaults (``extra`` is not a parameter)."""
+        defaults = TrialSettings()
+        return {
+            f.name: getattr(self, f.name)
+            for f in dataclasses.fields(TrialSettings)
+            if f.name != "extra" and getattr(self, f.name) != getattr(defaults, f.name)
+        }
