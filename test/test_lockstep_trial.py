@@ -1,11 +1,7 @@
 """The lockstep trial: rig, controller and JR3 nodes, runner and recorder on one thread."""
 
-import json
-import subprocess
-import sys
 from pathlib import Path
 
-import can
 import numpy as np
 import pytest
 from trial_config import (
@@ -17,11 +13,8 @@ from trial_config import (
     uniform_loss_config,
 )
 
-from tendon_grasp_ros.bag.cdr import encode_joint_state
 from tendon_grasp_ros.bag.reader import read_bag
-from tendon_grasp_ros.common.ros_env import ros_environment
 from tendon_grasp_ros.experiment.request import TrialRequest
-from tendon_grasp_ros.hardware.sim.bus import SimBus
 from tendon_grasp_ros.launch.trial import run_trial
 
 
@@ -42,100 +35,6 @@ def lockstep(tmp_path, name, sim, **kw):
     return run_trial(req, progress)
 
 
-# -- CDR ------------------------------------------------------------------------------------
-def _rosbags_joint_state(sec, nanosec, frame_id, names, position, velocity, effort):
-    from rosbags.typesys import Stores, get_typestore
-
-    ts = get_typestore(Stores.ROS2_JAZZY)
-    js, header, time = (
-        ts.types[t]
-        for t in (
-            "sensor_msgs/msg/JointState",
-            "std_msgs/msg/Header",
-            "builtin_interfaces/msg/Time",
-        )
-    )
-    msg = js(
-        header=header(stamp=time(sec=sec, nanosec=nanosec), frame_id=frame_id),
-        name=list(names),
-        position=np.array(position, dtype=float),
-        velocity=np.array(velocity, dtype=float),
-        effort=np.array(effort, dtype=float),
-    )
-    return bytes(ts.serialize_cdr(msg, "sensor_msgs/msg/JointState"))
-
-
-@pytest.mark.parametrize(
-    "case",
-    [
-        (0, 0, "", [], [], [], []),
-        (12, 5, "", ["a", "bb"], [], [], [1.0, 2.0]),
-        (1797068226, 999_999_999, "jr3", ["f1_t1", "f2_t6", "xyz"], [0.5], [], [3.0, -1.0, 2.5]),
-        (7, 1, "odd", ["é"], [1.0, 2.0, 3.0], [4.0], []),
-    ],
-)
-def test_joint_state_bytes_equal_an_independent_serializer(case):
-    ours = encode_joint_state(*case)
-    assert ours == _rosbags_joint_state(*case)
-    from rclpy.serialization import deserialize_message
-    from sensor_msgs.msg import JointState
-
-    back = deserialize_message(ours, JointState)
-    assert (back.header.stamp.sec, back.header.stamp.nanosec) == case[:2]
-    assert back.header.frame_id == case[2] and list(back.name) == case[3]
-    assert list(back.position) == case[4] and list(back.effort) == case[6]
-
-
-def _typestore():
-    from rosbags.typesys import Stores, get_typestore
-
-    return get_typestore(Stores.ROS2_JAZZY)
-
-
-@pytest.mark.parametrize("frame_id", ["", "jr3_sensor", "abc"])
-def test_wrench_stamped_bytes_equal_an_independent_serializer(frame_id):
-    from tendon_grasp_ros.bag.cdr import encode_wrench_stamped
-
-    ts = _typestore()
-    T = ts.types
-    msg = T["geometry_msgs/msg/WrenchStamped"](
-        header=T["std_msgs/msg/Header"](
-            stamp=T["builtin_interfaces/msg/Time"](sec=3, nanosec=4), frame_id=frame_id
-        ),
-        wrench=T["geometry_msgs/msg/Wrench"](
-            force=T["geometry_msgs/msg/Vector3"](x=1.0, y=-2.0, z=3.5),
-            torque=T["geometry_msgs/msg/Vector3"](x=0.1, y=0.2, z=-0.3),
-        ),
-    )
-    ours = encode_wrench_stamped(3, 4, frame_id, (1.0, -2.0, 3.5), (0.1, 0.2, -0.3))
-    assert ours == bytes(ts.serialize_cdr(msg, "geometry_msgs/msg/WrenchStamped"))
-
-
-@pytest.mark.parametrize(
-    "dims,data",
-    [([], []), ([("quality_n,volume_n^d,dimension", 3, 3)], [0.5, 2.0, 5.0]),
-     ([("field", 2, 6), ("tendon[a,b,c]", 3, 3)], [1.0, 2.0, 3.0, 4.0, 5.0, 6.0]),
-     ([("x", 0, 0)], [])],
-)  # fmt: skip
-def test_multi_array_bytes_equal_an_independent_serializer(dims, data):
-    from tendon_grasp_ros.bag.cdr import encode_float64_multi_array
-
-    ts = _typestore()
-    T = ts.types
-    msg = T["std_msgs/msg/Float64MultiArray"](
-        layout=T["std_msgs/msg/MultiArrayLayout"](
-            dim=[
-                T["std_msgs/msg/MultiArrayDimension"](label=a, size=b, stride=c)
-                for a, b, c in dims
-            ],
-            data_offset=7,
-        ),
-        data=np.array(data, dtype=float),
-    )
-    ours = encode_float64_multi_array(dims, 7, data)
-    assert ours == bytes(ts.serialize_cdr(msg, "std_msgs/msg/Float64MultiArray"))
-
-
 def test_lockstep_serializes_the_node_messages_readably():
     from rclpy.serialization import deserialize_message
     from std_msgs.msg import Float64MultiArray
@@ -152,58 +51,11 @@ def test_lockstep_serializes_the_node_messages_readably():
     ]
 
 
-# -- the simulated bus ------------------------------------------------------------------------
-def test_sim_bus_talks_to_the_virtual_bus_and_hands_out_copies():
-    with (
-        SimBus(channel="lockstep_bus_test") as a,
-        can.Bus(interface="virtual", channel="lockstep_bus_test") as b,
-    ):
-        frame = can.Message(arbitration_id=0x123, data=[1, 2, 3], is_extended_id=False)
-        assert not a.pending()
-        a.send(frame)
-        frame.data[0] = 99  # the receiver owns its copy
-        got = b.recv(1.0)
-        assert got.arbitration_id == 0x123 and bytes(got.data) == b"\x01\x02\x03"
-        assert got.is_rx and not got.is_extended_id and got.channel == "lockstep_bus_test"
-        b.send(can.Message(arbitration_id=0x7, data=[4]))
-        assert a.pending()
-        assert bytes(a.recv(0.0).data) == b"\x04"
-        assert a.recv(0.0) is None and not a.pending()
-
-
-def test_frame_queue_blocks_only_while_empty():
-    import queue
-    import threading
-
-    from tendon_grasp_ros.hardware.sim.bus import FrameQueue
-
-    q = FrameQueue()
-    with pytest.raises(queue.Empty):
-        q.get(timeout=0.02)
-    with pytest.raises(queue.Empty):
-        q.get_nowait()
-    got = []
-    reader = threading.Thread(target=lambda: got.append(q.get(timeout=5.0)))
-    reader.start()
-    q.put("frame")  # wakes the waiting reader
-    reader.join(5.0)
-    assert got == ["frame"] and q.empty()
-    for k in range(3):
-        q.put(k)
-    assert q.qsize() == 3 and [q.get(), q.get(), q.get()] == [0, 1, 2]
-
-
 # -- rig and drivers without threads --------------------------------------------------------
 def _rig(telemetry_rate_hz):
-    import argparse
+    from tendon_grasp_ros.nodes.sim_rig import RigOptions, build_rig
 
-    from tendon_grasp_ros.nodes.sim_rig import build_rig
-
-    ns = argparse.Namespace(
-        study=None, design=None, grasp="grasp_1", sim_config=None, rig_config="",
-        real_time_factor=1.0, telemetry_rate_hz=telemetry_rate_hz,
-    )  # fmt: skip
-    return build_rig(ns, receive_thread=False)
+    return build_rig(RigOptions(telemetry_rate_hz=telemetry_rate_hz), receive_thread=False)
 
 
 @pytest.mark.parametrize("rate_hz", [100.0, 250.0])
@@ -360,69 +212,3 @@ def test_a_request_refuses_unknown_settings_and_engines(tmp_path):
         TrialRequest(output_dir=str(tmp_path), engine="lockstep", nope=1)
     with pytest.raises(ValueError, match="unknown engine"):
         run_trial(TrialRequest(output_dir=str(tmp_path), engine="warp"))
-
-
-def test_campaign_runs_lockstep_tests_in_parallel_and_resumes(tmp_path):
-    out = tmp_path / "campaign"
-    cmd = [
-        sys.executable, "-m", "tendon_grasp_ros.cli", "campaign", "--out", str(out),
-        "--designs", "naive_2n", "--steps", str(STEPS), "--jobs", "2", "--json",
-        "--phases", *map(str, PHASES),
-    ]  # fmt: skip
-    env = ros_environment()
-    first = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=300)
-    assert first.returncode == 0, first.stderr[-2000:]
-    summary = json.loads((out / "campaign_summary.json").read_text())
-    runs = {Path(r["run"]).name: r for r in summary["runs"]}
-    assert set(runs) == {"naive_2n__grasp_1", "naive_2n__grasp_2"}
-    for r in runs.values():
-        assert r["holds_used"] == STEPS
-        assert 0.6 < r["quality_ratio"] < 0.8  # config/sim.yaml: uniform 0.7, with noise
-    again = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=300)
-    assert again.returncode == 0
-    assert again.stderr.count("already recorded") == 2
-
-
-def test_campaign_stops_cleanly_on_sigterm(tmp_path):
-    import os
-    import signal
-    import time
-
-    out = tmp_path / "campaign"
-    cmd = [
-        sys.executable,
-        "-m",
-        "tendon_grasp_ros.cli",
-        "campaign",
-        "--out",
-        str(out),
-        "--designs",
-        "naive_2n",
-        "--jobs",
-        "2",
-    ]  # fmt: skip  (full plans: minutes, far longer than this test waits)
-    proc = subprocess.Popen(
-        cmd, env=ros_environment(), stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-        text=True, start_new_session=True,
-    )  # fmt: skip
-    bags = [out / "naive_2n__grasp_1", out / "naive_2n__grasp_2"]
-    try:
-        deadline = time.monotonic() + 90.0
-        while not all(
-            any(f.stat().st_size > 50_000 for f in b.glob("*.mcap")) for b in bags if b.exists()
-        ) or not all(b.exists() for b in bags):
-            assert proc.poll() is None, proc.stderr.read()[-2000:]
-            assert time.monotonic() < deadline, "the tests did not start recording"
-            time.sleep(0.2)
-        proc.send_signal(signal.SIGTERM)
-        _, err = proc.communicate(timeout=60)
-    finally:
-        if proc.poll() is None:
-            os.killpg(proc.pid, signal.SIGKILL)
-            proc.wait()
-    assert proc.returncode == 130, err[-2000:]
-    assert "finished tests are kept" in err
-    for b in bags:
-        bag = read_bag(b)
-        assert not bag.truncated and bag.count("/tendons/setpoint") > 0  # closed by its worker
-        assert not (b / "result.json").exists()

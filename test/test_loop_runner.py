@@ -14,10 +14,10 @@ from tendon_grasp_ros.control import (
     FixedRateLoop,
     MonotonicClock,
     SimLoopClock,
-    loop_clock_for,
+    loop_clock_of,
     sim_loop_clock,
 )
-from tendon_grasp_ros.hardware import DriverError, load_rig_config
+from tendon_grasp_ros.hardware import load_rig_config, make_motor_array
 from tendon_grasp_ros.hardware.sim import SimClock, SimRig, load_sim_config
 from tendon_grasp_ros.hardware.sim.demo import demo_fingers
 
@@ -158,16 +158,20 @@ def test_bad_rate_and_double_start() -> None:
         loop.start()
 
 
-def test_loop_clock_by_driver_kind() -> None:
+def test_a_loop_keeps_the_time_of_the_driver_it_serves() -> None:
     cfg = replace(load_rig_config(), sim_bus_channel=f"test_loop_{uuid.uuid4().hex}")
-    assert isinstance(loop_clock_for("can", cfg), MonotonicClock)
-    assert abs(loop_clock_for("pci", cfg).epoch_offset_s + time.monotonic() - time.time()) < 1
-    with pytest.raises(ValueError, match="unknown driver kind 'usb'"):
-        loop_clock_for("usb", cfg)
-    with pytest.raises(DriverError, match="no simulated rig"):
-        loop_clock_for("sim", cfg)
+    wall = loop_clock_of(time.monotonic)
+    assert isinstance(wall, MonotonicClock)
+    assert abs(wall.epoch_offset_s + time.monotonic() - time.time()) < 1
+    with pytest.raises(ValueError, match="time source"):
+        loop_clock_of(time.time)  # not a time base a driver stamps with
     with SimRig(load_sim_config(), cfg, demo_fingers(), LOG) as rig:
-        clock = loop_clock_for("sim", cfg)
-        assert clock is sim_loop_clock(rig.clock)  # one epoch for every node of the rig
-        rig.step(5)
-        assert clock.now_s() == pytest.approx(0.005)
+        array = make_motor_array("sim", cfg, LOG, watchdog=False, receive_thread=False)
+        try:
+            clock = loop_clock_of(array.clock)
+            assert clock is sim_loop_clock(rig.clock)  # one epoch for every node of the rig
+            assert loop_clock_of(rig.jr3.clock) is clock
+            rig.step(5)
+            assert clock.now_s() == pytest.approx(0.005) == array.clock()
+        finally:
+            array.close()

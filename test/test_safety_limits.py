@@ -14,11 +14,11 @@ import numpy as np
 import pytest
 from test_tension_control_sim import SimBench
 
+from tendon_grasp_ros.common.config_loader import load_yaml_mapping
 from tendon_grasp_ros.common.log_throttle import ThrottledLogger
 from tendon_grasp_ros.control import MotorModel, PiConfig, PiController
 from tendon_grasp_ros.control.pi import PiConfigError
 from tendon_grasp_ros.hardware import ConfigError, config_dir, load_rig_config
-from tendon_grasp_ros.hardware.config_fields import load_yaml_mapping
 from tendon_grasp_ros.hardware.rig_config import (
     PHYSICAL_MAX_CURRENT_A,
     PHYSICAL_MAX_TENSION_N,

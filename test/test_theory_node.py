@@ -17,7 +17,8 @@ from std_srvs.srv import Trigger  # noqa: E402
 from visualization_msgs.msg import Marker, MarkerArray  # noqa: E402
 
 from tendon_grasp_ros.nodes.msg_convert import multiarray_to_array  # noqa: E402
-from tendon_grasp_ros.nodes.theory_node import LATCHED, TheoryNode  # noqa: E402
+from tendon_grasp_ros.nodes.ros_common import LATCHED_QOS  # noqa: E402
+from tendon_grasp_ros.nodes.theory_node import TheoryNode  # noqa: E402
 
 TIMEOUT_S = 20.0
 
@@ -46,7 +47,7 @@ def latest(probe, msg_type, topics):
     got = {}
     for topic in topics:
         probe.create_subscription(
-            msg_type, topic, lambda m, t=topic: got.__setitem__(t, m), LATCHED
+            msg_type, topic, lambda m, t=topic: got.__setitem__(t, m), LATCHED_QOS
         )
     return got
 

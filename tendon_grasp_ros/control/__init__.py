@@ -5,8 +5,9 @@
   anti-windup (back calculation or conditional integration), a per-tendon tension ceiling
   and a pretension floor; a pure ``step(setpoints_n, measured_n, dt_s)``.
 * :class:`FixedRateLoop` (with :class:`LoopTiming`): a callback at a fixed rate on its own
-  thread, against absolute deadlines, skipping and counting missed periods.
-* Loop clocks: :class:`MonotonicClock`, :class:`SimLoopClock` and :func:`loop_clock_for`,
+  thread, against absolute deadlines, skipping and counting missed periods;
+  :class:`SteppedLoop`, the same loop stepped by its caller (the lockstep engine).
+* Loop clocks: :class:`MonotonicClock`, :class:`SimLoopClock` and :func:`loop_clock_of`,
   so the simulated clock drives the same loop in simulation.
 * :class:`TensionLoop` (with :class:`TensionSample`): the controller on a motor array, with
   enable, emergency stop, fault latch and the set-point timeout.
@@ -18,10 +19,10 @@ from tendon_grasp_ros.control.clocks import (
     LoopClock,
     MonotonicClock,
     SimLoopClock,
-    loop_clock_for,
+    loop_clock_of,
     sim_loop_clock,
 )
-from tendon_grasp_ros.control.loop import FixedRateLoop, LoopTiming, TimingStats
+from tendon_grasp_ros.control.loop import FixedRateLoop, LoopTiming, SteppedLoop, TimingStats
 from tendon_grasp_ros.control.pi import (
     ANTIWINDUP_MODES,
     MotorModel,
@@ -42,9 +43,10 @@ __all__ = [
     "PiController",
     "PiOutput",
     "SimLoopClock",
+    "SteppedLoop",
     "TensionLoop",
     "TensionSample",
     "TimingStats",
-    "loop_clock_for",
+    "loop_clock_of",
     "sim_loop_clock",
 ]

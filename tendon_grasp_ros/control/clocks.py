@@ -3,8 +3,9 @@
 A loop clock gives ``now_s()`` on the time base of the drivers (``time.monotonic`` on the
 rig, the :class:`~tendon_grasp_ros.hardware.sim.clock.SimClock` in simulation), sleeps until
 an absolute time on that base, and knows ``epoch_offset_s``: the constant that turns its
-time into seconds since the Unix epoch, for message stamps and ``/clock``. Clocks are chosen
-by driver kind from a table, like the drivers themselves.
+time into seconds since the Unix epoch, for message stamps and ``/clock``. A loop takes the
+clock of the driver it serves (:func:`loop_clock_of`), so its ticks and the driver's stamps
+share one time base.
 """
 
 from __future__ import annotations
@@ -16,9 +17,7 @@ import weakref
 from collections.abc import Callable
 from typing import Protocol
 
-from tendon_grasp_ros.hardware.rig_config import RigConfig
 from tendon_grasp_ros.hardware.sim.clock import SimClock
-from tendon_grasp_ros.hardware.sim.registry import running_rig
 
 #: Longest single wall-clock wait (s) while sleeping on the simulated clock, so that a stop
 #: request or a stalled simulation is noticed.
@@ -110,31 +109,18 @@ def sim_loop_clock(clock: SimClock) -> SimLoopClock:
         return _sim_clocks[clock]
 
 
-def _wall(config: RigConfig, spin_margin_s: float) -> LoopClock:
-    return MonotonicClock(spin_margin_s)
-
-
-def _sim(config: RigConfig, spin_margin_s: float) -> LoopClock:
-    return sim_loop_clock(running_rig(config.sim_bus_channel).clock)
-
-
-#: Loop clock by driver kind (motor array "can"/"sim", JR3 "pci"/"sim").
-LOOP_CLOCKS: dict[str, Callable[[RigConfig, float], LoopClock]] = {
-    "can": _wall,
-    "pci": _wall,
-    "sim": _sim,
-}
-
-
-def loop_clock_for(kind: str, config: RigConfig, spin_margin_s: float = 0.0) -> LoopClock:
-    """The time base of the drivers of ``kind``; ValueError naming the known kinds.
+def loop_clock_of(time_source: Callable[[], float], spin_margin_s: float = 0.0) -> LoopClock:
+    """The loop clock on the time base of a driver, given the driver's own time source (its
+    ``clock``: ``time.monotonic`` on the rig, the rig's :class:`SimClock` in simulation).
 
     ``spin_margin_s`` applies to the wall clock (see :class:`MonotonicClock`); the simulated
-    clock is advanced by the rig and needs none.
+    clock is advanced by the rig and needs none. ValueError for any other time source.
     """
-    try:
-        return LOOP_CLOCKS[kind](config, spin_margin_s)
-    except KeyError:
-        raise ValueError(
-            f"unknown driver kind '{kind}'; choose one of {sorted(LOOP_CLOCKS)}"
-        ) from None
+    if isinstance(time_source, SimClock):
+        return sim_loop_clock(time_source)
+    if time_source is time.monotonic:
+        return MonotonicClock(spin_margin_s)
+    raise ValueError(
+        f"no loop clock for the time source {time_source!r}: a driver keeps time with "
+        "time.monotonic or a simulated rig's SimClock"
+    )

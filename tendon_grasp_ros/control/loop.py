@@ -176,3 +176,44 @@ class FixedRateLoop:
 
     def __exit__(self, *exc: object) -> None:
         self.stop()
+
+
+class SteppedLoop:
+    """The same loop, stepped by its caller (a lockstep simulation) instead of a thread.
+
+    Takes :class:`FixedRateLoop`'s arguments; :meth:`start` and :meth:`stop` do nothing, and
+    each :meth:`step` is one iteration at the caller's time, timed as the thread would time
+    it, so a node's diagnostics and achieved rate read the same on both.
+    """
+
+    def __init__(
+        self,
+        callback: Callable[[float, float], None],
+        rate_hz: float,
+        clock: LoopClock | None = None,
+        name: str = "stepped-loop",
+        logger: logging.Logger | None = None,
+    ) -> None:
+        if not rate_hz > 0 or not math.isfinite(rate_hz):
+            raise ValueError(f"loop rate must be a finite number > 0 Hz, got {rate_hz}")
+        self.callback = callback
+        self.period_s = 1.0 / rate_hz
+        self.clock = clock or MonotonicClock()
+        self.name = name
+        self.timing = TimingStats(self.period_s)
+        self._last: float | None = None
+
+    running = False
+
+    def start(self) -> None:
+        """Nothing to start: the caller steps the loop."""
+
+    def stop(self) -> None:
+        """Nothing to stop."""
+
+    def step(self, now_s: float) -> None:
+        """One iteration at ``now_s`` on the loop's clock (errors propagate to the caller)."""
+        last, self._last = self._last, now_s
+        dt = 0.0 if last is None else now_s - last
+        self.callback(now_s, dt)
+        self.timing.record(None if last is None else dt, self.clock.now_s() - now_s, 0)

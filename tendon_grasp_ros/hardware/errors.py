@@ -3,7 +3,8 @@
 Every driver failure is a :class:`DriverError`; errors raised by python-can or the operating
 system are always chained (``raise DriverIOError(...) from err``) so the cause stays visible.
 Configuration mistakes are :class:`ConfigError`, a ``ValueError`` naming file, key and fix:
-the package's one configuration error (:mod:`tendon_grasp_ros.common.config_loader`), re-exported.
+the package's one configuration error (:mod:`tendon_grasp_ros.common.config_loader`),
+re-exported so a driver's caller catches every hardware-layer error from here.
 """
 
 from __future__ import annotations

@@ -22,7 +22,7 @@ def _can_array(config: RigConfig, logger: logging.Logger, **kw: Any) -> MotorArr
 
 def _sim_array(config: RigConfig, logger: logging.Logger, **kw: Any) -> MotorArray:
     rig = running_rig(config.sim_bus_channel)
-    kw.setdefault("clock", rig.clock.now_s)
+    kw.setdefault("clock", rig.clock)
     return MotorArray(config, logger, bus=SimBus(channel=rig.bus_channel), **kw)
 
 

@@ -6,7 +6,7 @@ import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from tendon_grasp_ros.hardware.config_fields import Section, load_yaml_mapping
+from tendon_grasp_ros.common.config_loader import Section, load_yaml_mapping
 from tendon_grasp_ros.hardware.errors import ConfigError
 from tendon_grasp_ros.hardware.paths import config_file
 

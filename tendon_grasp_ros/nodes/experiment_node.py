@@ -16,14 +16,11 @@ status 0 only when the result is valid. An abort prints ``ABORT {"reasons": [...
 from __future__ import annotations
 
 import json
-import sys
 import time
 
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import WrenchStamped
 from rclpy.clock import Clock, ClockType
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rclpy.serialization import serialize_message
@@ -437,6 +434,11 @@ class ExperimentNode(Node):
                 )
             self._finish()
 
+    def destroy_node(self) -> None:
+        if self.finished is None:
+            self.session.recorder.close()  # an interrupted trial keeps a complete bag
+        super().destroy_node()
+
     def _finish(self) -> None:
         self.finished = self.session.finish(self.seq.summary())
         for sub in self.subs:  # nothing more to record: the node idles
@@ -474,31 +476,17 @@ def _json_state(data: bytes) -> dict | None:
 
 
 def main(args: list[str] | None = None) -> None:
-    rc.init_ros(args)
-    node = None
-    status = 0
-    try:
-        node = ExperimentNode()
-        executor = rc.make_executor()
-        executor.add_node(node)
-        while rclpy.ok():
-            executor.spin_once(timeout_sec=0.1)
-            if node.finished is not None and node.opts["exit_when_done"]:
-                status = 0 if node.finished["valid"] else 1
-                break
-    except (KeyboardInterrupt, ExternalShutdownException):
-        status = 130
-    except (ValueError, FileNotFoundError) as err:
-        print(f"experiment_node: error: {err}", file=sys.stderr)
-        status = 2
-    finally:
-        if node is not None:
-            if node.finished is None:
-                node.session.recorder.close()  # an interrupted trial keeps a complete bag
-            node.destroy_node()
-        rclpy.try_shutdown()
-    if status:
-        raise SystemExit(status)
+    """Run the experiment node; with ``exit_when_done`` the process ends after the trial,
+    status 0 if its result is valid and 1 if not (130 when interrupted, 2 on a refused
+    configuration)."""
+    rc.spin_node(
+        ExperimentNode,
+        args,
+        until=lambda node: node.finished is not None and node.opts["exit_when_done"],
+        exit_status=lambda node: 0 if node.finished is None or node.finished["valid"] else 1,
+        run_errors=(ValueError, FileNotFoundError),
+        interrupted_status=130,
+    )
 
 
 if __name__ == "__main__":

@@ -20,7 +20,7 @@ from rclpy.node import Node
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
-from tendon_grasp_ros.control import FixedRateLoop, loop_clock_for
+from tendon_grasp_ros.control import FixedRateLoop, loop_clock_of
 from tendon_grasp_ros.hardware import DriverError, Wrench, make_jr3
 from tendon_grasp_ros.nodes import ros_common as rc
 from tendon_grasp_ros.nodes.ros_common import Param
@@ -41,20 +41,21 @@ PARAMS = (
         "tendon_rig",
         "identity of this rig, shared by its nodes (sim_rig sets a unique one)",
     ),
-    Param("lockstep", False, "the caller steps the loop (lockstep simulation): no thread"),
 )
 
 
 class Jr3Node(Node):
     """Streams the JR3 from a fixed-rate loop of its own, off the executor."""
 
-    def __init__(self, **kwargs) -> None:
+    def __init__(self, *, loop_class: type = FixedRateLoop, **kwargs) -> None:
+        """``loop_class``: the loop runner (a :class:`~tendon_grasp_ros.control.SteppedLoop`
+        when a lockstep engine steps the node)."""
         super().__init__("jr3_node", **kwargs)
         p = self.p = rc.declare(self, PARAMS)
         cfg = rc.rig_config(p["rig_config"])
         self.jr3 = make_jr3(p["driver"], cfg, rc.std_logger(self))
         self.jr3.filter_stage = p["filter_stage"]
-        self.clock = loop_clock_for(p["driver"], cfg)
+        self.clock = loop_clock_of(self.jr3.clock)
         self.lock = threading.Lock()
         self.counts = dict(published=0, saturated=0, near_saturation=0, repeated=0)
         self.last_stamp_s = float("-inf")
@@ -67,15 +68,10 @@ class Jr3Node(Node):
         self.create_service(Trigger, "~/bias", self.on_bias)
         self.create_timer(p["diagnostics_period_s"], self.publish_diagnostics)
         self.add_on_set_parameters_callback(self._on_params)
-        self.runner = FixedRateLoop(
+        self.runner = loop_class(
             self._tick, p["publish_rate_hz"], self.clock, "jr3-loop", rc.std_logger(self)
         )
-        if not p["lockstep"]:
-            self.runner.start()
-
-    def step(self, now_s: float, dt_s: float) -> None:
-        """One period stepped by the caller (``lockstep``)."""
-        self._tick(now_s, dt_s)
+        self.runner.start()
 
     def _tick(self, now_s: float, dt_s: float) -> None:
         if not self.context.ok():  # shutting down: the loop stops next

@@ -20,7 +20,6 @@ Nothing goes out over DDS: to watch a trial with ``ros2 topic``, run it with the
 
 from __future__ import annotations
 
-import argparse
 import contextlib
 import dataclasses
 import json
@@ -47,6 +46,7 @@ from tendon_grasp_ros.bag.cdr import (
     encode_wrench_stamped,
 )
 from tendon_grasp_ros.common.ros_env import ros_environment
+from tendon_grasp_ros.control import SteppedLoop
 from tendon_grasp_ros.design.study import evaluate_design
 from tendon_grasp_ros.experiment.request import TrialFailed, TrialRequest
 from tendon_grasp_ros.experiment.session import TrialSession
@@ -60,7 +60,7 @@ from tendon_grasp_ros.nodes.experiment_node import (
     tick_messages,
 )
 from tendon_grasp_ros.nodes.jr3_node import Jr3Node
-from tendon_grasp_ros.nodes.sim_rig import build_rig
+from tendon_grasp_ros.nodes.sim_rig import RigOptions, build_rig
 from tendon_grasp_ros.nodes.tension_controller import TensionControllerNode
 from tendon_grasp_ros.nodes.theory_node import FRAME_ID, MARKER_SCALE_M_PER_N, prediction_messages
 
@@ -136,16 +136,14 @@ class LockstepTrial:
 
     def __init__(self, req: TrialRequest) -> None:
         settings = dataclasses.replace(req.settings(), extra={"engine": "lockstep"})
-        ns = argparse.Namespace(
+        opts = RigOptions(
             study=req.study or None,
             design=req.design or None,
             grasp=req.grasp,
             sim_config=req.sim_config or None,
-            rig_config="",
-            real_time_factor=1.0,
             telemetry_rate_hz=req.telemetry_rate_hz,
         )
-        self.rig, names = build_rig(ns, receive_thread=False)
+        self.rig, names = build_rig(opts, receive_thread=False)
         self.session = None
         self.nodes: list = []
         try:
@@ -160,25 +158,27 @@ class LockstepTrial:
                 )
             common = [
                 Parameter("driver", value="sim"),
-                Parameter("lockstep", value=True),
                 Parameter("rig_id", value=req.rig_id or LOCKSTEP_RIG_ID),
             ]
             taps = set(self.topics)
             ctrl_cls = _tapped(TensionControllerNode, taps, self._record)
             jr3_cls = _tapped(Jr3Node, taps, self._record)
             self.ctrl = ctrl_cls(
+                loop_class=SteppedLoop,
+                driver_options=dict(receive_thread=False, watchdog=False),
                 parameter_overrides=[
                     *common,
                     Parameter("tendon_names", value=names),
                     Parameter("motor_channels", value=list(self.rig.channels)),
-                ]
+                ],
             )
             self.nodes.append(self.ctrl)
             self.jr3 = jr3_cls(
+                loop_class=SteppedLoop,
                 parameter_overrides=[
                     *common,
                     Parameter("publish_rate_hz", value=float(req.jr3_rate_hz)),
-                ]
+                ],
             )
             self.nodes.append(self.jr3)
         except BaseException:
@@ -266,7 +266,6 @@ class LockstepTrial:
             if k > limit:
                 raise TrialFailed("no telemetry from the simulated drivers")
         ctrl.publish_status()
-        ctrl_dt, jr3_dt = per_ctrl * dt, per_jr3 * dt
         epoch = self.clock.epoch_offset_s
         seq.start(epoch + rig.clock.now_s())
         while True:
@@ -296,9 +295,10 @@ class LockstepTrial:
                 if out.finished:
                     break
             if k % per_ctrl == 0:
-                ctrl.step(now, ctrl_dt)
+                ctrl.array.poll()  # the telemetry waiting on the bus, then the tick
+                ctrl.runner.step(now)
             if k % per_jr3 == 0:
-                jr3.step(now, jr3_dt)
+                jr3.runner.step(now)
             if k % per_beat == 0:
                 ctrl.array.check()
             if k and k % per_diag == 0:

@@ -11,12 +11,9 @@ stderr and exit status 2. A truncated bag is replayed up to its cut, with a warn
 from __future__ import annotations
 
 import importlib
-import sys
 import threading
 import time
 
-import rclpy
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
@@ -59,6 +56,8 @@ class BagReplay(Node):
         self.declare_parameter("topics", [""])
         self.declare_parameter("exit_when_done", True)
         self.declare_parameter("wait_for_subscribers_s", 0.0)
+        self.exit_when_done = bool(self.get_parameter("exit_when_done").value)
+        self.done = threading.Event()
         path = self.get_parameter("bag").value
         if not path:
             raise ValueError("parameter 'bag' is empty: give a bag directory or .mcap file")
@@ -84,13 +83,16 @@ class BagReplay(Node):
             for t in used
         }
         self.loop = bool(self.get_parameter("loop").value)
-        self.done = threading.Event()
         self.sent = 0
         self.get_logger().info(
             f"replaying {len(self.items)} messages on {len(used)} topics from {path}"
         )
         self.thread = threading.Thread(target=self._run, name="replay", daemon=True)
         self.thread.start()
+
+    def destroy_node(self) -> None:
+        self.done.set()  # the replay thread stops at its next message
+        super().destroy_node()
 
     def _run(self) -> None:
         deadline = time.monotonic() + float(self.get_parameter("wait_for_subscribers_s").value)
@@ -113,23 +115,14 @@ class BagReplay(Node):
 
 
 def main(args: list[str] | None = None) -> None:
-    rc.init_ros(args)
-    node = None
-    try:
-        node = BagReplay()
-        exit_when_done = bool(node.get_parameter("exit_when_done").value)
-        while rclpy.ok() and not (exit_when_done and node.done.is_set()):
-            rclpy.spin_once(node, timeout_sec=0.1)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except (ValueError, OSError) as err:
-        print(f"replay_node: error: {err}", file=sys.stderr)
-        raise SystemExit(2) from None
-    finally:
-        if node is not None:
-            node.done.set()
-            node.destroy_node()
-        rclpy.try_shutdown()
+    """Replay a bag; an empty or unreadable bag ends it with ``replay_node: error:`` and
+    status 2."""
+    rc.spin_node(
+        BagReplay,
+        args,
+        until=lambda node: node.exit_when_done and node.done.is_set(),
+        run_errors=(ValueError, OSError),
+    )
 
 
 if __name__ == "__main__":

@@ -240,22 +240,37 @@ def init_ros(args: Sequence[str] | None = None) -> None:
 SPIN_WAKE_S = 0.2
 
 
-def spin(executor) -> None:
-    """Spin ``executor`` until shutdown, waking every :data:`SPIN_WAKE_S` for signals."""
+def spin(executor, until=None) -> None:
+    """Spin ``executor`` until shutdown (or ``until()`` is true), waking every
+    :data:`SPIN_WAKE_S` for signals."""
     import rclpy
 
-    while rclpy.ok(context=executor.context):
+    while rclpy.ok(context=executor.context) and not (until is not None and until()):
         executor.spin_once(timeout_sec=SPIN_WAKE_S)
 
 
-def spin_node(factory, args: Sequence[str] | None = None) -> None:
-    """The Jazzy ``main``: init, spin the node ``factory()`` makes, clean up on any exit.
+def spin_node(
+    factory,
+    args: Sequence[str] | None = None,
+    *,
+    until=None,
+    exit_status=None,
+    run_errors: tuple[type[Exception], ...] = (),
+    interrupted_status: int = 0,
+) -> None:
+    """The Jazzy ``main`` of every node: init, spin the node ``factory()`` makes, clean up on
+    any exit (``destroy_node`` leaves what the node drives safe: motors at zero, a bag
+    complete).
 
     A node that refuses its configuration (a parameter beyond its range or the rig's
     limits, a bad rig.yaml) ends the process with status 2 and the one-line reason on
     stderr, not a traceback. Every ``--params-file`` of the arguments is checked first
     (:mod:`tendon_grasp_ros.nodes.params_check`), so a bad file is named with the parameter
     before rclpy parses it.
+
+    ``until(node)``: stop spinning once true; ``exit_status(node)``: the process's status
+    then; ``run_errors``: errors of the node's own work that end it with ``<name>: error:``
+    and status 2; ``interrupted_status``: the status after Ctrl-C or SIGTERM.
     """
     import sys
 
@@ -273,11 +288,16 @@ def spin_node(factory, args: Sequence[str] | None = None) -> None:
         node = factory()
         executor = make_executor()
         executor.add_node(node)
-        spin(executor)
+        spin(executor, None if until is None else (lambda: until(node)))
+        if exit_status is not None:
+            status = exit_status(node)
     except (KeyboardInterrupt, ExternalShutdownException):
-        pass
+        status = interrupted_status
     except startup_errors() as err:
         status = refuse_start(name, err)
+    except run_errors as err:
+        print(f"{name}: error: {err}", file=sys.stderr)
+        status = 2
     finally:
         if node is not None:
             node.destroy_node()

@@ -20,7 +20,7 @@ import argparse
 import logging
 import math
 import sys
-from dataclasses import replace
+from dataclasses import dataclass, replace
 
 import rclpy
 from rclpy.executors import ExternalShutdownException
@@ -48,7 +48,21 @@ MAX_CLOCK_RATE_HZ = 1000.0
 TELEMETRY_WAIT_S = 10.0  # wall bound on the first telemetry
 
 
-def parse_args(argv: list[str]) -> argparse.Namespace:
+@dataclass(frozen=True)
+class RigOptions:
+    """What the simulated rig is built from (``sim_rig``'s options; the lockstep engine's
+    request). Empty or None: the package's default file or the study's own choice."""
+
+    study: str | None = None
+    grasp: str = "grasp_1"
+    design: str | None = None
+    sim_config: str | None = None
+    rig_config: str = ""
+    real_time_factor: float = 1.0
+    telemetry_rate_hz: float = 0.0  # 0: the sim config's
+
+
+def parse_args(argv: list[str]) -> RigOptions:
     ap = argparse.ArgumentParser(prog="sim_rig", description=__doc__.split("\n\n")[0])
     ap.add_argument("--study", help="study YAML (default: the package's config/study.yaml)")
     ap.add_argument("--grasp", default="grasp_1", help="grasp of the study (default grasp_1)")
@@ -70,23 +84,19 @@ def parse_args(argv: list[str]) -> argparse.Namespace:
     ns = ap.parse_args(argv)
     if not (ns.real_time_factor > 0 and math.isfinite(ns.real_time_factor)):
         ap.error(f"--real-time-factor must be a finite number > 0, got {ns.real_time_factor}")
-    return ns
+    return RigOptions(**vars(ns))
 
 
 STALE_TELEMETRY_S = 0.05  # tension_controller's default, at real time
 
 
-def rig_timeout_s(ns: argparse.Namespace) -> float:
+def rig_timeout_s(ns: RigOptions) -> float:
     """The motor-array watchdog's telemetry timeout of the rig config (s)."""
     return rc.rig_config(ns.rig_config).motor.telemetry_timeout_s
 
 
-def build_rig(ns: argparse.Namespace, *, receive_thread: bool = True) -> tuple[SimRig, list[str]]:
-    """The simulated rig of the study grasp and design, and its tendon names.
-
-    ``ns`` carries ``study``, ``design``, ``grasp``, ``sim_config``, ``rig_config``,
-    ``real_time_factor`` and ``telemetry_rate_hz`` (0: the sim config's).
-    """
+def build_rig(ns: RigOptions, *, receive_thread: bool = True) -> tuple[SimRig, list[str]]:
+    """The simulated rig of the study grasp and design, and its tendon names."""
     study = load_study(ns.study, ns.design)
     fingers = sim_fingers(study, ns.grasp)
     names = [n for f in fingers for n in f.tendon_names]

@@ -22,8 +22,13 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Empty, Float64MultiArray, String
 from std_srvs.srv import SetBool, Trigger
 
-from tendon_grasp_ros.control import FixedRateLoop, PiConfig, PiController, TensionLoop
-from tendon_grasp_ros.control import loop_clock_for as clock_for
+from tendon_grasp_ros.control import (
+    FixedRateLoop,
+    PiConfig,
+    PiController,
+    TensionLoop,
+    loop_clock_of,
+)
 from tendon_grasp_ros.hardware import DriverError, make_motor_array
 from tendon_grasp_ros.hardware.rig_config import PHYSICAL_MAX_CURRENT_A as MAX_A
 from tendon_grasp_ros.nodes import ros_common as rc
@@ -77,8 +82,6 @@ PARAMS = (
           " node checks it (sim_rig sets a unique one)"),
     Param("exclusive_setpoints", True, "refuse set-points while more than one node publishes"
           " /tendons/setpoint (they fall back to the pretension)"),
-    Param("lockstep", False, "the caller steps the loop (lockstep simulation): no loop,"
-          " receive or watchdog thread"),
 )
 # fmt: on
 
@@ -86,7 +89,16 @@ PARAMS = (
 class TensionControllerNode(Node):
     """PI tension control of every tendon; the loop runs on its own thread."""
 
-    def __init__(self, **kwargs) -> None:
+    def __init__(
+        self,
+        *,
+        loop_class: type = FixedRateLoop,
+        driver_options: dict | None = None,
+        **kwargs,
+    ) -> None:
+        """``loop_class``: the loop runner (a :class:`~tendon_grasp_ros.control.SteppedLoop`
+        when a lockstep engine steps the node); ``driver_options``: for the motor array (the
+        lockstep engine runs it without receive and watchdog threads, and polls it)."""
         super().__init__("tension_controller", **kwargs)
         p = self.p = rc.declare(self, PARAMS)
         names = [n for n in p["tendon_names"] if n]
@@ -98,8 +110,9 @@ class TensionControllerNode(Node):
             )
         # checked against the rig's absolute limits before any motor is touched
         pi_config = PiConfig.from_flat(p, limits=cfg.limits)
-        threads = {} if not p["lockstep"] else dict(receive_thread=False, watchdog=False)
-        self.array = make_motor_array(p["driver"], cfg, rc.std_logger(self), **threads)
+        self.array = make_motor_array(
+            p["driver"], cfg, rc.std_logger(self), **(driver_options or {})
+        )
         self.names = self.array.tendon_names
         ctrl = PiController(len(self.names), pi_config)
         self.loop = TensionLoop(
@@ -109,7 +122,7 @@ class TensionControllerNode(Node):
             setpoint_timeout_s=p["setpoint_timeout_s"],
             logger=rc.std_logger(self),
         )
-        self.clock = clock_for(p["driver"], cfg, p["spin_margin_s"])
+        self.clock = loop_clock_of(self.array.clock, p["spin_margin_s"])
         self.last_stamp_s = -np.inf
         self.pub_t = self.create_publisher(JointState, "/tendons/tension", rc.STREAM_QOS)
         self.pub_cmd = self.create_publisher(JointState, "/tendons/motor_command", rc.STREAM_QOS)
@@ -136,11 +149,10 @@ class TensionControllerNode(Node):
         )
         self.create_timer(p["diagnostics_period_s"], self.publish_diagnostics)
         self.add_on_set_parameters_callback(self._on_params)
-        self.runner = FixedRateLoop(
+        self.runner = loop_class(
             self._tick, p["rate_hz"], self.clock, "tension-loop", rc.std_logger(self)
         )
-        if not p["lockstep"]:
-            self.runner.start()
+        self.runner.start()
         self.get_logger().info(
             f"controlling {len(self.names)} tendons at {p['rate_hz']} Hz "
             f"({p['driver']} driver); disabled until ~/enable"
@@ -182,12 +194,6 @@ class TensionControllerNode(Node):
             st = self.status()
             self._status_key = (st["enabled"], st["fault"])
             self.pub_status.publish(String(data=json.dumps(st)))
-
-    def step(self, now_s: float, dt_s: float) -> None:
-        """One control period stepped by the caller (``lockstep``): take the telemetry
-        waiting on the bus, then run the loop's tick."""
-        self.array.poll()
-        self._tick(now_s, dt_s)
 
     def _check_setpoint_publishers(self) -> None:
         """More than one node publishing set-points is a second experiment (or a second

@@ -20,7 +20,6 @@ import json
 
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
 from visualization_msgs.msg import MarkerArray
@@ -31,9 +30,6 @@ from tendon_grasp_ros.hardware.sim.fingers import finger_tendon_names
 from tendon_grasp_ros.nodes import ros_common as rc
 from tendon_grasp_ros.nodes.msg_convert import array_to_multiarray, triangle_marker
 
-LATCHED = QoSProfile(
-    depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL
-)
 WRENCH_LABEL = "wrench[fx,fy,fz,tx/L,ty/L,tz/L]"
 VERTEX_LABELS = ["vertex", WRENCH_LABEL]
 FRAME_ID = "jr3_sensor"  # default frame of the marker
@@ -61,7 +57,7 @@ class TheoryNode(Node):
 
     def _pub(self, msg_type, topic: str):
         if topic not in self._pubs:
-            self._pubs[topic] = self.create_publisher(msg_type, topic, LATCHED)
+            self._pubs[topic] = self.create_publisher(msg_type, topic, rc.LATCHED_QOS)
         return self._pubs[topic]
 
     def publish_predictions(self) -> tuple[bool, str]:

@@ -23,6 +23,10 @@ class SimClock:
         """Current simulated time (s). Reading one float needs no lock; only the owner writes."""
         return self._now_s
 
+    def __call__(self) -> float:
+        """:meth:`now_s`: the clock is a driver's time source, as ``time.monotonic`` is."""
+        return self._now_s
+
     def advance(self, dt_s: float) -> float:
         """Advance by ``dt_s`` (s, > 0) and wake waiters; returns the new time."""
         if not dt_s > 0:

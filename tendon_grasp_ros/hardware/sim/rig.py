@@ -98,7 +98,9 @@ class SimRig:
             joint_efficiencies(f.R, fr.model, eff, fr.base_pulleys) for f in self.fingers
         ]
         self.W = wrench_map(self.fingers, self.efficiencies)
-        self.jr3 = SimJr3(sim_config.jr3, self.dt_s, np.random.default_rng(seeds[1]))
+        self.jr3 = SimJr3(
+            sim_config.jr3, self.dt_s, np.random.default_rng(seeds[1]), clock=self.clock
+        )
         self.faults = FaultInjector(self.tendon_names)
         self.protocol = RigProtocol(rig_config.dbc_path)
         self.firmware = SimFirmware(

@@ -8,7 +8,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from tendon_grasp_ros.hardware.config_fields import Section, load_yaml_mapping
+from tendon_grasp_ros.common.config_loader import Section, load_yaml_mapping
 from tendon_grasp_ros.hardware.paths import config_file
 
 SIM_FILE = "sim.yaml"

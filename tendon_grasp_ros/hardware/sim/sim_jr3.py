@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import threading
+from collections.abc import Callable
 
 import numpy as np
 
@@ -21,8 +22,16 @@ class SimJr3(Jr3):
     that each stage sees its input one physics step late.
     """
 
-    def __init__(self, params: Jr3SimParams, dt_s: float, rng: np.random.Generator) -> None:
+    def __init__(
+        self,
+        params: Jr3SimParams,
+        dt_s: float,
+        rng: np.random.Generator,
+        clock: Callable[[], float] | None = None,
+    ) -> None:
         super().__init__(params.filter_stage, params.near_saturation_fraction)
+        #: the time source of the stamps (the rig's SimClock)
+        self.clock = clock
         self.params = params
         self.rng = rng
         self._fs = np.array([*params.force_full_scale_n, *params.torque_full_scale_nm])

@@ -1,0 +1,77 @@
+"""`tendon-grasp campaign`: lockstep tests in parallel, resumed, and stopped cleanly."""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+from trial_config import PHASES, STEPS
+
+from tendon_grasp_ros.bag.reader import read_bag
+from tendon_grasp_ros.common.ros_env import ros_environment
+
+
+def test_campaign_runs_lockstep_tests_in_parallel_and_resumes(tmp_path):
+    out = tmp_path / "campaign"
+    cmd = [
+        sys.executable, "-m", "tendon_grasp_ros.cli", "campaign", "--out", str(out),
+        "--designs", "naive_2n", "--steps", str(STEPS), "--jobs", "2", "--json",
+        "--phases", *map(str, PHASES),
+    ]  # fmt: skip
+    env = ros_environment()
+    first = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=300)
+    assert first.returncode == 0, first.stderr[-2000:]
+    summary = json.loads((out / "campaign_summary.json").read_text())
+    runs = {Path(r["run"]).name: r for r in summary["runs"]}
+    assert set(runs) == {"naive_2n__grasp_1", "naive_2n__grasp_2"}
+    for r in runs.values():
+        assert r["holds_used"] == STEPS
+        assert 0.6 < r["quality_ratio"] < 0.8  # config/sim.yaml: uniform 0.7, with noise
+    again = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=300)
+    assert again.returncode == 0
+    assert again.stderr.count("already recorded") == 2
+
+
+def test_campaign_stops_cleanly_on_sigterm(tmp_path):
+    import os
+    import signal
+    import time
+
+    out = tmp_path / "campaign"
+    cmd = [
+        sys.executable,
+        "-m",
+        "tendon_grasp_ros.cli",
+        "campaign",
+        "--out",
+        str(out),
+        "--designs",
+        "naive_2n",
+        "--jobs",
+        "2",
+    ]  # fmt: skip  (full plans: minutes, far longer than this test waits)
+    proc = subprocess.Popen(
+        cmd, env=ros_environment(), stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+        text=True, start_new_session=True,
+    )  # fmt: skip
+    bags = [out / "naive_2n__grasp_1", out / "naive_2n__grasp_2"]
+    try:
+        deadline = time.monotonic() + 90.0
+        while not all(
+            any(f.stat().st_size > 50_000 for f in b.glob("*.mcap")) for b in bags if b.exists()
+        ) or not all(b.exists() for b in bags):
+            assert proc.poll() is None, proc.stderr.read()[-2000:]
+            assert time.monotonic() < deadline, "the tests did not start recording"
+            time.sleep(0.2)
+        proc.send_signal(signal.SIGTERM)
+        _, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+    assert proc.returncode == 130, err[-2000:]
+    assert "finished tests are kept" in err
+    for b in bags:
+        bag = read_bag(b)
+        assert not bag.truncated and bag.count("/tendons/setpoint") > 0  # closed by its worker
+        assert not (b / "result.json").exists()
