@@ -28,3 +28,6 @@ if [ ! -f "$stamp" ] || [ "$(cat "$stamp")" != "$want" ]; then
     || { echo "bootstrap: the install is incomplete (see pip's messages above)" >&2; exit 1; }
   echo "$want" > "$stamp"
 fi
+# The ament index entries a colcon install would make (idempotent, every run): ros2 pkg,
+# ros2 run and ros2 launch find the package in this venv.
+"$venv/bin/python" "$here/scripts/ament_index.py" "$venv" >&2

@@ -1,7 +1,7 @@
 """The package's house plan, read from its imports: every folder is a layer, a module
 imports only from its own layer or the layers below it, and no modules import each other in
-a circle (imports inside functions included). Only ``nodes/`` and the layers above it
-import rclpy or message packages.
+a circle (imports inside functions included). Only ``nodes/`` imports rclpy or message
+packages.
 
 The layers, bottom to top (the README's layout section draws the same map):
 """
@@ -32,8 +32,12 @@ LAYERS = (
     "commands",  # the tendon-grasp subcommands
     "cli",  # the entry point
 )
-ROS_LAYERS = ("nodes", "launch", "commands", "cli")
-ROS_PACKAGES = ("rclpy", "std_msgs", "sensor_msgs", "geometry_msgs", "std_srvs", "rosgraph_msgs")
+ROS_LAYERS = ("nodes",)
+ROS_PACKAGES = (
+    "rclpy", "std_msgs", "geometry_msgs", "sensor_msgs", "visualization_msgs",
+    "diagnostic_msgs", "std_srvs", "rosgraph_msgs", "builtin_interfaces", "rcl_interfaces",
+    "rosidl_runtime_py", "rclpy_message_converter",
+)  # fmt: skip
 
 
 def module_name(path: Path) -> str:
@@ -98,6 +102,7 @@ def test_the_graph_is_read_from_real_imports():
     # the test's own reading: a known import of each kind is found
     assert "tendon_grasp_ros.bag.recorder" in GRAPH["tendon_grasp_ros.experiment.session"]
     assert "tendon_grasp_ros.theory.grasp" in GRAPH["tendon_grasp_ros.theory"]
+    assert "rclpy" in external_roots("tendon_grasp_ros.nodes.ros_common")
 
 
 @pytest.mark.parametrize("layer", LAYERS)

@@ -297,3 +297,30 @@ def test_a_rig_yaml_beyond_the_physical_maximum_ends_the_node(tmp_path) -> None:
     assert done.returncode == 2 and "Traceback" not in done.stderr, done.stderr
     line = done.stderr.strip().splitlines()[-1]
     assert str(bad) in line and "'limits.current_limit_a'" in line and "10.0 A" in line, line
+
+
+@pytest.mark.parametrize(
+    ("override", "said"),
+    [
+        ("rate_hz:=abc", "expected a floating-point number"),
+        ("rate_hz:=100", "with a dot"),
+        ("rate_hz:=5000.0", "[10, 1000]"),
+        ("kp_a_per_n:=.nan", "finite"),
+        ("rte_hz:=100.0", "did you mean 'rate_hz'"),
+    ],
+)
+def test_a_bad_command_line_override_is_named_in_one_line(override: str, said: str) -> None:
+    done = run_controller("-p", override)
+    assert done.returncode == 2 and "Traceback" not in done.stderr, done.stderr
+    line = done.stderr.strip().splitlines()[-1]
+    assert line.startswith("tension_controller: cannot start: the command line: ")
+    assert f"'-p {override}'" in line and said in line, line
+
+
+def test_a_missing_can_device_ends_the_node_with_one_line() -> None:
+    # a CAN channel that exists on no machine: the driver cannot open it
+    done = run_controller("-p", "driver:=can", "-p", "can_channel:=nocan9")
+    assert done.returncode == 2 and "Traceback" not in done.stderr, done.stderr
+    line = done.stderr.strip().splitlines()[-1]
+    assert line.startswith("tension_controller: cannot start: cannot open CAN bus"), line
+    assert "nocan9" in line and "ip link" in line, line

@@ -1,6 +1,6 @@
-"""The package itself: layering, metadata, configuration lookup and the command line."""
+"""The package itself: metadata, the ament index, configuration lookup and the command
+line (its layering: test_layers.py)."""
 
-import ast
 import json
 import re
 import subprocess
@@ -15,55 +15,6 @@ from tendon_grasp_ros.common.paths import config_dir
 
 ROOT = Path(__file__).resolve().parents[1]
 PKG = ROOT / "tendon_grasp_ros"
-ROS_MODULES = {
-    "rclpy",
-    "std_msgs",
-    "geometry_msgs",
-    "sensor_msgs",
-    "visualization_msgs",
-    "diagnostic_msgs",
-    "std_srvs",
-    "rosgraph_msgs",
-    "builtin_interfaces",
-    "rcl_interfaces",
-    "rosidl_runtime_py",
-    "rclpy_message_converter",
-}
-
-
-def imported_modules(path: Path) -> set[str]:
-    tree = ast.parse(path.read_text(), filename=str(path))
-    names = set()
-    for node in ast.walk(tree):
-        if isinstance(node, ast.Import):
-            names.update(a.name.split(".")[0] for a in node.names)
-        elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
-            names.add(node.module.split(".")[0])
-        elif (
-            isinstance(node, ast.Call)
-            and getattr(node.func, "attr", "") == "import_module"
-            and node.args
-            and isinstance(node.args[0], ast.Constant)
-        ):
-            names.add(str(node.args[0].value).split(".")[0])
-    return names
-
-
-def test_only_nodes_import_ros():
-    offenders = {}
-    for path in PKG.rglob("*.py"):
-        if (PKG / "nodes") in path.parents:
-            continue
-        bad = imported_modules(path) & ROS_MODULES
-        if bad:
-            offenders[str(path.relative_to(ROOT))] = sorted(bad)
-    assert offenders == {}
-
-
-def test_layer_check_sees_an_import(tmp_path):
-    probe = tmp_path / "probe.py"
-    probe.write_text("import numpy\nfrom rclpy.node import Node\n")
-    assert "rclpy" in imported_modules(probe)
 
 
 def test_versions_agree():
@@ -144,3 +95,35 @@ def test_no_code_reaches_outside_the_repository():
                     if pattern.search(line) and "pattern = re.compile" not in line:
                         offenders.append(f"{path.relative_to(root)}:{k}: {line.strip()}")
     assert offenders == []
+
+
+def test_ament_index_finds_the_package_and_each_executable():
+    """Where the package is installed (scripts/bootstrap.sh on the pip route, colcon on a ROS
+    install), ``ros2 pkg prefix`` and ``ros2 run`` find it: the ament marker, and every
+    console script as an executable in ``lib/tendon_grasp_ros``."""
+    import os
+    from importlib.metadata import distribution
+
+    from ament_index_python.packages import PackageNotFoundError, get_package_prefix
+
+    bootstrapped = (Path(sys.prefix) / ".tendon_grasp_installed").is_file()
+    try:
+        prefix = Path(get_package_prefix("tendon_grasp_ros"))
+    except (PackageNotFoundError, OSError) as err:
+        if bootstrapped:
+            raise AssertionError(
+                f"scripts/bootstrap.sh did not register the package: {err}"
+            ) from err
+        pytest.skip(f"not installed in an ament prefix ({err}); run scripts/bootstrap.sh")
+    names = [ep.name for ep in distribution("tendon_grasp_ros").entry_points
+             if ep.group == "console_scripts"]  # fmt: skip
+    assert {"tension_controller", "jr3_node", "sim_rig", "experiment_node"} <= set(names)
+    for name in names:
+        exe = prefix / "lib" / "tendon_grasp_ros" / name
+        assert exe.is_file() and os.access(exe, os.X_OK), exe
+    if bootstrapped:
+        out = subprocess.run(
+            [str(prefix / "lib" / "tendon_grasp_ros" / "tendon-grasp"), "--help"],
+            capture_output=True, text=True, timeout=60,
+        )  # fmt: skip
+        assert out.returncode == 0 and "campaign" in out.stdout, out.stderr

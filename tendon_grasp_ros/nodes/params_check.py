@@ -24,6 +24,8 @@ from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
+import yaml
+
 from tendon_grasp_ros.common.config_loader import ConfigError, load_yaml_mapping
 from tendon_grasp_ros.nodes.params import Param
 
@@ -418,7 +420,65 @@ def params_files(argv: Sequence[str]) -> list[str]:
     return files
 
 
+def param_overrides(argv: Sequence[str]) -> list[tuple[str | None, str, str]]:
+    """The ``-p [node:]name:=value`` arguments inside the ``--ros-args`` blocks of ``argv``,
+    as (node or None, name, value text)."""
+    out, in_ros, it = [], False, iter(argv)
+    for arg in it:
+        if arg == "--ros-args":
+            in_ros = True
+        elif arg == "--":
+            in_ros = False
+        elif in_ros and arg in ("-p", "--param"):
+            text = next(it, None)
+            if text is None or ":=" not in text:
+                continue
+            target, value = text.split(":=", 1)
+            node, _, name = target.rpartition(":")
+            out.append((node.lstrip("/") or None, name, value))
+    return out
+
+
+def check_param_overrides(argv: Sequence[str], nodes: Sequence[str] | None = None) -> None:
+    """Check every ``-p`` override of ``argv`` that a node of this process declares, as a
+    params file is checked (type, range, choices, finite), before rclpy sees it.
+
+    Raises
+    ------
+    ConfigError
+        Naming the command line's ``-p name:=value``, and what is expected.
+    """
+    tables = _tables()
+    mine = [n for n in (nodes if nodes is not None else tables) if n in tables]
+    for node, name, text in param_overrides(argv):
+        if name.startswith(STANDARD_PREFIXES):
+            continue
+        try:
+            value = yaml.safe_load(text) if text.strip() else ""
+        except yaml.YAMLError:
+            value = text  # rcl takes it as a string
+        targets = [node] if node in tables else ([] if node else mine)
+        arg = f"-p {node + ':' if node else ''}{name}:={text}"
+        for n in targets:
+            p = tables[n].param(name)
+            if p is None:
+                if node is None and len(mine) > 1:
+                    continue  # another node of the process may declare it
+                known = tables[n].names
+                close = difflib.get_close_matches(name, known, n=1)
+                hint = f"did you mean '{close[0]}'? " if close else ""
+                raise ConfigError(
+                    "the command line", arg,
+                    f"is not a parameter of {n}; {hint}known: " + ", ".join(known),
+                )  # fmt: skip
+            why = _check_value(p, value, tables[n].choices.get(name), name in tables[n].non_empty)
+            if why:
+                raise ConfigError("the command line", arg, f"{why} ({p.description})")
+
+
 def check_params_args(argv: Sequence[str], nodes: Sequence[str] | None = None) -> None:
-    """:func:`check_params_file` of every params file in ``argv``, for ``nodes``."""
+    """:func:`check_params_file` of every params file in ``argv``, then
+    :func:`check_param_overrides` of its ``-p`` arguments, for ``nodes``."""
     for file in params_files(argv):
         check_params_file(file, nodes)
+    check_param_overrides(argv, nodes)

@@ -319,15 +319,16 @@ def node_name_of(factory) -> str:
 
 def startup_errors() -> tuple[type[Exception], ...]:
     """Errors that end a node at start with one line and status 2: a refused configuration
-    (ConfigError, PiConfigError, a parameter rclpy refuses) or ROS arguments rcl cannot
-    parse (RCLError)."""
+    (ConfigError, PiConfigError, a parameter rclpy refuses), ROS arguments rcl cannot parse
+    (RCLError) or hardware that cannot be opened (DriverError)."""
     from rclpy.exceptions import ParameterException
     from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 
     from tendon_grasp_ros.control.pi import PiConfigError
-    from tendon_grasp_ros.hardware import ConfigError
+    from tendon_grasp_ros.hardware import ConfigError, DriverError
 
-    return (ConfigError, PiConfigError, ParameterException, _rclpy.RCLError)
+    # DriverError: a device that cannot be opened (no can0, no /dev/jr3) or answers wrong
+    return (ConfigError, PiConfigError, ParameterException, _rclpy.RCLError, DriverError)
 
 
 def refuse_start(name: str, err: BaseException) -> int:
