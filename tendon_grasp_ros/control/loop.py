@@ -178,7 +178,7 @@ class FixedRateLoop:
         self.stop()
 
 
-class SteppedLoop:
+class SteppedLoop(FixedRateLoop):
     """The same loop, stepped by its caller (a lockstep simulation) instead of a thread.
 
     Takes :class:`FixedRateLoop`'s arguments; :meth:`start` and :meth:`stop` do nothing, and
@@ -186,24 +186,7 @@ class SteppedLoop:
     it, so a node's diagnostics and achieved rate read the same on both.
     """
 
-    def __init__(
-        self,
-        callback: Callable[[float, float], None],
-        rate_hz: float,
-        clock: LoopClock | None = None,
-        name: str = "stepped-loop",
-        logger: logging.Logger | None = None,
-    ) -> None:
-        if not rate_hz > 0 or not math.isfinite(rate_hz):
-            raise ValueError(f"loop rate must be a finite number > 0 Hz, got {rate_hz}")
-        self.callback = callback
-        self.period_s = 1.0 / rate_hz
-        self.clock = clock or MonotonicClock()
-        self.name = name
-        self.timing = TimingStats(self.period_s)
-        self._last: float | None = None
-
-    running = False
+    _last: float | None = None
 
     def start(self) -> None:
         """Nothing to start: the caller steps the loop."""

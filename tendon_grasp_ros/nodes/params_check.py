@@ -405,34 +405,33 @@ def check_params_file(file: str, nodes: Sequence[str] | None = None) -> dict[str
     return out
 
 
-def params_files(argv: Sequence[str]) -> list[str]:
-    """The ``--params-file`` arguments inside the ``--ros-args`` blocks of ``argv``."""
-    files, in_ros, it = [], False, iter(argv)
+def _ros_args(argv: Sequence[str], flags: tuple[str, ...]) -> list[str]:
+    """The values of ``flags`` (``--params-file``, ``-p``) inside the ``--ros-args`` blocks
+    of ``argv``."""
+    values, in_ros, it = [], False, iter(argv)
     for arg in it:
         if arg == "--ros-args":
             in_ros = True
         elif arg == "--":
             in_ros = False
-        elif in_ros and arg == "--params-file":
-            path = next(it, None)
-            if path is not None:
-                files.append(path)
-    return files
+        elif in_ros and arg in flags:
+            value = next(it, None)
+            if value is not None:
+                values.append(value)
+    return values
+
+
+def params_files(argv: Sequence[str]) -> list[str]:
+    """The ``--params-file`` arguments inside the ``--ros-args`` blocks of ``argv``."""
+    return _ros_args(argv, ("--params-file",))
 
 
 def param_overrides(argv: Sequence[str]) -> list[tuple[str | None, str, str]]:
     """The ``-p [node:]name:=value`` arguments inside the ``--ros-args`` blocks of ``argv``,
     as (node or None, name, value text)."""
-    out, in_ros, it = [], False, iter(argv)
-    for arg in it:
-        if arg == "--ros-args":
-            in_ros = True
-        elif arg == "--":
-            in_ros = False
-        elif in_ros and arg in ("-p", "--param"):
-            text = next(it, None)
-            if text is None or ":=" not in text:
-                continue
+    out = []
+    for text in _ros_args(argv, ("-p", "--param")):
+        if ":=" in text:
             target, value = text.split(":=", 1)
             node, _, name = target.rpartition(":")
             out.append((node.lstrip("/") or None, name, value))
