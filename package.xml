@@ -24,6 +24,9 @@
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-can</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
+  <exec_depend>python3-matplotlib</exec_depend>
+  <exec_depend>python3-tqdm</exec_depend>
+  <!-- cantools, mcap and rosbags come from PyPI (setup.py's "pypi" extra) -->
 
   <test_depend>python3-pytest</test_depend>
   <test_depend>python3-pytest-timeout</test_depend>

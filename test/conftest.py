@@ -385,6 +385,41 @@ def pytest_runtest_teardown(item: pytest.Item, nextitem: pytest.Item | None):
     return result
 
 
+#: With TENDON_GRASP_NO_SKIPS=1 (.ci/run sets it) a test skipped for a missing dependency
+#: (rclpy, Dask, rosbags, an install step) fails the run: CI must run every test.
+NO_SKIPS = os.environ.get("TENDON_GRASP_NO_SKIPS") == "1"
+MISSING_DEPENDENCY = ("could not import", "No module named", "not installed")
+_missing: list[str] = []
+
+
+def _note_skip(report) -> None:
+    if NO_SKIPS and report.skipped:
+        text = str(report.longrepr)
+        if any(m in text for m in MISSING_DEPENDENCY):
+            _missing.append(f"{report.nodeid}: {text}")
+
+
+def pytest_collectreport(report) -> None:
+    _note_skip(report)
+
+
+def pytest_runtest_logreport(report) -> None:
+    _note_skip(report)
+
+
+def pytest_sessionfinish(session: pytest.Session, exitstatus: int) -> None:
+    if _missing:
+        reporter = session.config.pluginmanager.get_plugin("terminalreporter")
+        if reporter is not None:
+            reporter.write_line(
+                f"{len(_missing)} test(s) skipped for a missing dependency "
+                "(TENDON_GRASP_NO_SKIPS=1: a failure):"
+            )
+            for line in _missing:
+                reporter.write_line("  " + line)
+        session.exitstatus = pytest.ExitCode.TESTS_FAILED
+
+
 def pytest_unconfigure(config: pytest.Config) -> None:
     WATCH.close()
 
