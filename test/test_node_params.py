@@ -324,3 +324,31 @@ def test_a_missing_can_device_ends_the_node_with_one_line() -> None:
     line = done.stderr.strip().splitlines()[-1]
     assert line.startswith("tension_controller: cannot start: cannot open CAN bus"), line
     assert "nocan9" in line and "ip link" in line, line
+
+
+@pytest.mark.parametrize(
+    ("module", "file", "node", "own"),
+    [
+        ("tension_controller", "tension_controller.yaml", "tension_controller", {"driver"}),
+        ("jr3_node", "jr3.yaml", "jr3_node", {"driver"}),
+    ],
+)
+def test_the_params_file_documents_the_node_defaults(module, file, node, own) -> None:
+    """Defaults are held once, in the node's table (the controller's from PiConfig): the
+    package's params file gives the same value for every parameter it lists, except the
+    ones that pick the real hardware (``driver``: the code's default is the rig too)."""
+    import importlib
+
+    from tendon_grasp_ros.control import PiConfig
+
+    table = {p.name: p.default for p in importlib.import_module(
+        f"tendon_grasp_ros.nodes.{module}").PARAMS}  # fmt: skip
+    listed = yaml_params(file, node)
+    assert set(listed) <= set(table), sorted(set(listed) - set(table))
+    differ = {k: (v, table[k]) for k, v in listed.items() if k not in own and v != table[k]}
+    assert differ == {}, differ
+    if module == "tension_controller":  # the table's PI defaults are PiConfig's
+        pi = PiConfig()
+        assert table["output_max_a"] == pi.output_max_a
+        assert table["tension_ceiling_n"] == [pi.tension_ceiling_n]
+        assert table["max_output_step_a"] == pi.max_output_step_a

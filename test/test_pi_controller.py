@@ -15,6 +15,8 @@ MOTOR = MotorModel(torque_constant_nm_per_a=0.06, spool_radius_m=0.006)  # 10 N/
 RAW = 0.0  # reference_time_constant_s: feedback on the raw error
 TRUE_GAIN_N_PER_A = 7.0  # the plant is 30 % weaker than the model: the I-term must fix it
 TOL_N = 1e-6
+#: no slew limit: the closed forms below are of the plain PI law
+UNLIMITED = 0.0
 
 
 def plant_step(tension_n: np.ndarray, current_a: np.ndarray, gain: float) -> np.ndarray:
@@ -49,7 +51,14 @@ def test_feedforward_alone_reaches_setpoint_with_exact_model() -> None:
 def test_proportional_only_matches_closed_form_steady_state() -> None:
     kp = 0.05
     ctrl = PiController(
-        1, PiConfig(kp_a_per_n=kp, ki_a_per_n_s=0.0, motor=MOTOR, reference_time_constant_s=RAW)
+        1,
+        PiConfig(
+            kp_a_per_n=kp,
+            ki_a_per_n_s=0.0,
+            motor=MOTOR,
+            reference_time_constant_s=RAW,
+            max_output_step_a=UNLIMITED,
+        ),
     )
     sp = 5.0
     traj = simulate(ctrl, np.array([sp]), 300)
@@ -73,7 +82,14 @@ def test_step_response_settles_without_error() -> None:
 
 def test_first_step_terms_by_hand() -> None:
     ctrl = PiController(
-        1, PiConfig(kp_a_per_n=0.1, ki_a_per_n_s=3.0, motor=MOTOR, reference_time_constant_s=RAW)
+        1,
+        PiConfig(
+            kp_a_per_n=0.1,
+            ki_a_per_n_s=3.0,
+            motor=MOTOR,
+            reference_time_constant_s=RAW,
+            max_output_step_a=UNLIMITED,
+        ),
     )
     out = ctrl.step([4.0], [1.5], DT_S)
     assert out.error_n[0] == pytest.approx(2.5)
@@ -223,6 +239,7 @@ def test_reference_model_removes_the_overshoot_of_raw_error_feedback() -> None:
 
     def peak(reference_s: float) -> float:
         cfg = PiConfig(
+            max_output_step_a=UNLIMITED,
             kp_a_per_n=0.05,
             ki_a_per_n_s=2.0,
             reference_time_constant_s=reference_s,

@@ -151,7 +151,7 @@ RIG_LIMITS = load_rig_config().limits
         (dict(output_min_a=NAN), "output_min_a must be a finite number"),
         (dict(pretension_n=NAN), "pretension_n must be a finite number"),
         (dict(pretension_n=INF), "pretension_n must be a finite number"),
-        (dict(pretension_n=25.0), "pretension_n (25.0) < tension_ceiling_n"),
+        (dict(pretension_n=28.0), "pretension_n (28.0) < tension_ceiling_n"),
         (dict(kp_a_per_n=NAN), "kp_a_per_n must be a finite number"),
         (dict(kp_a_per_n=INF), "kp_a_per_n must be a finite number"),
         (dict(ki_a_per_n_s=INF), "ki_a_per_n_s must be a finite number"),
@@ -211,9 +211,9 @@ def test_a_controller_keeps_the_limits_it_was_built_with() -> None:
         ctrl.update(limits=looser)
     with pytest.raises(PiConfigError, match="above the rig's absolute limit"):
         ctrl.update(tension_ceiling_n=1e6)
-    assert ctrl.config.limits is RIG_LIMITS and ctrl.config.tension_ceiling_n == 25.0
+    assert ctrl.config.limits is RIG_LIMITS and ctrl.config.tension_ceiling_n == 28.0  # default
     # a set-point of any size is clipped to the ceiling, a non-finite one refused
-    assert ctrl.clip_setpoints([1e6, 1e300]).tolist() == [25.0, 25.0]
+    assert ctrl.clip_setpoints([1e6, 1e300]).tolist() == [28.0, 28.0]
     with pytest.raises(ValueError, match="finite"):
         ctrl.step([NAN, 5.0], [0.0, 0.0], 0.01)
 

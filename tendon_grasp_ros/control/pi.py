@@ -126,11 +126,13 @@ class PiConfig:
     #: Largest change of the command from one step to the next (A; 0: unlimited), however
     #: long the step: a set-point step reaches the motors over a few periods, and a step
     #: that follows a stall cannot kick the tendon past its set-point.
-    max_output_step_a: float = 0.0
+    max_output_step_a: float = 0.06
     output_min_a: float = 0.0
-    output_max_a: float = 2.5
+    #: 29 N at steady state, under the rig's absolute 3 A
+    output_max_a: float = 2.9
     pretension_n: float = 1.0
-    tension_ceiling_n: float | tuple[float, ...] = 25.0
+    #: under the rig's absolute 30 N; the designs go to 27.5 N
+    tension_ceiling_n: float | tuple[float, ...] = 28.0
     max_dt_s: float = 0.05
     motor: MotorModel = field(default_factory=MotorModel)
     limits: RigLimits = field(default_factory=RigLimits)

@@ -38,6 +38,9 @@ from tendon_grasp_ros.nodes.ros_common import Param
 SETPOINT_GRAPH_PERIOD_S = 0.5
 STATE_FIELDS = ("setpoint_n", "error_n", "integral_a", "output_a", "saturated")
 LIVE = dict(read_only=False)
+#: The controller's defaults are PiConfig's, held once (config/tension_controller.yaml
+#: documents the same values)
+PI = PiConfig()
 # fmt: off
 PARAMS = (
     Param("driver", "can", "motor array driver: can (SocketCAN rig) | sim (simulated rig)"),
@@ -49,29 +52,37 @@ PARAMS = (
     Param("rate_hz", 100.0, "control loop rate (Hz)", 10.0, 1000.0),
     Param("spin_margin_s", 0.002, "wall clock: wake this early, poll to the deadline (s)",
           0.0, 0.005),
-    Param("kp_a_per_n", 0.05, "proportional gain (A/N); finite", 0.0, 10.0, **LIVE),
-    Param("ki_a_per_n_s", 2.0, "integral gain (A/(N s)); finite", 0.0, 100.0, **LIVE),
-    Param("antiwindup", "back_calculation", "back_calculation | conditional_integration | none",
+    Param("kp_a_per_n", PI.kp_a_per_n, "proportional gain (A/N); finite", 0.0, 10.0, **LIVE),
+    Param("ki_a_per_n_s", PI.ki_a_per_n_s, "integral gain (A/(N s)); finite", 0.0, 100.0, **LIVE),
+    Param("antiwindup", PI.antiwindup, "back_calculation | conditional_integration | none",
           **LIVE),
-    Param("tracking_time_constant_s", 0.05, "back-calculation tracking time (s)", 1e-4, 10.0,
+    Param("tracking_time_constant_s", PI.tracking_time_constant_s,
+          "back-calculation tracking time (s)", 1e-4, 10.0,
           **LIVE),
-    Param("reference_time_constant_s", 0.01, "drive reference model for the P and I terms (s); "
+    Param("reference_time_constant_s", PI.reference_time_constant_s,
+          "drive reference model for the P and I terms (s); "
           "0: raw error", 0.0, 1.0, **LIVE),
-    Param("max_output_step_a", 0.0, "largest change of the current command per step (A;"
+    Param("max_output_step_a", PI.max_output_step_a,
+          "largest change of the current command per step (A;"
           " 0: any)", 0.0, 10.0, **LIVE),
-    Param("output_min_a", 0.0, "lowest motor current command (A); >= 0 unless rig.yaml"
+    Param("output_min_a", PI.output_min_a, "lowest motor current command (A); >= 0 unless rig.yaml"
           " limits.drivers_can_push", -MAX_A, MAX_A, **LIVE),
-    Param("output_max_a", 2.0, "highest motor current command (A); at most rig.yaml"
+    Param("output_max_a", PI.output_max_a, "highest motor current command (A); at most rig.yaml"
           " limits.current_limit_a", 0.0, MAX_A, **LIVE),
-    Param("pretension_n", 1.0, "floor of every set-point (N); below every ceiling", 0.0, 10.0,
+    Param("pretension_n", PI.pretension_n,
+          "floor of every set-point (N); below every ceiling", 0.0, 10.0,
           **LIVE),
-    Param("tension_ceiling_n", [15.0], "set-point ceiling (N): one value or one per tendon,"
+    Param("tension_ceiling_n", [PI.tension_ceiling_n],
+          "set-point ceiling (N): one value or one per tendon,"
           " each finite, > 0 and at most rig.yaml limits.tension_ceiling_n", **LIVE),
-    Param("max_dt_s", 0.05, "longest step integrated (s); longer ones are clamped", 1e-3, 1.0,
+    Param("max_dt_s", PI.max_dt_s,
+          "longest step integrated (s); longer ones are clamped", 1e-3, 1.0,
           **LIVE),
-    Param("torque_constant_nm_per_a", 0.06, "feed-forward motor k_t (N m/A)", 1e-4, 10.0,
+    Param("torque_constant_nm_per_a", PI.motor.torque_constant_nm_per_a,
+          "feed-forward motor k_t (N m/A)", 1e-4, 10.0,
           **LIVE),
-    Param("spool_radius_m", 0.006, "feed-forward spool radius (m)", 1e-4, 0.1, **LIVE),
+    Param("spool_radius_m", PI.motor.spool_radius_m,
+          "feed-forward spool radius (m)", 1e-4, 0.1, **LIVE),
     Param("setpoint_timeout_s", 0.5, "no set-point for this long: pretension (s; 0: never)",
           0.0, 60.0, **LIVE),
     Param("stale_telemetry_s", 0.05, "older telemetry trips the motors (s)", 0.005, 1.0),
