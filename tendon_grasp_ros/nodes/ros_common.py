@@ -339,9 +339,24 @@ def refuse_start(name: str, err: BaseException) -> int:
     return 2
 
 
+#: Environment variable choosing the nodes' executor: ``single`` (default) or ``events``.
+EXECUTOR_ENV = "TENDON_GRASP_EXECUTOR"
+
+
 def make_executor():
-    """The nodes' executor: single-threaded, the cheapest per callback in rclpy; loops that
-    must keep time run on threads of their own."""
+    """The nodes' executor: single-threaded (loops that must keep time run on threads of
+    their own). ``TENDON_GRASP_EXECUTOR=events`` picks rclpy's experimental
+    EventsExecutor instead (``bench/bench_experiment_cpu.py`` compares the two); any other
+    value is refused."""
+    import os
+
+    choice = os.environ.get(EXECUTOR_ENV, "single")
+    if choice == "events":
+        from rclpy.experimental import EventsExecutor
+
+        return EventsExecutor()
+    if choice != "single":
+        raise ValueError(f"{EXECUTOR_ENV}={choice!r}: choose 'single' or 'events'")
     from rclpy.executors import SingleThreadedExecutor
 
     return SingleThreadedExecutor()

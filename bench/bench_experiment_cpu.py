@@ -1,0 +1,113 @@
+"""CPU of the experiment node during a trial over DDS, with each rclpy executor, side by side.
+
+Runs the same short nodes-engine trial (the rig, theory and experiment nodes as processes,
+real time) once per executor and repeat, alternating, with ``TENDON_GRASP_EXECUTOR`` set to
+``single`` (rclpy's SingleThreadedExecutor, the nodes' default) or ``events``
+(``rclpy.experimental.EventsExecutor``), and samples the experiment node process's CPU time
+(``/proc/<pid>/stat``) while its plan runs. Prints the share of one core per run and the
+median per executor, with whether each trial's result was valid (a faster executor that
+loses the trial's validity is no gain).
+
+Usage: python bench/bench_experiment_cpu.py [--repeats K] [--steps N]
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import statistics
+import tempfile
+import threading
+import time
+from pathlib import Path
+
+os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+os.environ.setdefault("ROS_DOMAIN_ID", "63")
+
+from tendon_grasp_ros.experiment.request import TrialRequest
+from tendon_grasp_ros.launch.trial import run_trial
+
+TICKS_S = os.sysconf("SC_CLK_TCK")
+
+
+def find_pid(tag: str) -> int | None:
+    for entry in Path("/proc").iterdir():
+        if not entry.name.isdigit():
+            continue
+        try:
+            cmd = (entry / "cmdline").read_bytes().replace(b"\0", b" ").decode()
+        except OSError:
+            continue
+        if "tendon_grasp_ros.nodes.experiment_node" in cmd and f"bag_name:={tag}" in cmd:
+            return int(entry.name)
+    return None
+
+
+def cpu_s(pid: int) -> float | None:
+    try:
+        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    except OSError:
+        return None
+    return (int(fields[11]) + int(fields[12])) / TICKS_S  # utime + stime
+
+
+def one_trial(out: Path, tag: str, executor: str, steps: int) -> tuple[float, bool]:
+    os.environ["TENDON_GRASP_EXECUTOR"] = executor
+    running = threading.Event()
+    samples: list[tuple[float, float]] = []
+    stop = threading.Event()
+
+    def progress(info: dict) -> None:
+        if info.get("step", -1) >= 0:
+            running.set()
+
+    def sample() -> None:
+        pid = None
+        while not stop.is_set():
+            pid = pid or find_pid(tag)
+            if pid is not None and running.is_set():
+                c = cpu_s(pid)
+                if c is not None:
+                    samples.append((time.monotonic(), c))
+            stop.wait(0.25)
+
+    sampler = threading.Thread(target=sample, daemon=True)
+    sampler.start()
+    req = TrialRequest(
+        max_steps=steps, real_time_factor=1.0, output_dir=str(out), bag_name=tag,
+        ramp_up_s=0.3, hold_s=0.6, ramp_down_s=0.3, settle_s=0.3, timeout_s=300.0,
+    )  # fmt: skip
+    try:
+        result = run_trial(req, progress)
+    finally:
+        stop.set()
+        sampler.join(2.0)
+    if len(samples) < 2:
+        raise RuntimeError(f"{tag}: no CPU samples of the experiment node")
+    (t0, c0), (t1, c1) = samples[0], samples[-1]
+    return (c1 - c0) / (t1 - t0), bool(result.get("valid"))
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--repeats", type=int, default=2)
+    ap.add_argument("--steps", type=int, default=12)
+    args = ap.parse_args()
+    shares: dict[str, list[float]] = {"single": [], "events": []}
+    with tempfile.TemporaryDirectory() as tmp:
+        for k in range(args.repeats):
+            for executor in shares:
+                tag = f"cpu_{executor}_{k}"
+                share, valid = one_trial(Path(tmp), tag, executor, args.steps)
+                shares[executor].append(share)
+                print(f"{tag}: experiment node {100 * share:.1f} % of a core, valid {valid}",
+                      flush=True)  # fmt: skip
+    for executor, s in shares.items():
+        print(
+            f"{executor:6}: median {100 * statistics.median(s):.1f} % of a core "
+            f"(min {100 * min(s):.1f}, max {100 * max(s):.1f}, {len(s)} trials)"
+        )
+
+
+if __name__ == "__main__":
+    main()
