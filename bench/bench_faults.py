@@ -316,11 +316,6 @@ class Ros:
             time.sleep(0.001)
         return future.result()
 
-    def ready(self, srv_type, name: str) -> None:
-        """Make the client of ``name`` now, so a later call finds it matched."""
-        if name not in self.clients:
-            self.clients[name] = self.node.create_client(srv_type, name)
-
     def set_rig_param(self, name: str, value) -> None:
         from rcl_interfaces.srv import SetParameters
         from rclpy.parameter import Parameter

@@ -248,6 +248,7 @@ def _trips_to_zero(b: Bench, inject: Callable[[Bench], None], reason: str) -> No
         b.rig.run_for(0.002)
         assert not b.rig.firmware.bus_enabled
         assert np.all(b.rig.firmware.drive_currents_a() == 0)
+        assert b.array.error_frames >= 1  # counted for the controller's diagnostics
     else:
         assert wait_until(b.motors_at_zero)
     with pytest.raises(DriverFaultError, match="tripped"):

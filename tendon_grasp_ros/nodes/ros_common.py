@@ -193,6 +193,7 @@ def controller_diagnostics(t: LoopTiming, loop: TensionLoop) -> DiagnosticArray:
         "frames_received": sum(s.received for s in stats),
         "frames_lost": sum(s.lost for s in stats),
         "frames_out_of_order": sum(s.out_of_order for s in stats),
+        "can_error_frames": loop.array.error_frames,
     }
     return DiagnosticArray(
         status=[
