@@ -47,6 +47,7 @@ def test_campaign_stops_cleanly_on_sigterm(tmp_path):
         str(out),
         "--designs",
         "naive_2n",
+        "best_2n_pulleys",  # 4 tests on 2 workers: two are queued when the signal comes
         "--jobs",
         "2",
     ]  # fmt: skip  (full plans: minutes, far longer than this test waits)
@@ -64,7 +65,7 @@ def test_campaign_stops_cleanly_on_sigterm(tmp_path):
             assert time.monotonic() < deadline, "the tests did not start recording"
             time.sleep(0.2)
         proc.send_signal(signal.SIGTERM)
-        _, err = proc.communicate(timeout=60)
+        _, err = proc.communicate(timeout=30)  # the queued tests are not run
     finally:
         if proc.poll() is None:
             os.killpg(proc.pid, signal.SIGKILL)
@@ -75,3 +76,4 @@ def test_campaign_stops_cleanly_on_sigterm(tmp_path):
         bag = read_bag(b)
         assert not bag.truncated and bag.count("/tendons/setpoint") > 0  # closed by its worker
         assert not (b / "result.json").exists()
+    assert sorted(p.name for p in out.iterdir()) == sorted(b.name for b in bags)

@@ -186,3 +186,27 @@ def test_sim_jr3_bias_noise_filter_and_clipping() -> None:
     w = jr3.read()
     assert w.saturated
     assert w.force_n[2] + jr3.bias()[2] == pytest.approx(params.force_full_scale_n[2])
+
+
+def test_a_tare_averages_distinct_samples_however_fast_it_is_asked() -> None:
+    """Asked between two samples of the sensor, a 50-reading tare still averages 50 samples
+    of noise: those the driver read, not one sample read 50 times."""
+    params = Jr3SimParams(force_noise_std_n=0.5, torque_noise_std_nm=0.01)
+    jr3 = SimJr3(params, 0.001, np.random.default_rng(3))
+    seen = []
+    for k in range(400):
+        jr3.update(k * 0.001, np.zeros(6))
+        seen.append(jr3.read().as_array())
+        jr3.read()  # read again before the next sample: not a new reading
+    bias = jr3.tare(samples=50)
+    assert jr3.tare_samples_used == 50
+    np.testing.assert_allclose(bias, np.mean(seen[-50:], axis=0), rtol=1e-12)
+    # the mean of 50 samples is 1/sqrt(50) of the noise away from zero, not one sample's
+    assert np.abs(bias[:3]).max() < 4 * 0.5 / np.sqrt(50)
+    # more than were read: those there are
+    assert np.allclose(jr3.tare(samples=5000), np.mean(seen, axis=0))
+    assert jr3.tare_samples_used == 400
+    # a new filter stage forgets the readings of the old one: one reading now
+    jr3.filter_stage = 2
+    jr3.tare(samples=50)
+    assert jr3.tare_samples_used == 1

@@ -24,6 +24,7 @@ from tendon_grasp_ros.hardware.sim import (
     load_sim_config,
 )
 from tendon_grasp_ros.hardware.sim.demo import demo_fingers
+from tendon_grasp_ros.hardware.sim.sim_config import MountingParams
 
 LOG = logging.getLogger("test_sim_rig")
 WAIT_S = 2.0
@@ -37,7 +38,15 @@ def ideal_config(**friction: object) -> SimConfig:
     return replace(
         base,
         friction=replace(base.friction, model="none", **friction),
-        load_cell=replace(base.load_cell, noise_std_n=0.0, resolution_n=0.0, offset_n=0.0),
+        load_cell=replace(
+            base.load_cell,
+            noise_std_n=0.0,
+            resolution_n=0.0,
+            offset_n=0.0,
+            gain_error_std=0.0,
+            offset_error_std_n=0.0,
+        ),
+        mounting=MountingParams(),
         jr3=replace(
             base.jr3,
             force_noise_std_n=0.0,
@@ -240,7 +249,7 @@ def test_sim_config_errors_name_file_and_key(tmp_path: Path) -> None:
     with pytest.raises(ConfigError) as info:
         load_sim_config(bad)
     assert str(bad) in str(info.value) and "'motor.spool_radius_m'" in str(info.value)
-    bad.write_text(text.replace("model: uniform", "model: sticky"))
+    bad.write_text(text.replace("model: capstan ", "model: sticky "))
     with pytest.raises(ConfigError, match=r"friction\.model"):
         load_sim_config(bad)
     bad.write_text(

@@ -71,8 +71,9 @@ def test_uniform_efficiency_is_measured(tmp_path):
 
 def test_per_pulley_friction_loses_quality(tmp_path):
     sim = sim_config(
-        tmp_path, "pulleys", model="per_pulley", pulley_efficiency=0.97, base_pulleys=2
-    )
+        tmp_path, "pulleys", model="per_pulley", pulley_efficiency=0.97, base_pulleys=2,
+        pulleys_per_joint=1,
+    )  # fmt: skip
     r = trial(tmp_path, "pulleys", sim, grasp="grasp_2")
     print(
         f"per-pulley friction (0.97 per pulley, 2 base pulleys): quality ratio "

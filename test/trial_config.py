@@ -12,9 +12,17 @@ PHASES = (0.3, 0.6, 0.3)  # ramp up, hold, ramp down (s)
 SETTLE_S = 0.3
 
 
-def sim_config(tmp_path: Path, name: str, noise: bool = True, **friction) -> str:
+def sim_config(
+    tmp_path: Path, name: str, noise: bool = True, mounting_errors: bool = False, **friction
+) -> str:
+    """The shipped sim.yaml with ``friction`` keys replaced; without ``mounting_errors`` the
+    fingers and the JR3 sit exactly as designed and the load cells are calibrated, so that
+    the friction model alone sets what is lost."""
     data = yaml.safe_load((config_dir() / "sim.yaml").read_text())
     data["friction"].update(friction)
+    if not mounting_errors:
+        data["mounting"] = {}
+        data["load_cell"].update(gain_error_std=0.0, offset_error_std_n=0.0)
     if not noise:
         data["load_cell"].update(noise_std_n=0.0, resolution_n=0.0)
         data["jr3"].update(force_noise_std_n=0.0, torque_noise_std_nm=0.0)

@@ -6,6 +6,7 @@ from pathlib import Path
 
 import numpy as np
 
+from tendon_grasp_ros.analysis.paper import PAPER
 from tendon_grasp_ros.analysis.run_analysis import RunAnalysis, zero_intercept_fit
 from tendon_grasp_ros.analysis.slices import force_slice
 
@@ -20,37 +21,64 @@ def _pyplot():
 
 
 def parity_plot(runs: list[RunAnalysis], path: Path, volume: bool = False) -> Path | None:
-    """Measured vs predicted quality (or volume^(1/d)) with the zero-intercept fit."""
-    ok = [r for r in runs if r.valid]  # an invalid run is no point of the regression
-    if len(ok) < 2:
-        return None
+    """Measured vs predicted quality (or volume^(1/d)) of runs with the zero-intercept fit."""
+    rows = [r.as_dict() for r in runs if r.valid]  # an invalid run is no point of the fit
+    return parity_rows_plot(rows, path, volume)
+
+
+def parity_rows_plot(rows: list[dict], path: Path, volume: bool = False) -> Path | None:
+    """The parity plot of analysis rows (``RunAnalysis.as_dict()``; valid ones are drawn):
+    measured on predicted quality (Fig. 9) or volume^(1/d) (Fig. 10), the zero-intercept
+    fit and the paper's slope as a reference line. None when fewer than 2 runs are valid."""
     if volume:
-        x = np.array([r.volume_root(False) for r in ok])
-        y = np.array([r.volume_root(True) for r in ok])
-        label = "volume$^{1/d}$ of the grasp wrench set (N)"
+        keys = ("predicted_volume_root", "measured_volume_root")
+        label, paper = "volume$^{1/d}$ of the grasp wrench set (N)", PAPER["volume_slope"]
     else:
-        x = np.array([r.reference_quality for r in ok])
-        y = np.array([r.measured_quality for r in ok])
-        label = "grasp quality (N)"
+        keys = ("predicted_quality", "measured_quality")
+        label, paper = "grasp quality (N)", PAPER["quality_slope"]
+    ok = [r for r in rows if r.get("valid", True) and all(r.get(k) is not None for k in keys)]
+    return parity_points_plot(
+        [r[keys[0]] for r in ok],
+        [r[keys[1]] for r in ok],
+        [str(r.get("grasp")) for r in ok],
+        path,
+        label,
+        paper,
+    )
+
+
+def parity_points_plot(
+    x, y, groups: list[str], path: Path, label: str, paper_slope: float | None = None,
+    measured: str = "measured",
+) -> Path | None:  # fmt: skip
+    """Points ``y`` on ``x`` by group, the parity line, the zero-intercept fit and (given)
+    the paper's slope; None when fewer than 2 points."""
+    x, y = np.asarray(x, dtype=float), np.asarray(y, dtype=float)
+    if len(x) < 2 or not np.any(x):
+        return None
     slope, r2 = zero_intercept_fit(x, y)
     plt = _pyplot()
     fig, ax = plt.subplots(figsize=(5.5, 5.2))
-    grasps = sorted({r.prediction.grasp for r in ok})
-    for g, marker in zip(grasps, "osD^v"):
-        sel = [i for i, r in enumerate(ok) if r.prediction.grasp == g]
+    for g, marker in zip(sorted(set(groups)), "osD^v"):
+        sel = [i for i, k in enumerate(groups) if k == g]
         ax.scatter(x[sel], y[sel], marker=marker, label=g)
     top = 1.1 * max(x.max(), y.max())
     ax.plot([0, top], [0, top], "k--", lw=1, label="parity")
     ax.plot([0, top], [0, slope * top], "r-", lw=1.2, label=f"fit: slope {slope:.2f}, R² {r2:.2f}")
+    if paper_slope is not None:
+        ax.plot(
+            [0, top], [0, paper_slope * top], ":", color="0.35", lw=1.2,
+            label=f"paper: slope {paper_slope:.2f}",
+        )  # fmt: skip
     ax.set_xlim(0, top)
     ax.set_ylim(0, top)
     ax.set_xlabel(f"predicted {label}")
-    ax.set_ylabel(f"measured {label}")
+    ax.set_ylabel(f"{measured} {label}")
     ax.legend(fontsize=8)
     fig.tight_layout()
     fig.savefig(path, dpi=130)
     plt.close(fig)
-    return path
+    return Path(path)
 
 
 def force_slice_plot(run: RunAnalysis, path: Path) -> Path | None:

@@ -9,10 +9,9 @@ import sys
 from pathlib import Path
 
 from tendon_grasp_ros.analysis.holds import DEFAULT_SETTLE_S
+from tendon_grasp_ros.analysis.paper import PAPER, quality_comparison
 from tendon_grasp_ros.analysis.plots import force_slice_plot, parity_plot
 from tendon_grasp_ros.analysis.run_analysis import analyze_run, zero_intercept_fit
-
-PAPER = {"quality_slope": 0.70, "volume_slope": 0.91}
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -67,6 +66,9 @@ def summarize(rows: list[dict]) -> dict:
         )
         out.update(quality_slope=qs[0], quality_r2=qs[1], volume_slope=vs[0], volume_r2=vs[1])
         out["runs_fitted"] = len(fit)
+    ratio = quality_comparison(ok)
+    if ratio is not None:
+        out["best_2n_optimized_vs_naive_2n_grasp_1"] = ratio
     elif ok:
         out["regression"] = (
             f"not fitted: {len(fit)} of {len(ok)} runs have a predicted quality and volume > 0;"

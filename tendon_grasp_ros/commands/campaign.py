@@ -11,6 +11,8 @@ import sys
 import time
 from pathlib import Path
 
+from tendon_grasp_ros.analysis.paper import comparison_table
+from tendon_grasp_ros.analysis.plots import parity_rows_plot
 from tendon_grasp_ros.analysis.run_analysis import analyze_run
 from tendon_grasp_ros.commands.analyze import summarize
 from tendon_grasp_ros.common.config_loader import Section, load_yaml_mapping
@@ -195,10 +197,22 @@ def _result_row(bag: Path) -> dict:
 _progress_queue = None  # a worker's queue of (test, step, steps) for the parent's bar
 
 
+_interrupted = False  # a worker was interrupted: the tests queued to it do not start
+
+
 def _init_worker(progress_queue) -> None:
     global _progress_queue
     _progress_queue = progress_queue
+    signal.signal(signal.SIGINT, _worker_interrupted)
     progress_queue.put((WORKER_STARTED, os.getpid(), 0))
+
+
+def _worker_interrupted(signum, frame) -> None:
+    """SIGINT in a worker: the running test stops (its bag closed), and every test already
+    queued to this worker returns at once instead of running."""
+    global _interrupted
+    _interrupted = True
+    raise KeyboardInterrupt
 
 
 def _run_one(req: TrialRequest, name: str = "") -> tuple[dict, float]:
@@ -215,6 +229,8 @@ def _run_one(req: TrialRequest, name: str = "") -> tuple[dict, float]:
             queue.put_nowait((name, info["step"], info["steps"]))
 
     t0 = time.perf_counter()
+    if _interrupted:
+        return {"failed": "not run: the campaign was interrupted"}, 0.0
     try:
         result = run_trial(req, progress)
     except (TrialFailed, ValueError) as err:
@@ -297,6 +313,15 @@ def run(args: argparse.Namespace) -> int:
         real_time_factor_achieved=sim_s / wall if wall > 0 and sim_s else None,
     )
     out.mkdir(parents=True, exist_ok=True)
+    plots = [
+        p
+        for p in (
+            parity_rows_plot(rows, out / "fig9_quality_parity.png"),
+            parity_rows_plot(rows, out / "fig10_volume_parity.png", volume=True),
+        )
+        if p
+    ]
+    summary["plots"] = [str(p) for p in plots]
     (out / "campaign_summary.json").write_text(
         json.dumps({"summary": summary, "runs": rows}, indent=1)
     )
@@ -310,13 +335,13 @@ def run(args: argparse.Namespace) -> int:
                 + ("" if d.get("valid") else "  INVALID: " + "; ".join(d.get("reasons", [])))
             )
         if "quality_slope" in summary:
-            print(
-                f"quality slope {summary['quality_slope']:.3f} (paper 0.70), volume^(1/d)"
-                f" slope {summary['volume_slope']:.3f} (paper 0.91) over"
-                f" {summary['runs_fitted']} tests"
-            )
+            print(f"over {summary['runs_fitted']} valid tests (zero-intercept regressions):")
+            for line in comparison_table(summary):
+                print("  " + line)
         elif "regression" in summary:
             print(summary["regression"])
+        for p in plots:
+            print(f"plot: {p}")
         print(f"wall time {wall:.0f} s; bags in {out}")
     if summary["runs_invalid"]:
         print(

@@ -9,6 +9,7 @@ selection. Stage 0 is unfiltered; stage ``n >= 1`` is a low-pass at ``500 / 4**(
 from __future__ import annotations
 
 import abc
+from collections import deque
 from dataclasses import dataclass
 from typing import Self
 
@@ -21,6 +22,8 @@ FILTER_STAGES = 7
 FILTER_CUTOFF_HZ = (np.inf, 500.0, 125.0, 31.25, 7.8125, 1.953125, 0.48828125)
 #: Relative margin below full scale at which an axis counts as saturated.
 SATURATION_MARGIN = 1e-9
+#: Most recent distinct readings kept for :meth:`Jr3.tare`.
+TARE_HISTORY = 10_000
 
 
 @dataclass(frozen=True)
@@ -69,6 +72,11 @@ class Jr3(abc.ABC):
         self._near = near_saturation_fraction
         self._bias = np.zeros(6)
         self._closed = False
+        # the distinct readings (a new stamp each) of the selected stage, before bias removal
+        self._recent: deque[np.ndarray] = deque(maxlen=TARE_HISTORY)
+        self._recent_stamp: float | None = None
+        #: readings averaged by the last :meth:`tare`
+        self.tare_samples_used = 0
 
     @abc.abstractmethod
     def _read_biased(self, stage: int) -> tuple[float, np.ndarray]:
@@ -85,7 +93,10 @@ class Jr3(abc.ABC):
 
     @filter_stage.setter
     def filter_stage(self, stage: int) -> None:
-        self._stage = check_filter_stage(stage)
+        stage = check_filter_stage(stage)
+        if stage != self._stage:
+            self._recent.clear()  # another stage: the kept readings are of the old one
+        self._stage = stage
 
     def read(self) -> Wrench:
         """The latest wrench of the selected stage, bias removed, with saturation flags.
@@ -100,6 +111,9 @@ class Jr3(abc.ABC):
         unfiltered = raw if self._stage == 0 else self._read_biased(0)[1]
         force_fs, torque_fs = self.full_scales()
         ratio = np.abs(unfiltered) / np.concatenate([force_fs, torque_fs])
+        if stamp_s != self._recent_stamp:
+            self._recent.append(raw)
+            self._recent_stamp = stamp_s
         w = raw - self._bias
         return Wrench(
             stamp_s=stamp_s,
@@ -110,11 +124,24 @@ class Jr3(abc.ABC):
         )
 
     def tare(self, samples: int = 1) -> np.ndarray:
-        """Set the bias to the mean of ``samples`` readings (object unloaded); returns it (6,)."""
+        """Set the bias to the mean of the last ``samples`` readings; returns it (6,).
+
+        The readings are the distinct ones (each a new sample of the sensor) that
+        :meth:`read` returned, as a node that reads every sample sees them: so ``samples``
+        readings average ``samples`` samples of noise, however fast the tare is asked for.
+        With fewer kept (none read yet, or the filter stage just changed), those kept are
+        averaged, or one reading is taken now; :attr:`tare_samples_used` says how many.
+        """
         if samples < 1:
             raise ValueError(f"tare needs at least 1 sample, got {samples}")
-        raws = [self._read_biased(self._stage)[1] for _ in range(samples)]
+        if self._closed:
+            raise DriverError("JR3 is closed")
+        if self._recent:
+            raws = list(self._recent)[-samples:]
+        else:
+            raws = [self._read_biased(self._stage)[1]]
         self._bias = np.mean(raws, axis=0)
+        self.tare_samples_used = len(raws)
         return self.bias()
 
     def set_bias(self, force_n: np.ndarray, torque_nm: np.ndarray) -> None:

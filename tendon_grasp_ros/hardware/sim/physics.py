@@ -106,15 +106,22 @@ class TendonDrives:
 
 
 class LoadCells:
-    """Load cells at the motor side: reading = quantize(tension + offset + noise).
+    """Load cells at the motor side: reading = quantize(gain tension + offset + noise).
 
-    A frozen cell repeats its last reading. Noise is drawn in blocks for speed; the
-    sequence depends only on the seed.
+    Each channel's gain and offset (its calibration error) are drawn once, from
+    ``calibration_rng``. A frozen cell repeats its last reading. Noise is drawn in blocks
+    for speed; the sequence depends only on the seed.
     """
 
     BLOCK_STEPS = 1024
 
-    def __init__(self, n: int, params: LoadCellParams, rng: np.random.Generator) -> None:
+    def __init__(
+        self,
+        n: int,
+        params: LoadCellParams,
+        rng: np.random.Generator,
+        calibration_rng: np.random.Generator | None = None,
+    ) -> None:
         self.params = params
         self.rng = rng
         self.n = n
@@ -123,13 +130,25 @@ class LoadCells:
         self._any_frozen = False
         self._noise = np.zeros((0, n))
         self._next = 0
+        cal = calibration_rng if calibration_rng is not None else np.random.default_rng(0)
+        #: each channel's gain (reading per newton of tension)
+        self.gain = 1.0 + (
+            cal.normal(0.0, params.gain_error_std, n) if params.gain_error_std else np.zeros(n)
+        )
+        #: each channel's offset (N)
+        self.offset_n = params.offset_n + (
+            cal.normal(0.0, params.offset_error_std_n, n)
+            if params.offset_error_std_n
+            else np.zeros(n)
+        )
+        self._scaled = bool(params.gain_error_std)
 
     def _draw(self) -> np.ndarray:
-        """The next row of noise with the offset added (drawn in blocks)."""
+        """The next row of noise with the offsets added (drawn in blocks)."""
         if self._next >= len(self._noise):
             p = self.params
             self._noise = self.rng.normal(0.0, p.noise_std_n, (self.BLOCK_STEPS, self.n))
-            self._noise += p.offset_n
+            self._noise += self.offset_n
             self._next = 0
         row = self._noise[self._next]
         self._next += 1
@@ -144,8 +163,9 @@ class LoadCells:
     def measure(self, tension_n: np.ndarray) -> np.ndarray:
         """Update and return the readings (N) for the true tensions."""
         p = self.params
-        # offset and noise come in one row
-        value = tension_n + (self._draw() if p.noise_std_n > 0 else p.offset_n)
+        sensed = tension_n * self.gain if self._scaled else tension_n
+        # offsets and noise come in one row
+        value = sensed + (self._draw() if p.noise_std_n > 0 else self.offset_n)
         if p.resolution_n > 0:
             value = np.round(value / p.resolution_n) * p.resolution_n
         if self._any_frozen:

@@ -31,8 +31,11 @@ from tendon_grasp_ros.hardware.sim.physics import LoadCells, TendonDrives
 from tendon_grasp_ros.hardware.sim.registry import register_rig, unregister_rig
 from tendon_grasp_ros.hardware.sim.sim_config import SimConfig
 from tendon_grasp_ros.hardware.sim.sim_jr3 import SimJr3
-from tendon_grasp_ros.hardware.sim.statics import SimFinger, joint_efficiencies, wrench_map
+from tendon_grasp_ros.hardware.sim.statics import SimFinger, rig_statics
 
+#: Index of the seed the load cells' calibration errors are drawn from (of the
+#: simulator's seed's children: 0 load-cell noise, 1 JR3 noise, 2 firmware).
+CALIBRATION_SEED = 3
 #: Most physics steps run in one batch by the background thread.
 MAX_BATCH_STEPS = 5
 #: Largest lag (wall s) behind the real-time factor that the physics catches up on.
@@ -88,16 +91,23 @@ class SimRig:
         self.channels = tuple(rig_config.channels[n] for n in names)
         self.dt_s = sim_config.dt_s
         self.clock = SimClock()
-        seeds = np.random.SeedSequence(sim_config.seed).spawn(3)
+        seeds = np.random.SeedSequence(sim_config.seed).spawn(CALIBRATION_SEED + 1)
         n = len(names)
         self.drives = TendonDrives(n, sim_config.motor, sim_config.tendon, self.dt_s)
-        self.load_cells = LoadCells(n, sim_config.load_cell, np.random.default_rng(seeds[0]))
-        fr = sim_config.friction
-        eff = fr.transmission_efficiency if fr.model == "uniform" else fr.pulley_efficiency
-        self.efficiencies = [
-            joint_efficiencies(f.R, fr.model, eff, fr.base_pulleys) for f in self.fingers
-        ]
-        self.W = wrench_map(self.fingers, self.efficiencies)
+        self.load_cells = LoadCells(
+            n,
+            sim_config.load_cell,
+            np.random.default_rng(seeds[0]),
+            calibration_rng=np.random.default_rng(seeds[CALIBRATION_SEED]),
+        )
+        statics = rig_statics(sim_config, self.fingers)
+        self.efficiencies = statics.efficiencies
+        #: each finger's seating error (m, object frame): where its ball actually sits
+        self.contact_offsets_m = statics.contact_offsets_m
+        #: object-frame wrench -> the JR3 frame (its mounting)
+        self.sensor_transform = statics.sensor_transform
+        #: tensions (N) -> the wrench (N, N·m) on the object, in the JR3's frame
+        self.W = statics.W
         self.jr3 = SimJr3(
             sim_config.jr3, self.dt_s, np.random.default_rng(seeds[1]), clock=self.clock
         )
@@ -160,7 +170,7 @@ class SimRig:
             readings = self.load_cells.measure(d.tension_n)
         else:
             readings = self.load_cells.reading_n
-        self.wrench_n_nm = self.W @ d.tension_n + fs.external_wrench
+        self.wrench_n_nm = self.W @ d.tension_n + self.sensor_transform @ fs.external_wrench
         self.jr3.update(now, self.wrench_n_nm)
         frames = self.firmware.tick(now, readings, d.current_a, d.omega_rad_s)
         if self.firmware.unacknowledged:
@@ -227,7 +237,8 @@ class SimRig:
         return self.drives.tension_n.copy()
 
     def object_wrench(self) -> np.ndarray:
-        """True wrench (6,) on the object in the JR3 frame (N, N·m), without sensor effects."""
+        """True wrench (6,) on the object, in the JR3's frame as mounted (N, N·m), without
+        the sensor's noise, bias and clipping."""
         return self.wrench_n_nm.copy()
 
     # -- lifetime ---------------------------------------------------------------------------

@@ -5,6 +5,7 @@ Every motor/tendon/load-cell value applies to all tendons alike. Units are in th
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -12,7 +13,7 @@ from tendon_grasp_ros.common.config_loader import Section, load_yaml_mapping
 from tendon_grasp_ros.hardware.paths import config_file
 
 SIM_FILE = "sim.yaml"
-FRICTION_MODELS = ("none", "uniform", "per_pulley")
+FRICTION_MODELS = ("none", "uniform", "per_tendon", "per_pulley", "capstan")
 
 
 @dataclass(frozen=True)
@@ -37,21 +38,63 @@ class TendonParams:
 
 @dataclass(frozen=True)
 class FrictionParams:
-    """Pulley friction: ``model`` none, uniform (``transmission_efficiency``) or per_pulley."""
+    """Loss of tension between the load cell and the joints (see ``hardware.sim.statics``).
+
+    ``model``: ``none``; ``uniform`` (every joint sees ``transmission_efficiency`` x the
+    tension); ``per_tendon`` (tendon ``name`` loses ``tendon_efficiencies[name]`` at every
+    joint, the others ``transmission_efficiency``); ``per_pulley`` (``pulley_efficiency``
+    per pulley passed) or ``capstan`` (the same count, each pulley a capstan of friction
+    coefficient ``pulley_friction_coefficient`` over ``wrap_angle_deg``).
+    """
 
     model: str = "uniform"
     transmission_efficiency: float = 0.7
     pulley_efficiency: float = 0.97
     base_pulleys: int = 2
+    pulleys_per_joint: int = 1
+    pulley_friction_coefficient: float = 0.005
+    wrap_angle_deg: float = 180.0
+    tendon_efficiencies: dict[str, float] = field(default_factory=dict)
+
+    @property
+    def per_pulley_efficiency(self) -> float:
+        """The efficiency of one pulley: given (``per_pulley``) or exp(-mu theta)."""
+        if self.model == "capstan":
+            return math.exp(-self.pulley_friction_coefficient * math.radians(self.wrap_angle_deg))
+        return self.pulley_efficiency
 
 
 @dataclass(frozen=True)
 class LoadCellParams:
-    """Load cell (motor side): reading = quantize(tension + offset + noise)."""
+    """Load cell (motor side): reading = quantize(gain tension + offset + noise).
+
+    Each channel's calibration error is drawn once from the seed: gain
+    ``1 + N(0, gain_error_std)``, offset ``offset_n + N(0, offset_error_std_n)``.
+    """
 
     noise_std_n: float = 0.01
     offset_n: float = 0.0
     resolution_n: float = 0.002
+    gain_error_std: float = 0.0
+    offset_error_std_n: float = 0.0
+
+
+@dataclass(frozen=True)
+class MountingParams:
+    """How the fingers and the JR3 sit on the rig, fixed for one mounting.
+
+    Each finger's ball seats ``contact_offsets_m[k]`` away from its designed contact point
+    (object frame, m); when that list is empty, each offset is drawn per axis from
+    N(0, ``contact_offset_std_m``) with the seed and the finger's design and placement (so
+    every test of a campaign is a mounting of its own, the same on every rerun). The JR3
+    frame is the object frame turned by ``jr3_rotation_deg`` (roll, pitch, yaw about the
+    fixed x, y, z axes) with its origin at ``jr3_offset_m`` (object frame, m).
+    """
+
+    contact_offset_std_m: float = 0.0
+    contact_offsets_m: tuple[tuple[float, float, float], ...] = ()
+    jr3_rotation_deg: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    jr3_offset_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
 
 @dataclass(frozen=True)
@@ -86,6 +129,7 @@ class SimConfig:
     tendon: TendonParams = field(default_factory=TendonParams)
     friction: FrictionParams = field(default_factory=FrictionParams)
     load_cell: LoadCellParams = field(default_factory=LoadCellParams)
+    mounting: MountingParams = field(default_factory=MountingParams)
     jr3: Jr3SimParams = field(default_factory=Jr3SimParams)
     firmware: FirmwareParams = field(default_factory=FirmwareParams)
 
@@ -143,6 +187,12 @@ def sim_config_from_mapping(data: dict, file: str) -> SimConfig:
         transmission_efficiency=f.number("transmission_efficiency", 0.7, **pos, maximum=1.0),
         pulley_efficiency=f.number("pulley_efficiency", 0.97, **pos, maximum=1.0),
         base_pulleys=f.integer("base_pulleys", 0, minimum=0, maximum=50),
+        pulleys_per_joint=f.integer("pulleys_per_joint", 1, minimum=1, maximum=10),
+        pulley_friction_coefficient=f.number(
+            "pulley_friction_coefficient", 0.005, minimum=0.0, maximum=0.5
+        ),
+        wrap_angle_deg=f.number("wrap_angle_deg", 180.0, minimum=0.0, maximum=720.0, unit="deg"),
+        tendon_efficiencies=_efficiencies(f.section("tendon_efficiencies", {})),
     )
     f.done()
     lc = top.section("load_cell")
@@ -150,8 +200,26 @@ def sim_config_from_mapping(data: dict, file: str) -> SimConfig:
         noise_std_n=lc.number("noise_std_n", minimum=0.0, maximum=10.0, unit="N"),
         offset_n=lc.number("offset_n", 0.0, minimum=-100.0, maximum=100.0, unit="N"),
         resolution_n=lc.number("resolution_n", minimum=0.0, maximum=1.0, unit="N"),
+        gain_error_std=lc.number("gain_error_std", 0.0, minimum=0.0, maximum=0.2),
+        offset_error_std_n=lc.number(
+            "offset_error_std_n", 0.0, minimum=0.0, maximum=5.0, unit="N"
+        ),
     )
     lc.done()
+    mt = top.section("mounting", {})
+    mounting = MountingParams(
+        contact_offset_std_m=mt.number(
+            "contact_offset_std_m", 0.0, minimum=0.0, maximum=0.005, unit="m"
+        ),
+        contact_offsets_m=_offsets(mt, "contact_offsets_m"),
+        jr3_rotation_deg=mt.vector(  # type: ignore[arg-type]
+            "jr3_rotation_deg", 3, [0.0, 0.0, 0.0], minimum=-5.0, maximum=5.0, unit="deg"
+        ),
+        jr3_offset_m=mt.vector(  # type: ignore[arg-type]
+            "jr3_offset_m", 3, [0.0, 0.0, 0.0], minimum=-0.01, maximum=0.01, unit="m"
+        ),
+    )
+    mt.done()
     j = top.section("jr3")
     force_fs = j.vector("force_full_scale_n", 3, **pos, maximum=10_000.0, unit="N")
     torque_fs = j.vector("torque_full_scale_nm", 3, **pos, maximum=1000.0, unit="N m")
@@ -181,7 +249,37 @@ def sim_config_from_mapping(data: dict, file: str) -> SimConfig:
         )
     seed = top.integer("seed", 0, minimum=0, maximum=2**32 - 1)
     top.done()
-    return SimConfig(rate, seed, motor, tendon, friction, load_cell, jr3, firmware)
+    return SimConfig(rate, seed, motor, tendon, friction, load_cell, mounting, jr3, firmware)
+
+
+def _efficiencies(sec: Section) -> dict[str, float]:
+    """``tendon_efficiencies``: tendon name -> efficiency in (0, 1]."""
+    out = {
+        str(name): sec.number(name, minimum=0.0, exclusive_minimum=True, maximum=1.0)
+        for name in list(sec.data)
+    }
+    sec.done()
+    return out
+
+
+def _offsets(sec: Section, name: str) -> tuple[tuple[float, float, float], ...]:
+    """A list of 3-vectors (m), one per finger in the grasp's order, each axis within 5 mm."""
+    what = "a list of [x, y, z] offsets (m), one per finger in the grasp's order"
+    value = sec.raw(name, [], what)
+    if not isinstance(value, list):
+        raise sec.error(name, f"expected {what}, got {value!r}")
+    out = []
+    for i, row in enumerate(value):
+        if not isinstance(row, list) or len(row) != 3:
+            raise sec.error(f"{name}[{i}]", f"expected 3 numbers [x, y, z] (m), got {row!r}")
+        each = "a finite number in [-0.005, 0.005] m"
+        out.append(
+            tuple(
+                sec.check_number(f"{name}[{i}][{j}]", v, each, -0.005, 0.005)
+                for j, v in enumerate(row)
+            )
+        )
+    return tuple(out)  # type: ignore[return-value]
 
 
 def _bias(
