@@ -9,7 +9,16 @@ import sys
 from tendon_grasp_ros import __version__
 
 #: Subcommand modules under tendon_grasp_ros.commands, each with a ``register(subparsers)``.
-COMMANDS = ["quality", "routings", "reproduce", "demo", "campaign", "analyze", "repair"]
+COMMANDS = [
+    "quality",
+    "routings",
+    "reproduce",
+    "demo",
+    "campaign",
+    "analyze",
+    "calibrate",
+    "repair",
+]
 
 
 def build_parser() -> argparse.ArgumentParser:

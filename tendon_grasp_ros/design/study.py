@@ -16,6 +16,7 @@ import numpy as np
 
 from tendon_grasp_ros.common.config_loader import ConfigError, Section, load_yaml_mapping
 from tendon_grasp_ros.common.paths import config_dir
+from tendon_grasp_ros.design.losses import RigLosses
 from tendon_grasp_ros.theory import DHLink, FingerContact, GraspEvaluation, fingertip_jacobian
 from tendon_grasp_ros.theory.grasp import ContactGeometry, GraspModel
 from tendon_grasp_ros.theory.kinematics import check_posture
@@ -409,44 +410,68 @@ def grasp_contacts(study: Study, grasp: GraspSpec, design: Design) -> list[Finge
     ]
 
 
-def grasp_geometry(study: Study, grasp: GraspSpec) -> list[ContactGeometry]:
-    """Object-frame Jacobian and contact of each finger of ``grasp``."""
+def grasp_geometry(
+    study: Study, grasp: GraspSpec, losses: RigLosses | None = None
+) -> list[ContactGeometry]:
+    """Object-frame Jacobian and contact of each finger of ``grasp`` (each contact moved by
+    its measured offset, given a rig's ``losses``)."""
     f = study.finger
+    offsets = (
+        losses.offsets(grasp.name, len(grasp.placements))
+        if losses is not None
+        else [np.zeros(3)] * len(grasp.placements)
+    )
     return [
         ContactGeometry(
             p.base_rotation @ fingertip_jacobian(f.links, p.posture_rad, f.tip_offset_m),
-            p.point_m,
+            np.asarray(p.point_m, dtype=float) + d,
             p.normal,
             p.tangent,
         )
-        for p in grasp.placements
+        for p, d in zip(grasp.placements, offsets)
     ]
 
 
-def grasp_models(study: Study) -> dict[str, GraspModel]:
+def grasp_models(study: Study, losses: RigLosses | None = None) -> dict[str, GraspModel]:
     """A prepared :class:`GraspModel` per grasp of the study."""
     return {
-        g.name: GraspModel(grasp_geometry(study, g), g.mu, g.cone_faces, g.torque_scale_m)
+        g.name: GraspModel(grasp_geometry(study, g, losses), g.mu, g.cone_faces, g.torque_scale_m)
         for g in study.grasps
     }
+
+
+def lossy_moment_arms(
+    moment_arms: np.ndarray, fingers: int, losses: RigLosses | None, design: str | None = None
+) -> list[np.ndarray]:
+    """Each finger's moment arms, every tendon's column scaled by its measured efficiency
+    (``design``'s calibrated values where the losses have them, else their wraps model)."""
+    R = np.asarray(moment_arms, dtype=float)
+    if losses is None:
+        return [R] * fingers
+    return [R * losses.efficiencies(design, R, k) for k in range(fingers)]
 
 
 class StudyFitness:
     """Fitness of a design in a study's grasps: ``fitness(R, F_max)``, picklable.
 
     The sum of the grasp qualities (seed paper Sec. 2.3), with the grasp geometry prepared
-    once so that design searches pay only for the force sets and the quality.
+    once so that design searches pay only for the force sets and the quality. Given a rig's
+    measured ``losses``, each design is judged as that rig would build it (its tendons'
+    efficiencies from how many joints they wrap, the contacts where they were measured).
     """
 
-    def __init__(self, study: Study) -> None:
-        self.models = grasp_models(study)
+    def __init__(self, study: Study, losses: RigLosses | None = None) -> None:
+        self.models = grasp_models(study, losses)
+        self.losses = losses
 
     def qualities(self, moment_arms: np.ndarray, max_tensions_n: np.ndarray) -> dict[str, float]:
         """Quality (N) of each grasp; 0 where the tendons cannot push in every direction."""
         out = {}
         for name, model in self.models.items():
+            n = len(model.geometry)
+            R = lossy_moment_arms(moment_arms, n, self.losses)
             try:
-                out[name] = model.quality(moment_arms, max_tensions_n)
+                out[name] = model.evaluate(R, [max_tensions_n] * n).quality
             except ValueError:  # a rank-deficient force map: a flat force set, no closure
                 out[name] = 0.0
         return out
@@ -455,17 +480,23 @@ class StudyFitness:
         return float(sum(self.qualities(moment_arms, max_tensions_n).values()))
 
 
-def evaluate_design(study: Study, design: Design | None = None) -> dict[str, GraspEvaluation]:
-    """Grasp evaluation of every grasp of the study for ``design`` (default: selected)."""
+def evaluate_design(
+    study: Study, design: Design | None = None, losses: RigLosses | None = None
+) -> dict[str, GraspEvaluation]:
+    """Grasp evaluation of every grasp of the study for ``design`` (default: selected),
+    as built on a rig with the measured ``losses`` when given."""
     design = design or study.selected
     out = {}
-    for name, model in grasp_models(study).items():
+    for name, model in grasp_models(study, losses).items():
         n = len(model.geometry)
-        out[name] = model.evaluate([design.moment_arms] * n, [design.max_tensions_n] * n)
+        R = lossy_moment_arms(design.moment_arms, n, losses, design.name)
+        out[name] = model.evaluate(R, [design.max_tensions_n] * n)
     return out
 
 
-def design_fitness(study: Study, design: Design | None = None) -> float:
+def design_fitness(
+    study: Study, design: Design | None = None, losses: RigLosses | None = None
+) -> float:
     """Fitness of a design: the sum of its grasp qualities (seed paper Sec. 2.3)."""
     design = design or study.selected
-    return StudyFitness(study)(design.moment_arms, design.max_tensions_n)
+    return float(sum(ev.quality for ev in evaluate_design(study, design, losses).values()))
