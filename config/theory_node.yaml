@@ -10,3 +10,5 @@ theory_node:
     grasp: ""                    # a grasp of the study; empty: every grasp of the study
     frame_id: jr3_sensor         # frame of the force-set marker (the object/sensor frame)
     marker_scale_m_per_n: 0.005  # [1e-06, 1] m/N; marker size: metres drawn per newton
+    losses_file: ""              # a rig's measured losses (`tendon-grasp calibrate --out`):
+                                 # predict what that rig measures; empty: none

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 
+from tendon_grasp_ros.design.losses import load_losses
 from tendon_grasp_ros.design.study import evaluate_design, load_study
 
 
@@ -18,13 +19,18 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     p.add_argument("config", nargs="?", help="study YAML (default: the package's study.yaml)")
     p.add_argument("--design", help="design name from the study's designs (default: its design)")
+    p.add_argument(
+        "--losses",
+        help="a rig's measured losses (`calibrate --out`): the quality that rig will measure",
+    )
     p.add_argument("--json", action="store_true", help="print JSON instead of a table")
     p.set_defaults(func=run)
 
 
-def quality_report(config: str | None, design: str | None) -> dict:
+def quality_report(config: str | None, design: str | None, losses: str | None = None) -> dict:
     study = load_study(config, design)
-    evaluations = evaluate_design(study)
+    rig = load_losses(losses) if losses else None
+    evaluations = evaluate_design(study, losses=rig)
     grasps = {
         name: {
             "quality": ev.quality,
@@ -39,17 +45,20 @@ def quality_report(config: str | None, design: str | None) -> dict:
     return {
         "design": study.design,
         "config": str(study.source),
+        "losses": losses,
         "grasps": grasps,
         "fitness": float(sum(g["quality"] for g in grasps.values())),
     }
 
 
 def run(args: argparse.Namespace) -> int:
-    report = quality_report(args.config, args.design)
+    report = quality_report(args.config, args.design, args.losses)
     if args.json:
         print(json.dumps(report, indent=2))
         return 0
     print(f"design {report['design']}  ({report['config']})")
+    if report["losses"]:
+        print(f"with the rig's measured losses of {report['losses']}")
     print(
         f"{'grasp':<12} {'quality [N]':>12} {'volume':>12} {'vol^(1/d)':>10} {'dim':>4}"
         f" {'vertices':>9} {'per finger':>11}"

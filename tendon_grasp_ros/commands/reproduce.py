@@ -19,6 +19,7 @@ from tendon_grasp_ros.design.design_study import (
     study_fingerprint,
     summary_rows,
 )
+from tendon_grasp_ros.design.losses import load_losses
 from tendon_grasp_ros.design.plots import write_figures
 from tendon_grasp_ros.design.study import StudyFitness, load_study
 from tendon_grasp_ros.theory.routings import enumerate_routings
@@ -38,6 +39,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--scheduler", help="Dask scheduler address for the pulley searches")
     p.add_argument("--workers", type=int, help="local processes (default: all cores)")
     p.add_argument("--study", help="study YAML (default: the package's study.yaml)")
+    p.add_argument(
+        "--losses",
+        help="a rig's measured losses (`calibrate --out`): every design is judged as that"
+        " rig builds it",
+    )
     p.add_argument("--criterion", default="exact", help="routing null-space criterion")
     p.add_argument("--mcmc-steps", type=int, default=StudySettings.mcmc_max_steps)
     p.add_argument(
@@ -90,8 +96,9 @@ def run(args: argparse.Namespace) -> int:
         mcmc_max_rejections=args.mcmc_patience,
     )
     out = Path(args.out)
-    results = ResultsFile(out, study_fingerprint(study, settings))
-    fitness = StudyFitness(study)
+    losses = load_losses(args.losses) if args.losses else None
+    results = ResultsFile(out, study_fingerprint(study, settings, losses))
+    fitness = StudyFitness(study, losses)
     show = not args.no_progress
     t0 = time.perf_counter()
     try:

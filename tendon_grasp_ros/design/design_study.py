@@ -23,6 +23,7 @@ from typing import Any
 import numpy as np
 
 from tendon_grasp_ros import __version__
+from tendon_grasp_ros.design.losses import RigLosses
 from tendon_grasp_ros.design.study import Study, StudyFitness
 from tendon_grasp_ros.theory.pulley_search import TENSION_SUM_N, search_pulley_sizes
 from tendon_grasp_ros.theory.routings import BASE_PATTERNS, NAIVE_2N, enumerate_routings
@@ -76,9 +77,16 @@ class ResultsFile:
         os.replace(tmp, self.path)
 
 
-def study_fingerprint(study: Study, settings: StudySettings) -> dict[str, Any]:
+def study_fingerprint(
+    study: Study, settings: StudySettings, losses: RigLosses | None = None
+) -> dict[str, Any]:
+    """What a results file was computed from: the settings, the study, the rig's losses."""
     raw = json.dumps(_jsonable(study.raw), sort_keys=True, default=str)
-    return {"settings": settings.as_dict(), "study": hashlib.sha256(raw.encode()).hexdigest()[:16]}
+    out = {"settings": settings.as_dict(), "study": hashlib.sha256(raw.encode()).hexdigest()[:16]}
+    if losses is not None:
+        text = losses.to_yaml()
+        out["losses"] = hashlib.sha256(text.encode()).hexdigest()[:16]
+    return out
 
 
 def _jsonable(obj: Any) -> Any:

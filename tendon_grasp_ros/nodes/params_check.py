@@ -44,6 +44,7 @@ THEORY_PARAMS = (
     Param("grasp", "", "grasp name; empty: every grasp of the study"),
     Param("frame_id", "jr3_sensor", "frame of the force-set marker"),
     Param("marker_scale_m_per_n", 0.005, "marker length per newton (m/N)", 1e-6, 1.0),
+    Param("losses_file", "", "a rig's measured losses (calibrate --out); empty: none"),
 )
 
 
@@ -160,6 +161,13 @@ def _theory_check(values: dict[str, Any], problem: Callable[[str, str], None]) -
             "grasp",
             f"is not a grasp of {study.source}; expected one of " + ", ".join(grasps),
         )
+    if values.get("losses_file"):
+        from tendon_grasp_ros.design.losses import load_losses
+
+        try:
+            load_losses(values["losses_file"])
+        except (ConfigError, ValueError) as err:
+            problem("losses_file", f"names a losses file that is refused ({err})")
 
 
 class _Refused(Exception):

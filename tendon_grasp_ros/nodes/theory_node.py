@@ -25,6 +25,7 @@ from std_srvs.srv import Trigger
 from visualization_msgs.msg import MarkerArray
 
 from tendon_grasp_ros.analysis.measured import force_portion_triangles
+from tendon_grasp_ros.design.losses import load_losses
 from tendon_grasp_ros.design.study import evaluate_design, load_study
 from tendon_grasp_ros.hardware.sim.fingers import finger_tendon_names
 from tendon_grasp_ros.nodes import ros_common as rc
@@ -50,6 +51,9 @@ class TheoryNode(Node):
             MARKER_SCALE_M_PER_N,
             descriptor_text("marker length per newton (m/N)"),
         )
+        self.declare_parameter(
+            "losses_file", "", descriptor_text("a rig's measured losses; empty: none")
+        )
         self._pubs: dict[str, object] = {}
         self.create_service(Trigger, "~/recompute", self._on_recompute)
         ok, message = self.publish_predictions()
@@ -62,10 +66,12 @@ class TheoryNode(Node):
 
     def publish_predictions(self) -> tuple[bool, str]:
         """Evaluate and publish; (success, what was done or what is wrong)."""
-        p = {n: self.get_parameter(n).value for n in ("study", "design", "grasp", "frame_id")}
+        names = ("study", "design", "grasp", "frame_id", "losses_file")
+        p = {n: self.get_parameter(n).value for n in names}
         try:
             study = load_study(p["study"] or None, p["design"] or None)
-            evaluations = evaluate_design(study)
+            losses = load_losses(p["losses_file"]) if p["losses_file"] else None
+            evaluations = evaluate_design(study, losses=losses)
             grasps = [p["grasp"]] if p["grasp"] else list(evaluations)
             missing = [g for g in grasps if g not in evaluations]
             if missing:
@@ -76,7 +82,8 @@ class TheoryNode(Node):
         for g in grasps:
             self._publish_grasp(g, evaluations[g], study.selected, p["frame_id"], scale)
         summary = ", ".join(f"{g}: quality {evaluations[g].quality:.4g} N" for g in grasps)
-        return True, f"design {study.design}: {summary}"
+        rig = f" with the measured losses of {p['losses_file']}" if losses else ""
+        return True, f"design {study.design}{rig}: {summary}"
 
     def _publish_grasp(self, g, ev, design, frame_id, scale_m_per_n) -> None:
         stamp = self.get_clock().now().to_msg()
