@@ -49,7 +49,7 @@ def parity_rows_plot(rows: list[dict], path: Path, volume: bool = False) -> Path
 
 def parity_points_plot(
     x, y, groups: list[str], path: Path, label: str, paper_slope: float | None = None,
-    measured: str = "measured",
+    predicted: str = "predicted",
 ) -> Path | None:  # fmt: skip
     """Points ``y`` on ``x`` by group, the parity line, the zero-intercept fit and (given)
     the paper's slope; None when fewer than 2 points."""
@@ -72,8 +72,8 @@ def parity_points_plot(
         )  # fmt: skip
     ax.set_xlim(0, top)
     ax.set_ylim(0, top)
-    ax.set_xlabel(f"predicted {label}")
-    ax.set_ylabel(f"{measured} {label}")
+    ax.set_xlabel(f"{predicted} {label}")
+    ax.set_ylabel(f"measured {label}")
     ax.legend(fontsize=8)
     fig.tight_layout()
     fig.savefig(path, dpi=130)

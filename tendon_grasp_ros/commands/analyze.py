@@ -10,7 +10,7 @@ from pathlib import Path
 
 from tendon_grasp_ros.analysis.holds import DEFAULT_SETTLE_S
 from tendon_grasp_ros.analysis.paper import PAPER, quality_comparison
-from tendon_grasp_ros.analysis.plots import force_slice_plot, parity_plot
+from tendon_grasp_ros.analysis.plots import force_slice_plot, parity_plot, parity_points_plot
 from tendon_grasp_ros.analysis.run_analysis import analyze_run, zero_intercept_fit
 
 
@@ -77,6 +77,30 @@ def summarize(rows: list[dict]) -> dict:
     return out
 
 
+def calibrated_parity_plot(runs, path: Path) -> Path | None:
+    """Measured quality on the quality each valid run's own calibration predicts (the
+    package's study; runs it cannot calibrate are left out, and said so)."""
+    from tendon_grasp_ros.analysis.calibration import CalibrationError, calibrate_run, run_data
+    from tendon_grasp_ros.design.study import load_study
+
+    study = load_study()
+    x, y, groups = [], [], []
+    for r in runs:
+        if not r.valid:
+            continue
+        try:
+            c = calibrate_run(run_data(r.path, study))
+        except CalibrationError as err:
+            print(f"calibrated parity plot: {err}", file=sys.stderr)
+            continue
+        x.append(c.calibrated_quality)
+        y.append(c.measured_quality)
+        groups.append(c.data.grasp)
+    return parity_points_plot(
+        x, y, groups, path, "grasp quality (N)", predicted="calibrated-predicted"
+    )
+
+
 def run(args: argparse.Namespace) -> int:
     runs = []
     missing = 0
@@ -110,6 +134,9 @@ def run(args: argparse.Namespace) -> int:
             )
             if p
         ]
+        calibrated = calibrated_parity_plot(runs, out / "calibrated_quality_parity.png")
+        if calibrated:
+            plots.append(calibrated)
         for k, r in enumerate(runs):
             p = force_slice_plot(r, out / f"force_portion_{k:02d}_{Path(r.path).name}.png")
             if p:
