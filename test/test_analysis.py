@@ -176,9 +176,33 @@ def test_analyze_command(bags, tmp_path, capsys):
     assert csv.read_text().count("\n") == 4
     names = {p.name for p in plots.iterdir()}
     assert {"fig9_quality_parity.png", "fig10_volume_parity.png"} <= names
+    # and the measured quality on what each run's own calibration predicts
+    assert "calibrated_quality_parity.png" in names
     assert any(n.startswith("force_portion_") for n in names)
     assert main(["analyze", *runs[:2]]) == 0
     assert "note:" not in capsys.readouterr().out
+
+
+def test_a_uniform_loss_is_calibrated_back(bags):
+    """The synthetic runs lose 30 % of every wrench: every tendon's efficiency is 0.7, no
+    contact moved, the sensor not turned, and the calibrated prediction is the measurement."""
+    from tendon_grasp_ros.analysis.calibration import calibrate_run, combine, run_data
+    from tendon_grasp_ros.design.study import load_study
+
+    data = run_data(bags["loss_1"], load_study())
+    c = calibrate_run(data)
+    # a tendon the plan never pulls above the pretension cannot be calibrated: it says so
+    pulled = np.abs(data.tensions_n).max(axis=0) > 1e-9
+    assert 0 < pulled.sum() < len(pulled)
+    assert np.all(np.isinf(c.efficiencies.ci95[~pulled]))
+    np.testing.assert_allclose(c.efficiencies.value[pulled], 0.7, atol=0.01)
+    assert np.all(c.efficiencies.ci95[pulled] < 0.01)
+    assert set(combine([c]).tendon_efficiencies["naive_2n"]) == {
+        n for n, k in zip(data.tendon_names, pulled) if k
+    }  # the file keeps only what was measured
+    np.testing.assert_allclose(c.contact_offsets_m.value, 0.0, atol=2e-4)
+    np.testing.assert_allclose(c.jr3_rotation_deg.value, 0.0, atol=0.2)
+    assert c.calibrated_quality == pytest.approx(c.measured_quality, rel=0.02)
 
 
 def test_fast_wrench_decoding_matches_rosbags(bags):

@@ -5,7 +5,8 @@ import subprocess
 import sys
 from pathlib import Path
 
-from trial_config import PHASES, STEPS
+import pytest
+from trial_config import PHASES, STEPS, UNIFORM_EFFICIENCY, uniform_loss_config
 
 from tendon_grasp_ros.bag.reader import read_bag
 from tendon_grasp_ros.common.ros_env import ros_environment
@@ -16,7 +17,7 @@ def test_campaign_runs_lockstep_tests_in_parallel_and_resumes(tmp_path):
     cmd = [
         sys.executable, "-m", "tendon_grasp_ros.cli", "campaign", "--out", str(out),
         "--designs", "naive_2n", "--steps", str(STEPS), "--jobs", "2", "--json",
-        "--phases", *map(str, PHASES),
+        "--phases", *map(str, PHASES), "--sim-config", uniform_loss_config(tmp_path),
     ]  # fmt: skip
     env = ros_environment()
     first = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=300)
@@ -26,7 +27,11 @@ def test_campaign_runs_lockstep_tests_in_parallel_and_resumes(tmp_path):
     assert set(runs) == {"naive_2n__grasp_1", "naive_2n__grasp_2"}
     for r in runs.values():
         assert r["holds_used"] == STEPS
-        assert 0.6 < r["quality_ratio"] < 0.8  # config/sim.yaml: uniform 0.7, with noise
+        assert r["quality_ratio"] == pytest.approx(UNIFORM_EFFICIENCY, abs=0.03)
+    # the parity plots of Figs. 9 and 10, with the regression over the two tests
+    assert summary["summary"]["quality_slope"] == pytest.approx(UNIFORM_EFFICIENCY, abs=0.03)
+    for name in ("fig9_quality_parity.png", "fig10_volume_parity.png"):
+        assert (out / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     again = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=300)
     assert again.returncode == 0
     assert again.stderr.count("already recorded") == 2

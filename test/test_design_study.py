@@ -91,3 +91,28 @@ def test_other_settings_refuse_to_resume(tmp_path):
     ResultsFile(tmp_path, study_fingerprint(study, StudySettings(seed=1)))
     with pytest.raises(ValueError, match="other settings"):
         ResultsFile(tmp_path, study_fingerprint(study, StudySettings(seed=2)))
+
+
+def test_a_rigs_losses_change_the_study_and_refuse_to_resume_without_them(tmp_path):
+    from tendon_grasp_ros.design.losses import RigLosses
+
+    study = load_study()
+    plain = StudyFitness(study)
+    # every tendon 0.9 x 0.8^(joints wrapped - 1): a tendon to the last joint loses most
+    losses = RigLosses(base_efficiency=0.9, per_joint_efficiency=0.8)
+    lossy = StudyFitness(study, losses)
+    d = study.designs["best_2n_optimized"]
+    R, F = d.moment_arms, d.max_tensions_n
+    wraps = np.count_nonzero(R, axis=0)
+    for name, q in lossy.qualities(R, F).items():
+        assert q < 0.9 * plain.qualities(R, F)[name]
+    # a routing-independent loss scales every quality exactly
+    uniform = StudyFitness(study, RigLosses(base_efficiency=0.75))
+    assert uniform(R, F) == pytest.approx(0.75 * plain(R, F), rel=1e-9)
+    # the efficiencies follow the wraps
+    np.testing.assert_allclose(
+        losses.efficiencies(None, R, 0), 0.9 * 0.8 ** (wraps - 1), rtol=1e-12
+    )
+    ResultsFile(tmp_path, study_fingerprint(study, StudySettings()))
+    with pytest.raises(ValueError, match="other settings"):
+        ResultsFile(tmp_path, study_fingerprint(study, StudySettings(), losses))

@@ -12,6 +12,7 @@ from dataclasses import replace
 import can
 import numpy as np
 import pytest
+from trial_config import calibrated_cells
 
 from tendon_grasp_ros.hardware import (
     DriverError,
@@ -74,7 +75,7 @@ def make_bench(**motor: object) -> Iterator[Bench]:
     channel = f"test_ma_{uuid.uuid4().hex}"
     rig_cfg = replace(load_rig_config(), sim_bus_channel=channel)
     rig_cfg = replace(rig_cfg, motor=replace(rig_cfg.motor, **motor))
-    rig = SimRig(load_sim_config(), rig_cfg, demo_fingers(), LOG)
+    rig = SimRig(calibrated_cells(load_sim_config()), rig_cfg, demo_fingers(), LOG)
     array = make_motor_array("sim", rig_cfg, LOG, watchdog=False)
     try:
         yield Bench(rig, array)
@@ -309,7 +310,7 @@ def test_watchdog_thread_trips_on_stale_telemetry() -> None:
     channel = f"test_ma_{uuid.uuid4().hex}"
     rig_cfg = replace(load_rig_config(), sim_bus_channel=channel)
     with (
-        SimRig(load_sim_config(), rig_cfg, demo_fingers(), LOG) as rig,
+        SimRig(calibrated_cells(load_sim_config()), rig_cfg, demo_fingers(), LOG) as rig,
         make_motor_array("sim", rig_cfg, LOG) as array,
     ):
         rig.start(real_time_factor=1.0)

@@ -221,7 +221,7 @@ def test_a_controller_keeps_the_limits_it_was_built_with() -> None:
 # -- the loop, the driver and the simulated rig ---------------------------------------------
 @pytest.fixture
 def bench():
-    b = SimBench(noise=True)
+    b = SimBench(noise=True, calibrated=False)  # the shipped rig: cells off by a few per cent
     try:
         yield b
     finally:
@@ -290,7 +290,12 @@ def test_a_setpoint_of_a_million_newtons_stays_below_the_ceiling(bench: SimBench
     measured, true = np.array(measured), np.array(true)
     noise = 6 * load_sim_config().load_cell.noise_std_n
     assert measured.max() <= ceiling * 1.02 + noise
-    assert true.max() <= ceiling * 1.02 < RIG_LIMITS.tension_ceiling_n
+    # the ceiling holds the readings: a cell that reads low lets its tendon be that much
+    # higher, and the margin to the rig's limit (28 N of 30 N) covers the cells' errors
+    gain = bench.rig.load_cells.gain
+    assert gain.min() < 0.99  # the shipped rig's cells are off: this is that case
+    assert np.all(true.max(axis=0) <= ceiling * 1.02 / gain + noise)
+    assert true.max() < RIG_LIMITS.tension_ceiling_n
     assert np.allclose(measured[-20:].mean(axis=0), ceiling, rtol=0.02)  # it got there
 
 

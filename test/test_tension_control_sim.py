@@ -12,6 +12,7 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
+from trial_config import calibrated_cells
 
 from tendon_grasp_ros.control import PiConfig, PiController, TensionLoop, TensionSample
 from tendon_grasp_ros.design.study import load_study
@@ -47,8 +48,10 @@ def wait_until(predicate: Callable[[], bool], timeout_s: float = WAIT_S) -> bool
 class SimBench:
     """SimRig + MotorArray (watchdog run by hand) + TensionLoop, all on simulated time."""
 
-    def __init__(self, noise: bool) -> None:
+    def __init__(self, noise: bool, calibrated: bool = True) -> None:
         sim = load_sim_config()
+        if calibrated:  # the cells read the true tension: what the loop holds is the truth
+            sim = calibrated_cells(sim)
         if not noise:
             sim = replace(sim, load_cell=replace(sim.load_cell, noise_std_n=0.0))
         study = load_study()

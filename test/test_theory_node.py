@@ -113,3 +113,34 @@ def test_recompute_after_a_parameter_change(graph):
     theory.set_parameters([Parameter("design", value="no_such_design")])
     response = call()
     assert not response.success and "no_such_design" in response.message
+
+
+def test_a_losses_file_changes_the_latched_prediction(graph, tmp_path):
+    """With a rig's measured losses (a uniform 0.8 here) the node latches the quality that
+    rig will measure: 0.8 x the lossless one, the whole set scaled."""
+    from tendon_grasp_ros.design.losses import RigLosses
+
+    theory, probe = graph
+    losses = tmp_path / "losses.yaml"
+    losses.write_text(RigLosses(base_efficiency=0.8).to_yaml())
+    lossless = evaluate_design(load_study())["grasp_1"].quality
+    client = probe.create_client(Trigger, "/theory_node/recompute")
+    assert client.wait_for_service(timeout_sec=TIMEOUT_S)
+    theory.set_parameters([Parameter("losses_file", value=str(losses))])
+    got = latest(probe, Float64MultiArray, ["/theory/grasp_1/quality"])
+    future = client.call_async(Trigger.Request())
+    wait_for(future.done, "the recompute response")
+    assert future.result().success and "measured losses" in future.result().message
+    wait_for(
+        lambda: (
+            "/theory/grasp_1/quality" in got
+            and multiarray_to_array(got["/theory/grasp_1/quality"])[0] < 0.9 * lossless
+        ),
+        "the prediction with the losses",
+    )
+    q = multiarray_to_array(got["/theory/grasp_1/quality"])[0]
+    assert q == pytest.approx(0.8 * lossless, rel=1e-9)
+    theory.set_parameters([Parameter("losses_file", value=str(tmp_path / "none.yaml"))])
+    future = client.call_async(Trigger.Request())
+    wait_for(future.done, "the recompute response")
+    assert not future.result().success and "none.yaml" in future.result().message

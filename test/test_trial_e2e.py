@@ -204,7 +204,7 @@ def test_campaign_on_the_nodes_engine(tmp_path):
         sys.executable, "-m", "tendon_grasp_ros.cli", "campaign", "--out", str(out),
         "--engine", "nodes", "--designs", "naive_2n", "--grasps", "grasp_1",
         "--steps", str(STEPS), "--real-time-factor", str(REAL_TIME_FACTOR),
-        "--phases", *map(str, PHASES),
+        "--phases", *map(str, PHASES), "--sim-config", uniform_loss_config(tmp_path),
     ]  # fmt: skip
     proc = subprocess.run(cmd, env=ros_environment(), capture_output=True, text=True, timeout=300)
     # one test: no regression to fit, but the run is analysed and summarized
@@ -212,4 +212,5 @@ def test_campaign_on_the_nodes_engine(tmp_path):
     data = json.loads((out / "campaign_summary.json").read_text())
     assert data["summary"]["runs_analysed"] == 1 and "regression" in data["summary"]
     (row,) = data["runs"]
-    assert row["holds_used"] == STEPS and 0.6 < row["quality_ratio"] < 0.8
+    assert row["holds_used"] == STEPS
+    assert_uniform_loss_measured(row)

@@ -316,7 +316,9 @@ def test_a_spoiled_hold_is_rejected_and_run_again(ros, tmp_path):
     assert [h["step"] for h in rejected] == [2], rejected
     assert "saturated" in " ".join(rejected[0]["reasons"])
     # the offline analysis judges the bag's holds the same way
-    assert [(h["step"], h["attempt"]) for h in r["rejected_holds"]] == [(2, 1)]
+    assert [(h["step"], h["attempt"]) for h in r["rejected_holds"]] == [(2, 1)], r[
+        "rejected_holds"
+    ]
     assert r["holds_used"] == STEPS
     attempts = [m.get("attempt") for _, m in markers(r["bag"]) if m["step"] == 2]
     assert 2 in attempts

@@ -1,5 +1,6 @@
 """Settings shared by the whole-trial tests: plan size, phase timing, simulator configs."""
 
+from dataclasses import replace
 from pathlib import Path
 
 import pytest
@@ -32,6 +33,13 @@ def sim_config(
 
 
 UNIFORM_EFFICIENCY = 0.7
+
+
+def calibrated_cells(sim):
+    """``sim`` with load cells that read the true tension (no gain or offset error): for
+    tests of the controller or the driver, which the cells' calibration cannot concern."""
+    cells = replace(sim.load_cell, gain_error_std=0.0, offset_error_std_n=0.0)
+    return replace(sim, load_cell=cells)
 
 
 def uniform_loss_config(tmp_path: Path) -> str:

@@ -310,7 +310,9 @@ def combine(calibrations: list[RunCalibration]) -> RigLosses:
         mean = _weighted_mean(
             [c.efficiencies.value for c in cs], [c.efficiencies.ci95 for c in cs]
         )
-        tendons[design] = {n: float(e) for n, e in zip(names, mean)}
+        seen = np.any([np.isfinite(c.efficiencies.ci95) for c in cs], axis=0)
+        # a tendon no run pulled is left to the wraps model
+        tendons[design] = {n: float(e) for n, e, s in zip(names, mean, seen) if s}
     offsets = {
         grasp: [
             tuple(float(x) for x in row)

@@ -98,6 +98,7 @@ def _run_parallel(todo, jobs: int, report, show_progress: bool) -> None:
         raise ValueError(f"--jobs must be >= 1, got {jobs}")
     ctx = mp.get_context("spawn")
     queue = ctx.Queue()
+    stopping = ctx.Event()  # set on an interrupt: the tests queued to a worker do not start
     bar = tqdm(
         total=0, unit="step", desc="campaign", disable=not show_progress, file=sys.stderr,
         bar_format="{desc}: {n_fmt}/{total_fmt} steps |{bar}| {elapsed}<{remaining}",
@@ -138,7 +139,7 @@ def _run_parallel(todo, jobs: int, report, show_progress: bool) -> None:
 
     try:
         with ProcessPoolExecutor(
-            max_workers=jobs, mp_context=ctx, initializer=_init_worker, initargs=(queue,)
+            max_workers=jobs, mp_context=ctx, initializer=_init_worker, initargs=(queue, stopping)
         ) as pool:
             started = {pool.submit(_run_one, req, name): (k, name) for k, name, req in todo}
             pending = set(started)
@@ -148,6 +149,7 @@ def _run_parallel(todo, jobs: int, report, show_progress: bool) -> None:
                     for f in done:
                         finished(*started[f], *f.result())
             except BaseException:
+                stopping.set()
                 for f in pending:
                     f.cancel()
                 # A terminal's Ctrl-C reaches the workers too, a SIGTERM to this process
@@ -197,22 +199,13 @@ def _result_row(bag: Path) -> dict:
 _progress_queue = None  # a worker's queue of (test, step, steps) for the parent's bar
 
 
-_interrupted = False  # a worker was interrupted: the tests queued to it do not start
+_stopping = None  # a worker's view of the parent's stop event: set, queued tests do not start
 
 
-def _init_worker(progress_queue) -> None:
-    global _progress_queue
-    _progress_queue = progress_queue
-    signal.signal(signal.SIGINT, _worker_interrupted)
+def _init_worker(progress_queue, stopping) -> None:
+    global _progress_queue, _stopping
+    _progress_queue, _stopping = progress_queue, stopping
     progress_queue.put((WORKER_STARTED, os.getpid(), 0))
-
-
-def _worker_interrupted(signum, frame) -> None:
-    """SIGINT in a worker: the running test stops (its bag closed), and every test already
-    queued to this worker returns at once instead of running."""
-    global _interrupted
-    _interrupted = True
-    raise KeyboardInterrupt
 
 
 def _run_one(req: TrialRequest, name: str = "") -> tuple[dict, float]:
@@ -229,7 +222,7 @@ def _run_one(req: TrialRequest, name: str = "") -> tuple[dict, float]:
             queue.put_nowait((name, info["step"], info["steps"]))
 
     t0 = time.perf_counter()
-    if _interrupted:
+    if _stopping is not None and _stopping.is_set():
         return {"failed": "not run: the campaign was interrupted"}, 0.0
     try:
         result = run_trial(req, progress)
