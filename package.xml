@@ -20,6 +20,9 @@
   <exec_depend>std_srvs</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>
   <exec_depend>ament_index_python</exec_depend>
+  <!-- the launch files (launch/); ros2 launch needs them, the nodes do not -->
+  <exec_depend>launch</exec_depend>
+  <exec_depend>launch_ros</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-can</exec_depend>

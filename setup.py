@@ -30,6 +30,7 @@ setup(
         ("share/ament_index/resource_index/packages", [f"resource/{package_name}"]),
         (f"share/{package_name}", ["package.xml"]),
         (f"share/{package_name}/config", sorted(glob("config/*"))),
+        (f"share/{package_name}/launch", sorted(glob("launch/*.launch.py"))),
     ],
     install_requires=install_requires,
     extras_require={

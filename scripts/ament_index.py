@@ -2,7 +2,8 @@
 tools find it on the pip route: ``ros2 pkg prefix tendon_grasp_ros`` (the marker under
 ``share/ament_index/resource_index/packages``), ``ros2 run tendon_grasp_ros <node>`` and
 ``ros2 pkg executables`` (one wrapper per console script in ``lib/tendon_grasp_ros``), and
-the package's ``share`` directory (``package.xml``, ``config/``). Idempotent.
+the package's ``share`` directory (``package.xml``, ``config/``, and ``launch/`` for
+``ros2 launch tendon_grasp_ros <file>.launch.py``). Idempotent.
 
 Usage: python scripts/ament_index.py [PREFIX]   (default: this interpreter's prefix)
 """
@@ -26,11 +27,15 @@ def register(prefix: Path, source: Path) -> list[str]:
     share.mkdir(parents=True, exist_ok=True)
     shutil.copy2(source / "package.xml", share / "package.xml")
     config = share / "config"
-    if config.is_symlink() or config.is_file():
-        config.unlink()
-    elif config.is_dir():
-        shutil.rmtree(config)
+    _remove(config)
     config.symlink_to(source / "config", target_is_directory=True)
+    # ros2 launch looks for the file with os.walk, which does not enter a linked folder:
+    # a folder of links to the files, as colcon's --symlink-install makes
+    launch = share / "launch"
+    _remove(launch)
+    launch.mkdir()
+    for file in sorted((source / "launch").glob("*.launch.py")):
+        (launch / file.name).symlink_to(file)
     lib = prefix / "lib" / PACKAGE
     lib.mkdir(parents=True, exist_ok=True)
     scripts = sorted(
@@ -44,6 +49,13 @@ def register(prefix: Path, source: Path) -> list[str]:
         exe.write_text(f'#!/bin/sh\nexec "{target}" "$@"\n')
         exe.chmod(0o755)
     return scripts
+
+
+def _remove(path: Path) -> None:
+    if path.is_symlink() or path.is_file():
+        path.unlink()
+    elif path.is_dir():
+        shutil.rmtree(path)
 
 
 def main() -> None:

@@ -389,13 +389,16 @@ def pytest_runtest_teardown(item: pytest.Item, nextitem: pytest.Item | None):
 #: (rclpy, Dask, rosbags, an install step) fails the run: CI must run every test.
 NO_SKIPS = os.environ.get("TENDON_GRASP_NO_SKIPS") == "1"
 MISSING_DEPENDENCY = ("could not import", "No module named", "not installed")
+#: Dependencies PyPI does not provide (the ROS launch packages): a venv of PyPI wheels has
+#: none, so the tests that need them skip there by design, and run on a ROS install.
+NOT_ON_PYPI = ("could not import 'launch_ros'",)
 _missing: list[str] = []
 
 
 def _note_skip(report) -> None:
     if NO_SKIPS and report.skipped:
         text = str(report.longrepr)
-        if any(m in text for m in MISSING_DEPENDENCY):
+        if any(m in text for m in MISSING_DEPENDENCY) and not any(m in text for m in NOT_ON_PYPI):
             _missing.append(f"{report.nodeid}: {text}")
 
 

@@ -625,3 +625,13 @@ def test_params_file_sections_that_are_fine(tmp_path) -> None:
     )
     values = check_params_file(str(f), ["tension_controller"])
     assert values["tension_controller"]["rate_hz"] == 200.0
+
+
+def test_a_wildcard_section_of_a_node_without_a_table_is_left_to_it(tmp_path) -> None:
+    """``ros2 launch`` gives a node its parameters as a ``/**`` section: the experiment
+    node's own are not refused as unknown to the rig nodes; the rig nodes still check it."""
+    f = tmp_path / "launch_params.yaml"
+    f.write_text("/**:\n  ros__parameters:\n    autostart: true\n    max_steps: 24\n")
+    assert check_params_file(str(f), ["experiment_node"]) == {}
+    with pytest.raises(ValueError, match=r"'/\*\*.ros__parameters.autostart': is not a param"):
+        check_params_file(str(f), ["tension_controller"])

@@ -322,9 +322,11 @@ def check_params_file(file: str, nodes: Sequence[str] | None = None) -> dict[str
     """Check the params file ``file`` for the package's nodes; returns node -> its values.
 
     ``nodes``: the nodes of the process that reads the file (default: every node the
-    package knows); a wildcard section (``/**``) applies to each of them. A section for a
-    node the package does not know is left to that node, unless its name is close to a
-    known one (a typo: refused with a did-you-mean).
+    package knows); a wildcard section (``/**``, as ``ros2 launch`` writes a node's
+    parameters) applies to each of them, and is left to the process when none of its nodes
+    has a table here (the experiment node). A section for a node the package does not know
+    is left to that node, unless its name is close to a known one (a typo: refused with a
+    did-you-mean).
 
     Raises
     ------
@@ -344,6 +346,8 @@ def check_params_file(file: str, nodes: Sequence[str] | None = None) -> dict[str
         wildcard = "*" in node
         if wildcard:
             targets = [n for n in mine if n in tables]
+            if not targets:
+                continue  # none of the process's nodes has a table here: the nodes' own
         elif node in tables:
             targets = [node]
         else:
