@@ -1,12 +1,12 @@
 """A grasp trial on the simulated rig: ``sim_rig``, ``theory_node`` and ``experiment_node``.
 
     ros2 launch tendon_grasp_ros sim_trial.launch.py [grasp:=grasp_1] [design:=NAME]
-        [study:=FILE] [max_steps:=24] [real_time_factor:=1.0] [rig_params_file:=FILE]
-        [theory_params_file:=FILE] [experiment_params_file:=FILE]
+        [study:=FILE] [max_steps:=24] [real_time_factor:=1.0] [jr3_rate_hz:=100.0]
+        [rig_params_file:=FILE] [theory_params_file:=FILE] [experiment_params_file:=FILE]
 
-What ``tendon-grasp demo`` runs, as a ROS launch: the simulated rig (motor array on a virtual
-CAN bus, the tension controller and JR3 nodes, ``/clock``), the theory node latching the
-prediction and the experiment node, which starts the trial by itself (simulated time),
+The nodes ``tendon-grasp demo`` runs, as a ROS launch: the simulated rig (motor array on a
+virtual CAN bus, the tension controller and JR3 nodes, ``/clock``), the theory node latching
+the prediction and the experiment node, which starts the trial by itself (simulated time),
 records the bag under ``runs/`` and ends the launch when the trial is over. The study,
 design and grasp go to all three; the params files are read before them (``rig_params_file``
 by the rig's ``tension_controller`` and ``jr3_node``, after the package's own files), so the
@@ -29,6 +29,7 @@ ARGUMENTS = (
     ("grasp", "grasp_1", "grasp of the study"),
     ("max_steps", "24", "vertex pairs of a quick subset; 0: every pair (162 s by default)"),
     ("real_time_factor", "1.0", "simulated s per wall s of the simulated rig"),
+    ("jr3_rate_hz", "100.0", "rate of /jr3/wrench (Hz; the paper's 100 Hz, as the demo)"),
     ("rig_params_file", "", "params file of the rig's tension_controller and jr3_node"),
     ("theory_params_file", "", "params file of theory_node"),
     ("experiment_params_file", "", "params file of experiment_node"),
@@ -42,7 +43,7 @@ def launch_values(context) -> dict[str, str]:
     for name, value in values.items():
         if name.endswith("_params_file") and value and not Path(value).is_file():
             raise ValueError(f"{name}:={value}: no such file")
-    for name, kind in (("max_steps", int), ("real_time_factor", float)):
+    for name, kind in (("max_steps", int), ("real_time_factor", float), ("jr3_rate_hz", float)):
         try:
             kind(values[name])
         except ValueError:
@@ -70,7 +71,7 @@ def trial_nodes(context) -> list[Node]:
             package=PACKAGE,
             executable="sim_rig",
             arguments=rig_args,
-            parameters=files["rig_params_file"] or None,
+            parameters=[*files["rig_params_file"], {"publish_rate_hz": float(v["jr3_rate_hz"])}],
             output="screen",
         ),
         Node(

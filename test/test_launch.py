@@ -16,7 +16,7 @@ ROOT = Path(__file__).resolve().parents[1]
 LAUNCH_FILES = {
     "sim_trial.launch.py": {
         "arguments": {
-            "study", "design", "grasp", "max_steps", "real_time_factor",
+            "study", "design", "grasp", "max_steps", "real_time_factor", "jr3_rate_hz",
             "rig_params_file", "theory_params_file", "experiment_params_file",
         },
         "executables": ["sim_rig", "theory_node", "experiment_node"],
@@ -147,7 +147,9 @@ def test_sim_trial_gives_the_study_design_and_grasp_to_every_node(tmp_path):
     assert rig[: rig.index("--ros-args")] == [
         "--grasp", "grasp_2", "--real-time-factor", "1.0", "--design", "best_n1_optimized"
     ]  # fmt: skip
-    assert rig[rig.index("--ros-args") :] == ["--ros-args", "--params-file", str(rig_file)]
+    ros = rig.index("--ros-args")
+    assert rig[ros : ros + 3] == ["--ros-args", "--params-file", str(rig_file)]
+    assert params_of(rig) == {"publish_rate_hz": 100.0}  # the launch argument wins
     theory = params_of(cmd["theory_node"])
     assert theory == {"study": "", "design": "best_n1_optimized", "grasp": "grasp_2"}
     experiment = params_of(cmd["experiment_node"])
@@ -176,6 +178,7 @@ def test_rig_launch_runs_the_real_drivers_whatever_the_params_file_says(tmp_path
         ("sim_trial.launch.py", {"max_steps": "ten"}, "max_steps:=ten: not an integer"),
         ("sim_trial.launch.py", {"real_time_factor": "fast"},
          "real_time_factor:=fast: not a number"),
+        ("sim_trial.launch.py", {"jr3_rate_hz": "1 kHz"}, "jr3_rate_hz:=1 kHz: not a number"),
         ("rig.launch.py", {"jr3_params_file": "no/jr3.yaml"},
          "jr3_params_file:=no/jr3.yaml: no such file"),
         ("rig.launch.py", {"autostart": "yes"}, "autostart:=yes: choose true or false"),
