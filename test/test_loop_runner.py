@@ -14,6 +14,7 @@ from tendon_grasp_ros.control import (
     FixedRateLoop,
     MonotonicClock,
     SimLoopClock,
+    SteppedLoop,
     loop_clock_of,
     sim_loop_clock,
 )
@@ -140,6 +141,29 @@ def test_sim_clock_drives_the_loop() -> None:
     # each call happens at the first simulated millisecond at or after its deadline
     assert seen[:10] == pytest.approx([k * PERIOD_S for k in range(10)], abs=1.5e-3)
     assert all(b > a for a, b in zip(seen, seen[1:]))
+
+
+def test_execution_time_is_wall_time_on_every_clock() -> None:
+    """``exec_p99_s`` (the controller's diagnostics) is the callback's wall time, also on a
+    simulated clock that stands still while the callback runs, and on a stepped loop."""
+    work_s = 0.003
+    sim = SimClock()
+    loop = FixedRateLoop(lambda now, dt: time.sleep(work_s), 100.0, SimLoopClock(sim))
+    with loop:
+        for _ in range(50):
+            sim.advance(0.001)
+            deadline = time.monotonic() + WAIT_S
+            while loop.timing.iterations * PERIOD_S <= sim.now_s() - PERIOD_S and (
+                time.monotonic() < deadline
+            ):
+                time.sleep(0.0005)
+    threaded = loop.timing.snapshot()
+    assert threaded.iterations >= 3
+    assert work_s <= threaded.exec_p99_s < 0.5
+    stepped = SteppedLoop(lambda now, dt: time.sleep(work_s), 100.0, SimLoopClock(SimClock()))
+    for k in range(3):
+        stepped.step(k * PERIOD_S)
+    assert work_s <= stepped.timing.snapshot().exec_p99_s < 0.5
 
 
 def test_stop_returns_while_the_sim_clock_is_frozen() -> None:

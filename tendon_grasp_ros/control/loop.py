@@ -13,6 +13,7 @@ from __future__ import annotations
 import logging
 import math
 import threading
+import time
 from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -33,7 +34,9 @@ class LoopTiming:
     """Timing of a fixed-rate loop: periods (s) over the last window, totals since start.
 
     ``overruns``: iterations that ended after the next deadline; ``missed_periods``: the
-    deadlines skipped because of them; ``max_period_error_s``: worst |period - nominal|.
+    deadlines skipped because of them; ``max_period_error_s``: worst |period - nominal|;
+    ``exec_p99_s``: the wall time the callback takes (its 99th percentile), whatever the
+    loop's clock (a simulated clock stands still while the callback runs).
     """
 
     iterations: int
@@ -159,15 +162,17 @@ class FixedRateLoop:
             if not clock.sleep_until(start + k * period, self._stop):
                 break
             now = clock.now_s()
+            wall = time.perf_counter()
             try:
                 self.callback(now, 0.0 if last is None else now - last)
             except Exception:
                 self.timing.errors += 1
                 self._throttled.exception("callback", "loop '%s' callback failed", self.name)
+            exec_s = time.perf_counter() - wall
             done = clock.now_s()
             # next deadline: the first one after the callback finished
             next_k = max(k + 1, math.floor((done - start) / period) + 1)
-            self.timing.record(None if last is None else now - last, done - now, next_k - k - 1)
+            self.timing.record(None if last is None else now - last, exec_s, next_k - k - 1)
             last, k = now, next_k
 
     def __enter__(self) -> FixedRateLoop:
@@ -198,5 +203,6 @@ class SteppedLoop(FixedRateLoop):
         """One iteration at ``now_s`` on the loop's clock (errors propagate to the caller)."""
         last, self._last = self._last, now_s
         dt = 0.0 if last is None else now_s - last
+        wall = time.perf_counter()
         self.callback(now_s, dt)
-        self.timing.record(None if last is None else dt, self.clock.now_s() - now_s, 0)
+        self.timing.record(None if last is None else dt, time.perf_counter() - wall, 0)
