@@ -21,6 +21,7 @@ from tendon_grasp_ros.hardware import (
     load_rig_config,
     make_motor_array,
 )
+from tendon_grasp_ros.hardware.motor_array import name_tendons
 from tendon_grasp_ros.hardware.sim import SimRig, load_sim_config
 from tendon_grasp_ros.hardware.sim.fingers import sim_fingers
 
@@ -244,9 +245,33 @@ def test_partial_setpoints_and_floor(bench: SimBench) -> None:
 def test_enable_refused_without_telemetry() -> None:
     b = SimBench(noise=False)
     try:
-        with pytest.raises(DriverError, match="no fresh telemetry"):
+        with pytest.raises(DriverError) as info:
             b.loop.enable()
+        assert str(info.value) == "cannot enable: no fresh telemetry from every tendon (12)"
         s = b.loop.tick(0.0, 0.0)
         assert not s.enabled and np.all(np.isnan(s.tension_n)) and np.all(s.current_a == 0)
     finally:
         b.close()
+
+
+def test_a_fault_of_every_tendon_is_told_in_one_short_line() -> None:
+    """Telemetry lost on every channel: the latched fault (the /diagnostics message, the
+    enable refusal) says "every tendon" rather than listing twelve quoted names, so the
+    whole line shows where a string is cut at 128 characters (``ros2 topic echo``)."""
+    b = SimBench(noise=False)
+    try:
+        b.start()
+        for name in b.names:
+            b.rig.faults.silence(name)
+        b.run(0.2, quiet=True)
+        assert b.loop.fault == f"telemetry of every tendon (12) older than {STALE_S} s"
+        assert len(b.loop.fault) < 128
+    finally:
+        b.close()
+
+
+def test_some_tendons_are_named_plainly() -> None:
+    names = [f"f{f}_t{t}" for f in (1, 2) for t in range(1, 7)]
+    assert name_tendons(names[::-1], names) == "every tendon (12)"
+    assert name_tendons(names[:2], names) == "f1_t1, f1_t2"
+    assert name_tendons(names[:1], names[:1]) == "f1_t1"  # one tendon of one: its name

@@ -24,7 +24,7 @@ import numpy as np
 
 from tendon_grasp_ros.control.pi import PiConfig, PiController
 from tendon_grasp_ros.hardware.errors import DriverError, DriverFaultError
-from tendon_grasp_ros.hardware.motor_array import MotorArray
+from tendon_grasp_ros.hardware.motor_array import MotorArray, name_tendons
 
 
 @dataclass(frozen=True)
@@ -143,7 +143,10 @@ class TensionLoop:
                 if not a <= self.stale_telemetry_s
             ]
             if self.array.fault is None and stale:
-                raise DriverError(f"cannot enable: no fresh telemetry from {stale}")
+                raise DriverError(
+                    "cannot enable: no fresh telemetry from "
+                    + name_tendons(stale, self.tendon_names)
+                )
             self.controller.reset()
             self.array.enable()
             self._enabled = True
@@ -207,7 +210,10 @@ class TensionLoop:
                 and np.any(ages > self.stale_telemetry_s)
             ):
                 stale = [n for n, a in zip(self.tendon_names, ages) if a > self.stale_telemetry_s]
-                self.array.trip(f"telemetry of {stale} older than {self.stale_telemetry_s} s")
+                self.array.trip(
+                    f"telemetry of {name_tendons(stale, self.tendon_names)} older than"
+                    f" {self.stale_telemetry_s} s"
+                )
             if self._enabled and self.array.fault is not None:
                 self._enabled = False
                 self.log.error("tension loop stopped, motors at zero: %s", self.array.fault)

@@ -33,6 +33,17 @@ from tendon_grasp_ros.hardware.protocol import STATUS_FAULT_SIGNALS, RigProtocol
 from tendon_grasp_ros.hardware.rig_config import RigConfig
 from tendon_grasp_ros.hardware.telemetry import ChannelMonitor, ChannelStats, TelemetrySample
 
+
+def name_tendons(names: Sequence[str], of: Sequence[str]) -> str:
+    """``names`` (some of the tendons ``of``) as a fault text says them: ``every tendon
+    (12)`` when they are all of them, else the names joined by commas. A fault is read in
+    one line (``/diagnostics``, a service answer), where a list of 12 quoted names would
+    hide what follows it."""
+    if len(names) > 1 and set(names) == set(of):
+        return f"every tendon ({len(names)})"
+    return ", ".join(names)
+
+
 #: Poll period (s) of :meth:`MotorArray.wait_for_telemetry`.
 WAIT_POLL_S = 0.001
 #: Status bits of the latches that ``EnableAll`` clears (the drivers' Overspeed latch too: a
@@ -375,7 +386,9 @@ class MotorArray:
         ages = self.ages_s()
         if np.any(ages > max_age_s):
             stale = [n for n, a in zip(self.tendon_names, ages) if a > max_age_s]
-            raise DriverTimeoutError(f"telemetry of {stale} older than {max_age_s} s")
+            raise DriverTimeoutError(
+                f"telemetry of {name_tendons(stale, self.tendon_names)} older than {max_age_s} s"
+            )
         return np.array([s.tension_n for s in samples])
 
     def stats(self) -> dict[str, ChannelStats]:
@@ -415,7 +428,10 @@ class MotorArray:
                     return
                 remaining = deadline - time.monotonic()
                 if remaining <= 0:
-                    raise DriverTimeoutError(f"no telemetry from {missing} within {timeout_s} s")
+                    raise DriverTimeoutError(
+                        f"no telemetry from {name_tendons(missing, self.tendon_names)} within"
+                        f" {timeout_s} s"
+                    )
                 self._updated.wait(min(remaining, WAIT_POLL_S * 10))
 
     # -- watchdog ---------------------------------------------------------------------------
