@@ -58,6 +58,8 @@ class Jr3Node(Node):
         self.clock = loop_clock_of(self.jr3.clock)
         self.lock = threading.Lock()
         self.counts = dict(published=0, saturated=0, near_saturation=0, repeated=0)
+        self.samples = 0  # new samples since the start, valid or saturated
+        self._rate_mark: tuple[float, int] | None = None  # (loop time, samples) of the last
         self.last_stamp_s = float("-inf")
         if p["tare_on_start"]:
             self.jr3.tare(p["tare_samples"])
@@ -82,6 +84,7 @@ class Jr3Node(Node):
             self.counts["repeated"] += 1
             return
         self.last_stamp_s = w.stamp_s
+        self.samples += 1
         self.counts["near_saturation"] += w.near_saturation
         self.counts["saturated"] += w.saturated
         self.counts["published"] += not w.saturated
@@ -100,7 +103,7 @@ class Jr3Node(Node):
         try:
             with self.lock:
                 bias = self.jr3.tare(self.get_parameter("tare_samples").value)
-            res.success, res.message = True, f"bias [N, N m]: {[round(b, 4) for b in bias]}"
+            res.success, res.message = True, bias_message(bias)
         except DriverError as err:
             res.success, res.message = False, f"tare failed: {err}"
         return res
@@ -112,23 +115,22 @@ class Jr3Node(Node):
                     self.jr3.filter_stage = q.value  # range checked by the descriptor
         return SetParametersResult(successful=True)
 
+    def sample_rate_hz(self, now_s: float) -> float | None:
+        """New samples per second of the loop's clock since the previous call (None at the
+        first call, or when no time passed)."""
+        mark, self._rate_mark = self._rate_mark, (now_s, self.samples)
+        if mark is None or not now_s > mark[0]:
+            return None
+        return (self.samples - mark[1]) / (now_s - mark[0])
+
     def publish_diagnostics(self) -> None:
         c, t = dict(self.counts), self.runner.timing.snapshot()
-        level = (
-            DiagnosticStatus.ERROR
-            if c["saturated"]
-            else DiagnosticStatus.WARN
-            if c["near_saturation"]
-            else DiagnosticStatus.OK
-        )
-        text = (
-            "saturated samples withheld from /jr3/wrench"
-            if c["saturated"]
-            else "near saturation"
-            if c["near_saturation"]
-            else "ok"
-        )
+        now = self.clock.now_s()
+        rate = self.sample_rate_hz(now)
+        level, text = sensor_status(c, rate, self.p["publish_rate_hz"])
         values = c | {
+            "sample_rate_hz": "" if rate is None else round(rate, 1),
+            "publish_rate_hz": self.p["publish_rate_hz"],
             "filter_stage": self.jr3.filter_stage,
             "period_p99_s": t.period_p99_s,
             "missed_periods": t.missed_periods,
@@ -137,7 +139,7 @@ class Jr3Node(Node):
             status=[rc.diag_status("jr3_node: sensor", level, text, "jr3", values)]
         )
         # the loop clock's time: the same base as every data stamp, simulated or not
-        msg.header.stamp = rc.stamp(self.clock.epoch_offset_s + self.clock.now_s())
+        msg.header.stamp = rc.stamp(self.clock.epoch_offset_s + now)
         self.pub_diag.publish(msg)
         status = {
             "node": self.get_fully_qualified_name(),
@@ -153,6 +155,36 @@ class Jr3Node(Node):
         self.runner.stop()
         self.jr3.close()
         super().destroy_node()
+
+
+#: Below this fraction of ``publish_rate_hz`` the sensor's diagnostics WARN.
+MIN_RATE_FRACTION = 0.9
+
+
+def sensor_status(counts: dict, rate_hz: float | None, configured_hz: float) -> tuple[bytes, str]:
+    """The level and message of the sensor's diagnostics over the last period: ERROR with
+    saturated samples, WARN near saturation or with new samples at less than
+    :data:`MIN_RATE_FRACTION` of the configured rate (``rate_hz`` None: not known yet)."""
+    problems, level = [], DiagnosticStatus.OK
+    if counts["saturated"]:
+        problems.append("saturated samples withheld from /jr3/wrench")
+        level = DiagnosticStatus.ERROR
+    elif counts["near_saturation"]:
+        problems.append("near saturation")
+        level = DiagnosticStatus.WARN
+    if rate_hz is not None and rate_hz < MIN_RATE_FRACTION * configured_hz:
+        problems.append(
+            f"{rate_hz:.0f} samples/s, below {MIN_RATE_FRACTION:.0%} of publish_rate_hz"
+            f" {configured_hz:g}"
+        )
+        level = max(level, DiagnosticStatus.WARN)
+    return level, "; ".join(problems) or "ok"
+
+
+def bias_message(bias) -> str:
+    """The answer of ``~/bias``: the force (N) and torque (N m) removed, as plain numbers."""
+    f, t = ([round(float(b), 4) for b in bias[k : k + 3]] for k in (0, 3))
+    return f"bias: force {f} N, torque {t} N m"
 
 
 def main(args: list[str] | None = None) -> None:

@@ -29,7 +29,7 @@ from tendon_grasp_ros.control import (
     TensionLoop,
     loop_clock_of,
 )
-from tendon_grasp_ros.hardware import DriverError, make_motor_array
+from tendon_grasp_ros.hardware import DriverError, DriverFaultError, make_motor_array
 from tendon_grasp_ros.hardware.rig_config import PHYSICAL_MAX_CURRENT_A as MAX_A
 from tendon_grasp_ros.nodes import ros_common as rc
 from tendon_grasp_ros.nodes.ros_common import Param
@@ -242,9 +242,20 @@ class TensionControllerNode(Node):
         try:
             self.loop.enable() if req.data else self.loop.disable()
             res.success, res.message = True, "enabled" if req.data else "disabled"
+        except DriverFaultError:
+            res.success, res.message = False, self.enable_refused()
         except DriverError as err:
             res.success, res.message = False, str(err)
         return res
+
+    def enable_refused(self) -> str:
+        """Why ``~/enable`` is refused while a fault is latched, and the services that
+        clear it (the driver's own message names its Python methods)."""
+        me = self.get_fully_qualified_name()
+        return (
+            f"enable refused: motor array tripped: {self.loop.fault}; motors are at zero. Fix"
+            f" the cause, then call {me}/clear_fault and {me}/enable"
+        )
 
     def emergency_stop(self) -> None:
         """Motors to zero and the fault latched; the zero command is published at once, not

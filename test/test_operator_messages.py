@@ -1,0 +1,137 @@
+"""What the rig nodes tell an operator: service answers that name services and carry plain
+numbers, and diagnostics whose level matches what the sensor delivers.
+
+The nodes run in this process against a simulated rig (``driver: sim``, the ``ctx``
+fixture of test_node_params.py); nothing here needs another process.
+"""
+
+from __future__ import annotations
+
+import re
+import time
+
+import test_node_params
+from diagnostic_msgs.msg import DiagnosticStatus
+from rclpy.context import Context
+from rclpy.parameter import Parameter
+from std_srvs.srv import SetBool, Trigger
+
+from tendon_grasp_ros.control import SteppedLoop
+from tendon_grasp_ros.nodes.jr3_node import Jr3Node, bias_message, sensor_status
+from tendon_grasp_ros.nodes.tension_controller import TensionControllerNode
+
+SIM = test_node_params.SIM
+ctx = test_node_params.ctx  # the fixture: the nodes' context and its simulated rig
+
+NUMBER = r"-?\d+(\.\d+)?(e-?\d+)?"
+TRIPLE = rf"\[{NUMBER}, {NUMBER}, {NUMBER}\]"
+
+
+class Published:
+    """Stands in for a publisher: keeps what the node publishes."""
+
+    def __init__(self) -> None:
+        self.msgs: list = []
+
+    def publish(self, msg) -> None:
+        self.msgs.append(msg)
+
+
+def test_enable_refused_names_the_services_that_clear_the_fault(ctx: Context) -> None:
+    node = TensionControllerNode(context=ctx, parameter_overrides=SIM)
+    try:
+        node.array.wait_for_telemetry(5.0)
+        node.emergency_stop()
+        res = node.on_enable(SetBool.Request(data=True), SetBool.Response())
+        assert not res.success
+        assert res.message == (
+            "enable refused: motor array tripped: emergency stop requested; motors are at"
+            " zero. Fix the cause, then call /tension_controller/clear_fault and"
+            " /tension_controller/enable"
+        )
+        assert "reset_fault()" not in res.message
+    finally:
+        node.destroy_node()
+
+
+def test_the_bias_answer_carries_plain_numbers(ctx: Context) -> None:
+    node = Jr3Node(context=ctx, parameter_overrides=SIM)
+    try:
+        res = node.on_bias(Trigger.Request(), Trigger.Response())
+        assert res.success
+        assert re.fullmatch(rf"bias: force {TRIPLE} N, torque {TRIPLE} N m", res.message), (
+            res.message
+        )
+    finally:
+        node.destroy_node()
+
+
+def test_bias_message_of_numpy_values() -> None:
+    import numpy as np
+
+    bias = np.array([0.30194, -0.1, 1.5, 0.0, 0.001234, -0.02])
+    assert (
+        bias_message(bias) == "bias: force [0.3019, -0.1, 1.5] N, torque [0.0, 0.0012, -0.02] N m"
+    )
+
+
+def test_sensor_status_levels() -> None:
+    ok = dict(saturated=0, near_saturation=0)
+    assert sensor_status(ok, None, 1000.0) == (DiagnosticStatus.OK, "ok")  # rate not yet known
+    assert sensor_status(ok, 900.0, 1000.0) == (DiagnosticStatus.OK, "ok")
+    level, text = sensor_status(ok, 650.0, 1000.0)
+    assert level == DiagnosticStatus.WARN
+    assert text == "650 samples/s, below 90% of publish_rate_hz 1000"
+    near = dict(ok, near_saturation=3)
+    assert sensor_status(near, 1000.0, 1000.0) == (DiagnosticStatus.WARN, "near saturation")
+    level, text = sensor_status(dict(ok, saturated=1), 650.0, 1000.0)
+    assert level == DiagnosticStatus.ERROR
+    assert text.startswith("saturated samples withheld") and "650 samples/s" in text
+
+
+def test_a_jr3_below_its_rate_warns_in_its_diagnostics(ctx: Context) -> None:
+    """Configured at 1 kHz and read at most 500 times a second: the sensor's diagnostics
+    WARN with the rate it delivers, where they said OK."""
+    node = Jr3Node(context=ctx, loop_class=SteppedLoop, parameter_overrides=SIM)
+    node.pub_diag = Published()
+    try:
+        node.publish_diagnostics()  # the first: no rate yet
+        t_end = time.monotonic() + 0.5
+        while time.monotonic() < t_end:
+            node.runner.step(node.clock.now_s())
+            time.sleep(0.002)
+        node.publish_diagnostics()
+        first, status = (m.status[0] for m in node.pub_diag.msgs)
+        assert first.level == DiagnosticStatus.OK, first.message
+        values = {kv.key: kv.value for kv in status.values}
+        assert status.level == DiagnosticStatus.WARN, status.message
+        assert 0 < float(values["sample_rate_hz"]) <= 500.0
+        assert values["publish_rate_hz"] == "1000.0"
+        assert "below 90% of publish_rate_hz 1000" in status.message
+    finally:
+        node.destroy_node()
+
+
+def test_a_jr3_node_stepped_at_its_rate_is_ok(ctx: Context) -> None:
+    """The same node stepped once per sample period of simulated time (as the lockstep
+    engine steps it) delivers its rate: OK."""
+    node = Jr3Node(
+        context=ctx,
+        loop_class=SteppedLoop,
+        parameter_overrides=[*SIM, Parameter("publish_rate_hz", value=50.0)],
+    )
+    node.pub_diag = Published()
+    try:
+        node.publish_diagnostics()
+        t0 = node.clock.now_s()
+        for k in range(25):  # on the rig's clock (its own thread), absolute deadlines
+            while node.clock.now_s() < t0 + k * 0.02:
+                time.sleep(0.001)
+            node.runner.step(node.clock.now_s())
+        node.publish_diagnostics()
+        status = node.pub_diag.msgs[-1].status[0]
+        values = {kv.key: kv.value for kv in status.values}
+        assert status.level == DiagnosticStatus.OK, status.message
+        assert float(values["sample_rate_hz"]) >= 45.0
+    finally:
+        node.destroy_node()
