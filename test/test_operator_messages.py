@@ -135,3 +135,37 @@ def test_a_jr3_node_stepped_at_its_rate_is_ok(ctx: Context) -> None:
         assert float(values["sample_rate_hz"]) >= 45.0
     finally:
         node.destroy_node()
+
+
+def test_every_python_logging_line_of_a_node_process_has_its_time() -> None:
+    """A node process's Python-logging lines (the drivers, the simulated rig) are laid out as
+    rclpy's console lines, time included."""
+    import subprocess
+    import sys
+
+    code = (
+        "import logging, rclpy\n"
+        "from tendon_grasp_ros.nodes import ros_common as rc\n"
+        "rc.init_ros(['node'])\n"  # what every node's main does first
+        "rclpy.try_shutdown()\n"
+        "logging.getLogger('tendon_grasp_ros.sim_rig').info('frames on the bus')\n"
+        "logging.getLogger('tendon_grasp_ros.tension_controller').error('motor array tripped')\n"
+    )
+    t0 = time.time()
+    err = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, timeout=60, check=True
+    ).stderr
+    lines = err.splitlines()
+    assert len(lines) == 2, err
+    for line, (level, name, text) in zip(
+        lines,
+        [
+            ("INFO", "sim_rig", "frames on the bus"),
+            ("ERROR", "tension_controller", "motor array tripped"),
+        ],
+    ):
+        m = re.fullmatch(
+            rf"\[{level}\] \[(\d+\.\d{{9}})\] \[tendon_grasp_ros\.{name}\]: {text}", line
+        )
+        assert m, line
+        assert t0 - 1.0 <= float(m.group(1)) <= time.time() + 1.0

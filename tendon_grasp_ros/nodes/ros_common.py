@@ -215,8 +215,20 @@ def controller_diagnostics(t: LoopTiming, loop: TensionLoop) -> DiagnosticArray:
     )
 
 
+#: The layout of the Python-logging lines of a node process (the drivers, the simulated rig):
+#: rclpy's console layout, ``[level] [time since the epoch, s] [logger]: message``, so every
+#: line of a node's output carries its time.
+LOG_FORMAT = "[%(levelname)s] [%(created).9f] [%(name)s]: %(message)s"
+
+
+def configure_logging() -> None:
+    """Python logging of a node process: INFO and above on stderr, in :data:`LOG_FORMAT`."""
+    logging.basicConfig(level=logging.INFO, format=LOG_FORMAT)
+
+
 def init_ros(args: Sequence[str] | None = None) -> None:
-    """``rclpy.init`` with SIGINT and SIGTERM raising ``KeyboardInterrupt`` in the main thread.
+    """``rclpy.init`` with SIGINT and SIGTERM raising ``KeyboardInterrupt`` in the main thread,
+    and the process's Python logging laid out as rclpy's (:func:`configure_logging`).
 
     rclpy's own handler shuts the context down at once, while loop threads may still be
     publishing; here ``main``'s ``finally`` stops the loops first and shuts down last.
@@ -226,6 +238,7 @@ def init_ros(args: Sequence[str] | None = None) -> None:
     import rclpy
     from rclpy.signals import SignalHandlerOptions
 
+    configure_logging()
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
 
     def interrupt(signum, frame):

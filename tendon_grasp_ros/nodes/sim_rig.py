@@ -132,7 +132,6 @@ def main(args: list[str] | None = None) -> None:
     except rc.startup_errors() as err:
         raise SystemExit(rc.refuse_start("sim_rig", err)) from None
     ns = parse_args(remove_ros_args(argv)[1:])
-    logging.basicConfig(level=logging.INFO, format="[%(levelname)s] [%(name)s]: %(message)s")
     try:
         rig, names = build_rig(ns)
     except ValueError as err:  # ConfigError of the study, sim or rig config; a bad option
