@@ -17,6 +17,7 @@ from rclpy.parameter import Parameter
 from std_srvs.srv import SetBool, Trigger
 
 from tendon_grasp_ros.control import SteppedLoop
+from tendon_grasp_ros.nodes import ros_common as rc
 from tendon_grasp_ros.nodes.jr3_node import Jr3Node, bias_message, sensor_status
 from tendon_grasp_ros.nodes.tension_controller import TensionControllerNode
 
@@ -169,3 +170,37 @@ def test_every_python_logging_line_of_a_node_process_has_its_time() -> None:
         )
         assert m, line
         assert t0 - 1.0 <= float(m.group(1)) <= time.time() + 1.0
+
+
+def test_the_bag_records_the_qos_each_publisher_offers(ctx: Context, tmp_path) -> None:
+    """Every topic the experiment node records carries, as its ``offered_qos_profiles``, the
+    QoS its publisher was made with (the rig's streams depth 50, the experiment's events
+    depth 100, latched states and predictions), not a preset of depth 10."""
+    from tendon_grasp_ros.nodes.experiment_node import ExperimentNode
+    from tendon_grasp_ros.nodes.theory_node import TheoryNode
+
+    nodes = [
+        TensionControllerNode(context=ctx, parameter_overrides=SIM),
+        Jr3Node(context=ctx, parameter_overrides=SIM),
+        TheoryNode(context=ctx, parameter_overrides=[Parameter("grasp", value="grasp_1")]),
+    ]
+    try:
+        nodes.append(
+            ExperimentNode(
+                context=ctx, parameter_overrides=[Parameter("output_dir", value=str(tmp_path))]
+            )
+        )
+        offered = {}
+        for node in nodes:
+            for pub in node.publishers:
+                offered.setdefault(pub.topic_name, set()).add(rc.offered_qos(pub.qos_profile))
+        recorded = {t.name: t.qos for t in nodes[-1].session.recorder.info.topics}
+        assert set(recorded) <= set(offered), set(recorded) - set(offered)
+        for topic, qos in recorded.items():
+            assert set(qos) == offered[topic], topic
+        depths = {t: q[0].depth for t, q in recorded.items()}
+        assert depths["/tendons/tension"] == 50 and depths["/tendons/setpoint"] == 100
+        assert depths["/theory/grasp_1/quality"] == 1
+    finally:
+        for node in nodes:
+            node.destroy_node()

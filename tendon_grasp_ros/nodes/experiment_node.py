@@ -118,6 +118,26 @@ def is_latched(topic: str) -> bool:
     return topic.startswith("/theory/") or topic in STATE_TOPICS
 
 
+#: The QoS of each recorded stream's publisher (the rig nodes', this node's own).
+PUBLISHER_QOS = {
+    "/tendons/setpoint": EVENT_QOS,
+    "/tendons/tension": rc.STREAM_QOS,
+    "/tendons/motor_command": rc.STREAM_QOS,
+    "/tendons/controller_state": rc.STREAM_QOS,
+    "/jr3/wrench": rc.STREAM_QOS,
+    "/jr3/wrench_saturated": rc.STREAM_QOS,
+    "/diagnostics": rc.DIAGNOSTICS_QOS,
+    "/experiment/phase": EVENT_QOS,
+    "/experiment/progress": EVENT_QOS,
+}
+
+
+def recorded_qos(topic: str):
+    """What the bag records as ``topic``'s offered QoS: its publisher's (latched topics: the
+    rig's states and the theory node's predictions)."""
+    return rc.offered_qos(rc.LATCHED_QOS if is_latched(topic) else PUBLISHER_QOS[topic])
+
+
 def tick_messages(tick, names, now_s: float, ticks: int, steps: int, state: str | None = None):
     """The messages of one tick: the set-point JointState and, on a marker or every tenth
     tick, the progress (String of JSON, or None)."""
@@ -138,8 +158,8 @@ def tick_messages(tick, names, now_s: float, ticks: int, steps: int, state: str 
 class ExperimentNode(Node):
     """Walks the trial plan at 100 Hz, supervises the rig, records its topics to one bag."""
 
-    def __init__(self) -> None:
-        super().__init__("experiment_node")
+    def __init__(self, **kwargs) -> None:
+        super().__init__("experiment_node", **kwargs)
         defaults = TrialSettings()
         params = [
             rc.Param(k, v, DESCRIPTIONS.get(k, k))
@@ -190,7 +210,7 @@ class ExperimentNode(Node):
             rec.add_topic(
                 topic,
                 f"{msg_type.__module__.split('.')[0]}/msg/{msg_type.__name__}",
-                "latched" if latched else "reliable",
+                recorded_qos(topic),
             )
             self.subs.append(
                 self.create_subscription(

@@ -55,7 +55,7 @@ from tendon_grasp_ros.nodes.experiment_node import (
     RATE_HZ,
     STREAMS,
     TAIL_S,
-    is_latched,
+    recorded_qos,
     theory_topics,
     tick_messages,
 )
@@ -154,7 +154,7 @@ class LockstepTrial:
                 rec.add_topic(
                     topic,
                     f"{msg_type.__module__.split('.')[0]}/msg/{msg_type.__name__}",
-                    "latched" if is_latched(topic) else "reliable",
+                    recorded_qos(topic),
                 )
             common = [
                 Parameter("driver", value="sim"),

@@ -16,6 +16,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
+from tendon_grasp_ros.bag.qos import INFINITE_S_NS, QosProfile
 from tendon_grasp_ros.control import LoopTiming, TensionLoop
 from tendon_grasp_ros.hardware import RigConfig, load_rig_config
 from tendon_grasp_ros.nodes.params import Param
@@ -48,6 +49,26 @@ LATCHED_QOS = QoSProfile(
 DIAGNOSTICS_QOS = QoSProfile(
     reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST, depth=10
 )
+
+
+def offered_qos(profile: QoSProfile) -> QosProfile:
+    """A publisher's ``profile`` as a bag records it (``offered_qos_profiles``): the same
+    history, depth, reliability, durability and liveliness; durations left at rmw's default
+    (infinite) stay so."""
+
+    def duration(d) -> tuple[int, int]:
+        return INFINITE_S_NS if d.nanoseconds == 0 else divmod(d.nanoseconds, 1_000_000_000)
+
+    return QosProfile(
+        history=profile.history.name.lower(),
+        depth=profile.depth,
+        reliability=profile.reliability.name.lower(),
+        durability=profile.durability.name.lower(),
+        deadline=duration(profile.deadline),
+        lifespan=duration(profile.lifespan),
+        liveliness=profile.liveliness.name.lower(),
+        liveliness_lease_duration=duration(profile.liveliness_lease_duration),
+    )
 
 
 def declare(node: Node, params: Sequence[Param]) -> dict[str, Any]:
