@@ -204,3 +204,20 @@ def test_the_bag_records_the_qos_each_publisher_offers(ctx: Context, tmp_path) -
     finally:
         for node in nodes:
             node.destroy_node()
+
+
+def test_abort_after_the_trial_has_ended_says_so(ctx: Context, tmp_path) -> None:
+    from tendon_grasp_ros.nodes.experiment_node import ExperimentNode
+
+    node = ExperimentNode(
+        context=ctx, parameter_overrides=[Parameter("output_dir", value=str(tmp_path))]
+    )
+    try:
+        first = node._on_abort(Trigger.Request(), Trigger.Response())
+        assert first.success
+        assert first.message == "aborted before the trial started: nothing was enabled"
+        again = node._on_abort(Trigger.Request(), Trigger.Response())
+        assert not again.success
+        assert again.message == "the trial has already ended (aborted)"
+    finally:
+        node.destroy_node()

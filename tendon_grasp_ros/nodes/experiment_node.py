@@ -398,11 +398,17 @@ class ExperimentNode(Node):
         return res
 
     def _on_abort(self, _req, res):
+        stage = self.seq.stage
         if self.seq.finished:
-            res.success, res.message = False, f"the trial has already ended ({self.seq.stage})"
+            res.success, res.message = False, f"the trial has already ended ({stage})"
             return res
         self.seq.abort(self.now_s(), "aborted by the operator (~/abort)")
-        res.success, res.message = True, "aborting: the controller is disabled, motors at zero"
+        res.success = True
+        res.message = (
+            "aborted before the trial started: nothing was enabled"
+            if stage == "idle"
+            else "aborting: the controller is disabled, motors at zero"
+        )
         return res
 
     def _request(self, what: str) -> None:
