@@ -221,3 +221,51 @@ def test_abort_after_the_trial_has_ended_says_so(ctx: Context, tmp_path) -> None
         assert again.message == "the trial has already ended (aborted)"
     finally:
         node.destroy_node()
+
+
+def test_after_its_trial_the_experiment_node_idles_and_latches_its_last_progress(
+    ctx: Context, tmp_path
+) -> None:
+    """Once the trial has ended the node drops every subscription, /clock included (it
+    followed the rig's time at hundreds of messages a second), and a subscriber that comes
+    later (``ros2 topic echo`` with transient-local durability) gets the last progress: the
+    end of the trial."""
+    import json
+
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.node import Node
+    from std_msgs.msg import String
+
+    from tendon_grasp_ros.nodes.experiment_node import ExperimentNode
+
+    node = ExperimentNode(
+        context=ctx,
+        parameter_overrides=[
+            Parameter("output_dir", value=str(tmp_path)),
+            Parameter("use_sim_time", value=True),
+        ],
+    )
+    late = Node("late_echo", context=ctx)
+    try:
+        assert "/clock" in {s.topic_name for s in node.subscriptions}
+        node._on_abort(Trigger.Request(), Trigger.Response())
+        node._tick()  # the tick that ends the trial
+        assert node.finished is not None and node.finished["state"] == "aborted"
+        assert list(node.subscriptions) == []
+        got: list[dict] = []
+        late.create_subscription(
+            String,
+            "/experiment/progress",
+            lambda m: got.append(json.loads(m.data)),
+            rc.LATCHED_QOS,
+        )
+        executor = SingleThreadedExecutor(context=ctx)
+        executor.add_node(late)
+        deadline = time.monotonic() + 10.0
+        while not got and time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.1)
+        executor.shutdown(timeout_sec=1.0)
+        assert got and got[-1]["state"] == "aborted", got
+    finally:
+        late.destroy_node()
+        node.destroy_node()

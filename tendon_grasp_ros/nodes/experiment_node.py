@@ -22,6 +22,7 @@ from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import WrenchStamped
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rclpy.serialization import serialize_message
 from sensor_msgs.msg import JointState
@@ -128,7 +129,8 @@ PUBLISHER_QOS = {
     "/jr3/wrench_saturated": rc.STREAM_QOS,
     "/diagnostics": rc.DIAGNOSTICS_QOS,
     "/experiment/phase": EVENT_QOS,
-    "/experiment/progress": EVENT_QOS,
+    # latched: a late ``ros2 topic echo`` (transient local) gets the last progress, the end
+    "/experiment/progress": rc.LATCHED_QOS,
 }
 
 
@@ -138,12 +140,21 @@ def recorded_qos(topic: str):
     return rc.offered_qos(rc.LATCHED_QOS if is_latched(topic) else PUBLISHER_QOS[topic])
 
 
-def tick_messages(tick, names, now_s: float, ticks: int, steps: int, state: str | None = None):
-    """The messages of one tick: the set-point JointState and, on a marker or every tenth
-    tick, the progress (String of JSON, or None)."""
+def tick_messages(
+    tick,
+    names,
+    now_s: float,
+    ticks: int,
+    steps: int,
+    state: str | None = None,
+    final: bool = False,
+):
+    """The messages of one tick: the set-point JointState and, on a marker, every tenth tick
+    and the ``final`` one (the trial's end: its state last), the progress (String of JSON,
+    or None)."""
     sp = rc.joint_state(names, tick.setpoints_n, now_s)
     progress = None
-    if tick.marker or ticks % 10 == 0:
+    if tick.marker or ticks % 10 == 0 or final:
         info = {
             "progress": tick.progress,
             "state": state or tick.state,
@@ -223,7 +234,9 @@ class ExperimentNode(Node):
             )
         self.pub_sp = self.create_publisher(JointState, "/tendons/setpoint", EVENT_QOS)
         self.pub_phase = self.create_publisher(String, "/experiment/phase", EVENT_QOS)
-        self.pub_progress = self.create_publisher(String, "/experiment/progress", EVENT_QOS)
+        self.pub_progress = self.create_publisher(
+            String, "/experiment/progress", PUBLISHER_QOS["/experiment/progress"]
+        )
         self.create_service(Trigger, "~/start", self._on_start)
         self.create_service(SetBool, "~/pause", self._on_pause)
         self.create_service(Trigger, "~/abort", self._on_abort)
@@ -438,7 +451,13 @@ class ExperimentNode(Node):
             self._request(what)
         self.ticks += 1
         sp, progress = tick_messages(
-            out.tick, self.names, now, self.ticks, len(self.session.plan.steps), self.seq.state
+            out.tick,
+            self.names,
+            now,
+            self.ticks,
+            len(self.session.plan.steps),
+            self.seq.state,
+            final=out.finished,
         )
         self.pub_sp.publish(sp)
         for marker in out.markers:
@@ -472,6 +491,10 @@ class ExperimentNode(Node):
         self.subs = []
         for timer in self._loop_timers:
             timer.cancel()
+        # nor does it need the rig's time any more: following /clock (hundreds of messages
+        # a second) would keep it busy
+        if self.get_parameter("use_sim_time").value:
+            self.set_parameters([Parameter("use_sim_time", value=False)])
         print("RESULT " + json.dumps(self.finished), flush=True)
         r = self.finished
         log = self.get_logger().info if r["valid"] else self.get_logger().error

@@ -277,7 +277,7 @@ class LockstepTrial:
                     self._carry_out(t, what)
                 self.ticks += 1
                 sp, prog = tick_messages(
-                    out.tick, self.names, t, self.ticks, steps_total, seq.state
+                    out.tick, self.names, t, self.ticks, steps_total, seq.state, out.finished
                 )
                 self._record("/tendons/setpoint", sp)
                 ctrl.on_setpoint(sp)
