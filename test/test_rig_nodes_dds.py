@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import os
 import queue
+import re
 import signal
 import subprocess
 import sys
@@ -236,6 +237,7 @@ def test_enable_setpoint_follow_and_emergency_stop(rig) -> None:
     )
     again = w.call(SetBool, "/tension_controller/enable", SetBool.Request(data=True))
     assert not again.success and "emergency stop" in again.message  # latched
+    assert "/tension_controller/clear_fault and /tension_controller/enable" in again.message
     assert w.call(Trigger, "/tension_controller/clear_fault", Trigger.Request()).success
 
 
@@ -243,3 +245,8 @@ def test_shuts_down_cleanly_on_sigint(rig) -> None:
     proc, _ = rig
     assert proc.stop() == 0, "".join(proc.log[-20:])
     assert not any("Traceback" in line for line in proc.log), "".join(proc.log[-30:])
+    # every log line, rclpy's and the drivers' Python logging alike, carries its time
+    logged = [line for line in proc.log if line.startswith("[")]
+    assert logged, "".join(proc.log)
+    untimed = [line for line in logged if not re.match(r"\[[A-Z]+\] \[\d+\.\d+\] \[", line)]
+    assert untimed == [], "".join(untimed)
