@@ -269,3 +269,29 @@ def test_after_its_trial_the_experiment_node_idles_and_latches_its_last_progress
     finally:
         late.destroy_node()
         node.destroy_node()
+
+
+def test_a_second_signal_does_not_cut_a_node_s_cleanup_short() -> None:
+    """Ctrl-C under ``ros2 launch`` reaches every node twice (the terminal's and launch's
+    SIGINT): the first stops the node, the second must not interrupt its cleanup."""
+    import subprocess
+    import sys
+
+    code = (
+        "import os, signal, time, rclpy\n"
+        "from tendon_grasp_ros.nodes import ros_common as rc\n"
+        "rc.init_ros(['node'])\n"
+        "try:\n"
+        "    os.kill(os.getpid(), signal.SIGINT)\n"
+        "    time.sleep(5.0)\n"
+        "    print('not interrupted')\n"
+        "except KeyboardInterrupt:\n"
+        "    os.kill(os.getpid(), signal.SIGINT)  # while cleaning up\n"
+        "    os.kill(os.getpid(), signal.SIGTERM)\n"
+        "    time.sleep(0.2)\n"
+        "    print('cleanup finished')\n"
+        "finally:\n"
+        "    rclpy.try_shutdown()\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert out.returncode == 0 and out.stdout.strip() == "cleanup finished", out.stderr

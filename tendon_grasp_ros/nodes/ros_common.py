@@ -252,7 +252,10 @@ def init_ros(args: Sequence[str] | None = None) -> None:
     and the process's Python logging laid out as rclpy's (:func:`configure_logging`).
 
     rclpy's own handler shuts the context down at once, while loop threads may still be
-    publishing; here ``main``'s ``finally`` stops the loops first and shuts down last.
+    publishing; here ``main``'s ``finally`` stops the loops first and shuts down last. Only
+    the first signal interrupts: a second one (Ctrl-C under ``ros2 launch`` reaches a node
+    twice, from the terminal and from launch) must not cut the cleanup short (motors to
+    zero, the bag closed); SIGKILL still ends a process that does not stop.
     """
     import signal
 
@@ -261,9 +264,13 @@ def init_ros(args: Sequence[str] | None = None) -> None:
 
     configure_logging()
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    stopping = False
 
     def interrupt(signum, frame):
-        raise KeyboardInterrupt
+        nonlocal stopping
+        if not stopping:
+            stopping = True
+            raise KeyboardInterrupt
 
     signal.signal(signal.SIGINT, interrupt)
     signal.signal(signal.SIGTERM, interrupt)
