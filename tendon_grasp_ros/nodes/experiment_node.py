@@ -22,6 +22,7 @@ from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import WrenchStamped
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rclpy.serialization import serialize_message
 from sensor_msgs.msg import JointState
@@ -118,12 +119,42 @@ def is_latched(topic: str) -> bool:
     return topic.startswith("/theory/") or topic in STATE_TOPICS
 
 
-def tick_messages(tick, names, now_s: float, ticks: int, steps: int, state: str | None = None):
-    """The messages of one tick: the set-point JointState and, on a marker or every tenth
-    tick, the progress (String of JSON, or None)."""
+#: The QoS of each recorded stream's publisher (the rig nodes', this node's own).
+PUBLISHER_QOS = {
+    "/tendons/setpoint": EVENT_QOS,
+    "/tendons/tension": rc.STREAM_QOS,
+    "/tendons/motor_command": rc.STREAM_QOS,
+    "/tendons/controller_state": rc.STREAM_QOS,
+    "/jr3/wrench": rc.STREAM_QOS,
+    "/jr3/wrench_saturated": rc.STREAM_QOS,
+    "/diagnostics": rc.DIAGNOSTICS_QOS,
+    "/experiment/phase": EVENT_QOS,
+    # latched: a late ``ros2 topic echo`` (transient local) gets the last progress, the end
+    "/experiment/progress": rc.LATCHED_QOS,
+}
+
+
+def recorded_qos(topic: str):
+    """What the bag records as ``topic``'s offered QoS: its publisher's (latched topics: the
+    rig's states and the theory node's predictions)."""
+    return rc.offered_qos(rc.LATCHED_QOS if is_latched(topic) else PUBLISHER_QOS[topic])
+
+
+def tick_messages(
+    tick,
+    names,
+    now_s: float,
+    ticks: int,
+    steps: int,
+    state: str | None = None,
+    final: bool = False,
+):
+    """The messages of one tick: the set-point JointState and, on a marker, every tenth tick
+    and the ``final`` one (the trial's end: its state last), the progress (String of JSON,
+    or None)."""
     sp = rc.joint_state(names, tick.setpoints_n, now_s)
     progress = None
-    if tick.marker or ticks % 10 == 0:
+    if tick.marker or ticks % 10 == 0 or final:
         info = {
             "progress": tick.progress,
             "state": state or tick.state,
@@ -138,8 +169,8 @@ def tick_messages(tick, names, now_s: float, ticks: int, steps: int, state: str 
 class ExperimentNode(Node):
     """Walks the trial plan at 100 Hz, supervises the rig, records its topics to one bag."""
 
-    def __init__(self) -> None:
-        super().__init__("experiment_node")
+    def __init__(self, **kwargs) -> None:
+        super().__init__("experiment_node", **kwargs)
         defaults = TrialSettings()
         params = [
             rc.Param(k, v, DESCRIPTIONS.get(k, k))
@@ -190,7 +221,7 @@ class ExperimentNode(Node):
             rec.add_topic(
                 topic,
                 f"{msg_type.__module__.split('.')[0]}/msg/{msg_type.__name__}",
-                "latched" if latched else "reliable",
+                recorded_qos(topic),
             )
             self.subs.append(
                 self.create_subscription(
@@ -203,7 +234,9 @@ class ExperimentNode(Node):
             )
         self.pub_sp = self.create_publisher(JointState, "/tendons/setpoint", EVENT_QOS)
         self.pub_phase = self.create_publisher(String, "/experiment/phase", EVENT_QOS)
-        self.pub_progress = self.create_publisher(String, "/experiment/progress", EVENT_QOS)
+        self.pub_progress = self.create_publisher(
+            String, "/experiment/progress", PUBLISHER_QOS["/experiment/progress"]
+        )
         self.create_service(Trigger, "~/start", self._on_start)
         self.create_service(SetBool, "~/pause", self._on_pause)
         self.create_service(Trigger, "~/abort", self._on_abort)
@@ -378,11 +411,17 @@ class ExperimentNode(Node):
         return res
 
     def _on_abort(self, _req, res):
+        stage = self.seq.stage
         if self.seq.finished:
-            res.success, res.message = False, f"the trial has already ended ({self.seq.stage})"
+            res.success, res.message = False, f"the trial has already ended ({stage})"
             return res
         self.seq.abort(self.now_s(), "aborted by the operator (~/abort)")
-        res.success, res.message = True, "aborting: the controller is disabled, motors at zero"
+        res.success = True
+        res.message = (
+            "aborted before the trial started: nothing was enabled"
+            if stage == "idle"
+            else "aborting: the controller is disabled, motors at zero"
+        )
         return res
 
     def _request(self, what: str) -> None:
@@ -412,7 +451,13 @@ class ExperimentNode(Node):
             self._request(what)
         self.ticks += 1
         sp, progress = tick_messages(
-            out.tick, self.names, now, self.ticks, len(self.session.plan.steps), self.seq.state
+            out.tick,
+            self.names,
+            now,
+            self.ticks,
+            len(self.session.plan.steps),
+            self.seq.state,
+            final=out.finished,
         )
         self.pub_sp.publish(sp)
         for marker in out.markers:
@@ -446,6 +491,10 @@ class ExperimentNode(Node):
         self.subs = []
         for timer in self._loop_timers:
             timer.cancel()
+        # nor does it need the rig's time any more: following /clock (hundreds of messages
+        # a second) would keep it busy
+        if self.get_parameter("use_sim_time").value:
+            self.set_parameters([Parameter("use_sim_time", value=False)])
         print("RESULT " + json.dumps(self.finished), flush=True)
         r = self.finished
         log = self.get_logger().info if r["valid"] else self.get_logger().error

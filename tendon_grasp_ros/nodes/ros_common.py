@@ -16,6 +16,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
+from tendon_grasp_ros.bag.qos import INFINITE_S_NS, QosProfile
 from tendon_grasp_ros.control import LoopTiming, TensionLoop
 from tendon_grasp_ros.hardware import RigConfig, load_rig_config
 from tendon_grasp_ros.nodes.params import Param
@@ -48,6 +49,26 @@ LATCHED_QOS = QoSProfile(
 DIAGNOSTICS_QOS = QoSProfile(
     reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST, depth=10
 )
+
+
+def offered_qos(profile: QoSProfile) -> QosProfile:
+    """A publisher's ``profile`` as a bag records it (``offered_qos_profiles``): the same
+    history, depth, reliability, durability and liveliness; durations left at rmw's default
+    (infinite) stay so."""
+
+    def duration(d) -> tuple[int, int]:
+        return INFINITE_S_NS if d.nanoseconds == 0 else divmod(d.nanoseconds, 1_000_000_000)
+
+    return QosProfile(
+        history=profile.history.name.lower(),
+        depth=profile.depth,
+        reliability=profile.reliability.name.lower(),
+        durability=profile.durability.name.lower(),
+        deadline=duration(profile.deadline),
+        lifespan=duration(profile.lifespan),
+        liveliness=profile.liveliness.name.lower(),
+        liveliness_lease_duration=duration(profile.liveliness_lease_duration),
+    )
 
 
 def declare(node: Node, params: Sequence[Param]) -> dict[str, Any]:
@@ -215,21 +236,41 @@ def controller_diagnostics(t: LoopTiming, loop: TensionLoop) -> DiagnosticArray:
     )
 
 
+#: The layout of the Python-logging lines of a node process (the drivers, the simulated rig):
+#: rclpy's console layout, ``[level] [time since the epoch, s] [logger]: message``, so every
+#: line of a node's output carries its time.
+LOG_FORMAT = "[%(levelname)s] [%(created).9f] [%(name)s]: %(message)s"
+
+
+def configure_logging() -> None:
+    """Python logging of a node process: INFO and above on stderr, in :data:`LOG_FORMAT`."""
+    logging.basicConfig(level=logging.INFO, format=LOG_FORMAT)
+
+
 def init_ros(args: Sequence[str] | None = None) -> None:
-    """``rclpy.init`` with SIGINT and SIGTERM raising ``KeyboardInterrupt`` in the main thread.
+    """``rclpy.init`` with SIGINT and SIGTERM raising ``KeyboardInterrupt`` in the main thread,
+    and the process's Python logging laid out as rclpy's (:func:`configure_logging`).
 
     rclpy's own handler shuts the context down at once, while loop threads may still be
-    publishing; here ``main``'s ``finally`` stops the loops first and shuts down last.
+    publishing; here ``main``'s ``finally`` stops the loops first and shuts down last. Only
+    the first signal interrupts: a second one (Ctrl-C under ``ros2 launch`` reaches a node
+    twice, from the terminal and from launch) must not cut the cleanup short (motors to
+    zero, the bag closed); SIGKILL still ends a process that does not stop.
     """
     import signal
 
     import rclpy
     from rclpy.signals import SignalHandlerOptions
 
+    configure_logging()
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    stopping = False
 
     def interrupt(signum, frame):
-        raise KeyboardInterrupt
+        nonlocal stopping
+        if not stopping:
+            stopping = True
+            raise KeyboardInterrupt
 
     signal.signal(signal.SIGINT, interrupt)
     signal.signal(signal.SIGTERM, interrupt)
