@@ -60,9 +60,8 @@ def test_the_bias_answer_carries_plain_numbers(ctx: Context) -> None:
     try:
         res = node.on_bias(Trigger.Request(), Trigger.Response())
         assert res.success
-        assert re.fullmatch(rf"bias: force {TRIPLE} N, torque {TRIPLE} N m", res.message), (
-            res.message
-        )
+        pattern = rf"bias: force {TRIPLE} N, torque {TRIPLE} N m \(mean of \d+ samples\)"
+        assert re.fullmatch(pattern, res.message), res.message
     finally:
         node.destroy_node()
 
@@ -74,6 +73,7 @@ def test_bias_message_of_numpy_values() -> None:
     assert (
         bias_message(bias) == "bias: force [0.3019, -0.1, 1.5] N, torque [0.0, 0.0012, -0.02] N m"
     )
+    assert bias_message(bias, 50).endswith("N m (mean of 50 samples)")
 
 
 def test_sensor_status_levels() -> None:

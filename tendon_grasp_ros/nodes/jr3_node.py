@@ -103,7 +103,7 @@ class Jr3Node(Node):
         try:
             with self.lock:
                 bias = self.jr3.tare(self.get_parameter("tare_samples").value)
-            res.success, res.message = True, bias_message(bias)
+            res.success, res.message = True, bias_message(bias, self.jr3.tare_samples_used)
         except DriverError as err:
             res.success, res.message = False, f"tare failed: {err}"
         return res
@@ -181,10 +181,12 @@ def sensor_status(counts: dict, rate_hz: float | None, configured_hz: float) -> 
     return level, "; ".join(problems) or "ok"
 
 
-def bias_message(bias) -> str:
-    """The answer of ``~/bias``: the force (N) and torque (N m) removed, as plain numbers."""
+def bias_message(bias, samples: int | None = None) -> str:
+    """The answer of ``~/bias``: the force (N) and torque (N m) removed, as plain numbers,
+    and how many of the sensor's samples they are the mean of."""
     f, t = ([round(float(b), 4) for b in bias[k : k + 3]] for k in (0, 3))
-    return f"bias: force {f} N, torque {t} N m"
+    mean = f" (mean of {samples} samples)" if samples else ""
+    return f"bias: force {f} N, torque {t} N m{mean}"
 
 
 def main(args: list[str] | None = None) -> None:
