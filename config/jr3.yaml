@@ -12,3 +12,5 @@ jr3_node:
     tare_samples: 50           # [1, 10000]; readings averaged by ~/bias
     tare_on_start: false       # true | false; tare at start (only with the object unloaded)
     diagnostics_period_s: 1.0  # [0.1, 10] s
+    autostart: true        # configure and activate at start; false: a managed node,
+                           # unconfigured until `ros2 lifecycle set <node> configure`

@@ -44,3 +44,5 @@ tension_controller:
                                      # pretension (0: never)
     stale_telemetry_s: 0.05          # [0.005, 1] s; older load-cell telemetry trips the motors
     diagnostics_period_s: 1.0        # [0.1, 10] s
+    autostart: true              # configure and activate at start; false: a managed node,
+                                 # unconfigured until `ros2 lifecycle set <node> configure`

@@ -631,7 +631,7 @@ def test_a_wildcard_section_of_a_node_without_a_table_is_left_to_it(tmp_path) ->
     """``ros2 launch`` gives a node its parameters as a ``/**`` section: the experiment
     node's own are not refused as unknown to the rig nodes; the rig nodes still check it."""
     f = tmp_path / "launch_params.yaml"
-    f.write_text("/**:\n  ros__parameters:\n    autostart: true\n    max_steps: 24\n")
+    f.write_text("/**:\n  ros__parameters:\n    exit_when_done: true\n    max_steps: 24\n")
     assert check_params_file(str(f), ["experiment_node"]) == {}
-    with pytest.raises(ValueError, match=r"'/\*\*.ros__parameters.autostart': is not a param"):
+    with pytest.raises(ValueError, match=r"'/\*\*.ros__parameters.exit_when_done': is not a"):
         check_params_file(str(f), ["tension_controller"])

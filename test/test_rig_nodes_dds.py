@@ -241,6 +241,54 @@ def test_enable_setpoint_follow_and_emergency_stop(rig) -> None:
     assert w.call(Trigger, "/tension_controller/clear_fault", Trigger.Request()).success
 
 
+def test_the_controller_is_a_managed_node_over_dds(rig) -> None:
+    """What `ros2 lifecycle set /tension_controller deactivate` does: the motors go to zero,
+    the commands stop, enable is refused until it is activated again."""
+    from lifecycle_msgs.msg import State, Transition
+    from lifecycle_msgs.srv import ChangeState, GetState
+
+    proc, w = rig
+
+    def state() -> int:
+        res = w.call(GetState, "/tension_controller/get_state", GetState.Request())
+        return res.current_state.id
+
+    def commands(since: float) -> list:
+        return [m.effort for _, m in w.since("/tendons/motor_command", since)]
+
+    def change(transition: int) -> bool:
+        req = ChangeState.Request()
+        req.transition.id = transition
+        return w.call(ChangeState, "/tension_controller/change_state", req).success
+
+    assert state() == State.PRIMARY_STATE_ACTIVE  # sim_rig configured and activated it
+    assert w.call(SetBool, "/tension_controller/enable", SetBool.Request(data=True)).success
+    msg = JointState(name=[NAMES[0]], effort=[4.0])
+
+    def driven() -> bool:
+        w.setpoint.publish(msg)
+        return any(c[0] > 0.1 for c in commands(time.monotonic() - 0.1))
+
+    assert wait_for(driven, 5.0, poll_s=0.05), "the motor was not driven"
+    assert change(Transition.TRANSITION_DEACTIVATE)
+    t1 = time.monotonic()
+    assert state() == State.PRIMARY_STATE_INACTIVE
+    # its last command is zero on every motor, and then none comes
+    assert wait_for(lambda: any(not any(c) for c in commands(t1 - 0.05)), 2.0)
+    time.sleep(0.3)
+    late = commands(time.monotonic() - 0.2)
+    assert late == [], f"{len(late)} commands while inactive"
+    refused = w.call(SetBool, "/tension_controller/enable", SetBool.Request(data=True))
+    assert not refused.success and "activate" in refused.message
+    assert change(Transition.TRANSITION_ACTIVATE)
+    assert state() == State.PRIMARY_STATE_ACTIVE
+    t2 = time.monotonic()
+    assert wait_for(lambda: len(commands(t2)) > 10, 5.0)
+    # active again, the motors disabled until enabled again
+    assert not any(any(c) for c in commands(t2))
+    assert proc.proc.poll() is None
+
+
 def test_shuts_down_cleanly_on_sigint(rig) -> None:
     proc, _ = rig
     assert proc.stop() == 0, "".join(proc.log[-20:])

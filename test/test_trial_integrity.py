@@ -386,3 +386,56 @@ def test_the_controller_refuses_setpoints_from_two_publishers(ros, tmp_path):
         ros.destroy_publisher(first)
         second_node.destroy_node()
         rig.stop()
+
+
+def test_the_experiment_node_activates_an_inactive_rig(ros, tmp_path):
+    """A rig whose managed nodes were deactivated by hand (`ros2 lifecycle set ...
+    deactivate`): the experiment node brings both to active while it waits for its rig, and
+    the trial runs and is valid."""
+    from lifecycle_msgs.msg import State, Transition
+    from lifecycle_msgs.srv import ChangeState, GetState
+
+    from tendon_grasp_ros.launch.trial import _param
+
+    rig_id = f"managed-{os.getpid()}"
+    rig = start_extra_rig(tmp_path, rig_id)
+    exp = None
+    try:
+        for node in ("tension_controller", "jr3_node"):
+            req = ChangeState.Request()
+            req.transition.id = Transition.TRANSITION_DEACTIVATE
+            assert call(ros, ChangeState, f"/{node}/change_state", req).success
+            got = call(ros, GetState, f"/{node}/get_state", GetState.Request())
+            assert got.current_state.id == State.PRIMARY_STATE_INACTIVE
+        request = TrialRequest(
+            max_steps=STEPS, output_dir=str(tmp_path / "runs"), bag_name="managed",
+            ramp_up_s=PHASES[0], hold_s=PHASES[1], ramp_down_s=PHASES[2], rig_id=rig_id,
+            settle_s=SETTLE_S,
+        )  # fmt: skip
+        params = {
+            **request.node_params(), "bag_name": "managed", "autostart": True,
+            "exit_when_done": True,
+        }  # fmt: skip
+        args = ["tendon_grasp_ros.nodes.experiment_node", "--ros-args"]
+        args += ["-p", "use_sim_time:=true"]
+        for k, v in params.items():
+            args += ["-p", f"{k}:={_param(v)}"]
+        exp = NodeProcess("experiment", args, ros_environment(), tmp_path / "experiment.log")
+        deadline = time.monotonic() + 180.0
+        while exp.alive():
+            assert time.monotonic() < deadline, "\n".join(exp.lines)
+            time.sleep(0.1)
+        assert exp.proc.returncode == 0, "\n".join(exp.lines)
+        text = "\n".join(exp.lines)
+        assert "/tension_controller is inactive: bringing it to active" in text, text
+        assert "/jr3_node is inactive: bringing it to active" in text, text
+        result = json.loads((tmp_path / "runs" / "managed" / "result.json").read_text())
+        assert result["valid"], result["reasons"]
+        assert result["holds_used"] == STEPS
+        for node in ("tension_controller", "jr3_node"):
+            got = call(ros, GetState, f"/{node}/get_state", GetState.Request())
+            assert got.current_state.id == State.PRIMARY_STATE_ACTIVE
+    finally:
+        if exp is not None:
+            exp.stop()
+        rig.stop()

@@ -33,7 +33,9 @@ def _pci_jr3(config: RigConfig, logger: logging.Logger, **kw: Any) -> Jr3:
 def _sim_jr3(config: RigConfig, logger: logging.Logger, **kw: Any) -> Jr3:
     if kw:
         raise ValueError(f"the sim JR3 takes no options, got {sorted(kw)}")
-    return running_rig(config.sim_bus_channel).jr3
+    jr3 = running_rig(config.sim_bus_channel).jr3
+    jr3.open()  # the rig's one sensor, opened (again) by this host
+    return jr3
 
 
 MOTOR_ARRAYS: dict[str, Callable[..., MotorArray]] = {"can": _can_array, "sim": _sim_array}

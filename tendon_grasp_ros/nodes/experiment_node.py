@@ -20,6 +20,8 @@ import time
 
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import WrenchStamped
+from lifecycle_msgs.msg import Transition
+from lifecycle_msgs.srv import ChangeState
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -41,6 +43,8 @@ TAIL_S = 0.3  # recording goes on this long after the last phase
 EVENT_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
 #: Latched topics of the rig: the last state reaches a late subscriber.
 STATE_TOPICS = ("/tension_controller/state", "/jr3_node/state")
+#: The rig's managed (lifecycle) nodes.
+MANAGED_NODES = ("tension_controller", "jr3_node")
 STREAMS = {
     "/tendons/setpoint": JointState,
     "/tendons/tension": JointState,
@@ -242,6 +246,11 @@ class ExperimentNode(Node):
         self.create_service(Trigger, "~/abort", self._on_abort)
         self.enable = self.create_client(SetBool, "/tension_controller/enable")
         self.tare = self.create_client(Trigger, "/jr3_node/bias")
+        # the rig's managed nodes: brought to active while the trial waits for its rig
+        self.lifecycle = {
+            n: self.create_client(ChangeState, f"/{n}/change_state") for n in MANAGED_NODES
+        }
+        self._activating: set[str] = set()
         self._loop_timers = [self.create_timer(1.0 / RATE_HZ, self._tick)]
         # The graph and the wall-clock watchdog run on the steady clock: a rig whose
         # simulated clock stopped must still be noticed.
@@ -298,9 +307,46 @@ class ExperimentNode(Node):
         # another rig's controller is not this trial's (the graph check reports that rig)
         if state is not None and (rig is None or state.get("rig_id") == rig):
             self.seq.on_controller_state(self.now_s(), state)
+            self._manage("tension_controller", state)
 
     def _on_jr3_state(self, data: bytes) -> None:
-        self._rig_state("jr3_node", data)
+        state = self._rig_state("jr3_node", data)
+        rig = self.seq.rig_id
+        if state is not None and (rig is None or state.get("rig_id") == rig):
+            self._manage("jr3_node", state)
+
+    def _manage(self, node: str, state: dict) -> None:
+        """A managed rig node that is not active while the trial waits for its rig: configure
+        (if needed) and activate it; a refused transition aborts the trial with its answer."""
+        life = state.get("lifecycle")
+        if life not in ("unconfigured", "inactive") or self.seq.stage != "waiting":
+            return
+        if node in self._activating:
+            return
+        self._activating.add(node)
+        steps = [Transition.TRANSITION_ACTIVATE]
+        if life == "unconfigured":
+            steps.insert(0, Transition.TRANSITION_CONFIGURE)
+        self.get_logger().info(f"/{node} is {life}: bringing it to active")
+
+        def step(k: int) -> None:
+            if k == len(steps):
+                self._activating.discard(node)
+                return
+            req = ChangeState.Request()
+            req.transition.id = steps[k]
+
+            def done(future) -> None:
+                res = future.result()
+                if res is not None and res.success:
+                    step(k + 1)
+                    return
+                what = "configure" if steps[k] == Transition.TRANSITION_CONFIGURE else "activate"
+                self.seq.abort(self.now_s(), f"/{node} refused to {what} (see its log)")
+
+            self.lifecycle[node].call_async(req).add_done_callback(done)
+
+        step(0)
 
     def _rig_state(self, node: str, data: bytes) -> dict | None:
         state = _json_state(data)

@@ -5,7 +5,12 @@ data and goes to ``/jr3/wrench_saturated`` instead. Near-saturation (beyond the 
 fraction of full scale) is still published on ``/jr3/wrench`` and raised in
 ``/diagnostics``, as is saturation. Samples are stamped with their sensor time; a sample
 already published (same stamp) is not sent again. Service ``~/bias`` tares the sensor.
-``/jr3_node/state`` (String, JSON, latched, each diagnostics period): rig id, rate, counts.
+``/jr3_node/state`` (String, JSON, latched, each diagnostics period): rig id, rate, counts,
+lifecycle state.
+
+A managed (lifecycle) node: *configure* opens the sensor (the receiver card, or the simulated
+rig's), *activate* starts the stream, *deactivate* stops it, *cleanup* closes the device;
+``autostart`` (default) configures and activates at start.
 """
 
 from __future__ import annotations
@@ -16,7 +21,7 @@ import threading
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import WrenchStamped
 from rcl_interfaces.msg import SetParametersResult
-from rclpy.node import Node
+from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
@@ -41,28 +46,38 @@ PARAMS = (
         "tendon_rig",
         "identity of this rig, shared by its nodes (sim_rig sets a unique one)",
     ),
+    Param(
+        "autostart",
+        True,
+        "configure and activate at start; false: wait, unconfigured, for the transitions",
+    ),
 )
 
 
-class Jr3Node(Node):
-    """Streams the JR3 from a fixed-rate loop of its own, off the executor."""
+class Jr3Node(LifecycleNode):
+    """Streams the JR3 from a fixed-rate loop of its own, off the executor, while active."""
 
     def __init__(self, *, loop_class: type = FixedRateLoop, **kwargs) -> None:
         """``loop_class``: the loop runner (a :class:`~tendon_grasp_ros.control.SteppedLoop`
         when a lockstep engine steps the node)."""
         super().__init__("jr3_node", **kwargs)
+        self.jr3 = self.runner = self.clock = None
+        try:
+            self._setup(loop_class)
+        except BaseException:
+            self.destroy_node()  # a refused parameter: nothing of this node is left
+            raise
+
+    def _setup(self, loop_class: type) -> None:
         p = self.p = rc.declare(self, PARAMS)
-        cfg = rc.rig_config(p["rig_config"])
-        self.jr3 = make_jr3(p["driver"], cfg, rc.std_logger(self))
-        self.jr3.filter_stage = p["filter_stage"]
-        self.clock = loop_clock_of(self.jr3.clock)
+        self._loop_class = loop_class
+        self.lifecycle = "unconfigured"
+        self.configure_error: Exception | None = None
         self.lock = threading.Lock()
         self.counts = dict(published=0, saturated=0, near_saturation=0, repeated=0)
         self.samples = 0  # new samples since the start, valid or saturated
         self._rate_mark: tuple[float, int] | None = None  # (loop time, samples) of the last
         self.last_stamp_s = float("-inf")
-        if p["tare_on_start"]:
-            self.jr3.tare(p["tare_samples"])
         self.pub = self.create_publisher(WrenchStamped, "/jr3/wrench", rc.STREAM_QOS)
         self.pub_sat = self.create_publisher(WrenchStamped, "/jr3/wrench_saturated", rc.STREAM_QOS)
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", rc.DIAGNOSTICS_QOS)
@@ -70,10 +85,68 @@ class Jr3Node(Node):
         self.create_service(Trigger, "~/bias", self.on_bias)
         self.create_timer(p["diagnostics_period_s"], self.publish_diagnostics)
         self.add_on_set_parameters_callback(self._on_params)
-        self.runner = loop_class(
+        self._autostarting = bool(p["autostart"])
+        if p["autostart"]:
+            rc.configure_and_activate(self)  # refused: the node destroyed, the error raised
+            self._autostarting = False
+
+    # -- lifecycle ---------------------------------------------------------------------------
+    def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Open the sensor and select its filter."""
+        self.configure_error = None
+        try:
+            self._configure()
+        except Exception as err:  # kept, and raised by whoever configures (autostart)
+            self._release()
+            self.configure_error = err
+            if not self._autostarting:  # else the caller raises it, and the process says it
+                self.get_logger().error(f"configure failed: {err}")
+            return TransitionCallbackReturn.FAILURE
+        self.lifecycle = "inactive"
+        return TransitionCallbackReturn.SUCCESS
+
+    def _configure(self) -> None:
+        p = self.p
+        self.jr3 = make_jr3(p["driver"], rc.rig_config(p["rig_config"]), rc.std_logger(self))
+        self.jr3.filter_stage = self.get_parameter("filter_stage").value
+        self.clock = loop_clock_of(self.jr3.clock)
+        if p["tare_on_start"]:
+            self.jr3.tare(p["tare_samples"])
+        self.runner = self._loop_class(
             self._tick, p["publish_rate_hz"], self.clock, "jr3-loop", rc.std_logger(self)
         )
+
+    def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
         self.runner.start()
+        self.lifecycle = "active"
+        return super().on_activate(state)
+
+    def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self.runner.stop()
+        self.lifecycle = "inactive"
+        return super().on_deactivate(state)
+
+    def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self._release()
+        self.lifecycle = "unconfigured"
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self._release()
+        self.lifecycle = "finalized"
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_error(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self._release()
+        self.lifecycle = "unconfigured"
+        return TransitionCallbackReturn.SUCCESS
+
+    def _release(self) -> None:
+        if self.runner is not None:
+            self.runner.stop()
+        if self.jr3 is not None:
+            self.jr3.close()
+        self.jr3 = self.runner = None
 
     def _tick(self, now_s: float, dt_s: float) -> None:
         if not self.context.ok():  # shutting down: the loop stops next
@@ -100,6 +173,10 @@ class Jr3Node(Node):
         return msg
 
     def on_bias(self, req: Trigger.Request, res: Trigger.Response) -> Trigger.Response:
+        if self.lifecycle != "active":
+            res.success = False
+            res.message = f"tare refused: jr3_node is {self.lifecycle}; activate it first"
+            return res
         try:
             with self.lock:
                 bias = self.jr3.tare(self.get_parameter("tare_samples").value)
@@ -110,7 +187,7 @@ class Jr3Node(Node):
 
     def _on_params(self, params: list) -> SetParametersResult:
         for q in params:
-            if q.name == "filter_stage":
+            if q.name == "filter_stage" and self.jr3 is not None:
                 with self.lock:
                     self.jr3.filter_stage = q.value  # range checked by the descriptor
         return SetParametersResult(successful=True)
@@ -124,6 +201,11 @@ class Jr3Node(Node):
         return (self.samples - mark[1]) / (now_s - mark[0])
 
     def publish_diagnostics(self) -> None:
+        if self.runner is None:  # not configured: only the state
+            status = {"node": self.get_fully_qualified_name(), "rig_id": self.p["rig_id"]}
+            status["lifecycle"] = self.lifecycle
+            self.pub_status.publish(String(data=json.dumps(status)))
+            return
         c, t = dict(self.counts), self.runner.timing.snapshot()
         now = self.clock.now_s()
         rate = self.sample_rate_hz(now)
@@ -147,14 +229,14 @@ class Jr3Node(Node):
             "rate_hz": self.p["publish_rate_hz"],
             "achieved_rate_hz": rc.achieved_rate_hz(t),
             "saturated": c["saturated"],
+            "lifecycle": self.lifecycle,
         }
         self.pub_status.publish(String(data=json.dumps(status)))
         self.counts.update(saturated=0, near_saturation=0)  # levels describe the last period
 
     def destroy_node(self) -> None:
-        self.runner.stop()
-        self.jr3.close()
-        super().destroy_node()
+        self._release()
+        rc.destroy_lifecycle_node(self, super().destroy_node)
 
 
 #: Below this fraction of ``publish_rate_hz`` the sensor's diagnostics WARN.

@@ -203,10 +203,13 @@ class LockstepTrial:
         return round((self.clock.epoch_offset_s + self.rig.clock.now_s()) * 1e9)
 
     def _record(self, topic: str, msg) -> None:
+        seq = getattr(self, "seq", None)
+        if seq is None:  # the nodes' first state, as they are configured: before the trial
+            return  # (the experiment node gets only the latest latched one, sent again later)
         stamp_ns = self.stamp_ns()
         self.session.recorder.write(topic, serialize(msg), stamp_ns)
         # what the experiment node would learn from the same message
-        seq, now = self.seq, stamp_ns * 1e-9
+        now = stamp_ns * 1e-9
         if topic == "/tendons/tension":
             st = msg.header.stamp
             seq.on_tension(now, st.sec + st.nanosec * 1e-9, msg.effort)

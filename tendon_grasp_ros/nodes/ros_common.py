@@ -422,3 +422,26 @@ ESTOP_QOS = QoSProfile(
     history=HistoryPolicy.KEEP_ALL,
     durability=DurabilityPolicy.VOLATILE,
 )
+
+
+def configure_and_activate(node) -> None:
+    """Configure and activate a managed node in its own process (its ``autostart``, or the
+    process that owns it); a refused configuration is raised as the error that refused it
+    (``node.configure_error``), so the process ends with its one-line reason."""
+    from rclpy.lifecycle import TransitionCallbackReturn
+
+    if node.trigger_configure() != TransitionCallbackReturn.SUCCESS:
+        raise node.configure_error or RuntimeError(f"{node.get_name()}: configure failed")
+    if node.trigger_activate() != TransitionCallbackReturn.SUCCESS:
+        raise RuntimeError(f"{node.get_name()}: activate failed")
+
+
+def destroy_lifecycle_node(node, destroy) -> None:
+    """Destroy a lifecycle node at once (``destroy``: its base class's ``destroy_node``).
+
+    rclpy's lifecycle state machine holds the node's handle, so the node would stay on the
+    graph until the garbage collector found the cycle: the state machine goes first."""
+    machine = getattr(node, "_state_machine", None)
+    destroy()
+    if machine is not None:
+        machine.destroy_when_not_in_use()

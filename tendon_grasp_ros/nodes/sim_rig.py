@@ -169,6 +169,7 @@ def main(args: list[str] | None = None) -> None:
             Parameter("driver", value="sim"),
             Parameter("rig_config", value=ns.rig_config),
             Parameter("rig_id", value=rig_id),
+            Parameter("autostart", value=False),  # managed here: configured, then activated
         ]
         rig.start(ns.real_time_factor)
         nodes.append(
@@ -185,6 +186,8 @@ def main(args: list[str] | None = None) -> None:
         )
         nodes.append(Jr3Node(parameter_overrides=common))
         controller = nodes[1]
+        for node in nodes[1:]:  # the rig's managed nodes: configure opens the devices
+            rc.configure_and_activate(node)
         if sim_time:
             clock_loop = clock_publisher(controller, rig, ns.real_time_factor)
         controller.array.wait_for_telemetry(TELEMETRY_WAIT_S)

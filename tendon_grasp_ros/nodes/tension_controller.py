@@ -4,8 +4,17 @@ Topics: sub ``/tendons/setpoint`` (JointState, effort = N); pub ``/tendons/tensi
 (JointState, effort = N, stamp = telemetry time), ``/tendons/motor_command`` (JointState,
 effort = A), ``/tendons/controller_state`` (Float64MultiArray, rows STATE_FIELDS x tendons),
 ``/diagnostics``, ``/tension_controller/state`` (String, JSON, latched: rig id, enabled, fault,
-achieved loop rate; sent at once on every change and each diagnostics period). Services:
-``~/enable`` (SetBool), ``~/emergency_stop``, ``~/clear_fault``.
+achieved loop rate, lifecycle state; sent at once on every change and each diagnostics
+period). Services: ``~/enable`` (SetBool), ``~/emergency_stop``, ``~/clear_fault``.
+
+A managed (lifecycle) node, as ROS 2 hardware drivers are: *configure* checks the parameters
+against the rig's limits and opens the CAN bus, *activate* starts the 100 Hz loop and its
+streams (the motors still wait for ``~/enable``), *deactivate* zeroes and disables every
+motor and stops the loop (no command goes out), *cleanup* closes the bus, and *shutdown*
+from any state zeroes the motors first. With ``autostart`` (the default) the node configures
+and activates itself at start; with ``-p autostart:=false`` it waits, unconfigured, for
+``ros2 lifecycle set /tension_controller configure`` (or a manager). The e-stop service and
+topic act in every state.
 """
 
 from __future__ import annotations
@@ -17,7 +26,7 @@ from dataclasses import replace
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.msg import SetParametersResult
-from rclpy.node import Node
+from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Empty, Float64MultiArray, String
 from std_srvs.srv import SetBool, Trigger
@@ -93,12 +102,14 @@ PARAMS = (
           " node checks it (sim_rig sets a unique one)"),
     Param("exclusive_setpoints", True, "refuse set-points while more than one node publishes"
           " /tendons/setpoint (they fall back to the pretension)"),
+    Param("autostart", True, "configure and activate at start; false: wait, unconfigured,"
+          " for the lifecycle transitions"),
 )
 # fmt: on
 
 
-class TensionControllerNode(Node):
-    """PI tension control of every tendon; the loop runs on its own thread."""
+class TensionControllerNode(LifecycleNode):
+    """PI tension control of every tendon; the loop runs on its own thread while active."""
 
     def __init__(
         self,
@@ -111,29 +122,19 @@ class TensionControllerNode(Node):
         when a lockstep engine steps the node); ``driver_options``: for the motor array (the
         lockstep engine runs it without receive and watchdog threads, and polls it)."""
         super().__init__("tension_controller", **kwargs)
+        self.array = self.loop = self.runner = self.clock = None
+        try:
+            self._setup(loop_class, driver_options)
+        except BaseException:
+            self.destroy_node()  # a refused parameter: nothing of this node is left
+            raise
+
+    def _setup(self, loop_class: type, driver_options: dict | None) -> None:
         p = self.p = rc.declare(self, PARAMS)
-        names = [n for n in p["tendon_names"] if n]
-        chans = [c for c in p["motor_channels"] if c >= 0]
-        cfg = rc.rig_config(p["rig_config"], names, chans, p["can_interface"], p["can_channel"])
-        if p["telemetry_timeout_s"] > 0:
-            cfg = replace(
-                cfg, motor=replace(cfg.motor, telemetry_timeout_s=p["telemetry_timeout_s"])
-            )
-        # checked against the rig's absolute limits before any motor is touched
-        pi_config = PiConfig.from_flat(p, limits=cfg.limits)
-        self.array = make_motor_array(
-            p["driver"], cfg, rc.std_logger(self), **(driver_options or {})
-        )
-        self.names = self.array.tendon_names
-        ctrl = PiController(len(self.names), pi_config)
-        self.loop = TensionLoop(
-            self.array,
-            ctrl,
-            stale_telemetry_s=p["stale_telemetry_s"],
-            setpoint_timeout_s=p["setpoint_timeout_s"],
-            logger=rc.std_logger(self),
-        )
-        self.clock = loop_clock_of(self.array.clock, p["spin_margin_s"])
+        self._loop_class, self._driver_options = loop_class, dict(driver_options or {})
+        self.names: tuple[str, ...] = ()
+        self.lifecycle = "unconfigured"
+        self.configure_error: Exception | None = None
         self.last_stamp_s = -np.inf
         self.pub_t = self.create_publisher(JointState, "/tendons/tension", rc.STREAM_QOS)
         self.pub_cmd = self.create_publisher(JointState, "/tendons/motor_command", rc.STREAM_QOS)
@@ -160,14 +161,116 @@ class TensionControllerNode(Node):
         )
         self.create_timer(p["diagnostics_period_s"], self.publish_diagnostics)
         self.add_on_set_parameters_callback(self._on_params)
-        self.runner = loop_class(
+        self._autostarting = bool(p["autostart"])
+        if p["autostart"]:
+            rc.configure_and_activate(self)  # refused: the node destroyed, the error raised
+            self._autostarting = False
+        else:
+            self.publish_status()
+            self.get_logger().info(
+                "unconfigured: waiting for the lifecycle transitions (configure, activate)"
+            )
+
+    # -- lifecycle ---------------------------------------------------------------------------
+    def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Check the parameters against the rig's limits and open the motor array."""
+        self.configure_error = None
+        try:
+            self._configure()
+        except Exception as err:  # kept, and raised by whoever configures (autostart)
+            self._release()
+            self.configure_error = err
+            if not self._autostarting:  # else the caller raises it, and the process says it
+                self.get_logger().error(f"configure failed: {err}")
+            return TransitionCallbackReturn.FAILURE
+        self._became("inactive")
+        return TransitionCallbackReturn.SUCCESS
+
+    def _configure(self) -> None:
+        p = self.p
+        names = [n for n in p["tendon_names"] if n]
+        chans = [c for c in p["motor_channels"] if c >= 0]
+        cfg = rc.rig_config(p["rig_config"], names, chans, p["can_interface"], p["can_channel"])
+        if p["telemetry_timeout_s"] > 0:
+            cfg = replace(
+                cfg, motor=replace(cfg.motor, telemetry_timeout_s=p["telemetry_timeout_s"])
+            )
+        # checked against the rig's absolute limits before any motor is touched
+        pi_config = PiConfig.from_flat(self._values(), limits=cfg.limits)
+        options = self._driver_options
+        self.array = make_motor_array(p["driver"], cfg, rc.std_logger(self), **options)
+        self.names = self.array.tendon_names
+        self.loop = TensionLoop(
+            self.array,
+            PiController(len(self.names), pi_config),
+            stale_telemetry_s=p["stale_telemetry_s"],
+            setpoint_timeout_s=p["setpoint_timeout_s"],
+            logger=rc.std_logger(self),
+        )
+        self.clock = loop_clock_of(self.array.clock, p["spin_margin_s"])
+        self.runner = self._loop_class(
             self._tick, p["rate_hz"], self.clock, "tension-loop", rc.std_logger(self)
         )
+
+    def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Start the control loop and its streams; the motors stay disabled until enabled."""
         self.runner.start()
+        self._became("active")
         self.get_logger().info(
-            f"controlling {len(self.names)} tendons at {p['rate_hz']} Hz "
-            f"({p['driver']} driver); disabled until ~/enable"
+            f"controlling {len(self.names)} tendons at {self.p['rate_hz']} Hz "
+            f"({self.p['driver']} driver); disabled until ~/enable"
         )
+        return super().on_activate(state)
+
+    def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Every motor to zero and disabled, then the loop stopped: no command goes out."""
+        self._zero()
+        self.runner.stop()
+        self._became("inactive")
+        return super().on_deactivate(state)
+
+    def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Close the motor array (zero current, disable, close the bus)."""
+        self._release()
+        self._became("unconfigured")
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """From any state: motors to zero first, then everything closed."""
+        self._release()
+        self._became("finalized")
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_error(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self._release()
+        self._became("unconfigured")
+        return TransitionCallbackReturn.SUCCESS
+
+    def _zero(self) -> None:
+        """Disable the loop (currents to zero, drivers disabled) and say so at once."""
+        if self.loop is None:
+            return
+        try:
+            self.loop.disable()
+        except DriverError as err:  # the bus is gone: the drivers' heartbeat stops them
+            self.get_logger().error(f"could not disable the motors: {err}")
+        t = self.clock.epoch_offset_s + self.clock.now_s()
+        self.pub_cmd.publish(rc.joint_state(self.names, np.zeros(len(self.names)), t))
+
+    def _release(self) -> None:
+        if self.runner is not None:
+            self.runner.stop()
+        if self.array is not None:
+            self.array.close()  # zero current, disable, close the bus
+        self.array = self.loop = self.runner = None
+
+    def _became(self, label: str) -> None:
+        self.lifecycle = label
+        self.publish_status()
+
+    def _values(self) -> dict:
+        """The PI parameters as they are now (a flat dict of PiConfig's fields)."""
+        return {n: self.get_parameter(n).value for n in self.p}
 
     def _tick(self, now_s: float, dt_s: float) -> None:
         if not self.context.ok():  # shutting down: the loop stops next
@@ -187,14 +290,17 @@ class TensionControllerNode(Node):
 
     def status(self) -> dict:
         """The controller's condition as published on ``~/state``."""
-        loop = self.loop
+        loop, runner = self.loop, self.runner
         return {
             "node": self.get_fully_qualified_name(),
             "rig_id": self.p["rig_id"],
-            "enabled": loop.enabled,
-            "fault": loop.fault,
+            "lifecycle": self.lifecycle,
+            "enabled": loop.enabled if loop is not None else False,
+            "fault": loop.fault if loop is not None else None,
             "rate_hz": self.p["rate_hz"],
-            "achieved_rate_hz": rc.achieved_rate_hz(self.runner.timing.snapshot()),
+            "achieved_rate_hz": (
+                rc.achieved_rate_hz(runner.timing.snapshot()) if runner is not None else None
+            ),
             "setpoint_publishers": list(self.setpoint_publishers),
         }
 
@@ -224,6 +330,8 @@ class TensionControllerNode(Node):
 
     def on_setpoint(self, msg: JointState) -> None:
         """Take a set-point message (the subscription's callback)."""
+        if self.lifecycle != "active":
+            return
         if self.p["exclusive_setpoints"] and len(self.setpoint_publishers) > 1:
             return
         if len(msg.effort) != len(msg.name):
@@ -239,6 +347,18 @@ class TensionControllerNode(Node):
             self.get_logger().warning(f"set-point ignored: {err}", throttle_duration_sec=1.0)
 
     def on_enable(self, req: SetBool.Request, res: SetBool.Response) -> SetBool.Response:
+        if self.lifecycle != "active":
+            if not req.data:
+                res.success, res.message = True, f"disabled ({self.lifecycle}: no motor driven)"
+                return res
+            me = self.get_fully_qualified_name()
+            step = "configure" if self.loop is None else "activate"
+            res.success = False
+            res.message = (
+                f"enable refused: the controller is {self.lifecycle}; activate it first"
+                f" (ros2 lifecycle set {me} {step})"
+            )
+            return res
         try:
             self.loop.enable() if req.data else self.loop.disable()
             res.success, res.message = True, "enabled" if req.data else "disabled"
@@ -259,22 +379,33 @@ class TensionControllerNode(Node):
 
     def emergency_stop(self) -> None:
         """Motors to zero and the fault latched; the zero command is published at once, not
-        at the next control period, so the record shows when the motors were stopped."""
+        at the next control period, so the record shows when the motors were stopped. In
+        every lifecycle state (unconfigured: no motor is driven)."""
+        if self.loop is None:
+            return
         self.loop.emergency_stop()
         t = self.clock.epoch_offset_s + self.clock.now_s()
         self.pub_cmd.publish(rc.joint_state(self.names, np.zeros(len(self.names)), t))
 
     def on_emergency_stop(self, req: Trigger.Request, res: Trigger.Response) -> Trigger.Response:
         self.emergency_stop()
-        res.success, res.message = True, "emergency stop: motors at zero, fault latched"
+        if self.loop is None:
+            res.success, res.message = True, f"emergency stop: {self.lifecycle}, no motor driven"
+        else:
+            res.success, res.message = True, "emergency stop: motors at zero, fault latched"
         return res
 
     def on_clear_fault(self, req: Trigger.Request, res: Trigger.Response) -> Trigger.Response:
+        if self.loop is None:
+            res.success, res.message = True, "no fault latched"
+            return res
         fault = self.loop.clear_fault()
         res.success, res.message = True, f"cleared: {fault}" if fault else "no fault latched"
         return res
 
     def _on_params(self, params: list) -> SetParametersResult:
+        if self.loop is None:  # checked against the rig's limits at configure
+            return SetParametersResult(successful=True)
         values = {
             **self.loop.controller.config.flat(),
             "setpoint_timeout_s": self.loop.setpoint_timeout_s,
@@ -287,6 +418,9 @@ class TensionControllerNode(Node):
         return SetParametersResult(successful=True)
 
     def publish_diagnostics(self) -> None:
+        if self.loop is None:  # nothing to tell but the state
+            self.publish_status()
+            return
         msg = rc.controller_diagnostics(self.runner.timing.snapshot(), self.loop)
         # the loop clock's time: the same base as every data stamp, simulated or not
         msg.header.stamp = rc.stamp(self.clock.epoch_offset_s + self.clock.now_s())
@@ -294,9 +428,8 @@ class TensionControllerNode(Node):
         self.publish_status()
 
     def destroy_node(self) -> None:
-        self.runner.stop()
-        self.array.close()  # zero current, disable, close the bus
-        super().destroy_node()
+        self._release()  # loop stopped, zero current, disable, close the bus
+        rc.destroy_lifecycle_node(self, super().destroy_node)
 
 
 def main(args: list[str] | None = None) -> None:

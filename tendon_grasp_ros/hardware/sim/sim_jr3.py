@@ -51,6 +51,11 @@ class SimJr3(Jr3):
         self._views_for = -1
         self._views: tuple = ()
 
+    def open(self) -> None:
+        """Open the sensor for a host (again, after a :meth:`close`): the rig's sensor lives
+        on with the rig, a host only opens and closes its view of it."""
+        self._closed = False
+
     def full_scales(self) -> tuple[np.ndarray, np.ndarray]:
         return self._fs[:3].copy(), self._fs[3:].copy()
 
