@@ -352,3 +352,23 @@ def test_the_params_file_documents_the_node_defaults(module, file, node, own) ->
         assert table["output_max_a"] == pi.output_max_a
         assert table["tension_ceiling_n"] == [pi.tension_ceiling_n]
         assert table["max_output_step_a"] == pi.max_output_step_a
+
+
+@pytest.mark.parametrize(
+    ("args", "said"),
+    [
+        (["-p", "sim_rig:real_time_factor:=0.0"], "real_time_factor"),
+        (["-p", "sim_rig:grasp:=grasp_9"], "grasp_9"),
+        (["-p", "sim_rig:grsp:=grasp_2"], "did you mean 'grasp'"),
+        (["-p", "sim_rig:fault_broken_tendons:=[f9_t9]"], "f9_t9"),
+    ],
+)
+def test_a_refused_sim_rig_setting_is_named_in_one_line(args: list[str], said: str) -> None:
+    """The simulated rig's settings are ROS parameters of /sim_rig, checked like the nodes'."""
+    done = subprocess.run(
+        [sys.executable, "-m", "tendon_grasp_ros.nodes.sim_rig", "--ros-args", *args],
+        capture_output=True, text=True, timeout=60,
+    )  # fmt: skip
+    assert done.returncode == 2 and "Traceback" not in done.stderr, done.stderr
+    line = done.stderr.strip().splitlines()[-1]
+    assert line.startswith("sim_rig: cannot start: ") and said in line, line

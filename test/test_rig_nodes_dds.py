@@ -144,13 +144,15 @@ class SimRigProcess:
 @pytest.fixture(scope="module")
 def rig() -> Iterator[tuple[SimRigProcess, Watcher]]:
     proc = SimRigProcess(
-        "--grasp",
-        "grasp_1",
         "--real-time-factor",
-        "1.0",
+        "1.0",  # an option: wins over the parameter below
         "--ros-args",
         "-p",
         f"jr3_node:publish_rate_hz:={JR3_RATE_HZ}",
+        "-p",
+        "sim_rig:grasp:=grasp_2",  # the rig's settings are ROS parameters too
+        "-p",
+        "sim_rig:real_time_factor:=3.0",
     )
     watcher = None
     try:
@@ -287,6 +289,19 @@ def test_the_controller_is_a_managed_node_over_dds(rig) -> None:
     # active again, the motors disabled until enabled again
     assert not any(any(c) for c in commands(t2))
     assert proc.proc.poll() is None
+
+
+def test_the_rigs_settings_are_its_parameters(rig) -> None:
+    from rcl_interfaces.srv import GetParameters
+
+    proc, w = rig
+    req = GetParameters.Request(names=["grasp", "real_time_factor", "study", "rig_id"])
+    values = w.call(GetParameters, "/sim_rig/get_parameters", req).values
+    assert values[0].string_value == "grasp_2"  # from -p sim_rig:grasp:=grasp_2
+    assert values[1].double_value == 1.0  # --real-time-factor 1.0 won over the parameter
+    assert values[2].string_value == ""  # the package's study
+    assert values[3].string_value.startswith("sim-")
+    assert any("grasp grasp_2, real-time factor 1.0" in line for line in proc.log), proc.log
 
 
 def test_shuts_down_cleanly_on_sigint(rig) -> None:

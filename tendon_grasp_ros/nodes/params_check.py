@@ -207,6 +207,12 @@ def _tables() -> dict[str, NodeTable]:
             non_empty=("frame_id",),
             check=_jr3_check,
         )
+        sim = importlib.import_module("tendon_grasp_ros.nodes.sim_faults")
+        _TABLES["sim_rig"] = NodeTable(
+            "sim_rig",
+            (*sim.SETTINGS, Param("rig_id", "", "identity of this rig"), *sim.FAULT_PARAMS),
+            non_empty=("grasp",),
+        )
         _TABLES["theory_node"] = NodeTable(
             "theory_node", THEORY_PARAMS, non_empty=("frame_id",), check=_theory_check
         )

@@ -24,6 +24,11 @@ until ``/tension_controller/clear_fault``. Examples::
 
 ``rig_id`` (read-only): the identity the process gives its nodes; by default
 ``sim-<hostname>-<pid>``, unique per process ('' means the same).
+
+The rig's build settings are read-only parameters of the same node (:data:`SETTINGS`:
+study, grasp, design, sim and rig configs, real-time factor, telemetry rate), so they can
+come from a params file or ``-p sim_rig:grasp:=grasp_2``; ``sim_rig``'s command-line options
+map onto them (and win over ``--ros-args``).
 """
 
 from __future__ import annotations
@@ -40,6 +45,25 @@ from rclpy.parameter import Parameter
 from std_srvs.srv import Trigger
 
 from tendon_grasp_ros.hardware.sim.faults import FaultInjector
+from tendon_grasp_ros.nodes import ros_common as rc
+from tendon_grasp_ros.nodes.params import Param
+
+#: What the simulated rig is built from; read once, at start (read-only).
+SETTINGS = (
+    Param("study", "", "study YAML path; empty: the package's config/study.yaml"),
+    Param("grasp", "grasp_1", "grasp of the study whose fingers are mounted"),
+    Param("design", "", "design of the study; empty: the study's own design"),
+    Param("sim_config", "", "sim YAML path; empty: the package's config/sim.yaml"),
+    Param("rig_config", "", "rig YAML path; empty: the package's config/rig.yaml"),
+    Param("real_time_factor", 1.0, "simulated s per wall s: 1 real time, > 1 faster", 0.01, 1e3),
+    Param(
+        "telemetry_rate_hz",
+        0.0,
+        "load-cell telemetry rate of the simulated drivers (Hz); 0: the sim config's",
+        0.0,
+        10000.0,
+    ),
+)
 
 #: tendon-list parameters: the injector's method and what the fault does
 TENDON_FAULTS = {
@@ -59,6 +83,15 @@ TYPES = {
     "fault_bus_off": Parameter.Type.BOOL,
     "fault_external_wrench": Parameter.Type.DOUBLE_ARRAY,
 }
+
+
+#: The fault parameters as a table (for the params-file check; declared below).
+FAULT_PARAMS = (
+    *(Param(name, [""], what, read_only=False) for name, (_, what) in TENDON_FAULTS.items()),
+    Param("fault_drop_probability", 0.0, "telemetry drop probability", 0.0, 1.0, read_only=False),
+    Param("fault_bus_off", False, "the drivers go bus-off", read_only=False),
+    Param("fault_external_wrench", [0.0] * 6, "external load on the object", read_only=False),
+)
 
 
 def default_rig_id() -> str:
@@ -82,10 +115,11 @@ class SimFaultsNode(Node):
         If a fault parameter given at start names an unknown tendon or is malformed.
     """
 
-    def __init__(self, faults: FaultInjector, **kwargs) -> None:
+    def __init__(self, faults: FaultInjector | None = None, **kwargs) -> None:
         super().__init__("sim_rig", **kwargs)
-        self.faults = faults
-        names = ", ".join(faults.tendon_names)
+        #: the rig's build settings (:data:`SETTINGS`), as given
+        self.settings = rc.declare(self, SETTINGS)
+        self.faults: FaultInjector | None = None
         self.rig_id = (
             self.declare_parameter(
                 "rig_id",
@@ -98,6 +132,14 @@ class SimFaultsNode(Node):
             ).value
             or default_rig_id()
         )
+        if faults is not None:
+            self.attach(faults)
+
+    def attach(self, faults: FaultInjector) -> None:
+        """Take the built rig's fault injector: declare the fault parameters, check and
+        apply those given at start (ValueError naming an unknown tendon)."""
+        self.faults = faults
+        names = ", ".join(faults.tendon_names)
         clear = f"cleared only by {self.get_fully_qualified_name()}/clear_faults"
         for name, (_, what) in TENDON_FAULTS.items():
             self.declare_parameter(

@@ -2,7 +2,9 @@
 tension_controller and jr3_node nodes (real driver code, ``driver: sim``) in one process.
 
 Usage: ``sim_rig [--study F] [--grasp grasp_1] [--design NAME] [--sim-config F]
-[--rig-config F] [--real-time-factor 1.0] [--ros-args ...]``. The nodes read
+[--rig-config F] [--real-time-factor 1.0] [--ros-args ...]``. Each option is a read-only
+parameter of the ``sim_rig`` node (``-p sim_rig:grasp:=grasp_2``, or a params file); an
+option given on the command line wins. The nodes read
 ``config/tension_controller.yaml`` and ``config/jr3.yaml``; ``--ros-args`` after them
 override (``-p jr3_node:publish_rate_hz:=200.0``). The loops run on the simulated clock,
 and ``/clock`` is published for the other processes (``use_sim_time``), at real time too. Prints
@@ -62,29 +64,48 @@ class RigOptions:
     telemetry_rate_hz: float = 0.0  # 0: the sim config's
 
 
-def parse_args(argv: list[str]) -> RigOptions:
-    ap = argparse.ArgumentParser(prog="sim_rig", description=__doc__.split("\n\n")[0])
+def parse_args(argv: list[str]) -> dict:
+    """The command-line options given, as ``sim_rig`` parameter values (name -> value):
+    a convenience that maps onto the node's parameters (:data:`~.sim_faults.SETTINGS`)."""
+    ap = argparse.ArgumentParser(
+        prog="sim_rig",
+        description=__doc__.split("\n\n")[0],
+        epilog="Each option sets the sim_rig parameter of its name (-p sim_rig:<name>:=...);"
+        " given here it wins over --ros-args.",
+    )
     ap.add_argument("--study", help="study YAML (default: the package's config/study.yaml)")
-    ap.add_argument("--grasp", default="grasp_1", help="grasp of the study (default grasp_1)")
+    ap.add_argument("--grasp", help="grasp of the study (default grasp_1)")
     ap.add_argument("--design", help="design of the study (default: the study's design)")
     ap.add_argument("--sim-config", help="sim YAML (default: config/sim.yaml)")
-    ap.add_argument("--rig-config", default="", help="rig YAML (default: config/rig.yaml)")
+    ap.add_argument("--rig-config", help="rig YAML (default: config/rig.yaml)")
     ap.add_argument(
         "--real-time-factor",
         type=float,
-        default=1.0,
-        help="simulated s per wall s: 1.0 real time, > 1 faster (finite)",
+        help="simulated s per wall s: 1.0 real time, > 1 faster (finite; default 1)",
     )
     ap.add_argument(
         "--telemetry-rate-hz",
         type=float,
-        default=0.0,
         help="load-cell telemetry rate of the simulated drivers (0: the sim config's)",
     )
     ns = ap.parse_args(argv)
-    if not (ns.real_time_factor > 0 and math.isfinite(ns.real_time_factor)):
-        ap.error(f"--real-time-factor must be a finite number > 0, got {ns.real_time_factor}")
-    return RigOptions(**vars(ns))
+    rtf = ns.real_time_factor
+    if rtf is not None and not (rtf > 0 and math.isfinite(rtf)):
+        ap.error(f"--real-time-factor must be a finite number > 0, got {rtf}")
+    return {k: v for k, v in vars(ns).items() if v is not None}
+
+
+def rig_options(settings: dict) -> RigOptions:
+    """:class:`RigOptions` from the ``sim_rig`` parameters (empty: the default)."""
+    return RigOptions(
+        study=settings["study"] or None,
+        grasp=settings["grasp"],
+        design=settings["design"] or None,
+        sim_config=settings["sim_config"] or None,
+        rig_config=settings["rig_config"],
+        real_time_factor=float(settings["real_time_factor"]),
+        telemetry_rate_hz=float(settings["telemetry_rate_hz"]),
+    )
 
 
 STALE_TELEMETRY_S = 0.05  # tension_controller's default, at real time
@@ -127,14 +148,24 @@ def main(args: list[str] | None = None) -> None:
     argv = sys.argv if args is None else ["sim_rig", *args]
     ros_argv = [argv[0], "--ros-args", *rc.rig_params_files(), "--", *argv[1:]]
     try:
-        check_params_args(ros_argv, ["tension_controller", "jr3_node"])
+        check_params_args(ros_argv, ["tension_controller", "jr3_node", "sim_rig"])
         rc.init_ros(ros_argv)
     except rc.startup_errors() as err:
         raise SystemExit(rc.refuse_start("sim_rig", err)) from None
-    ns = parse_args(remove_ros_args(argv)[1:])
+    given = parse_args(remove_ros_args(argv)[1:])
     try:
+        # the node of the rig's settings and faults: its parameters say what is built
+        faults = SimFaultsNode(
+            parameter_overrides=[Parameter(k, value=v) for k, v in given.items()]
+        )
+        ns = rig_options(faults.settings)
         rig, names = build_rig(ns)
-    except ValueError as err:  # ConfigError of the study, sim or rig config; a bad option
+        try:
+            faults.attach(rig.faults)  # the fault parameters given at start, checked, applied
+        except ValueError:
+            rig.close()
+            raise
+    except (*rc.startup_errors(), ValueError) as err:  # a refused setting or config
         rclpy.try_shutdown()
         raise SystemExit(rc.refuse_start("sim_rig", err)) from None
     # /clock at every real-time factor: the rig stamps its samples with its simulated
@@ -160,7 +191,6 @@ def main(args: list[str] | None = None) -> None:
     # serves set-points, services and parameters, and a single-threaded one costs least.
     executor = rc.make_executor()
     try:
-        faults = SimFaultsNode(rig.faults)  # the rig's parameters: faults and rig_id
         nodes.append(faults)
         rig_id = faults.rig_id
         # The rig's own nodes keep time with the simulated clock directly (their loops and
