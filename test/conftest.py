@@ -30,7 +30,7 @@ Watching the domain
     * at the end of the module two nodes have one name: a module stops what it started;
     * it was there at the end of a module more than ``LINGER_S`` ago and has been ever
       since: a process of ours is stopped at the end of its module, and one that was killed
-      leaves the graph within the 20 s DDS lease.
+      leaves the graph within the 20 s DDS lease (``LINGER_S`` allows for a lease checked late).
 
     Each foreign node is reported once. A query costs a pipe round trip (0.3 s more when a
     node other than the guard is there).
@@ -64,7 +64,9 @@ RESERVED_DOMAINS = {0, 42, 57}  # the ROS default and the scripts' defaults
 DOMAIN_STRIDE = 37  # coprime with 101: the candidates go through 1..101
 POLL_S = 0.25  # the guard's graph poll
 SETTLE_S = 0.3  # before a second look when nodes are there (a stopped one leaving)
-LINGER_S = 30.0  # > the 20 s participant lease of Fast DDS, with a margin
+LINGER_S = 45.0  # > the 20 s participant lease of Fast DDS: a destroyed node of a test was
+# seen 31 s after its module ended on a machine loaded beyond its two cores (its leave
+# announcement lost, the lease then checked late)
 GUARD_NAME = f"_test_guard_{os.getpid()}"
 FORCE_ENV = "TENDON_GRASP_TEST_DOMAIN_ID"
 PACKAGE_NODES = (
