@@ -35,7 +35,7 @@ setup(
     install_requires=install_requires,
     extras_require={
         # colcon test (setuptools >= 72 drops tests_require) reads the 'test' extra.
-        "test": ["pytest", "pytest-timeout", "dask[distributed]"],
+        "test": ["pytest", "pytest-timeout", "pytest-random-order", "dask[distributed]"],
         "pypi": pypi_requires,
         "ros": ros_wheels,
         "distributed": ["dask[distributed]"],

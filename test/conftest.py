@@ -433,3 +433,18 @@ if __name__ == "__main__":
     guard_main(sys.argv[1:])
 else:
     WATCH = DomainWatch()  # the probe starts now, while pytest collects
+
+
+def pytest_terminal_summary(terminalreporter, exitstatus, config) -> None:
+    """The test order's seed, even with -q: a failure that depends on the order is then
+    repeated with ``--random-order-seed=N``."""
+    try:
+        from random_order.config import Config as RandomOrder
+    except ImportError:
+        return
+    order = RandomOrder(config)
+    if order.is_enabled:
+        terminalreporter.write_line(
+            f"test order: --random-order-bucket={order.bucket_type}"
+            f" --random-order-seed={order.seed}"
+        )

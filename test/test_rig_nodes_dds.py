@@ -1,7 +1,8 @@
 """sim_rig as a separate process, watched over DDS from this process.
 
-Every wait is a condition wait with a wall-clock bound; the module starts one sim_rig and
-always stops it (SIGINT, then SIGKILL after a timeout). Budget: well under 60 s.
+Every wait is a condition wait with a wall-clock bound; the module starts one sim_rig for
+its tests (and the SIGINT test one of its own) and always stops it (SIGINT, then SIGKILL
+after a timeout); the tests pass in any order. Budget: well under 60 s.
 """
 
 from __future__ import annotations
@@ -304,9 +305,14 @@ def test_the_rigs_settings_are_its_parameters(rig) -> None:
     assert any("grasp grasp_2, real-time factor 1.0" in line for line in proc.log), proc.log
 
 
-def test_shuts_down_cleanly_on_sigint(rig) -> None:
-    proc, _ = rig
-    assert proc.stop() == 0, "".join(proc.log[-20:])
+def test_shuts_down_cleanly_on_sigint() -> None:
+    """A rig of its own (the module's keeps running for the other tests, in any order)."""
+    proc = SimRigProcess("--real-time-factor", "1.0")
+    try:
+        proc.wait_ready()
+    finally:
+        status = proc.stop()
+    assert status == 0, "".join(proc.log[-20:])
     assert not any("Traceback" in line for line in proc.log), "".join(proc.log[-30:])
     # every log line, rclpy's and the drivers' Python logging alike, carries its time
     logged = [line for line in proc.log if line.startswith("[")]

@@ -231,30 +231,38 @@ def probe(rig) -> Iterator[Probe]:
 
 
 def enable_and_drive(p: Probe, target_n: float = 5.0) -> None:
-    """Enable this module's controller and pull ``VICTIM`` to ``target_n`` (N)."""
+    """Enable this module's controller and pull ``VICTIM`` to ``target_n`` (N): the tension
+    there and the motor driven, at once. Right after a fault is cleared the telemetry may
+    need a moment to be fresh again, and the controller may trip once more on it (stale
+    telemetry): then its fault is cleared and it is enabled again, up to three times."""
     msg = JointState(name=[VICTIM], effort=[target_n])
     i = NAMES.index(VICTIM)
-    # Right after a fault is cleared the telemetry may need a moment to be fresh again.
-    assert wait_for(
-        lambda: p.call(SetBool, "/tension_controller/enable", SetBool.Request(data=True)).success,
-        5.0,
-        poll_s=0.2,
-    ), "the controller did not enable"
 
-    def tracking() -> bool:
+    def driving() -> bool:
         p.setpoint.publish(msg)
-        recent = p.since("/tendons/tension", time.monotonic() - 0.2)
-        return bool(recent) and abs(recent[-1].effort[i] - target_n) < 0.1 * target_n
-
-    if not wait_for(tracking, 5.0, poll_s=0.05):
-        tension = [m.effort[i] for m in p.since("/tendons/tension", time.monotonic() - 1.0)]
-        cmd = [m.effort[i] for m in p.since("/tendons/motor_command", time.monotonic() - 1.0)]
-        raise AssertionError(
-            f"tension did not follow the set-point: {tension[-5:]} N, {cmd[-5:]} A, "
-            f"fault {p.motor_fault(time.monotonic() - 3.0)!r}"
+        now = time.monotonic()
+        tension = p.since("/tendons/tension", now - 0.2)
+        cmd = p.since("/tendons/motor_command", now - 0.2)
+        return (
+            bool(tension)
+            and abs(tension[-1].effort[i] - target_n) < 0.1 * target_n
+            and bool(cmd)
+            and cmd[-1].effort[i] > 0.1
         )
-    cmd = p.since("/tendons/motor_command", time.monotonic() - 0.2)
-    assert cmd and cmd[-1].effort[i] > 0.1, "the controller does not drive"
+
+    for _ in range(3):
+        p.call(Trigger, "/tension_controller/clear_fault", Trigger.Request())
+        if not p.call(SetBool, "/tension_controller/enable", SetBool.Request(data=True)).success:
+            time.sleep(0.2)
+            continue
+        if wait_for(driving, 5.0, poll_s=0.05):
+            return
+    tension = [m.effort[i] for m in p.since("/tendons/tension", time.monotonic() - 1.0)]
+    cmd = [m.effort[i] for m in p.since("/tendons/motor_command", time.monotonic() - 1.0)]
+    raise AssertionError(
+        f"the controller does not hold the set-point: {tension[-5:]} N, {cmd[-5:]} A, "
+        f"fault {p.motor_fault(time.monotonic() - 3.0)!r}"
+    )
 
 
 def test_parameters_and_rig_id(rig) -> None:
