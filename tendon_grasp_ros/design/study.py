@@ -18,7 +18,7 @@ from tendon_grasp_ros.common.config_loader import ConfigError, Section, load_yam
 from tendon_grasp_ros.common.paths import config_dir
 from tendon_grasp_ros.design.losses import RigLosses
 from tendon_grasp_ros.theory import DHLink, FingerContact, GraspEvaluation, fingertip_jacobian
-from tendon_grasp_ros.theory.grasp import ContactGeometry, GraspModel
+from tendon_grasp_ros.theory.grasp import ContactGeometry, GraspModel, GraspSet
 from tendon_grasp_ros.theory.kinematics import check_posture
 from tendon_grasp_ros.theory.tendons import LARGE_PULLEY_M, SMALL_PULLEY_M, moment_arm_matrix
 
@@ -463,18 +463,19 @@ class StudyFitness:
     def __init__(self, study: Study, losses: RigLosses | None = None) -> None:
         self.models = grasp_models(study, losses)
         self.losses = losses
+        self.grasps = GraspSet(list(self.models.values()))
 
     def qualities(self, moment_arms: np.ndarray, max_tensions_n: np.ndarray) -> dict[str, float]:
         """Quality (N) of each grasp; 0 where the tendons cannot push in every direction."""
-        out = {}
-        for name, model in self.models.items():
+        F = np.asarray(max_tensions_n, dtype=float)
+        R, Fs = [], []
+        for model in self.models.values():
             n = len(model.geometry)
-            R = lossy_moment_arms(moment_arms, n, self.losses)
-            try:
-                out[name] = model.evaluate(R, [max_tensions_n] * n).quality
-            except ValueError:  # a rank-deficient force map: a flat force set, no closure
-                out[name] = 0.0
-        return out
+            R.append(lossy_moment_arms(moment_arms, n, self.losses))
+            Fs.append([F] * n)
+        # failed: a rank-deficient force map, a flat force set, no closure
+        q = self.grasps.qualities(R, Fs, failed=0.0)
+        return dict(zip(self.models, q))
 
     def __call__(self, moment_arms: np.ndarray, max_tensions_n: np.ndarray) -> float:
         return float(sum(self.qualities(moment_arms, max_tensions_n).values()))

@@ -13,6 +13,7 @@ program), the cheapest way for the motors to make that force.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, field
 from functools import cached_property
 
@@ -21,13 +22,28 @@ from scipy.optimize import linprog, lsq_linear
 from scipy.spatial import QhullError
 
 from tendon_grasp_ros.theory.friction import FrictionPyramid
-from tendon_grasp_ros.theory.polytope import Faces3D, faces_3d, span_basis, unique_points
+from tendon_grasp_ros.theory.polytope import (
+    Faces3D,
+    cross3,
+    faces_3d,
+    span_basis,
+    unique_points,
+)
 from tendon_grasp_ros.theory.tendons import force_map
 
 #: Relative tolerance (to the largest force) for geometric tests on force sets.
 FORCE_RTOL = 1e-9
 #: Largest relative residual accepted when solving for the tensions of a force.
 TENSION_RESIDUAL_RTOL = 1e-6
+#: Two generators whose cross product is shorter than this (relative: the sine of their
+#: angle) are parallel; they span no facet.
+PARALLEL_RTOL = 1e-14
+#: Above this sine a facet normal is orthogonal to its two generators to rounding, and their
+#: rounding noise is left out of its offset.
+EXACT_NORMAL_SIN = 1e-6
+#: Relative tolerance (to the sum of the generators' sizes) of the points of an outline
+#: inside the pyramid: points this far outside add at most this much to a support value.
+OUTLINE_RTOL = 1e-12
 
 
 def cube_corners(n: int) -> np.ndarray:
@@ -189,3 +205,142 @@ def intersect_with_cone(ffs: FeasibleForceSet, pyramid: FrictionPyramid) -> Obje
         return ObjectForceSet(ffs, pyramid, pts[keep], corner_t[keep], faces, 3)
     dim = span_basis(pts).shape[1]
     return ObjectForceSet(ffs, pyramid, pts, corner_t, None, dim)
+
+
+@functools.lru_cache(maxsize=16)
+def _cube_structure(n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Corners of the unit cube, its edges (pairs of corner rows) and the generator pairs."""
+    corners = cube_corners(n)
+    i = np.arange(2**n)
+    lo = [i[(i >> k) & 1 == 0] for k in range(n)]
+    edges = np.concatenate([np.stack([a, a | (1 << k)], axis=1) for k, a in enumerate(lo)])
+    gi, gj = np.triu_indices(n, 1)
+    for a in (corners, edges, gi, gj):
+        a.setflags(write=False)
+    return corners, edges, gi, gj
+
+
+@dataclass(frozen=True)
+class ForceSetOutlines:
+    """What the support functions and the faces of K sets :math:`Z_k \\cap C_k` need.
+
+    ``points_n`` are points of the sets, finger by finger (set ``k`` owns the rows from
+    ``starts[k]`` to the next start), among which are all their vertices: the maximum of
+    ``points_n @ u`` over a set's rows is its support function :math:`h_k(u)` exactly.
+    Every face normal of set ``k`` is parallel to a row of ``normals[k]`` (unit), every
+    edge to a row of ``edges[k]``; ``cone_rows`` marks the rows of ``normals`` that are the
+    pyramid's face normals. The rows beyond a set's own faces and edges are harmless where
+    only upper bounds of a minimum are taken.
+    """
+
+    points_n: np.ndarray
+    starts: np.ndarray
+    normals: np.ndarray
+    cone_rows: np.ndarray
+    edges: np.ndarray
+
+    def support(self, U: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Supports :math:`h_k(u)` and :math:`h_k(-u)` (K, D) at directions ``U`` (K, D, 3)."""
+        finger = np.repeat(
+            np.arange(len(self.starts)), np.diff(self.starts, append=len(self.points_n))
+        )
+        x = np.einsum("tj,tdj->td", self.points_n, U[finger])
+        return np.maximum.reduceat(x, self.starts), -np.minimum.reduceat(x, self.starts)
+
+
+def interior_offsets(M: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The zonotopes' facet normals and offsets from their force maps ``M`` (K, 3, n).
+
+    Returns unit normals ``N`` (K, p, 3), the offsets ``b`` of ``N x <= b`` and of
+    ``-N x <= b_neg`` (K, p) and whether the origin is strictly inside each zonotope
+    (K,). The normals are the cross products of the pairs of generators (the columns of
+    ``M``); with the support :math:`h_Z(n) = \\sum_k \\max(0, n \\cdot m_k)` they make a
+    complete H-representation, without Qhull. A parallel pair's row repeats another normal.
+    """
+    K, _, n = M.shape
+    _, _, gi, gj = _cube_structure(n)
+    gen = np.swapaxes(M, 1, 2)  # (K, n, 3)
+    c = cross3(gen[:, gi], gen[:, gj])  # (K, p, 3)
+    cn = np.sqrt(np.einsum("kpj,kpj->kp", c, c))
+    gn = np.sqrt(np.einsum("knj,knj->kn", gen, gen))
+    sin = cn / np.maximum(gn[:, gi] * gn[:, gj], np.finfo(float).tiny)
+    keep = sin > PARALLEL_RTOL
+    # A dropped (parallel) pair repeats the finger's best-conditioned normal.
+    best = np.argmax(sin, axis=1)
+    rows = np.arange(K)
+    N = np.where(keep[:, :, None], c, c[rows, best][:, None, :])
+    N = (
+        N
+        / np.maximum(np.where(keep, cn, cn[rows, best][:, None]), np.finfo(float).tiny)[..., None]
+    )
+    proj = N @ M  # (K, p, n)
+    # A well-conditioned normal is orthogonal to its own pair: drop their rounding noise.
+    exact = sin > EXACT_NORMAL_SIN
+    kk, pp = np.nonzero(exact)
+    proj[kk, pp, gi[pp]] = 0.0
+    proj[kk, pp, gj[pp]] = 0.0
+    b_pos = np.sum(np.maximum(proj, 0.0), axis=2)
+    b_neg = np.sum(np.maximum(-proj, 0.0), axis=2)
+    scale = np.sum(gn, axis=1)
+    inside = (np.minimum(b_pos.min(axis=1), b_neg.min(axis=1)) > FORCE_RTOL * scale) & np.any(
+        keep, axis=1
+    )
+    return N, b_pos, b_neg, inside
+
+
+def force_set_outlines(
+    M: np.ndarray,
+    face_normals: np.ndarray,
+    cone_edges: np.ndarray,
+    zonotope: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
+) -> ForceSetOutlines:
+    """Outlines of :math:`Z_k \\cap C_k` for force maps ``M`` (K, 3, n) and pyramids of as
+    many faces each (``face_normals``, ``cone_edges``: K, m, 3), from ``M`` alone.
+
+    The vertices of each intersection lie among the cube corners inside the pyramid, the
+    apex, the points where the pyramid's edges leave ``Z`` and the points where the images
+    of the cube's edges (which cover every edge of ``Z``) cross the pyramid's face planes;
+    each of these points is in the set. The faces of the set lie in facets of ``Z`` or
+    faces of ``C``, so their normals are among those; its edges run along edges of ``Z``
+    (generator directions), edges of ``C`` or the lines where a facet plane of ``Z`` meets a
+    face plane of ``C``. Every origin must be strictly inside its zonotope (see
+    :func:`interior_offsets`, whose first three results ``zonotope`` may pass on): that
+    makes each set 3-dimensional; otherwise use :func:`intersect_with_cone`.
+    """
+    K, _, n = M.shape
+    corners, cube_edges, _, _ = _cube_structure(n)
+    N, b_pos, b_neg = zonotope if zonotope is not None else interior_offsets(M)[:3]
+    G, E = face_normals, cone_edges
+    gen = np.swapaxes(M, 1, 2)
+    tight = OUTLINE_RTOL * np.sum(np.sqrt(np.einsum("knj,knj->kn", gen, gen)), axis=1)
+    pts = corners @ gen  # (K, 2^n, 3)
+    s = pts @ np.swapaxes(G, 1, 2)  # (K, 2^n, m)
+    ck, ci = np.nonzero(np.all(s <= tight[:, None, None], axis=2))
+    # Pyramid edges: the largest t with t e in Z, over the complete H-representation.
+    Ae = E @ np.swapaxes(N, 1, 2)  # (K, m, p)
+    with np.errstate(divide="ignore"):
+        t = np.minimum(
+            np.min(np.where(Ae > 0, b_pos[:, None, :] / Ae, np.inf), axis=2),
+            np.min(np.where(Ae < 0, -b_neg[:, None, :] / Ae, np.inf), axis=2),
+        )
+    rays = E * t[:, :, None]  # (K, m, 3)
+    # Images of the cube edges crossing the planes of the pyramid's faces.
+    s0, s1 = s[:, cube_edges[:, 0]], s[:, cube_edges[:, 1]]  # (K, edges, m)
+    xk, xe, xf = np.nonzero(s0 * s1 < 0)
+    a0, a1 = s0[xk, xe, xf], s1[xk, xe, xf]
+    p0, p1 = pts[xk, cube_edges[xe, 0]], pts[xk, cube_edges[xe, 1]]
+    cut = p0 + (a0 / (a0 - a1))[:, None] * (p1 - p0)
+    ok = np.all(np.einsum("tj,tmj->tm", cut, G[xk]) <= tight[xk, None], axis=1)
+    m = G.shape[1]
+    finger = np.concatenate([ck, np.repeat(np.arange(K), m), xk[ok]])
+    points = np.concatenate([pts[ck, ci], rays.reshape(-1, 3), cut[ok]])
+    order = np.argsort(finger, kind="stable")
+    starts = np.searchsorted(finger[order], np.arange(K))
+    normals = np.concatenate([N, G], axis=1)
+    cone_rows = np.zeros(normals.shape[1], dtype=bool)
+    cone_rows[N.shape[1] :] = True
+    p = N.shape[1]
+    edges = np.concatenate(
+        [gen, E, cross3(N[:, :, None, :], G[:, None, :, :]).reshape(K, p * m, 3)], axis=1
+    )
+    return ForceSetOutlines(points[order], starts, normals, cone_rows, edges)

@@ -24,13 +24,17 @@ from itertools import product
 import numpy as np
 
 from tendon_grasp_ros.theory.force_sets import (
+    ForceSetOutlines,
     ObjectForceSet,
     compute_feasible_force_set,
+    force_set_outlines,
+    interior_offsets,
     intersect_with_cone,
 )
 from tendon_grasp_ros.theory.friction import DEFAULT_CONE_FACES, DEFAULT_MU, friction_pyramid
 from tendon_grasp_ros.theory.kinematics import check_posture
 from tendon_grasp_ros.theory.polytope import (
+    SPAN_RTOL,
     cross3,
     generalized_cross,
     hull_in_span,
@@ -219,6 +223,111 @@ def support_inradius(
 
 
 @dataclass(frozen=True)
+class SupportFrame:
+    """How finger force directions map to unit wrench directions, for one or two fingers.
+
+    A wrench direction ``w`` in the span of the grasp wrench set pulls back to the finger
+    directions :math:`g_i = A_i^T w`, and :math:`h(w) = \\sum_i h_i(g_i)`. The pull-back
+    is one-to-one on the span; its image is every ``g`` with :math:`g \\cdot z = 0`, ``z``
+    the null vector of :math:`[A_1 A_2]` (none for one finger), and
+    :math:`\\lVert w \\rVert^2 = g^T Q g` with ``Q`` the Gram matrix of
+    :math:`\\operatorname{pinv}([A_1 A_2]^T)` (blocks ``gram[i][j]``, 3 x 3).
+    """
+
+    null: list[np.ndarray]
+    gram: list[list[np.ndarray]]
+
+    @classmethod
+    def of(cls, maps: list[np.ndarray]) -> SupportFrame | None:
+        """The frame of the wrench maps, ``None`` where the exact route is not proven
+        (more than two fingers, or two contacts at one point)."""
+        m = len(maps)
+        if m not in (1, 2):
+            return None
+        A = np.hstack(maps)  # 6 x 3m
+        _, s, vt = np.linalg.svd(A)
+        if int(np.sum(s > SPAN_RTOL * s[0])) != (3 if m == 1 else 5):
+            return None
+        P = np.linalg.pinv(A.T, rcond=SPAN_RTOL)  # 6 x 3m
+        Q = P.T @ P
+        gram = [
+            [Q[3 * i : 3 * i + 3, 3 * j : 3 * j + 3].copy() for j in range(m)] for i in range(m)
+        ]
+        null = [] if m == 1 else [vt[-1, :3].copy(), vt[-1, 3:].copy()]
+        return cls(null, gram)
+
+
+def _quad(X: np.ndarray, Q: np.ndarray, Y: np.ndarray | None = None) -> np.ndarray:
+    """Batched bilinear forms :math:`x^T Q y` of the rows of ``X`` (K, a, 3) and ``Y``
+    (K, b, 3) (default ``X``, then only the diagonal, K x a) with ``Q`` (K, 3, 3)."""
+    if Y is None:
+        return np.einsum("kaj,kaj->ka", X @ Q, X)
+    return (X @ Q) @ np.swapaxes(Y, 1, 2)
+
+
+def _unit_min(values: np.ndarray, norm2: np.ndarray, axis) -> np.ndarray:
+    """Minimum of ``values / sqrt(norm2)`` where ``norm2 > 0``, +inf where there is none."""
+    ok = norm2 > 0.0
+    ratio = values / np.sqrt(np.where(ok, norm2, 1.0))
+    return np.min(np.where(ok, ratio, np.inf), axis=axis)
+
+
+def one_finger_inradius(outlines: ForceSetOutlines, gram: np.ndarray) -> float:
+    """Inradius of one finger's wrench set: the least support over its face normals."""
+    hp, hn = outlines.support(outlines.normals)
+    # The pyramid's faces hold the apex, which is in the set: their support is exactly 0.
+    hp[:, outlines.cone_rows] = 0.0
+    norm2 = _quad(outlines.normals, gram[None])
+    return max(0.0, float(_unit_min(np.minimum(hp, hn), norm2, None)))
+
+
+def two_finger_inradius(
+    outlines: ForceSetOutlines, null: np.ndarray, gram: np.ndarray, cross_gram: np.ndarray
+) -> np.ndarray:
+    """Inradius of G two-finger grasp wrench sets from the outlines of their 3-D finger sets.
+
+    ``outlines`` hold the fingers grasp by grasp (K = 2G); ``null`` (K, 3) and ``gram``
+    (K, 3, 3) are each finger's part of its grasp's :class:`SupportFrame`, ``cross_gram``
+    (G, 3, 3) the blocks ``gram[0][1]``. The minimum of the support function over the facet
+    normals of the Minkowski sum (as :func:`support_inradius`), each candidate pulled back to
+    the fingers' force space: a normal orthogonal to a 2-face of each set has
+    :math:`g_1 = \\alpha n_1`, :math:`g_2 = \\beta n_2` with
+    :math:`(\\alpha, \\beta) = (n_2 \\cdot z_2, -n_1 \\cdot z_1)`; one orthogonal to the
+    whole first set and an edge ``e`` of the second has :math:`g_1 = 0`,
+    :math:`g_2 = e \\times z_2` (and the same the other way round). The outlines hold every
+    face normal and edge of the sets among others, and any unit direction only bounds the
+    minimum from above, so the minimum over these candidates is the exact inradius.
+    """
+    hp, hn = outlines.support(outlines.normals)
+    hp[:, outlines.cone_rows] = 0.0  # the apex is in the set: a cone face's support is 0
+    N = outlines.normals
+    N1, N2, z1, z2 = N[0::2], N[1::2], null[0::2], null[1::2]
+    # Two 2-faces: alpha = n2 . z2 (per column), beta = -n1 . z1 (per row).
+    al = np.einsum("gbj,gj->gb", N2, z2)[:, None, :]
+    be = -np.einsum("gaj,gj->ga", N1, z1)[:, :, None]
+    ap, an = np.maximum(al, 0.0), np.maximum(-al, 0.0)
+    bp, bn = np.maximum(be, 0.0), np.maximum(-be, 0.0)
+    h1p, h1n = hp[0::2, :, None], hn[0::2, :, None]
+    h2p, h2n = hp[1::2, None, :], hn[1::2, None, :]
+    up = ap * h1p + an * h1n + bp * h2p + bn * h2n
+    um = ap * h1n + an * h1p + bp * h2n + bn * h2p
+    norm2 = (
+        al * al * _quad(N1, gram[0::2])[:, :, None]
+        + be * be * _quad(N2, gram[1::2])[:, None, :]
+        + 2.0 * al * be * _quad(N1, cross_gram, N2)
+    )
+    faces = _unit_min(np.minimum(up, um), norm2, (1, 2))
+    # One whole set and an edge of the other.
+    g = cross3(outlines.edges, null[:, None, :])
+    ep, en = outlines.support(g)
+    edges = _unit_min(np.minimum(ep, en), _quad(g, gram), 1).reshape(-1, 2).min(axis=1)
+    best = np.minimum(faces, edges)
+    if not np.all(np.isfinite(best)):
+        raise ValueError("no candidate facet normal of the grasp wrench set")
+    return np.maximum(best, 0.0)
+
+
+@dataclass(frozen=True)
 class ContactGeometry:
     """Where and how a finger touches the object, independent of its design."""
 
@@ -260,6 +369,10 @@ class GraspModel:
         self.maps = [object_wrench_map(g.point_m, self.torque_scale_m) for g in geometry]
         # Each finger's wrench set spans the range of its map when its force set is 3-D.
         self.full_basis = span_basis(np.hstack(self.maps).T)
+        self.frame = SupportFrame.of(self.maps)
+        self.inverse_jacobians_t = np.stack([np.linalg.inv(g.jacobian.T) for g in geometry])
+        self.cone_face_normals = np.stack([p.face_normals for p in self.pyramids])
+        self.cone_edges = np.stack([p.edges for p in self.pyramids])
 
     def evaluate(self, moment_arms: list[np.ndarray], max_tensions_n: list[np.ndarray]):
         """Evaluate with finger ``i`` built from ``moment_arms[i]`` and ``max_tensions_n[i]``."""
@@ -271,17 +384,135 @@ class GraspModel:
             basis = self.full_basis
         else:  # a flat finger set: the sum spans less
             basis = span_basis(np.vstack([s.vertices_n @ A.T for s, A in zip(sets, self.maps)]))
-        quality = support_inradius(sets, self.maps, basis)
+        quality = None
+        if basis is self.full_basis:
+            quality = self._outline_quality([s.feasible.force_map for s in sets])
+        if quality is None:
+            quality = support_inradius(sets, self.maps, basis)
         evaluation = GraspEvaluation(sets, self.maps, self.torque_scale_m, basis, 0.0)
         if quality is None:
             quality = evaluation.hull_quality
         object.__setattr__(evaluation, "quality", float(quality))
         return evaluation
 
+    def _outline_quality(self, force_maps: list[np.ndarray]) -> float | None:
+        """Exact quality from the fingers' force maps (:func:`two_finger_inradius`), or
+        ``None`` where that route does not apply (then :meth:`evaluate` decides)."""
+        if self.frame is None or len({M.shape for M in force_maps}) != 1:
+            return None
+        M = np.stack(force_maps)
+        zonotope = interior_offsets(M)
+        if not np.all(zonotope[3]):
+            return None
+        outlines = force_set_outlines(M, self.cone_face_normals, self.cone_edges, zonotope[:3])
+        if len(force_maps) == 1:
+            return one_finger_inradius(outlines, self.frame.gram[0][0])
+        null = np.stack(self.frame.null)
+        gram = np.stack([self.frame.gram[0][0], self.frame.gram[1][1]])
+        return float(two_finger_inradius(outlines, null, gram, self.frame.gram[0][1][None])[0])
+
+    def grasp_quality(
+        self, moment_arms: list[np.ndarray], max_tensions_n: list[np.ndarray]
+    ) -> float:
+        """The ``quality`` of :meth:`evaluate` without building the sets and their faces.
+
+        Where a finger's force set is not 3-D (or the grasp has more than two fingers) this
+        is :meth:`evaluate`, which raises the same errors.
+        """
+        maps = []
+        for Jit, R, F in zip(self.inverse_jacobians_t, moment_arms, max_tensions_n):
+            maps.append(Jit @ (np.asarray(R, dtype=float) * np.asarray(F, dtype=float)))
+        quality = self._outline_quality(maps)
+        if quality is None:
+            return self.evaluate(moment_arms, max_tensions_n).quality
+        return quality
+
     def quality(self, moment_arms: np.ndarray, max_tensions_n: np.ndarray) -> float:
         """Quality when every finger has the same design (R, F_max)."""
         n = len(self.geometry)
-        return self.evaluate([moment_arms] * n, [max_tensions_n] * n).quality
+        return self.grasp_quality([moment_arms] * n, [max_tensions_n] * n)
+
+
+class GraspSet:
+    """Prepared grasps evaluated together: the quality of each for one design at a time.
+
+    The two-finger grasps (grouped by their pyramids' face count) go through
+    :func:`force_set_outlines` and :func:`two_finger_inradius` as one batch; a grasp of
+    another kind, or whose finger sets are not 3-D, through its own
+    :meth:`GraspModel.grasp_quality`.
+    """
+
+    def __init__(self, models: list[GraspModel]) -> None:
+        self.models = list(models)
+        groups: dict[int, list[int]] = {}
+        for i, m in enumerate(self.models):
+            if m.frame is not None and len(m.geometry) == 2:
+                groups.setdefault(m.cone_faces, []).append(i)
+        self._groups = [_GraspBatch([(i, self.models[i]) for i in idx]) for idx in groups.values()]
+
+    def qualities(
+        self,
+        moment_arms: list[list[np.ndarray]],
+        max_tensions_n: list[list[np.ndarray]],
+        failed: float | None = None,
+    ) -> list[float]:
+        """Quality of grasp ``i`` with finger ``k`` built from ``moment_arms[i][k]`` and
+        ``max_tensions_n[i][k]``; ``failed`` (if given) where a grasp raises ``ValueError``
+        (a rank-deficient force map)."""
+        out: list[float | None] = [None] * len(self.models)
+        for batch in self._groups:
+            for i, q in batch.qualities(moment_arms, max_tensions_n):
+                out[i] = q
+        for i, q in enumerate(out):
+            if q is not None:
+                continue
+            try:
+                out[i] = self.models[i].grasp_quality(moment_arms[i], max_tensions_n[i])
+            except ValueError:
+                if failed is None:
+                    raise
+                out[i] = failed
+        return out  # type: ignore[return-value]
+
+
+class _GraspBatch:
+    """Two-finger grasps whose pyramids have as many faces, stacked finger by finger."""
+
+    def __init__(self, members: list[tuple[int, GraspModel]]) -> None:
+        self.index = np.array([i for i, _ in members])
+        models = [m for _, m in members]
+        self.jit = np.concatenate([m.inverse_jacobians_t for m in models])
+        self.G = np.concatenate([m.cone_face_normals for m in models])
+        self.E = np.concatenate([m.cone_edges for m in models])
+        self.null = np.stack([z for m in models for z in m.frame.null])
+        self.gram = np.stack([m.frame.gram[k][k] for m in models for k in (0, 1)])
+        self.cross_gram = np.stack([m.frame.gram[0][1] for m in models])
+
+    def qualities(self, moment_arms, max_tensions_n) -> list[tuple[int, float]]:
+        try:
+            W = np.stack(
+                [
+                    np.asarray(moment_arms[i][k], dtype=float)
+                    * np.asarray(max_tensions_n[i][k], dtype=float)
+                    for i in self.index
+                    for k in (0, 1)
+                ]
+            )
+        except ValueError:  # fingers with different tendon counts: one grasp at a time
+            return []
+        M = self.jit @ W
+        N, b_pos, b_neg, inside = interior_offsets(M)
+        ok = inside.reshape(-1, 2).all(axis=1)
+        if not np.any(ok):
+            return []
+        fingers = np.repeat(ok, 2)
+        if not np.all(ok):
+            M, N, b_pos, b_neg = M[fingers], N[fingers], b_pos[fingers], b_neg[fingers]
+        outlines = force_set_outlines(M, self.G[fingers], self.E[fingers], (N, b_pos, b_neg))
+        q = two_finger_inradius(
+            outlines, self.null[fingers], self.gram[fingers], self.cross_gram[ok]
+        )
+        return [(int(i), float(v)) for i, v in zip(self.index[ok], q)]
 
 
 def evaluate_grasp(
