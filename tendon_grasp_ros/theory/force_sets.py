@@ -220,32 +220,33 @@ def _cube_structure(n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndar
     return corners, edges, gi, gj
 
 
+@functools.lru_cache(maxsize=64)
+def _face_bits(m: int) -> np.ndarray:
+    return np.left_shift(np.uint64(1), np.arange(m, dtype=np.uint64))
+
+
 @dataclass(frozen=True)
 class ForceSetOutlines:
     """What the support functions and the faces of K sets :math:`Z_k \\cap C_k` need.
 
-    ``points_n`` are points of the sets, finger by finger (set ``k`` owns the rows from
-    ``starts[k]`` to the next start), among which are all their vertices: the maximum of
-    ``points_n @ u`` over a set's rows is its support function :math:`h_k(u)` exactly.
-    Every face normal of set ``k`` is parallel to a row of ``normals[k]`` (unit), every
-    edge to a row of ``edges[k]``; ``cone_rows`` marks the rows of ``normals`` that are the
-    pyramid's face normals. The rows beyond a set's own faces and edges are harmless where
-    only upper bounds of a minimum are taken.
+    ``points_n[k]`` (K, P, 3) are points of set ``k`` among which are all its vertices (a
+    set with fewer rows repeats the origin, which every set holds): the maximum of
+    ``points_n[k] @ u`` is its support function :math:`h_k(u)` exactly. Every face normal
+    of set ``k`` is parallel to a row of ``normals[k]`` (unit), every edge to a row of
+    ``edges[k]``; ``cone_rows`` marks the rows of ``normals`` that are the pyramid's face
+    normals. The rows beyond a set's own faces and edges are harmless where only upper
+    bounds of a minimum are taken.
     """
 
     points_n: np.ndarray
-    starts: np.ndarray
     normals: np.ndarray
     cone_rows: np.ndarray
     edges: np.ndarray
 
     def support(self, U: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Supports :math:`h_k(u)` and :math:`h_k(-u)` (K, D) at directions ``U`` (K, D, 3)."""
-        finger = np.repeat(
-            np.arange(len(self.starts)), np.diff(self.starts, append=len(self.points_n))
-        )
-        x = np.einsum("tj,tdj->td", self.points_n, U[finger])
-        return np.maximum.reduceat(x, self.starts), -np.minimum.reduceat(x, self.starts)
+        x = self.points_n @ np.swapaxes(U, 1, 2)
+        return x.max(axis=1), -x.min(axis=1)
 
 
 def interior_offsets(M: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -315,27 +316,53 @@ def force_set_outlines(
     tight = OUTLINE_RTOL * np.sum(np.sqrt(np.einsum("knj,knj->kn", gen, gen)), axis=1)
     pts = corners @ gen  # (K, 2^n, 3)
     s = pts @ np.swapaxes(G, 1, 2)  # (K, 2^n, m)
-    ck, ci = np.nonzero(np.all(s <= tight[:, None, None], axis=2))
-    # Pyramid edges: the largest t with t e in Z, over the complete H-representation.
-    Ae = E @ np.swapaxes(N, 1, 2)  # (K, m, p)
-    with np.errstate(divide="ignore"):
-        t = np.minimum(
-            np.min(np.where(Ae > 0, b_pos[:, None, :] / Ae, np.inf), axis=2),
-            np.min(np.where(Ae < 0, -b_neg[:, None, :] / Ae, np.inf), axis=2),
-        )
-    rays = E * t[:, :, None]  # (K, m, 3)
-    # Images of the cube edges crossing the planes of the pyramid's faces.
-    s0, s1 = s[:, cube_edges[:, 0]], s[:, cube_edges[:, 1]]  # (K, edges, m)
-    xk, xe, xf = np.nonzero(s0 * s1 < 0)
-    a0, a1 = s0[xk, xe, xf], s1[xk, xe, xf]
-    p0, p1 = pts[xk, cube_edges[xe, 0]], pts[xk, cube_edges[xe, 1]]
-    cut = p0 + (a0 / (a0 - a1))[:, None] * (p1 - p0)
-    ok = np.all(np.einsum("tj,tmj->tm", cut, G[xk]) <= tight[xk, None], axis=1)
+    out = s > tight[:, None, None]  # outside a face of the pyramid
     m = G.shape[1]
-    finger = np.concatenate([ck, np.repeat(np.arange(K), m), xk[ok]])
-    points = np.concatenate([pts[ck, ci], rays.reshape(-1, 3), cut[ok]])
+    if m <= 64:  # one bit per face
+        bits = (out.astype(np.uint64) * _face_bits(m)).sum(axis=2, dtype=np.uint64)
+        ck, ci = np.nonzero(bits == 0)
+    else:
+        bits = None
+        ck, ci = np.nonzero(~np.any(out, axis=2))
+    # Pyramid edges: the largest t with t e in Z, over the complete H-representation.
+    H = np.concatenate([N, -N], axis=1)  # (K, 2p, 3): H x <= offsets
+    offsets = np.concatenate([b_pos, b_neg], axis=1)
+    Ae = E @ np.swapaxes(H, 1, 2)  # (K, m, 2p)
+    pos = Ae > 0
+    ratio = np.divide(
+        np.broadcast_to(offsets[:, None, :], Ae.shape),
+        Ae,
+        out=np.full(Ae.shape, np.inf),
+        where=pos,
+    )
+    rays = E * ratio.min(axis=2)[:, :, None]  # (K, m, 3)
+    # Images of the cube edges crossing the planes of the pyramid's faces; s is linear
+    # along an edge, so a crossing's face values interpolate those of its ends.
+    # An edge with both ends outside one face is outside the pyramid: it crosses nothing
+    # that counts.
+    e0, e1 = cube_edges[:, 0], cube_edges[:, 1]
+    if bits is not None:
+        ek, ee = np.nonzero((bits[:, e0] & bits[:, e1]) == 0)
+    else:
+        ek, ee = np.nonzero(~np.any(out[:, e0] & out[:, e1], axis=2))
+    s0, s1 = s[ek, e0[ee]], s[ek, e1[ee]]  # (edges, m)
+    xt, xf = np.nonzero(s0 * s1 < 0)
+    r0, r1 = s0[xt], s1[xt]
+    a0 = r0[np.arange(len(xf)), xf]
+    lam = a0 / (a0 - r1[np.arange(len(xf)), xf])
+    xk, xe = ek[xt], ee[xt]
+    ok = np.all(r0 + lam[:, None] * (r1 - r0) <= tight[xk, None], axis=1)
+    xk, xe, lam = xk[ok], xe[ok], lam[ok]
+    p0, p1 = pts[xk, cube_edges[xe, 0]], pts[xk, cube_edges[xe, 1]]
+    cut = p0 + lam[:, None] * (p1 - p0)
+    # Each set's points, padded with the origin (a point of every set) to one count.
+    finger = np.concatenate([ck, xk])
+    count = np.bincount(finger, minlength=K)
     order = np.argsort(finger, kind="stable")
-    starts = np.searchsorted(finger[order], np.arange(K))
+    slot = np.arange(len(finger)) - np.repeat(np.cumsum(count) - count, count)
+    points = np.zeros((K, m + int(count.max()), 3))
+    points[:, :m] = rays
+    points[finger[order], m + slot] = np.concatenate([pts[ck, ci], cut])[order]
     normals = np.concatenate([N, G], axis=1)
     cone_rows = np.zeros(normals.shape[1], dtype=bool)
     cone_rows[N.shape[1] :] = True
@@ -343,4 +370,4 @@ def force_set_outlines(
     edges = np.concatenate(
         [gen, E, cross3(N[:, :, None, :], G[:, None, :, :]).reshape(K, p * m, 3)], axis=1
     )
-    return ForceSetOutlines(points[order], starts, normals, cone_rows, edges)
+    return ForceSetOutlines(points, normals, cone_rows, edges)

@@ -281,47 +281,81 @@ def one_finger_inradius(outlines: ForceSetOutlines, gram: np.ndarray) -> float:
     return max(0.0, float(_unit_min(np.minimum(hp, hn), norm2, None)))
 
 
-def two_finger_inradius(
-    outlines: ForceSetOutlines, null: np.ndarray, gram: np.ndarray, cross_gram: np.ndarray
-) -> np.ndarray:
+@dataclass(frozen=True)
+class FingerFrames:
+    """The :class:`SupportFrame` parts of G two-finger grasps, finger by finger (K = 2G).
+
+    ``null`` (K, 3) and ``gram`` (K, 3, 3) are each finger's parts ``z_i`` and
+    ``gram[i][i]``, ``cross_gram`` (G, 3, 3) each grasp's ``gram[0][1]``; ``edge_map``
+    (K, 3, 3) takes an edge direction ``e`` (a row) to :math:`e \\times z_i`, and
+    ``edge_gram`` is the Gram matrix in those coordinates.
+    """
+
+    null: np.ndarray
+    gram: np.ndarray
+    cross_gram: np.ndarray
+    edge_map: np.ndarray
+    edge_gram: np.ndarray
+
+    @classmethod
+    def of(cls, frames: list[SupportFrame]) -> FingerFrames:
+        null = np.stack([z for f in frames for z in f.null])
+        gram = np.stack([f.gram[k][k] for f in frames for k in (0, 1)])
+        cross_gram = np.stack([f.gram[0][1] for f in frames])
+        X = cross3(np.eye(3)[None, :, :], null[:, None, :])  # rows e_j x z
+        return cls(null, gram, cross_gram, X, X @ gram @ np.swapaxes(X, 1, 2))
+
+    def select(self, grasps: np.ndarray) -> FingerFrames:
+        """The frames of the grasps where ``grasps`` (G,) is true."""
+        f = np.repeat(grasps, 2)
+        return FingerFrames(
+            self.null[f], self.gram[f], self.cross_gram[grasps], self.edge_map[f],
+            self.edge_gram[f],
+        )  # fmt: skip
+
+
+def two_finger_inradius(outlines: ForceSetOutlines, frames: FingerFrames) -> np.ndarray:
     """Inradius of G two-finger grasp wrench sets from the outlines of their 3-D finger sets.
 
-    ``outlines`` hold the fingers grasp by grasp (K = 2G); ``null`` (K, 3) and ``gram``
-    (K, 3, 3) are each finger's part of its grasp's :class:`SupportFrame`, ``cross_gram``
-    (G, 3, 3) the blocks ``gram[0][1]``. The minimum of the support function over the facet
-    normals of the Minkowski sum (as :func:`support_inradius`), each candidate pulled back to
-    the fingers' force space: a normal orthogonal to a 2-face of each set has
-    :math:`g_1 = \\alpha n_1`, :math:`g_2 = \\beta n_2` with
-    :math:`(\\alpha, \\beta) = (n_2 \\cdot z_2, -n_1 \\cdot z_1)`; one orthogonal to the
-    whole first set and an edge ``e`` of the second has :math:`g_1 = 0`,
-    :math:`g_2 = e \\times z_2` (and the same the other way round). The outlines hold every
-    face normal and edge of the sets among others, and any unit direction only bounds the
-    minimum from above, so the minimum over these candidates is the exact inradius.
+    ``outlines`` hold the fingers grasp by grasp (K = 2G), ``frames`` their grasps' frames.
+    The minimum of the support function over the facet normals of the Minkowski sum (as
+    :func:`support_inradius`), each candidate pulled back to the fingers' force space: a
+    normal orthogonal to a 2-face of each set has :math:`g_1 = \\alpha n_1`,
+    :math:`g_2 = \\beta n_2` with :math:`(\\alpha, \\beta) = (n_2 \\cdot z_2, -n_1 \\cdot z_1)`;
+    one orthogonal to the whole first set and an edge ``e`` of the second has
+    :math:`g_1 = 0`, :math:`g_2 = e \\times z_2` (and the same the other way round). The
+    outlines hold every face normal and edge of the sets among others, and any unit
+    direction only bounds the minimum from above, so the minimum over these candidates is
+    the exact inradius.
     """
     hp, hn = outlines.support(outlines.normals)
     hp[:, outlines.cone_rows] = 0.0  # the apex is in the set: a cone face's support is 0
-    N = outlines.normals
-    N1, N2, z1, z2 = N[0::2], N[1::2], null[0::2], null[1::2]
-    # Two 2-faces: alpha = n2 . z2 (per column), beta = -n1 . z1 (per row).
-    al = np.einsum("gbj,gj->gb", N2, z2)[:, None, :]
-    be = -np.einsum("gaj,gj->ga", N1, z1)[:, :, None]
-    ap, an = np.maximum(al, 0.0), np.maximum(-al, 0.0)
-    bp, bn = np.maximum(be, 0.0), np.maximum(-be, 0.0)
-    h1p, h1n = hp[0::2, :, None], hn[0::2, :, None]
-    h2p, h2n = hp[1::2, None, :], hn[1::2, None, :]
-    up = ap * h1p + an * h1n + bp * h2p + bn * h2n
-    um = ap * h1n + an * h1p + bp * h2n + bn * h2p
+    N, null, gram = outlines.normals, frames.null, frames.gram
+    N1, N2 = N[0::2], N[1::2]
+    # Two 2-faces: alpha = n2 . z2 (per column), beta = -n1 . z1 (per row). With
+    # c = (h(n) + h(-n)) / 2 and d = (h(n) - h(-n)) / 2, the support at the candidate and
+    # its negative is |a| c1 + |b| c2 +- (a d1 + b d2).
+    al = np.einsum("gbj,gj->gb", N2, null[1::2])[:, None, :]
+    be = -np.einsum("gaj,gj->ga", N1, null[0::2])[:, :, None]
+    c, d = 0.5 * (hp + hn), 0.5 * (hp - hn)
+    low = (
+        np.abs(al) * c[0::2, :, None]
+        + np.abs(be) * c[1::2, None, :]
+        - np.abs(al * d[0::2, :, None] + be * d[1::2, None, :])
+    )
     norm2 = (
         al * al * _quad(N1, gram[0::2])[:, :, None]
         + be * be * _quad(N2, gram[1::2])[:, None, :]
-        + 2.0 * al * be * _quad(N1, cross_gram, N2)
+        + 2.0 * al * be * _quad(N1, frames.cross_gram, N2)
     )
-    faces = _unit_min(np.minimum(up, um), norm2, (1, 2))
-    # One whole set and an edge of the other.
-    g = cross3(outlines.edges, null[:, None, :])
-    ep, en = outlines.support(g)
-    edges = _unit_min(np.minimum(ep, en), _quad(g, gram), 1).reshape(-1, 2).min(axis=1)
-    best = np.minimum(faces, edges)
+    faces = _unit_min(low, norm2, (1, 2))
+    # One whole set and an edge of the other: g = e x z = e @ edge_map.
+    x = (outlines.points_n @ np.swapaxes(frames.edge_map, 1, 2)) @ np.swapaxes(
+        outlines.edges, 1, 2
+    )
+    low = np.minimum(x.max(axis=1), -x.min(axis=1))
+    edges = _unit_min(low, _quad(outlines.edges, frames.edge_gram), 1).reshape(-1, 2)
+    best = np.minimum(faces, edges.min(axis=1))
     if not np.all(np.isfinite(best)):
         raise ValueError("no candidate facet normal of the grasp wrench set")
     return np.maximum(best, 0.0)
@@ -370,6 +404,11 @@ class GraspModel:
         # Each finger's wrench set spans the range of its map when its force set is 3-D.
         self.full_basis = span_basis(np.hstack(self.maps).T)
         self.frame = SupportFrame.of(self.maps)
+        self.finger_frames = (
+            FingerFrames.of([self.frame])
+            if self.frame is not None and len(geometry) == 2
+            else None
+        )
         self.inverse_jacobians_t = np.stack([np.linalg.inv(g.jacobian.T) for g in geometry])
         self.cone_face_normals = np.stack([p.face_normals for p in self.pyramids])
         self.cone_edges = np.stack([p.edges for p in self.pyramids])
@@ -407,9 +446,7 @@ class GraspModel:
         outlines = force_set_outlines(M, self.cone_face_normals, self.cone_edges, zonotope[:3])
         if len(force_maps) == 1:
             return one_finger_inradius(outlines, self.frame.gram[0][0])
-        null = np.stack(self.frame.null)
-        gram = np.stack([self.frame.gram[0][0], self.frame.gram[1][1]])
-        return float(two_finger_inradius(outlines, null, gram, self.frame.gram[0][1][None])[0])
+        return float(two_finger_inradius(outlines, self.finger_frames)[0])
 
     def grasp_quality(
         self, moment_arms: list[np.ndarray], max_tensions_n: list[np.ndarray]
@@ -484,9 +521,7 @@ class _GraspBatch:
         self.jit = np.concatenate([m.inverse_jacobians_t for m in models])
         self.G = np.concatenate([m.cone_face_normals for m in models])
         self.E = np.concatenate([m.cone_edges for m in models])
-        self.null = np.stack([z for m in models for z in m.frame.null])
-        self.gram = np.stack([m.frame.gram[k][k] for m in models for k in (0, 1)])
-        self.cross_gram = np.stack([m.frame.gram[0][1] for m in models])
+        self.frames = FingerFrames.of([m.frame for m in models])
 
     def qualities(self, moment_arms, max_tensions_n) -> list[tuple[int, float]]:
         try:
@@ -505,14 +540,14 @@ class _GraspBatch:
         ok = inside.reshape(-1, 2).all(axis=1)
         if not np.any(ok):
             return []
-        fingers = np.repeat(ok, 2)
+        G, E, frames, index = self.G, self.E, self.frames, self.index
         if not np.all(ok):
-            M, N, b_pos, b_neg = M[fingers], N[fingers], b_pos[fingers], b_neg[fingers]
-        outlines = force_set_outlines(M, self.G[fingers], self.E[fingers], (N, b_pos, b_neg))
-        q = two_finger_inradius(
-            outlines, self.null[fingers], self.gram[fingers], self.cross_gram[ok]
-        )
-        return [(int(i), float(v)) for i, v in zip(self.index[ok], q)]
+            f = np.repeat(ok, 2)
+            M, N, b_pos, b_neg, G, E = M[f], N[f], b_pos[f], b_neg[f], G[f], E[f]
+            frames, index = frames.select(ok), index[ok]
+        outlines = force_set_outlines(M, G, E, (N, b_pos, b_neg))
+        q = two_finger_inradius(outlines, frames)
+        return list(zip(index.tolist(), q.tolist()))
 
 
 def evaluate_grasp(
