@@ -202,3 +202,64 @@ def test_support_method_matches_hull_on_random_designs():
         # ~1e-7 relative; the support figure is exact at each candidate normal.
         assert ev.quality == pytest.approx(ev.hull_quality, rel=1e-6, abs=1e-9)
     assert positive > 100  # the check covers force-closure grasps, not only zeros
+
+
+def test_batched_study_fitness_matches_the_hull_route(study):
+    # StudyFitness evaluates its grasps as one batch; every design here goes through it
+    # (or falls back to the hull where a finger set is not 3-D) and is checked against the
+    # support over the Qhull sets and the hull's own facets.
+    from tendon_grasp_ros.design.losses import RigLosses
+    from tendon_grasp_ros.design.study import StudyFitness, grasp_models
+    from tendon_grasp_ros.theory.grasp import support_inradius
+    from tendon_grasp_ros.theory.routings import enumerate_routings
+
+    rng = np.random.default_rng(44)
+    losses = RigLosses(base_efficiency=0.9, per_joint_efficiency=0.8)
+    routings = [S for f in ("N+1", "N+2", "2N") for S in enumerate_routings(f)]
+    for lossy in (None, losses):
+        fitness, models = StudyFitness(study, lossy), grasp_models(study, lossy)
+        for k in range(60):
+            S = routings[rng.integers(len(routings))] if k % 10 else rng.choice([-1, 1], (3, 5))
+            radii = np.where(rng.random(S.shape) < 0.5, LARGE_PULLEY_M, SMALL_PULLEY_M)
+            R = moment_arm_matrix(S, radii)
+            F = rng.dirichlet(np.ones(S.shape[1])) * 60.0 + 0.01
+            got = fitness.qualities(R, F)
+            for name, model in models.items():
+                Rs = [R] * 2
+                if lossy is not None:
+                    Rs = [R * lossy.efficiencies(None, R, i) for i in range(2)]
+                try:
+                    ev = model.evaluate(Rs, [F, F])
+                except ValueError:
+                    assert got[name] == 0.0
+                    continue
+                ref = support_inradius(ev.object_force_sets, model.maps, ev.basis)
+                ref = ev.hull_quality if ref is None else ref
+                assert got[name] == pytest.approx(ref, rel=1e-9, abs=1e-12)
+                assert got[name] == pytest.approx(ev.hull_quality, rel=1e-6, abs=1e-9)
+
+
+def test_grasp_set_mixes_batched_and_fallback_grasps(study):
+    # Different designs per grasp: one whose origin is inside its zonotopes (batched), one
+    # whose tendons all pull one way in some direction (its own route), one rank-deficient.
+    from tendon_grasp_ros.design.study import grasp_models
+    from tendon_grasp_ros.theory.grasp import GraspSet
+
+    models = list(grasp_models(study).values())
+    good = moment_arm_matrix(NAIVE_2N, LARGE_PULLEY_M)
+    one_sided = moment_arm_matrix(np.array([[1, 1, 1, -1], [0, 1, -1, 1], [0, 0, 1, -1]]))
+    flat = moment_arm_matrix(np.array([[1, -1, 1, -1], [1, -1, 1, -1], [0, 0, 1, -1]]))
+    grasps = GraspSet(models + models)
+    designs = [good, one_sided, one_sided, good]
+    R = [[D, D] for D in designs]
+    F = [[np.full(D.shape[1], 10.0)] * 2 for D in designs]
+    got = grasps.qualities(R, F)
+    for q, m, D in zip(got, models + models, designs):
+        ev = m.evaluate([D, D], [np.full(D.shape[1], 10.0)] * 2)
+        assert q == pytest.approx(ev.hull_quality, rel=1e-6, abs=1e-12)
+    assert got[0] > 0 and got[3] > 0
+    with pytest.raises(ValueError, match="rank"):
+        grasps.qualities([[flat, flat]] * 4, [[np.full(4, 10.0)] * 2] * 4)
+    assert (
+        grasps.qualities([[flat, flat]] * 4, [[np.full(4, 10.0)] * 2] * 4, failed=0.0) == [0.0] * 4
+    )

@@ -8,6 +8,7 @@ import pytest
 from tendon_grasp_ros.theory.pulley_search import (
     PulleySearchResult,
     evaluate_assignments,
+    first_best,
     pulley_radii,
     search_pulley_sizes,
 )
@@ -81,6 +82,23 @@ def test_nonlinear_fitness_and_custom_tensions():
     ref = evaluate_assignments(N_PLUS_1, tension_weighted_fitness, F, 0, 512)
     assert np.array_equal(res.fitness, ref)
     assert res.best_mask == int(np.argmax(ref))
+
+
+def symmetric_fitness(R, max_tensions_n):
+    """Depends only on the moment arms of the last joint, plus rounding-sized noise that
+    grows with the small pulleys elsewhere: many assignments share the best fitness."""
+    small = np.count_nonzero(np.isclose(np.abs(R[:-1]), SMALL_PULLEY_M))
+    return float(np.sum(np.abs(R[-1])) * (1.0 + 1e-15 * small))
+
+
+def test_ties_go_to_the_first_assignment_whatever_the_rounding():
+    res = search_pulley_sizes(N_PLUS_1, symmetric_fitness, workers=1)
+    top = res.fitness.max()
+    tied = np.flatnonzero(res.fitness >= top * (1 - 1e-9))
+    assert len(tied) > 1 and int(np.argmax(res.fitness)) != tied[0]  # noise picks another
+    assert res.best_mask == tied[0]
+    assert first_best([1.0, 3.0, 3.0 * (1 + 1e-12), 2.0]) == 1
+    assert first_best([1.0, 3.0, 3.0 * (1 + 1e-6), 2.0]) == 2
 
 
 def test_bad_input():

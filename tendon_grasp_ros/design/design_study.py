@@ -25,7 +25,11 @@ import numpy as np
 from tendon_grasp_ros import __version__
 from tendon_grasp_ros.design.losses import RigLosses
 from tendon_grasp_ros.design.study import Study, StudyFitness
-from tendon_grasp_ros.theory.pulley_search import TENSION_SUM_N, search_pulley_sizes
+from tendon_grasp_ros.theory.pulley_search import (
+    TENSION_SUM_N,
+    first_best,
+    search_pulley_sizes,
+)
 from tendon_grasp_ros.theory.routings import BASE_PATTERNS, NAIVE_2N, enumerate_routings
 from tendon_grasp_ros.theory.tendons import LARGE_PULLEY_M, SMALL_PULLEY_M, moment_arm_matrix
 from tendon_grasp_ros.theory.tension_search import search_tension_distribution
@@ -127,10 +131,12 @@ def evaluate_routings(
 
 
 def best_routings(results: ResultsFile) -> dict[str, np.ndarray]:
-    """The best routing of each family (first of equals in enumeration order)."""
+    """The best routing of each family (first of equals in enumeration order; fitness
+    values within :data:`TIE_RTOL` of the best are equal)."""
     out = {}
     for family, fam in results.data["routings"].items():
-        key = max(fam, key=lambda k: fam[k]["fitness"])
+        keys = list(fam)
+        key = keys[first_best([fam[k]["fitness"] for k in keys])]
         out[family] = np.array(json.loads(key))
     return out
 

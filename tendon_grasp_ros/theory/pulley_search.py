@@ -30,6 +30,9 @@ from tendon_grasp_ros.theory.tendons import LARGE_PULLEY_M, SMALL_PULLEY_M, mome
 TENSION_SUM_N = 60.0
 #: Chunks per worker: enough for load balance and progress, few enough for low overhead.
 CHUNKS_PER_WORKER = 8
+#: Fitness values this close (relative to the largest) are equal: a symmetric routing has
+#: assignments of one fitness that differ only in the last bits of its computation.
+TIE_RTOL = 1e-9
 #: Seconds to wait for a Dask scheduler to answer.
 DASK_CONNECT_TIMEOUT_S = 30.0
 
@@ -41,7 +44,8 @@ class PulleySearchResult:
     """All fitness values of a pulley-size search and its best design.
 
     ``fitness[b]`` belongs to assignment bitmask ``b`` (see the module docstring); the best
-    is the first maximum (the lowest ``b`` among ties).
+    is the first maximum (the lowest ``b`` among ties: values within :data:`TIE_RTOL` of
+    the maximum, so that rounding never decides between designs of equal fitness).
     """
 
     signs: np.ndarray
@@ -51,6 +55,13 @@ class PulleySearchResult:
     best_radii_m: np.ndarray
     best_moment_arms_m: np.ndarray
     best_fitness: float
+
+
+def first_best(values: np.ndarray) -> int:
+    """Index of the first value within :data:`TIE_RTOL` of the largest."""
+    values = np.asarray(values, dtype=float)
+    top = float(np.max(values))
+    return int(np.argmax(values >= top - TIE_RTOL * abs(top)))
 
 
 def pulley_radii(signs: np.ndarray, mask: int) -> np.ndarray:
@@ -177,7 +188,7 @@ def search_pulley_sizes(
     values = np.concatenate([done[c] for c in sorted(done)])
     if np.isnan(values).any():
         raise ValueError(f"fitness returned NaN for {int(np.isnan(values).sum())} assignments")
-    best = int(np.argmax(values))
+    best = first_best(values)
     radii = pulley_radii(S, best)
     return PulleySearchResult(
         signs=S.copy(),
