@@ -1,59 +1,72 @@
 """Time one fitness evaluation: the naive 2N design in both grasps, 8-face cones.
 
-Prints the median, p10 and p90 over many evaluations on one core, for the prepared
-fitness a design search calls (``StudyFitness``), for a whole ``design_fitness`` (which
-also builds the grasp geometry), and for the hull cross-check that also gives the volume.
-Target: median at most 5 ms for the prepared fitness.
+Prints, for the prepared fitness a design search calls (``StudyFitness``) and beside it the
+previous pipeline in the same run (Qhull force sets and the support over their faces,
+``bench/fitness_reference.py``), the median time of one evaluation in each of several
+repeats, as min / median / max over the repeats, and their ratio. Then, for information,
+a whole ``design_fitness`` (which also builds the grasp geometry and the sets) and the
+Qhull hull that also gives the volume. Target: median at most 1 ms for the prepared
+fitness, its value equal to the reference's.
 
-Usage: python bench/bench_fitness.py [--repeat N]
+Usage: python bench/bench_fitness.py [--repeats R] [--evaluations N]
 """
 
 import argparse
 import time
 
 import numpy as np
+from fitness_reference import ReferenceFitness, spread
 
 from tendon_grasp_ros.design.study import StudyFitness, design_fitness, evaluate_design, load_study
 
 
-def timed(fn, repeat: int) -> np.ndarray:
-    fn()  # warm up caches and imports
-    out = np.empty(repeat)
-    for i in range(repeat):
+def median_ms(fn, n: int) -> float:
+    """Median wall time (ms) of ``n`` calls of ``fn``, each timed alone."""
+    out = np.empty(n)
+    for i in range(n):
         t0 = time.perf_counter()
         fn()
         out[i] = time.perf_counter() - t0
-    return out * 1e3
-
-
-def report(name: str, ms: np.ndarray) -> None:
-    p10, p50, p90 = np.percentile(ms, [10, 50, 90])
-    print(f"{name:<34} median {p50:7.3f} ms   p10 {p10:7.3f}   p90 {p90:7.3f}   (n={len(ms)})")
+    return float(np.median(out) * 1e3)
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--repeat", type=int, default=500)
+    parser.add_argument("--repeats", type=int, default=7)
+    parser.add_argument("--evaluations", type=int, default=300, help="per repeat")
     args = parser.parse_args()
     study = load_study()
     design = study.selected
-    fitness = StudyFitness(study)
-    value = fitness(design.moment_arms, design.max_tensions_n)
-    print(f"design {study.design}: fitness {value:.6f} N over {len(study.grasps)} grasps")
-    report(
-        "prepared fitness (StudyFitness)",
-        timed(lambda: fitness(design.moment_arms, design.max_tensions_n), args.repeat),
+    R, F = design.moment_arms, design.max_tensions_n
+    fitness, reference = StudyFitness(study), ReferenceFitness(study)
+    value, ref_value = fitness(R, F), reference(R, F)
+    print(
+        f"design {study.design}: fitness {value:.12f} N, reference {ref_value:.12f} N over"
+        f" {len(study.grasps)} grasps (relative difference {abs(value / ref_value - 1):.1e})"
     )
-    report(
-        "design_fitness (geometry + fitness)",
-        timed(lambda: design_fitness(study), args.repeat // 2),
-    )
+    if abs(value - ref_value) > 1e-9 * abs(ref_value):
+        raise SystemExit("the prepared fitness disagrees with the reference")
+    fitness(R, F), reference(R, F)  # warm up
+    new, old, whole, hull = [], [], [], []
+    n = args.evaluations
+    for _ in range(args.repeats):
+        new.append(median_ms(lambda: fitness(R, F), n))
+        old.append(median_ms(lambda: reference(R, F), max(20, n // 4)))
+        whole.append(median_ms(lambda: design_fitness(study), max(10, n // 10)))
 
-    def with_hull():
-        for ev in evaluate_design(study).values():
-            _ = ev.volume, ev.hull_quality
+        def with_hull():
+            for ev in evaluate_design(study).values():
+                _ = ev.volume, ev.hull_quality
 
-    report("with hull (volume, cross-check)", timed(with_hull, max(20, args.repeat // 10)))
+        hull.append(median_ms(with_hull, max(5, n // 30)))
+    print(f"per-repeat medians in ms, min / median / max over {args.repeats} repeats:")
+    print(f"  prepared fitness (StudyFitness)       {spread(new)}")
+    print(f"  previous pipeline (reference)         {spread(old)}")
+    print(f"  ratio previous / prepared (medians)   x{np.median(old) / np.median(new):.1f}")
+    print(f"  design_fitness (geometry + sets)      {spread(whole)}")
+    print(f"  with the Qhull hull (volume)          {spread(hull)}")
+    verdict = "met" if np.median(new) <= 1.0 else "MISSED"
+    print(f"target: median at most 1 ms for the prepared fitness: {verdict}")
 
 
 if __name__ == "__main__":
