@@ -23,6 +23,7 @@ import argparse
 import contextlib
 import copy
 import functools
+import io
 import json
 import tempfile
 import time
@@ -95,7 +96,8 @@ def fitness_class(cls):
 def run_study(cls) -> tuple[float, dict, dict]:
     with tempfile.TemporaryDirectory() as tmp, fitness_class(cls), timed_stages() as spent:
         t0 = time.perf_counter()
-        cli(["reproduce", "--out", tmp, "--no-progress"])
+        with contextlib.redirect_stdout(io.StringIO()):  # the command's own tables
+            cli(["reproduce", "--out", tmp, "--no-progress"])
         wall = time.perf_counter() - t0
         results = json.loads((Path(tmp) / "results.json").read_text())
     return wall, results, dict(spent)
