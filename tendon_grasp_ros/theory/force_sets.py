@@ -38,9 +38,16 @@ TENSION_RESIDUAL_RTOL = 1e-6
 #: Two generators whose cross product is shorter than this (relative: the sine of their
 #: angle) are parallel; they span no facet.
 PARALLEL_RTOL = 1e-14
+#: Two facet normals whose angle has a smaller sine are one plane (coplanar generators
+#: give normals that differ only by rounding).
+SAME_PLANE_SIN = 1e-12
 #: Above this sine a facet normal is orthogonal to its two generators to rounding, and their
 #: rounding noise is left out of its offset.
 EXACT_NORMAL_SIN = 1e-6
+#: A facet of Z counts as touched by Z ∩ C where the support of the set comes this close
+#: (relative to the sum of the generators' sizes) to the facet's offset; a facet counted
+#: too many only adds candidates.
+ACTIVE_RTOL = 1e-9
 #: Relative tolerance (to the sum of the generators' sizes) of the points of an outline
 #: inside the pyramid: points this far outside add at most this much to a support value.
 OUTLINE_RTOL = 1e-12
@@ -232,21 +239,30 @@ class ForceSetOutlines:
     ``points_n[k]`` (K, P, 3) are points of set ``k`` among which are all its vertices (a
     set with fewer rows repeats the origin, which every set holds): the maximum of
     ``points_n[k] @ u`` is its support function :math:`h_k(u)` exactly. Every face normal
-    of set ``k`` is parallel to a row of ``normals[k]`` (unit), every edge to a row of
-    ``edges[k]``; ``cone_rows`` marks the rows of ``normals`` that are the pyramid's face
-    normals. The rows beyond a set's own faces and edges are harmless where only upper
-    bounds of a minimum are taken.
+    of set ``k`` is parallel to a row of ``normals[k]`` (unit), where the set's supports
+    are ``support_pos`` (:math:`h_k(n)`) and ``support_neg`` (:math:`h_k(-n)`); every
+    edge is parallel to a row of ``edges[k]``. The rows beyond a set's own faces and edges
+    are harmless where only upper bounds of a minimum are taken.
     """
 
     points_n: np.ndarray
     normals: np.ndarray
-    cone_rows: np.ndarray
+    support_pos: np.ndarray
+    support_neg: np.ndarray
     edges: np.ndarray
 
     def support(self, U: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Supports :math:`h_k(u)` and :math:`h_k(-u)` (K, D) at directions ``U`` (K, D, 3)."""
         x = self.points_n @ np.swapaxes(U, 1, 2)
         return x.max(axis=1), -x.min(axis=1)
+
+
+@functools.lru_cache(maxsize=16)
+def _earlier(p: int) -> np.ndarray:
+    """``out[a, b]``: b comes before a."""
+    out = np.tril(np.ones((p, p), dtype=bool), -1)
+    out.setflags(write=False)
+    return out
 
 
 def interior_offsets(M: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -256,7 +272,8 @@ def interior_offsets(M: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray,
     ``-N x <= b_neg`` (K, p) and whether the origin is strictly inside each zonotope
     (K,). The normals are the cross products of the pairs of generators (the columns of
     ``M``); with the support :math:`h_Z(n) = \\sum_k \\max(0, n \\cdot m_k)` they make a
-    complete H-representation, without Qhull. A parallel pair's row repeats another normal.
+    complete H-representation, without Qhull. Of the pairs that span one plane (coplanar
+    generators) only the first is kept; a parallel pair's row repeats another normal.
     """
     K, _, n = M.shape
     _, _, gi, gj = _cube_structure(n)
@@ -274,10 +291,19 @@ def interior_offsets(M: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray,
         N
         / np.maximum(np.where(keep, cn, cn[rows, best][:, None]), np.finfo(float).tiny)[..., None]
     )
+    # Pairs of coplanar generators repeat a facet plane: keep the first pair of each plane
+    # (of any of the K sets, so that every set keeps the same rows).
+    near = (np.abs(N @ np.swapaxes(N, 1, 2)) > 1.0 - 1e-9) & _earlier(len(gi))
+    k, a, b = np.nonzero(near)
+    c = cross3(N[k, a], N[k, b])
+    same = np.einsum("tj,tj->t", c, c) < SAME_PLANE_SIN**2
+    repeat = np.zeros(sin.shape, dtype=bool)
+    repeat[k[same], a[same]] = True
+    first = ~np.all(repeat, axis=0)
+    N, sin, gi, gj = N[:, first], sin[:, first], gi[first], gj[first]
     proj = N @ M  # (K, p, n)
     # A well-conditioned normal is orthogonal to its own pair: drop their rounding noise.
-    exact = sin > EXACT_NORMAL_SIN
-    kk, pp = np.nonzero(exact)
+    kk, pp = np.nonzero(sin > EXACT_NORMAL_SIN)
     proj[kk, pp, gi[pp]] = 0.0
     proj[kk, pp, gj[pp]] = 0.0
     b_pos = np.sum(np.maximum(proj, 0.0), axis=2)
@@ -363,11 +389,23 @@ def force_set_outlines(
     points = np.zeros((K, m + int(count.max()), 3))
     points[:, :m] = rays
     points[finger[order], m + slot] = np.concatenate([pts[ck, ci], cut])[order]
-    normals = np.concatenate([N, G], axis=1)
-    cone_rows = np.zeros(normals.shape[1], dtype=bool)
-    cone_rows[N.shape[1] :] = True
-    p = N.shape[1]
+    # Only facets of Z that the set touches (its support there reaches the facet's offset)
+    # hold faces or edges of the set; each finger's list is padded with its first one.
+    x = points @ np.swapaxes(N, 1, 2)  # (K, P, p)
+    hz_pos, hz_neg = x.max(axis=1), -x.min(axis=1)
+    slack = ACTIVE_RTOL * np.sum(np.sqrt(np.einsum("knj,knj->kn", gen, gen)), axis=1)[:, None]
+    active = (hz_pos >= b_pos - slack) | (hz_neg >= b_neg - slack)
+    count = active.sum(axis=1)
+    order = np.argsort(~active, axis=1, kind="stable")[:, : max(1, int(count.max()))]
+    idx = np.where(np.arange(order.shape[1]) < count[:, None], order, order[:, :1])
+    Na = np.take_along_axis(N, idx[:, :, None], axis=1)
+    y = points @ np.swapaxes(G, 1, 2)  # (K, P, m)
+    normals = np.concatenate([Na, G], axis=1)
+    # The pyramid's faces hold the apex, which is in the set: their support is exactly 0.
+    h_pos = np.concatenate([np.take_along_axis(hz_pos, idx, axis=1), np.zeros((K, m))], axis=1)
+    h_neg = np.concatenate([np.take_along_axis(hz_neg, idx, axis=1), -y.min(axis=1)], axis=1)
+    a = Na.shape[1]
     edges = np.concatenate(
-        [gen, E, cross3(N[:, :, None, :], G[:, None, :, :]).reshape(K, p * m, 3)], axis=1
+        [gen, E, cross3(Na[:, :, None, :], G[:, None, :, :]).reshape(K, a * m, 3)], axis=1
     )
-    return ForceSetOutlines(points, normals, cone_rows, edges)
+    return ForceSetOutlines(points, normals, h_pos, h_neg, edges)

@@ -274,9 +274,7 @@ def _unit_min(values: np.ndarray, norm2: np.ndarray, axis) -> np.ndarray:
 
 def one_finger_inradius(outlines: ForceSetOutlines, gram: np.ndarray) -> float:
     """Inradius of one finger's wrench set: the least support over its face normals."""
-    hp, hn = outlines.support(outlines.normals)
-    # The pyramid's faces hold the apex, which is in the set: their support is exactly 0.
-    hp[:, outlines.cone_rows] = 0.0
+    hp, hn = outlines.support_pos, outlines.support_neg
     norm2 = _quad(outlines.normals, gram[None])
     return max(0.0, float(_unit_min(np.minimum(hp, hn), norm2, None)))
 
@@ -328,8 +326,7 @@ def two_finger_inradius(outlines: ForceSetOutlines, frames: FingerFrames) -> np.
     direction only bounds the minimum from above, so the minimum over these candidates is
     the exact inradius.
     """
-    hp, hn = outlines.support(outlines.normals)
-    hp[:, outlines.cone_rows] = 0.0  # the apex is in the set: a cone face's support is 0
+    hp, hn = outlines.support_pos, outlines.support_neg
     N, null, gram = outlines.normals, frames.null, frames.gram
     N1, N2 = N[0::2], N[1::2]
     # Two 2-faces: alpha = n2 . z2 (per column), beta = -n1 . z1 (per row). With
