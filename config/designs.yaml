@@ -18,7 +18,10 @@ designs:                # one or more designs, by name
   # The designs of the paper's experiments (Sec. 2.4): the best routing of each family and the
   # naive 2N design, each with its optimized pulley sizes, with even and with optimized
   # maximal tensions. Produced by `tendon-grasp reproduce --seed 0` with the assumed finger
-  # and grasps of this directory; rerun it after changing them.
+  # and grasps of this directory while equal fitness values were still told apart by their
+  # last bits; the study now takes the first of equals, starts the MCMC of the best N+1
+  # pulleys and of the best N+2 and 2N routings from other designs of the same fitness and
+  # ends elsewhere (README, "The design study"). Rerun it after changing them.
   best_n1_pulleys:
     description: best N+1 routing, optimized pulleys, even tensions
     routing:

@@ -372,8 +372,9 @@ class GraspModel:
     """A grasp's fixed geometry, prepared once to evaluate many finger designs quickly.
 
     Everything that does not depend on the design (the inverse Jacobians, the friction
-    pyramids, the wrench maps and the subspace the grasp wrench set spans) is computed here;
-    :meth:`evaluate` then costs only the force sets and the quality.
+    pyramids, the wrench maps, the subspace the grasp wrench set spans and the
+    :class:`SupportFrame` of its directions) is computed here; :meth:`evaluate` then costs
+    only the force sets and the quality, :meth:`grasp_quality` only the quality.
     """
 
     def __init__(
