@@ -253,7 +253,7 @@ class ForceSetOutlines:
 
     def support(self, U: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Supports :math:`h_k(u)` and :math:`h_k(-u)` (K, D) at directions ``U`` (K, D, 3)."""
-        x = self.points_n @ np.swapaxes(U, 1, 2)
+        x = self.points_n @ U.mT
         return x.max(axis=1), -x.min(axis=1)
 
 
@@ -277,10 +277,10 @@ def interior_offsets(M: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray,
     """
     K, _, n = M.shape
     _, _, gi, gj = _cube_structure(n)
-    gen = np.swapaxes(M, 1, 2)  # (K, n, 3)
+    gen = M.mT  # (K, n, 3)
     c = cross3(gen[:, gi], gen[:, gj])  # (K, p, 3)
-    cn = np.sqrt(np.einsum("kpj,kpj->kp", c, c))
-    gn = np.sqrt(np.einsum("knj,knj->kn", gen, gen))
+    cn = np.sqrt((c * c).sum(axis=2))
+    gn = np.sqrt((gen * gen).sum(axis=2))
     sin = cn / np.maximum(gn[:, gi] * gn[:, gj], np.finfo(float).tiny)
     keep = sin > PARALLEL_RTOL
     # A dropped (parallel) pair repeats the finger's best-conditioned normal.
@@ -293,22 +293,22 @@ def interior_offsets(M: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray,
     )
     # Pairs of coplanar generators repeat a facet plane: keep the first pair of each plane
     # (of any of the K sets, so that every set keeps the same rows).
-    near = (np.abs(N @ np.swapaxes(N, 1, 2)) > 1.0 - 1e-9) & _earlier(len(gi))
+    near = (np.abs(N @ N.mT) > 1.0 - 1e-9) & _earlier(len(gi))
     k, a, b = np.nonzero(near)
     c = cross3(N[k, a], N[k, b])
-    same = np.einsum("tj,tj->t", c, c) < SAME_PLANE_SIN**2
+    same = (c * c).sum(axis=1) < SAME_PLANE_SIN**2
     repeat = np.zeros(sin.shape, dtype=bool)
     repeat[k[same], a[same]] = True
-    first = ~np.all(repeat, axis=0)
+    first = ~repeat.all(axis=0)
     N, sin, gi, gj = N[:, first], sin[:, first], gi[first], gj[first]
     proj = N @ M  # (K, p, n)
     # A well-conditioned normal is orthogonal to its own pair: drop their rounding noise.
     kk, pp = np.nonzero(sin > EXACT_NORMAL_SIN)
     proj[kk, pp, gi[pp]] = 0.0
     proj[kk, pp, gj[pp]] = 0.0
-    b_pos = np.sum(np.maximum(proj, 0.0), axis=2)
-    b_neg = np.sum(np.maximum(-proj, 0.0), axis=2)
-    scale = np.sum(gn, axis=1)
+    b_pos = np.maximum(proj, 0.0).sum(axis=2)
+    b_neg = np.maximum(-proj, 0.0).sum(axis=2)
+    scale = gn.sum(axis=1)
     inside = (np.minimum(b_pos.min(axis=1), b_neg.min(axis=1)) > FORCE_RTOL * scale) & np.any(
         keep, axis=1
     )
@@ -338,10 +338,11 @@ def force_set_outlines(
     corners, cube_edges, _, _ = _cube_structure(n)
     N, b_pos, b_neg = zonotope if zonotope is not None else interior_offsets(M)[:3]
     G, E = face_normals, cone_edges
-    gen = np.swapaxes(M, 1, 2)
-    tight = OUTLINE_RTOL * np.sum(np.sqrt(np.einsum("knj,knj->kn", gen, gen)), axis=1)
+    gen = M.mT
+    size = np.sqrt((gen * gen).sum(axis=2)).sum(axis=1)  # (K,) the sum of the generators
+    tight = OUTLINE_RTOL * size
     pts = corners @ gen  # (K, 2^n, 3)
-    s = pts @ np.swapaxes(G, 1, 2)  # (K, 2^n, m)
+    s = pts @ G.mT  # (K, 2^n, m)
     out = s > tight[:, None, None]  # outside a face of the pyramid
     m = G.shape[1]
     if m <= 64:  # one bit per face
@@ -349,11 +350,11 @@ def force_set_outlines(
         ck, ci = np.nonzero(bits == 0)
     else:
         bits = None
-        ck, ci = np.nonzero(~np.any(out, axis=2))
+        ck, ci = np.nonzero(~out.any(axis=2))
     # Pyramid edges: the largest t with t e in Z, over the complete H-representation.
     H = np.concatenate([N, -N], axis=1)  # (K, 2p, 3): H x <= offsets
     offsets = np.concatenate([b_pos, b_neg], axis=1)
-    Ae = E @ np.swapaxes(H, 1, 2)  # (K, m, 2p)
+    Ae = E @ H.mT  # (K, m, 2p)
     pos = Ae > 0
     ratio = np.divide(
         np.broadcast_to(offsets[:, None, :], Ae.shape),
@@ -370,14 +371,14 @@ def force_set_outlines(
     if bits is not None:
         ek, ee = np.nonzero((bits[:, e0] & bits[:, e1]) == 0)
     else:
-        ek, ee = np.nonzero(~np.any(out[:, e0] & out[:, e1], axis=2))
+        ek, ee = np.nonzero(~(out[:, e0] & out[:, e1]).any(axis=2))
     s0, s1 = s[ek, e0[ee]], s[ek, e1[ee]]  # (edges, m)
     xt, xf = np.nonzero(s0 * s1 < 0)
     r0, r1 = s0[xt], s1[xt]
     a0 = r0[np.arange(len(xf)), xf]
     lam = a0 / (a0 - r1[np.arange(len(xf)), xf])
     xk, xe = ek[xt], ee[xt]
-    ok = np.all(r0 + lam[:, None] * (r1 - r0) <= tight[xk, None], axis=1)
+    ok = (r0 + lam[:, None] * (r1 - r0) <= tight[xk, None]).all(axis=1)
     xk, xe, lam = xk[ok], xe[ok], lam[ok]
     p0, p1 = pts[xk, cube_edges[xe, 0]], pts[xk, cube_edges[xe, 1]]
     cut = p0 + lam[:, None] * (p1 - p0)
@@ -391,19 +392,20 @@ def force_set_outlines(
     points[finger[order], m + slot] = np.concatenate([pts[ck, ci], cut])[order]
     # Only facets of Z that the set touches (its support there reaches the facet's offset)
     # hold faces or edges of the set; each finger's list is padded with its first one.
-    x = points @ np.swapaxes(N, 1, 2)  # (K, P, p)
+    x = points @ N.mT  # (K, P, p)
     hz_pos, hz_neg = x.max(axis=1), -x.min(axis=1)
-    slack = ACTIVE_RTOL * np.sum(np.sqrt(np.einsum("knj,knj->kn", gen, gen)), axis=1)[:, None]
+    slack = ACTIVE_RTOL * size[:, None]
     active = (hz_pos >= b_pos - slack) | (hz_neg >= b_neg - slack)
     count = active.sum(axis=1)
     order = np.argsort(~active, axis=1, kind="stable")[:, : max(1, int(count.max()))]
     idx = np.where(np.arange(order.shape[1]) < count[:, None], order, order[:, :1])
-    Na = np.take_along_axis(N, idx[:, :, None], axis=1)
-    y = points @ np.swapaxes(G, 1, 2)  # (K, P, m)
+    rows = np.arange(K)[:, None]
+    Na = N[rows, idx]
+    y = points @ G.mT  # (K, P, m)
     normals = np.concatenate([Na, G], axis=1)
     # The pyramid's faces hold the apex, which is in the set: their support is exactly 0.
-    h_pos = np.concatenate([np.take_along_axis(hz_pos, idx, axis=1), np.zeros((K, m))], axis=1)
-    h_neg = np.concatenate([np.take_along_axis(hz_neg, idx, axis=1), -y.min(axis=1)], axis=1)
+    h_pos = np.concatenate([hz_pos[rows, idx], np.zeros((K, m))], axis=1)
+    h_neg = np.concatenate([hz_neg[rows, idx], -y.min(axis=1)], axis=1)
     a = Na.shape[1]
     edges = np.concatenate(
         [gen, E, cross3(Na[:, :, None, :], G[:, None, :, :]).reshape(K, a * m, 3)], axis=1

@@ -261,15 +261,15 @@ def _quad(X: np.ndarray, Q: np.ndarray, Y: np.ndarray | None = None) -> np.ndarr
     """Batched bilinear forms :math:`x^T Q y` of the rows of ``X`` (K, a, 3) and ``Y``
     (K, b, 3) (default ``X``, then only the diagonal, K x a) with ``Q`` (K, 3, 3)."""
     if Y is None:
-        return np.einsum("kaj,kaj->ka", X @ Q, X)
-    return (X @ Q) @ np.swapaxes(Y, 1, 2)
+        return ((X @ Q) * X).sum(axis=2)
+    return (X @ Q) @ Y.mT
 
 
 def _unit_min(values: np.ndarray, norm2: np.ndarray, axis) -> np.ndarray:
     """Minimum of ``values / sqrt(norm2)`` where ``norm2 > 0``, +inf where there is none."""
     ok = norm2 > 0.0
     ratio = values / np.sqrt(np.where(ok, norm2, 1.0))
-    return np.min(np.where(ok, ratio, np.inf), axis=axis)
+    return np.where(ok, ratio, np.inf).min(axis=axis)
 
 
 def one_finger_inradius(outlines: ForceSetOutlines, gram: np.ndarray) -> float:
@@ -301,7 +301,7 @@ class FingerFrames:
         gram = np.stack([f.gram[k][k] for f in frames for k in (0, 1)])
         cross_gram = np.stack([f.gram[0][1] for f in frames])
         X = cross3(np.eye(3)[None, :, :], null[:, None, :])  # rows e_j x z
-        return cls(null, gram, cross_gram, X, X @ gram @ np.swapaxes(X, 1, 2))
+        return cls(null, gram, cross_gram, X, X @ gram @ X.mT)
 
     def select(self, grasps: np.ndarray) -> FingerFrames:
         """The frames of the grasps where ``grasps`` (G,) is true."""
@@ -332,8 +332,8 @@ def two_finger_inradius(outlines: ForceSetOutlines, frames: FingerFrames) -> np.
     # Two 2-faces: alpha = n2 . z2 (per column), beta = -n1 . z1 (per row). With
     # c = (h(n) + h(-n)) / 2 and d = (h(n) - h(-n)) / 2, the support at the candidate and
     # its negative is |a| c1 + |b| c2 +- (a d1 + b d2).
-    al = np.einsum("gbj,gj->gb", N2, null[1::2])[:, None, :]
-    be = -np.einsum("gaj,gj->ga", N1, null[0::2])[:, :, None]
+    al = (N2 @ null[1::2, :, None])[:, :, 0][:, None, :]
+    be = -(N1 @ null[0::2, :, None])[:, :, 0][:, :, None]
     c, d = 0.5 * (hp + hn), 0.5 * (hp - hn)
     low = (
         np.abs(al) * c[0::2, :, None]
@@ -347,9 +347,7 @@ def two_finger_inradius(outlines: ForceSetOutlines, frames: FingerFrames) -> np.
     )
     faces = _unit_min(low, norm2, (1, 2))
     # One whole set and an edge of the other: g = e x z = e @ edge_map.
-    x = (outlines.points_n @ np.swapaxes(frames.edge_map, 1, 2)) @ np.swapaxes(
-        outlines.edges, 1, 2
-    )
+    x = (outlines.points_n @ frames.edge_map.mT) @ np.swapaxes(outlines.edges, 1, 2)
     low = np.minimum(x.max(axis=1), -x.min(axis=1))
     edges = _unit_min(low, _quad(outlines.edges, frames.edge_gram), 1).reshape(-1, 2)
     best = np.minimum(faces, edges.min(axis=1))
