@@ -251,11 +251,6 @@ class ForceSetOutlines:
     support_neg: np.ndarray
     edges: np.ndarray
 
-    def support(self, U: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Supports :math:`h_k(u)` and :math:`h_k(-u)` (K, D) at directions ``U`` (K, D, 3)."""
-        x = self.points_n @ U.mT
-        return x.max(axis=1), -x.min(axis=1)
-
 
 @functools.lru_cache(maxsize=16)
 def _earlier(p: int) -> np.ndarray:

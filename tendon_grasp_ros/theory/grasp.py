@@ -347,7 +347,7 @@ def two_finger_inradius(outlines: ForceSetOutlines, frames: FingerFrames) -> np.
     )
     faces = _unit_min(low, norm2, (1, 2))
     # One whole set and an edge of the other: g = e x z = e @ edge_map.
-    x = (outlines.points_n @ frames.edge_map.mT) @ np.swapaxes(outlines.edges, 1, 2)
+    x = (outlines.points_n @ frames.edge_map.mT) @ outlines.edges.mT
     low = np.minimum(x.max(axis=1), -x.min(axis=1))
     edges = _unit_min(low, _quad(outlines.edges, frames.edge_gram), 1).reshape(-1, 2)
     best = np.minimum(faces, edges.min(axis=1))
