@@ -210,20 +210,23 @@ def test_batched_study_fitness_matches_the_hull_route(study):
     # support over the Qhull sets and the hull's own facets.
     from tendon_grasp_ros.design.losses import RigLosses
     from tendon_grasp_ros.design.study import StudyFitness, grasp_models
+    from tendon_grasp_ros.theory.force_sets import interior_offsets
     from tendon_grasp_ros.theory.grasp import support_inradius
     from tendon_grasp_ros.theory.routings import enumerate_routings
 
     rng = np.random.default_rng(44)
     losses = RigLosses(base_efficiency=0.9, per_joint_efficiency=0.8)
     routings = [S for f in ("N+1", "N+2", "2N") for S in enumerate_routings(f)]
+    batched = 0
     for lossy in (None, losses):
         fitness, models = StudyFitness(study, lossy), grasp_models(study, lossy)
-        for k in range(60):
+        for k in range(100):
             S = routings[rng.integers(len(routings))] if k % 10 else rng.choice([-1, 1], (3, 5))
             radii = np.where(rng.random(S.shape) < 0.5, LARGE_PULLEY_M, SMALL_PULLEY_M)
             R = moment_arm_matrix(S, radii)
             F = rng.dirichlet(np.ones(S.shape[1])) * 60.0 + 0.01
             got = fitness.qualities(R, F)
+            batched += bool(interior_offsets((R * F)[None])[3][0])  # the batch's own route
             for name, model in models.items():
                 Rs = [R] * 2
                 if lossy is not None:
@@ -237,6 +240,7 @@ def test_batched_study_fitness_matches_the_hull_route(study):
                 ref = ev.hull_quality if ref is None else ref
                 assert got[name] == pytest.approx(ref, rel=1e-9, abs=1e-12)
                 assert got[name] == pytest.approx(ev.hull_quality, rel=1e-6, abs=1e-9)
+    assert batched > 150  # most designs took the batched route, not the fallback
 
 
 def test_grasp_set_mixes_batched_and_fallback_grasps(study):
