@@ -131,7 +131,11 @@ def rig() -> Iterator[tuple[SimRigProcess, Operator]]:
     finally:
         if op is not None:
             op.close()
-        proc.stop()
+        status = proc.stop()
+    # after every burst of the module (in whatever order they ran), the rig still ends
+    # cleanly: status 0, no traceback
+    assert status == 0, "".join(proc.log[-20:])
+    assert not any("Traceback" in line for line in proc.log), "".join(proc.log[-30:])
 
 
 def latched_by_estop(message: str) -> bool:
@@ -191,9 +195,3 @@ def test_a_message_on_the_estop_topic_trips_an_enabled_controller(rig) -> None:
     assert not again.success and latched_by_estop(again.message)
     assert op.call("clear").success
     assert op.call("enable", True).success and op.call("enable", False).success
-
-
-def test_the_rig_shuts_down_cleanly(rig) -> None:
-    proc, _ = rig
-    assert proc.stop() == 0, "".join(proc.log[-20:])
-    assert not any("Traceback" in line for line in proc.log), "".join(proc.log[-30:])
