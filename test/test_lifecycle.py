@@ -125,6 +125,7 @@ def test_the_controller_walks_every_transition(bench: Bench) -> None:
             array.set_currents(np.zeros(len(node.names)))
         # and it can be configured anew
         assert node.trigger_configure() == OK and node.trigger_activate() == OK
+        node.array.wait_for_telemetry(2.0)  # a new bus: enable needs fresh telemetry first
         assert enable(node).success
         node.on_setpoint(msg)
         wait_until(lambda: np.all(fw.drive_currents_a() > 0.1), "the motors driven again")
