@@ -21,13 +21,14 @@ import threading
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import WrenchStamped
 from rcl_interfaces.msg import SetParametersResult
-from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
+from rclpy.lifecycle import LifecycleState, TransitionCallbackReturn
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
 from tendon_grasp_ros.control import FixedRateLoop, loop_clock_of
 from tendon_grasp_ros.hardware import DriverError, Wrench, make_jr3
 from tendon_grasp_ros.nodes import ros_common as rc
+from tendon_grasp_ros.nodes.managed import ManagedDeviceNode
 from tendon_grasp_ros.nodes.ros_common import Param
 
 PARAMS = (
@@ -54,7 +55,7 @@ PARAMS = (
 )
 
 
-class Jr3Node(LifecycleNode):
+class Jr3Node(ManagedDeviceNode):
     """Streams the JR3 from a fixed-rate loop of its own, off the executor, while active."""
 
     def __init__(self, *, loop_class: type = FixedRateLoop, **kwargs) -> None:
@@ -91,20 +92,6 @@ class Jr3Node(LifecycleNode):
             self._autostarting = False
 
     # -- lifecycle ---------------------------------------------------------------------------
-    def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
-        """Open the sensor and select its filter."""
-        self.configure_error = None
-        try:
-            self._configure()
-        except Exception as err:  # kept, and raised by whoever configures (autostart)
-            self._release()
-            self.configure_error = err
-            if not self._autostarting:  # else the caller raises it, and the process says it
-                self.get_logger().error(f"configure failed: {err}")
-            return TransitionCallbackReturn.FAILURE
-        self.lifecycle = "inactive"
-        return TransitionCallbackReturn.SUCCESS
-
     def _configure(self) -> None:
         p = self.p
         self.jr3 = make_jr3(p["driver"], rc.rig_config(p["rig_config"]), rc.std_logger(self))
@@ -118,28 +105,13 @@ class Jr3Node(LifecycleNode):
 
     def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
         self.runner.start()
-        self.lifecycle = "active"
+        self._became("active")
         return super().on_activate(state)
 
     def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
         self.runner.stop()
-        self.lifecycle = "inactive"
+        self._became("inactive")
         return super().on_deactivate(state)
-
-    def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
-        self._release()
-        self.lifecycle = "unconfigured"
-        return TransitionCallbackReturn.SUCCESS
-
-    def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
-        self._release()
-        self.lifecycle = "finalized"
-        return TransitionCallbackReturn.SUCCESS
-
-    def on_error(self, state: LifecycleState) -> TransitionCallbackReturn:
-        self._release()
-        self.lifecycle = "unconfigured"
-        return TransitionCallbackReturn.SUCCESS
 
     def _release(self) -> None:
         if self.runner is not None:

@@ -26,7 +26,7 @@ from dataclasses import replace
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.msg import SetParametersResult
-from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
+from rclpy.lifecycle import LifecycleState, TransitionCallbackReturn
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Empty, Float64MultiArray, String
 from std_srvs.srv import SetBool, Trigger
@@ -41,6 +41,7 @@ from tendon_grasp_ros.control import (
 from tendon_grasp_ros.hardware import DriverError, DriverFaultError, make_motor_array
 from tendon_grasp_ros.hardware.rig_config import PHYSICAL_MAX_CURRENT_A as MAX_A
 from tendon_grasp_ros.nodes import ros_common as rc
+from tendon_grasp_ros.nodes.managed import ManagedDeviceNode
 from tendon_grasp_ros.nodes.ros_common import Param
 
 #: How often the controller looks for other set-point publishers on the graph (s).
@@ -108,7 +109,7 @@ PARAMS = (
 # fmt: on
 
 
-class TensionControllerNode(LifecycleNode):
+class TensionControllerNode(ManagedDeviceNode):
     """PI tension control of every tendon; the loop runs on its own thread while active."""
 
     def __init__(
@@ -172,20 +173,6 @@ class TensionControllerNode(LifecycleNode):
             )
 
     # -- lifecycle ---------------------------------------------------------------------------
-    def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
-        """Check the parameters against the rig's limits and open the motor array."""
-        self.configure_error = None
-        try:
-            self._configure()
-        except Exception as err:  # kept, and raised by whoever configures (autostart)
-            self._release()
-            self.configure_error = err
-            if not self._autostarting:  # else the caller raises it, and the process says it
-                self.get_logger().error(f"configure failed: {err}")
-            return TransitionCallbackReturn.FAILURE
-        self._became("inactive")
-        return TransitionCallbackReturn.SUCCESS
-
     def _configure(self) -> None:
         p = self.p
         names = [n for n in p["tendon_names"] if n]
@@ -228,23 +215,6 @@ class TensionControllerNode(LifecycleNode):
         self.runner.stop()
         self._became("inactive")
         return super().on_deactivate(state)
-
-    def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
-        """Close the motor array (zero current, disable, close the bus)."""
-        self._release()
-        self._became("unconfigured")
-        return TransitionCallbackReturn.SUCCESS
-
-    def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
-        """From any state: motors to zero first, then everything closed."""
-        self._release()
-        self._became("finalized")
-        return TransitionCallbackReturn.SUCCESS
-
-    def on_error(self, state: LifecycleState) -> TransitionCallbackReturn:
-        self._release()
-        self._became("unconfigured")
-        return TransitionCallbackReturn.SUCCESS
 
     def _zero(self) -> None:
         """Disable the loop (currents to zero, drivers disabled) and say so at once."""
