@@ -9,7 +9,7 @@ import pytest
 from tendon_grasp_ros.analysis.hold_validation import HoldRules
 from tendon_grasp_ros.experiment.plan import PlanStep, TrialPlan
 from tendon_grasp_ros.experiment.runner import TrialRunner
-from tendon_grasp_ros.experiment.sequencer import SupervisionRules, TrialSequencer
+from tendon_grasp_ros.experiment.sequencer import LAG_GRACE_S, SupervisionRules, TrialSequencer
 
 DT = 0.01
 NAMES = ["a", "b"]
@@ -186,6 +186,55 @@ def test_a_late_tick_is_not_a_dead_rig():
     rig.stall = (1.5, 2.0)
     rig.run()
     assert seq.stage == "done" and seq.reasons == []
+
+
+def rig_clock(behind_s: float, given_up_s: float = 0.0, factor: float = 1.0, limit_s=0.05):
+    """A /sim_rig/state event: the simulated clock ``behind_s`` behind the wall clock, and
+    ``given_up_s`` given up since the rig was ready."""
+    state = {
+        "real_time_factor": factor,
+        "behind_s": behind_s,
+        "given_up_s": given_up_s,
+        "clock_lag_limit_s": limit_s,
+    }
+    return lambda r, t: r.seq.on_rig_clock(t, state)
+
+
+def test_a_simulated_rig_that_gives_time_up_during_the_trial_aborts_it():
+    seq, rig = make()
+    # time given up before the trial began (a busy start-up) is not the trial's
+    rig.run(events=[(0.0, rig_clock(0.0, given_up_s=0.6)), (1.5, rig_clock(0.0, 1.2))])
+    assert seq.stage == "aborted" and len(seq.reasons) == 1, seq.reasons
+    assert "gave up 0.600 s during the trial" in seq.reasons[0], seq.reasons
+    assert "did not keep up" in seq.reasons[0]
+    first = next(m for m in rig.markers if m["phase"] == "aborted")
+    assert 0 <= first["t"] - 1001.5 <= DT + 1e-9
+
+
+def test_a_lag_beyond_the_limit_for_over_a_second_aborts():
+    seq, rig = make()
+    rig.run(events=[(1.0, rig_clock(0.08)), (1.5, rig_clock(0.07)), (2.0, rig_clock(0.09))])
+    assert seq.stage == "aborted" and len(seq.reasons) == 1, seq.reasons
+    assert "90 ms behind the wall clock for over 1 s" in seq.reasons[0], seq.reasons
+    first = next(m for m in rig.markers if m["phase"] == "aborted")
+    assert 1 + LAG_GRACE_S < first["t"] - 1000.0 <= 1 + LAG_GRACE_S + 2 * DT
+
+
+def test_a_hiccup_caught_up_on_or_faster_than_real_time_is_no_lag():
+    # behind beyond the limit for less than a second each time: caught up
+    seq, rig = make()
+    hiccups = [(1.0, rig_clock(0.3)), (1.8, rig_clock(0.01)), (2.0, rig_clock(0.2))]
+    rig.run(events=[*hiccups, (2.9, rig_clock(0.0))])
+    assert seq.stage == "done" and seq.reasons == []
+    # faster than real time the factor is an upper bound: no wall-clock claim to break
+    seq, rig = make()
+    rig.run(events=[(0.0, rig_clock(0.0, factor=4.0)), (1.0, rig_clock(2.0, 3.0, factor=4.0))])
+    assert seq.stage == "done" and seq.reasons == []
+    # the rig's own limit is the one applied
+    seq, rig = make()
+    slow = [(t, rig_clock(0.02, limit_s=0.01)) for t in (1.0, 1.5, 2.0, 2.5)]
+    rig.run(events=[(0.0, rig_clock(0.0, limit_s=0.01)), *slow])
+    assert seq.stage == "aborted" and "limit 10 ms" in seq.reasons[0], seq.reasons
 
 
 def test_a_disabled_controller_aborts():

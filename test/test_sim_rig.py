@@ -24,6 +24,12 @@ from tendon_grasp_ros.hardware.sim import (
     load_sim_config,
 )
 from tendon_grasp_ros.hardware.sim.demo import demo_fingers
+from tendon_grasp_ros.hardware.sim.rig import (
+    CATCH_UP_RATE,
+    CATCH_UP_ROUND_S,
+    MAX_LAG_WALL_S,
+    Pace,
+)
 from tendon_grasp_ros.hardware.sim.sim_config import MountingParams
 
 LOG = logging.getLogger("test_sim_rig")
@@ -240,6 +246,52 @@ def test_background_run_real_time_and_faster() -> None:
         rig.stop()
         ratio = (rig.clock.now_s() - t0) / (time.monotonic() - wall0)
         assert 0.5 < ratio < 1.2
+
+
+def test_pace_counts_the_wall_time_the_simulated_clock_lost() -> None:
+    """Analytic case: at factor 2, 10 wall s hold 20 simulated s; 18 of them is 1 s behind."""
+    pace = Pace(2.0, sim_s=5.0, wall_s=100.0)
+    assert pace.behind_s(25.0, 110.0) == pytest.approx(0.0)
+    assert pace.update(24.0, 110.0) == pytest.approx(25.0)  # 0.5 s behind: caught up on
+    assert pace.update(25.0, 110.0) == pytest.approx(25.0)
+    assert pace.max_behind_s == pytest.approx(0.5) and pace.given_up_s == 0.0
+    assert pace.achieved_factor(23.0, 110.0) == pytest.approx(1.8)
+    # 1 s behind is beyond MAX_LAG_WALL_S: that second is given up, and counted
+    assert pace.update(23.0, 110.0) == pytest.approx(23.0)
+    assert pace.given_up_s == pytest.approx(1.0) and pace.max_behind_s == pytest.approx(1.0)
+    assert pace.behind_s(23.0, 110.0) == pytest.approx(0.0)
+    assert pace.behind_s(24.0, 111.0) == pytest.approx(0.5)
+
+
+def test_a_rig_catches_up_on_a_hiccup_at_its_rate_and_gives_up_beyond_its_lag() -> None:
+    cfg = replace(load_rig_config(), sim_bus_channel=f"sim_{uuid.uuid4().hex}")
+    with SimRig(load_sim_config(), cfg, demo_fingers(), LOG) as rig:
+        assert rig.clock_pace() is None  # stepped by hand: no wall-clock claim
+        rig.start(real_time_factor=1.0)
+        assert rig.clock.wait_until(0.2, WAIT_S)
+        rig.reset_pace()
+        # a hiccup within MAX_LAG_WALL_S: caught up on, never faster than CATCH_UP_RATE
+        with rig._step_lock:
+            time.sleep(0.2)
+            sim0, wall0 = rig.clock.now_s(), time.monotonic()
+        time.sleep(0.05)
+        sim1, wall1 = rig.clock.now_s(), time.monotonic()
+        burst = CATCH_UP_RATE * (wall1 - wall0) + CATCH_UP_ROUND_S * CATCH_UP_RATE + 0.005
+        assert sim1 - sim0 <= burst, (sim1 - sim0, burst)
+        deadline = time.monotonic() + WAIT_S
+        while rig.clock_pace()["behind_s"] > 0.01:
+            assert time.monotonic() < deadline, rig.clock_pace()
+            time.sleep(0.01)
+        assert rig.clock_pace()["given_up_s"] == 0.0
+        # a stall beyond it: that wall time is given up, and said
+        with rig._step_lock:
+            time.sleep(MAX_LAG_WALL_S + 0.2)
+        assert rig.clock.wait_until(rig.clock.now_s() + 0.05, WAIT_S)
+        pace = rig.clock_pace()
+        assert pace["real_time_factor"] == 1.0
+        assert pace["given_up_s"] > MAX_LAG_WALL_S and pace["behind_s"] < MAX_LAG_WALL_S
+        assert pace["max_behind_s"] > MAX_LAG_WALL_S
+        assert pace["achieved_factor"] < 1.0
 
 
 def test_sim_config_errors_name_file_and_key(tmp_path: Path) -> None:

@@ -19,6 +19,7 @@ from tendon_grasp_ros.bag.reader import read_bag
 from tendon_grasp_ros.bag.run_info import PHASE_TOPIC, parse_phase_marker
 from tendon_grasp_ros.common.ros_env import ros_environment
 from tendon_grasp_ros.experiment.request import TrialRequest
+from tendon_grasp_ros.hardware.sim.rig import MAX_LAG_WALL_S
 from tendon_grasp_ros.launch.trial import NodeProcess, run_trial
 
 rclpy = pytest.importorskip("rclpy")
@@ -257,12 +258,48 @@ def test_killing_the_rig_mid_trial_aborts_within_a_second(tmp_path):
     assert trial.abort_at - trial.killed_at < 1.0
 
 
+def test_a_machine_that_does_not_keep_up_with_real_time_invalidates_the_trial(tmp_path):
+    """The rig process held up again and again (SIGSTOP 0.25 s, SIGCONT 0.05 s: a machine
+    too busy to run it). Each hold-up is shorter than the wall-clock liveness limit (0.5 s),
+    so no stream is silent for long; but the rig cannot catch up on them, falls more than
+    its 0.5 s behind the wall clock and gives that time up. It says so in /diagnostics and
+    the trial is invalid."""
+
+    def hold_up(trial: Trial) -> None:
+        pid = sim_rig_pid(trial.rig_id)
+        for _ in range(6):
+            os.kill(pid, signal.SIGSTOP)
+            try:
+                time.sleep(0.25)
+            finally:
+                os.kill(pid, signal.SIGCONT)
+            time.sleep(0.05)
+
+    trial = Trial(tmp_path, "held_up", at=(1, "hold"), hook=hold_up)
+    r = trial.run()
+    assert trial.hook_at is not None
+    assert_invalid_with_readable_bag(r, "gave up", "did not keep up")
+    bag = read_bag(r["bag"], ["/diagnostics", "/sim_rig/state"])
+    states = [json.loads(m.data) for _, m in bag.decode("/sim_rig/state")]
+    assert max(s["given_up_s"] for s in states) > MAX_LAG_WALL_S
+    levels = [
+        st.level
+        for _, m in bag.decode("/diagnostics")
+        for st in m.status
+        if st.name == "sim_rig: clock"
+    ]
+    assert levels and levels[0] == 0 and 2 in levels, levels  # OK, then ERROR
+
+
 def start_extra_rig(tmp_path: Path, name: str) -> NodeProcess:
+    """A simulated rig as every trial route starts one: the JR3 at the trial's 100 Hz (its
+    node's 1 kHz default is for live inspection; a full trial's load beside it thins it)."""
+    rate = TrialRequest().jr3_rate_hz
     rig = NodeProcess(
         "extra_rig",
         ["tendon_grasp_ros.nodes.sim_rig", "--real-time-factor", str(REAL_TIME_FACTOR),
          "--ros-args",
-         "-p", f"sim_rig:rig_id:={name}"],
+         "-p", f"sim_rig:rig_id:={name}", "-p", f"jr3_node:publish_rate_hz:={rate}"],
         ros_environment(), tmp_path / f"{name}.log",
     )  # fmt: skip
     deadline = time.monotonic() + 60.0

@@ -19,6 +19,9 @@ tail -> ``aborted``, the reasons kept. A problem is anything that makes the meas
   it lasts that long (shorter saturation spoils a hold, which is then rejected and retried);
 * the controller running below ``min_controller_rate_fraction`` of its rate;
 * the rig's graph not what it must be (two rigs, a missing node, a foreign rig id);
+* a simulated rig at real time whose clock stayed more than its ``clock_lag_limit_s``
+  behind the wall clock for over :data:`LAG_GRACE_S`, or gave time up (the machine did not
+  keep up: the run is not the real-time run it claims to be);
 * a refused enable or a failed tare.
 
 A hold is checked against :class:`~tendon_grasp_ros.analysis.hold_validation.HoldRules`
@@ -62,6 +65,8 @@ FATAL_GRAPH_PROBLEMS = ("more than one", "rig id")
 GRAPH_TAIL_S = 3.0
 #: A tick this long (s) after the one before is late: its process was held up.
 LATE_TICK_S = 0.05
+#: A simulated rig's clock behind its limit for longer than this (s) spoils the trial.
+LAG_GRACE_S = 1.0
 #: Stamps kept for the stream rates.
 RATE_SAMPLES = 400
 
@@ -193,6 +198,9 @@ class TrialSequencer:
         self._last_tension = -math.inf
         self._last_wrench = -math.inf
         self._saturated_since: float | None = None
+        self._rig_clock: dict[str, Any] | None = None
+        self._given_up0: float | None = None  # the rig clock's given-up time at the start
+        self._lag_since: float | None = None
         self._cycles: deque[float] = deque()  # controller period stamps, last rate window
         self._running_since: float | None = None
         self._last_tick: float | None = None
@@ -273,6 +281,11 @@ class TrialSequencer:
         self._controller = state
         if state.get("enabled") and self._enable_confirmed:
             self._seen_enabled = True
+
+    def on_rig_clock(self, now_s: float, state: dict[str, Any]) -> None:
+        """A simulated rig's clock against the wall clock (``/sim_rig/state``: its
+        ``real_time_factor``, ``behind_s`` and ``clock_lag_limit_s``)."""
+        self._rig_clock = state
 
     def on_controller_cycle(self, now_s: float, stamp_s: float) -> None:
         """One controller period: a ``/tendons/motor_command`` message, stamped by the loop.
@@ -509,6 +522,10 @@ class TrialSequencer:
                 )
                 self.abort(now_s, f"the JR3 saturated {how}")
                 return
+        lag = self._clock_lag(now_s)
+        if lag is not None:
+            self.abort(now_s, lag)
+            return
         c = self._cycles
         started = self._running_since is not None and now_s - self._running_since
         if self.stage == "running" and started and started >= r.rate_window_s and len(c) > 1:
@@ -521,6 +538,38 @@ class TrialSequencer:
                     f" {r.control_rate_hz:.0f} Hz over its last {r.rate_window_s:.1f} s",
                 )
                 return
+
+    def _clock_lag(self, now_s: float) -> str | None:
+        """Why the simulated rig's clock spoils the trial (None: it does not): time it gave
+        up during the trial (it fell too far behind to catch up), or a lag beyond its limit
+        that lasted over :data:`LAG_GRACE_S` (a hiccup it caught up on sooner is jitter)."""
+        st = self._rig_clock
+        if not st or "behind_s" not in st or st.get("real_time_factor", math.inf) > 1.0:
+            return None  # a real rig, or faster than real time (the factor is a bound)
+        limit = float(st.get("clock_lag_limit_s", 0.05))
+        behind, given_up = float(st["behind_s"]), float(st.get("given_up_s", 0.0))
+        if self._given_up0 is None:
+            self._given_up0 = given_up
+        what = (
+            f"(limit {limit * 1e3:.0f} ms, real-time factor {st['real_time_factor']:g}): the"
+            " machine did not keep up"
+        )
+        if given_up > self._given_up0:
+            return (
+                f"the simulated rig fell too far behind the wall clock to catch up and gave up"
+                f" {given_up - self._given_up0:.3f} s during the trial {what}"
+            )
+        if behind <= limit:
+            self._lag_since = None
+            return None
+        if self._lag_since is None:
+            self._lag_since = now_s
+        if now_s - self._lag_since <= LAG_GRACE_S:
+            return None
+        return (
+            f"the simulated rig's clock was {behind * 1e3:.0f} ms behind the wall clock for"
+            f" over {LAG_GRACE_S:.0f} s {what}"
+        )
 
     def _follow_holds(self, now_s: float, tick: Tick) -> None:
         """Open a hold when one begins, close its segment when it is left."""

@@ -55,6 +55,7 @@ STREAMS = {
     "/diagnostics": DiagnosticArray,
     "/tension_controller/state": String,
     "/jr3_node/state": String,
+    "/sim_rig/state": String,
     "/experiment/phase": String,
     "/experiment/progress": String,
 }
@@ -119,8 +120,12 @@ def theory_topics(grasp: str) -> dict[str, type]:
     return topics
 
 
+#: The simulated rig's clock against the wall clock (latched; no such topic on a real rig).
+SIM_STATE_TOPIC = "/sim_rig/state"
+
+
 def is_latched(topic: str) -> bool:
-    return topic.startswith("/theory/") or topic in STATE_TOPICS
+    return topic.startswith("/theory/") or topic in (*STATE_TOPICS, SIM_STATE_TOPIC)
 
 
 #: The QoS of each recorded stream's publisher (the rig nodes', this node's own).
@@ -219,6 +224,7 @@ class ExperimentNode(Node):
             "/tendons/motor_command": self._on_cycle,
             "/tension_controller/state": self._on_controller_state,
             "/jr3_node/state": self._on_jr3_state,
+            SIM_STATE_TOPIC: self._on_sim_state,
         }
         for topic, msg_type in topics.items():
             latched = is_latched(topic)
@@ -314,6 +320,11 @@ class ExperimentNode(Node):
         rig = self.seq.rig_id
         if state is not None and (rig is None or state.get("rig_id") == rig):
             self._manage("jr3_node", state)
+
+    def _on_sim_state(self, data: bytes) -> None:
+        state = _json_state(data)
+        if state is not None and state.get("rig_id") == self.seq.rig_id:
+            self.seq.on_rig_clock(self.now_s(), state)
 
     def _manage(self, node: str, state: dict) -> None:
         """A managed rig node that is not active while the trial waits for its rig: configure

@@ -33,15 +33,21 @@ map onto them (and win over ``--ros-args``).
 
 from __future__ import annotations
 
+import json
 import math
 import os
 import socket
-from collections.abc import Sequence
+import time
+from collections import deque
+from collections.abc import Callable, Sequence
 from typing import Any
 
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, SetParametersResult
+from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
 from tendon_grasp_ros.hardware.sim.faults import FaultInjector
@@ -63,7 +69,20 @@ SETTINGS = (
         0.0,
         10000.0,
     ),
+    Param(
+        "clock_lag_limit_s",
+        0.05,
+        "at a real-time factor <= 1, the simulated clock this far (wall s) behind the wall"
+        " clock is a lag: diagnostics ERROR, /sim_rig/state lagging; a trial during which it"
+        " lasts over a second, or time is given up, is invalid",
+        0.001,
+        10.0,
+    ),
 )
+#: Wall period (s) of ``/sim_rig/state``; ``/diagnostics`` goes out every second.
+STATE_PERIOD_S = 0.25
+#: Time given up within this window (wall s) keeps the rig's state and diagnostics lagging.
+LAG_WINDOW_S = 10.0
 
 #: tendon-list parameters: the injector's method and what the fault does
 TENDON_FAULTS = {
@@ -266,6 +285,84 @@ class SimFaultsNode(Node):
                     f.apply_external_wrench(new)
                     self.get_logger().warning(f"fault: external wrench {new} N, N·m")
             self.applied[p.name] = new
+
+    # -- the simulated clock against the wall clock ------------------------------------------
+    def watch_clock(self, pace: Callable[[], dict | None]) -> None:
+        """Publish ``pace()`` (:meth:`SimRig.clock_pace`) on ``/sim_rig/state`` (String, JSON,
+        latched, every :data:`STATE_PERIOD_S` wall s) and in ``/diagnostics`` (1 s).
+
+        At a real-time factor <= 1, a simulated clock more than ``clock_lag_limit_s`` behind
+        the wall clock is a lag (``lagging``: the machine did not keep up; the experiment node
+        marks a trial that ran through it invalid). Faster than real time the factor is an
+        upper bound: the rig runs as fast as the machine lets it, every stamp and limit is
+        on the simulated clock, and the achieved factor is reported."""
+        self._pace = pace
+        self._lag_window: deque[tuple[float, float]] = deque()
+        self.pub_state = self.create_publisher(String, "/sim_rig/state", rc.LATCHED_QOS)
+        self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", rc.DIAGNOSTICS_QOS)
+        steady = Clock(clock_type=ClockType.STEADY_TIME)  # the wall clock it is compared with
+        self.create_timer(STATE_PERIOD_S, self.publish_state, clock=steady)
+        self.create_timer(1.0, self.publish_diagnostics, clock=steady)
+
+    def clock_state(self) -> dict[str, Any]:
+        """The state of ``/sim_rig/state`` (see :meth:`watch_clock`): the pace, and
+        ``lagging`` (at a real-time factor <= 1) while the simulated clock is more than
+        ``clock_lag_limit_s`` behind, or when the rig gave time up within the last
+        :data:`LAG_WINDOW_S`."""
+        pace = self._pace() or {}
+        limit = float(self.settings["clock_lag_limit_s"])
+        factor = pace.get("real_time_factor", math.inf)
+        now = time.monotonic()
+        given_up = pace.get("given_up_s", 0.0)
+        w = self._lag_window
+        w.append((now, given_up))
+        while w and w[0][0] < now - LAG_WINDOW_S:
+            w.popleft()
+        recent = given_up - w[0][1]
+        return {
+            "rig_id": self.rig_id,
+            **{k: round(v, 6) for k, v in pace.items()},
+            "recent_given_up_s": round(recent, 6),
+            "clock_lag_limit_s": limit,
+            "lagging": factor <= 1.0 and (pace.get("behind_s", 0.0) > limit or recent > 0),
+            "faults": self.active(),
+        }
+
+    def publish_state(self) -> None:
+        self.pub_state.publish(String(data=json.dumps(self.clock_state())))
+
+    def publish_diagnostics(self) -> None:
+        st = self.clock_state()
+        factor = st.get("real_time_factor")
+        if factor is None:
+            level, text = DiagnosticStatus.OK, "stepped by its owner (no wall-clock pace)"
+        elif st["lagging"]:
+            level = DiagnosticStatus.ERROR
+            text = (
+                f"the simulated clock is {st['behind_s'] * 1e3:.0f} ms behind the wall clock"
+                f" (limit {st['clock_lag_limit_s'] * 1e3:.0f} ms), and gave up"
+                f" {st['recent_given_up_s']:.3f} s in the last {LAG_WINDOW_S:.0f} s: the"
+                f" machine does not keep up with real-time factor {factor:g}; a trial that"
+                " runs through it is invalid"
+            )
+        elif factor > 1.0:
+            level = DiagnosticStatus.OK
+            text = (
+                f"x{st['achieved_factor']:.2f} of the requested x{factor:g} (faster than real"
+                " time the factor is an upper bound)"
+            )
+        else:
+            level = DiagnosticStatus.OK
+            text = (
+                f"{st['behind_s'] * 1e3:.0f} ms behind the wall clock (limit"
+                f" {st['clock_lag_limit_s'] * 1e3:.0f} ms); {st['given_up_s']:.3f} s given up"
+                " since ready"
+            )
+        values = {k: v for k, v in st.items() if k not in ("rig_id", "faults")}
+        msg = DiagnosticArray()
+        msg.header.stamp = self.get_clock().now().to_msg()
+        msg.status = [rc.diag_status("sim_rig: clock", level, text, self.rig_id, values)]
+        self.pub_diag.publish(msg)
 
     def _on_params(self, params: list[Parameter]) -> SetParametersResult:
         if self._clearing:  # the reset of clear_faults: the injector is clear already

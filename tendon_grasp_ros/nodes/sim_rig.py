@@ -12,7 +12,9 @@ and ``/clock`` is published for the other processes (``use_sim_time``), at real 
 
 The node ``sim_rig`` (:mod:`tendon_grasp_ros.nodes.sim_faults`) offers the rig's fault
 injector as parameters (``ros2 param set /sim_rig fault_broken_tendons "[f1_t3]"``) and
-``/sim_rig/clear_faults``; its ``rig_id`` (default ``sim-<hostname>-<pid>``) is given to both
+``/sim_rig/clear_faults``, and reports the simulated clock against the wall clock on
+``/sim_rig/state`` and ``/diagnostics`` (a lag beyond ``clock_lag_limit_s`` at real time
+invalidates the trial); its ``rig_id`` (default ``sim-<hostname>-<pid>``) is given to both
 rig nodes.
 """
 
@@ -202,6 +204,7 @@ def main(args: list[str] | None = None) -> None:
             Parameter("autostart", value=False),  # managed here: configured, then activated
         ]
         rig.start(ns.real_time_factor)
+        faults.watch_clock(rig.clock_pace)
         nodes.append(
             TensionControllerNode(
                 parameter_overrides=[
@@ -223,6 +226,7 @@ def main(args: list[str] | None = None) -> None:
         controller.array.wait_for_telemetry(TELEMETRY_WAIT_S)
         for node in nodes:
             executor.add_node(node)
+        rig.reset_pace()  # serving from here: the start-up is not a lag
         print(
             f"{READY}: rig {rig_id}, {len(names)} tendons, grasp {ns.grasp}, real-time "
             f"factor {ns.real_time_factor}",

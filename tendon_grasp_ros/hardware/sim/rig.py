@@ -38,8 +38,54 @@ from tendon_grasp_ros.hardware.sim.statics import SimFinger, rig_statics
 CALIBRATION_SEED = 3
 #: Most physics steps run in one batch by the background thread.
 MAX_BATCH_STEPS = 5
-#: Largest lag (wall s) behind the real-time factor that the physics catches up on.
-MAX_LAG_WALL_S = 0.01
+#: While behind, the physics runs at most this many times the real-time factor: it catches
+#: up on a hiccup (a busy machine, a garbage collection) within about as long again, and the
+#: driver threads are never handed a burst larger than they can take.
+CATCH_UP_RATE = 2.0
+#: The most wall time (s) of one pacing round counted towards the catch-up: a process that
+#: was frozen for longer does not jump its clock at once when it resumes.
+CATCH_UP_ROUND_S = 0.005
+#: Behind by more than this (wall s), the machine does not keep up: the time is given up
+#: (counted in :attr:`Pace.given_up_s`) instead of caught up.
+MAX_LAG_WALL_S = 0.5
+
+
+class Pace:
+    """How far the simulated clock of a rig running in real time (or a multiple of it) is
+    behind the wall clock. Written by the rig's thread, read by anyone.
+
+    ``behind_s``: wall seconds the simulated time is behind ``real_time_factor`` x the wall
+    time elapsed since the start (the physics never runs ahead; it catches up at
+    :data:`CATCH_UP_RATE`); ``max_behind_s`` its largest value so far; ``given_up_s`` the
+    wall time the rig gave up on because it was more than :data:`MAX_LAG_WALL_S` behind.
+    """
+
+    def __init__(self, real_time_factor: float, sim_s: float, wall_s: float) -> None:
+        self.real_time_factor = real_time_factor
+        self._sim0, self._wall0 = sim_s, wall_s
+        self.max_behind_s = 0.0
+        self.given_up_s = 0.0
+
+    def behind_s(self, sim_s: float, wall_s: float) -> float:
+        return (
+            (wall_s - self._wall0) - self.given_up_s - (sim_s - self._sim0) / self.real_time_factor
+        )
+
+    def update(self, sim_s: float, wall_s: float) -> float:
+        """Account for the clocks now; give the time up beyond :data:`MAX_LAG_WALL_S`.
+        Returns the simulated time the physics should have reached (s)."""
+        behind = self.behind_s(sim_s, wall_s)
+        if behind > self.max_behind_s:
+            self.max_behind_s = behind
+        if behind > MAX_LAG_WALL_S:
+            self.given_up_s += behind
+            behind = 0.0
+        return sim_s + behind * self.real_time_factor
+
+    def achieved_factor(self, sim_s: float, wall_s: float) -> float:
+        """Simulated s per wall s since the start."""
+        wall = wall_s - self._wall0
+        return (sim_s - self._sim0) / wall if wall > 0 else self.real_time_factor
 
 
 class SimRig:
@@ -131,6 +177,8 @@ class SimRig:
         self._step_lock = threading.Lock()
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
+        #: the pace of the background thread (None: not started, or as fast as possible)
+        self.pace: Pace | None = None
         self._closed = False
         self.wrench_n_nm = np.zeros(6)
         self._broken: frozenset[int] = frozenset()
@@ -202,27 +250,51 @@ class SimRig:
         self._thread.start()
 
     def _run(self, factor: float) -> None:
-        wall0, sim0 = time.monotonic(), self.clock.now_s()
+        clock = self.clock
+        last = time.monotonic()
+        self.pace = None if math.isinf(factor) else Pace(factor, clock.now_s(), last)
+        allowed_s = clock.now_s()  # how far the catch-up may run the physics by now
         while not self._stop.is_set():
             if math.isinf(factor):
                 self.step(MAX_BATCH_STEPS)
                 time.sleep(0)  # let the bus threads run
                 continue
             now = time.monotonic()
-            target_s = sim0 + (now - wall0) * factor
-            lag_s = target_s - self.clock.now_s()
-            if lag_s > MAX_LAG_WALL_S * factor:
-                # Behind by more than a few wall milliseconds (the machine is busy): let the
-                # simulated time fall behind instead of catching up in a burst that would
-                # starve the driver threads of the very telemetry the burst produces.
-                wall0, sim0 = now, self.clock.now_s()
-                lag_s = 0.0
-            due = int(lag_s / self.dt_s)
+            sim = clock.now_s()
+            target_s = self.pace.update(sim, now)
+            # Each round may run the physics CATCH_UP_RATE x the wall time it took, so after
+            # a hiccup the simulated time comes back at that rate, never in one burst that
+            # would starve the driver threads of the very telemetry the burst produces.
+            round_s = min(now - last, CATCH_UP_ROUND_S)
+            last = now
+            allowed_s = min(target_s, max(allowed_s, sim) + CATCH_UP_RATE * factor * round_s)
+            due = int((allowed_s - sim) / self.dt_s + 1e-9)
             if due > 0:
                 self.step(min(due, MAX_BATCH_STEPS))
                 time.sleep(0)  # let the bus and control threads run between batches
             else:
                 self._stop.wait(self.dt_s / factor)
+
+    def clock_pace(self) -> dict | None:
+        """The simulated clock against the wall clock (:class:`Pace`), or None when the rig
+        is stepped by hand or runs as fast as possible."""
+        pace = self.pace
+        if pace is None:
+            return None
+        sim, wall = self.clock.now_s(), time.monotonic()
+        return {
+            "real_time_factor": pace.real_time_factor,
+            "behind_s": max(0.0, pace.behind_s(sim, wall)),
+            "max_behind_s": pace.max_behind_s,
+            "given_up_s": pace.given_up_s,
+            "achieved_factor": pace.achieved_factor(sim, wall),
+        }
+
+    def reset_pace(self) -> None:
+        """Count the pace from now (a process that built the rig and its nodes meanwhile
+        calls this once it serves: the start-up is not a lag)."""
+        if self.pace is not None:
+            self.pace = Pace(self.pace.real_time_factor, self.clock.now_s(), time.monotonic())
 
     def stop(self) -> None:
         """Stop the background thread (if any)."""
