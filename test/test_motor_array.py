@@ -158,6 +158,27 @@ def test_out_of_order_frame_is_counted_and_ignored(bench: Bench) -> None:
     assert latest.tension_n != 9.0 and latest.counter != (last.counter - 2) % 256
 
 
+def test_a_channel_back_from_a_long_silence_is_heard_at_once(bench: Bench) -> None:
+    """Its counter ran on while it was silent: 0.8 s at 200 Hz is 160 frames, past half the
+    8-bit counter's modulus, so the counter alone would call every frame back "out of
+    order" for the next 0.64 s. Received after more than the telemetry timeout, the first
+    frame back is the channel's present state."""
+    b = bench
+    b.advance(0.05)
+    b.rig.faults.silence(FAULTY)
+    b.advance(0.8, skip=[FAULTY])
+    b.rig.faults.clear()
+    resumed_s = b.rig.clock.now_s()
+    b.advance(0.05)
+    stats = b.array.stats()[FAULTY]
+    assert stats.out_of_order == 0 and stats.resyncs == 1, stats
+    assert b.array.samples()[FAULTY].stamp_s > resumed_s
+    assert b.array.stats()["f1_t1"].resyncs == 0
+    b.array.enable()  # every channel current: the skew check finds none silent
+    b.advance(0.1)
+    assert b.array.fault is None, b.array.fault
+
+
 def test_close_commands_zero_and_is_idempotent(bench: Bench) -> None:
     b = bench
     enabled_at(b, 0.8)

@@ -2,7 +2,10 @@
 
 The rolling counter of a telemetry frame advances by one per frame modulo ``modulus``. A
 forward jump of ``d`` counts ``d - 1`` lost frames; a repeat or a backward step (a jump of
-more than half the modulus) is an out-of-order frame, counted and otherwise ignored.
+more than half the modulus) is an out-of-order frame, counted and otherwise ignored. A
+frame received more than the telemetry timeout after the channel's latest cannot be ordered
+by the counter (which runs on while a channel is silent, past half its modulus within 0.64 s
+at 200 Hz): it is taken as the channel's present state, and the resynchronisation counted.
 """
 
 from __future__ import annotations
@@ -35,6 +38,7 @@ class ChannelStats:
     lost: int = 0
     out_of_order: int = 0
     max_gap_frames: int = 0
+    resyncs: int = 0
 
 
 class ChannelMonitor:
@@ -63,7 +67,9 @@ class ChannelMonitor:
         self.stats.received += 1
         fault = None
         prev = self.latest
-        if prev is not None:
+        if prev is not None and sample.stamp_s - prev.stamp_s > self.safety.telemetry_timeout_s:
+            self.stats.resyncs += 1  # silent meanwhile (the timeout's case): frames lost unknown
+        elif prev is not None:
             gap = (sample.counter - prev.counter) % self.modulus
             if gap == 0 or gap > self.modulus // 2:
                 self.stats.out_of_order += 1
