@@ -53,6 +53,7 @@ PARAMS_FILES = {
     "tension_controller.yaml": "tension_controller",
     "jr3.yaml": "jr3_node",
     "theory_node.yaml": "theory_node",
+    "experiment_node.yaml": "experiment_node",
 }
 #: Leaf mutations drawn per file (on top of the file-level, unknown- and duplicate-key ones).
 BUDGET = {
@@ -66,6 +67,7 @@ BUDGET = {
     "tension_controller.yaml": 30,
     "jr3.yaml": 10,
     "theory_node.yaml": 8,
+    "experiment_node.yaml": 20,
 }
 #: Mappings whose keys are names (grasp, design, tendon): their entries share one doc.
 NAMED = {"grasps", "designs", "channels"}
@@ -619,7 +621,7 @@ def test_params_file_sections_that_are_fine(tmp_path) -> None:
     f = tmp_path / "params.yaml"
     f.write_text(
         "/**:\n  ros__parameters:\n    use_sim_time: true\n"
-        "experiment_node:\n  ros__parameters:\n    anything: 1\n"  # another node's
+        "recorder_gui:\n  ros__parameters:\n    anything: 1\n"  # a node of another package
         "/lab/tension_controller:\n  ros__parameters:\n    rate_hz: 200.0\n"
         "    qos_overrides:\n      /tendons/tension:\n        publisher:\n          depth: 10\n"
     )
@@ -627,11 +629,28 @@ def test_params_file_sections_that_are_fine(tmp_path) -> None:
     assert values["tension_controller"]["rate_hz"] == 200.0
 
 
-def test_a_wildcard_section_of_a_node_without_a_table_is_left_to_it(tmp_path) -> None:
+def test_a_wildcard_section_is_checked_against_the_node_it_is_given_to(tmp_path) -> None:
     """``ros2 launch`` gives a node its parameters as a ``/**`` section: the experiment
-    node's own are not refused as unknown to the rig nodes; the rig nodes still check it."""
+    node's own pass its table (and, as another node's, the rig nodes' check; a name no node
+    declares is refused by both); a value out of the experiment node's range or choices is
+    refused, naming the file and the key."""
     f = tmp_path / "launch_params.yaml"
     f.write_text("/**:\n  ros__parameters:\n    exit_when_done: true\n    max_steps: 24\n")
-    assert check_params_file(str(f), ["experiment_node"]) == {}
-    with pytest.raises(ValueError, match=r"'/\*\*.ros__parameters.exit_when_done': is not a"):
-        check_params_file(str(f), ["tension_controller"])
+    values = check_params_file(str(f), ["experiment_node"])["experiment_node"]
+    assert values["exit_when_done"] is True and values["max_steps"] == 24
+    assert check_params_file(str(f), ["tension_controller"]) == {}
+    f.write_text("/**:\n  ros__parameters:\n    exit_when_dome: true\n")
+    for node in ("tension_controller", "experiment_node"):
+        with pytest.raises(ValueError, match=r"exit_when_dome': is not a.*'exit_when_done'"):
+            check_params_file(str(f), [node])
+    for text, words in [
+        ("max_steps: -3", "max_steps"),
+        ("subset: everything", "informative"),
+        ("hold_s: 0.0", "hold_s"),
+        ("min_sample_fraction: 1.5", "min_sample_fraction"),
+        ("hold_s: .nan", "hold_s"),
+    ]:
+        f.write_text(f"experiment_node:\n  ros__parameters:\n    {text}\n")
+        with pytest.raises(ValueError, match=words) as err:
+            check_params_file(str(f), ["experiment_node"])
+        assert str(f) in str(err.value)

@@ -6,6 +6,7 @@ context of its own; nothing here needs another process.
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import math
 import subprocess
@@ -34,6 +35,7 @@ from tendon_grasp_ros.hardware.sim import SimRig, load_sim_config, registry
 from tendon_grasp_ros.hardware.sim.demo import demo_fingers
 from tendon_grasp_ros.nodes import ros_common as rc
 from tendon_grasp_ros.nodes.jr3_node import Jr3Node
+from tendon_grasp_ros.nodes.params_check import check_params_file
 from tendon_grasp_ros.nodes.tension_controller import TensionControllerNode
 
 LOG = logging.getLogger("test_node_params")
@@ -331,6 +333,8 @@ def test_a_missing_can_device_ends_the_node_with_one_line() -> None:
     [
         ("tension_controller", "tension_controller.yaml", "tension_controller", {"driver"}),
         ("jr3_node", "jr3.yaml", "jr3_node", {"driver"}),
+        ("theory_node", "theory_node.yaml", "theory_node", set()),
+        ("experiment_node", "experiment_node.yaml", "experiment_node", set()),
     ],
 )
 def test_the_params_file_documents_the_node_defaults(module, file, node, own) -> None:
@@ -345,6 +349,9 @@ def test_the_params_file_documents_the_node_defaults(module, file, node, own) ->
         f"tendon_grasp_ros.nodes.{module}").PARAMS}  # fmt: skip
     listed = yaml_params(file, node)
     assert set(listed) <= set(table), sorted(set(listed) - set(table))
+    if module in ("theory_node", "experiment_node"):  # these files list every parameter
+        assert set(listed) == set(table), sorted(set(table) - set(listed))
+    check_params_file(str(config_file(file)), [node])  # and pass the node's own check
     differ = {k: (v, table[k]) for k, v in listed.items() if k not in own and v != table[k]}
     assert differ == {}, differ
     if module == "tension_controller":  # the table's PI defaults are PiConfig's
@@ -372,3 +379,54 @@ def test_a_refused_sim_rig_setting_is_named_in_one_line(args: list[str], said: s
     assert done.returncode == 2 and "Traceback" not in done.stderr, done.stderr
     line = done.stderr.strip().splitlines()[-1]
     assert line.startswith("sim_rig: cannot start: ") and said in line, line
+
+
+@pytest.mark.parametrize(
+    ("module", "args", "said"),
+    [
+        ("experiment_node", ["-p", "hold_s:=0.0"], "[0.01, 600]"),
+        ("experiment_node", ["-p", "max_steps:=2.5"], "expected an integer"),
+        ("experiment_node", ["-p", "subset:=all"], "'informative', 'first', 'random'"),
+        ("experiment_node", ["-p", "hold:=1.0"], "did you mean 'hold_s'"),
+        ("theory_node", ["-p", "marker_scale_m_per_n:=5.0"], "[1e-06, 1]"),
+    ],
+)
+def test_the_experiment_and_theory_nodes_refuse_a_bad_parameter_in_one_line(
+    module: str, args: list[str], said: str
+) -> None:
+    done = subprocess.run(
+        [sys.executable, "-m", f"tendon_grasp_ros.nodes.{module}", "--ros-args", *args],
+        capture_output=True, text=True, timeout=60,
+    )  # fmt: skip
+    assert done.returncode == 2 and "Traceback" not in done.stderr, done.stderr
+    line = done.stderr.strip().splitlines()[-1]
+    assert line.startswith(f"{module}: cannot start: ") and said in line, line
+
+
+def test_the_experiment_node_declares_its_settings_from_one_table(ctx: Context, tmp_path) -> None:
+    """Every trial setting is a parameter with its description and the range of the rule it
+    sets (the rule classes' own ranges), and the node's defaults are TrialSettings'."""
+    from tendon_grasp_ros.analysis.hold_validation import HoldRules
+    from tendon_grasp_ros.experiment.request import TrialSettings
+    from tendon_grasp_ros.nodes.experiment_node import ExperimentNode
+
+    node = ExperimentNode(
+        context=ctx, parameter_overrides=[Parameter("output_dir", value=str(tmp_path))]
+    )
+    try:
+        defaults = TrialSettings()
+        for f in dataclasses.fields(TrialSettings):
+            if f.name == "extra":
+                continue
+            assert node.get_parameter(f.name).value == (
+                str(tmp_path) if f.name == "output_dir" else getattr(defaults, f.name)
+            )
+            d = node.describe_parameters([f.name])[0]
+            assert d.description == TrialSettings.DESCRIPTIONS[f.name]
+            assert not d.description.startswith("trial setting")
+        r = node.describe_parameters(["min_sample_fraction"])[0].floating_point_range[0]
+        assert (r.from_value, r.to_value) == HoldRules.RANGES["min_sample_fraction"]
+        r = node.describe_parameters(["max_steps"])[0].integer_range[0]
+        assert (r.from_value, r.to_value) == TrialSettings.RANGES["max_steps"]
+    finally:
+        node.destroy_node()

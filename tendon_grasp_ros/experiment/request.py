@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, ClassVar
 
 from tendon_grasp_ros.analysis.hold_validation import HoldRules
 from tendon_grasp_ros.experiment.sequencer import SupervisionRules
@@ -56,6 +56,68 @@ class TrialSettings:
     saturation_abort_s: float = SupervisionRules.saturation_abort_s
     rig_wait_s: float = SupervisionRules.rig_wait_s
     extra: dict[str, Any] = field(default_factory=dict)
+
+    #: What each setting is (the experiment node's parameter descriptions).
+    DESCRIPTIONS: ClassVar[dict[str, str]] = {
+        "study": "study YAML; empty: the package's config/study.yaml",
+        "grasp": "grasp of the study",
+        "design": "design of the study; empty: the study's selected design",
+        "pretension_n": "tension of every tendon between steps (N); at most the rig's ceiling",
+        "ramp_up_s": "ramp from the pretension to a vertex's tensions (s)",
+        "hold_s": "hold at a vertex's tensions (s)",
+        "ramp_down_s": "ramp back to the pretension (s)",
+        "rest_s": "rest at the pretension after each step (s)",
+        "max_steps": "steps of a quick subset; 0: every vertex pair",
+        "subset": "with max_steps: informative | first | random",
+        "shuffle_seed": "seed of a random subset or order; < 0: plan order",
+        "output_dir": "directory of the bags",
+        "bag_name": "bag name; empty: <time>_<grasp>_<design>",
+        "settle_s": "start of each hold not analysed: the tensions settle (s)",
+        "pretension_settle_s": "at the pretension this long before the JR3 is tared (s)",
+        "rig_id": "rig to run on (the rig nodes' rig_id); empty: the one rig on the graph",
+        "tension_tolerance_n": "a hold counts if each tendon's RMS error <= this (N) ...",
+        "tension_tolerance_fraction": "... plus this fraction of its set-point",
+        "min_sample_fraction": "a hold needs this fraction of the tension and JR3 samples",
+        "min_valid_hold_fraction": "a run needs valid holds for this fraction of its steps",
+        "max_hold_retries": "a step with a rejected hold is run again this often",
+        "liveness_periods": "no tension or JR3 sample for this many control periods aborts",
+        "min_controller_rate_fraction": "the controller below this fraction of its rate aborts",
+        "saturation_abort_s": "JR3 saturated this long aborts (s; 0: the first saturated"
+        " sample; shorter: the hold is rejected)",
+        "rig_wait_s": "the rig must come up within this long after the start (s)",
+    }
+    #: (low, high) of each numeric setting, inclusive: the rules' own ranges where a setting
+    #: is one of their rules, else what a trial can physically be (100 N: the load cells').
+    RANGES: ClassVar[dict[str, tuple[float, float]]] = {
+        "pretension_n": (0.0, 100.0),
+        "ramp_up_s": (0.01, 60.0),
+        "hold_s": (0.01, 600.0),
+        "ramp_down_s": (0.01, 60.0),
+        "rest_s": (0.0, 600.0),
+        "max_steps": (0, 100_000),
+        "shuffle_seed": (-1, 2**31 - 1),
+        **{
+            name: HoldRules.RANGES[rule]
+            for name, rule in (
+                ("settle_s", "settle_s"),
+                ("tension_tolerance_n", "tension_tolerance_n"),
+                ("tension_tolerance_fraction", "tension_tolerance_fraction"),
+                ("min_sample_fraction", "min_sample_fraction"),
+                ("min_valid_hold_fraction", "min_valid_fraction"),
+                ("max_hold_retries", "max_retries"),
+            )
+        },
+        **{
+            name: SupervisionRules.RANGES[rule]
+            for name, rule in (
+                ("pretension_settle_s", "settle_s"),
+                ("liveness_periods", "liveness_periods"),
+                ("min_controller_rate_fraction", "min_controller_rate_fraction"),
+                ("saturation_abort_s", "saturation_abort_s"),
+                ("rig_wait_s", "rig_wait_s"),
+            )
+        },
+    }
 
     def hold_rules(self) -> HoldRules:
         return HoldRules(

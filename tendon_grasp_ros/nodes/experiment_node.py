@@ -15,6 +15,7 @@ status 0 only when the result is valid. An abort prints ``ABORT {"reasons": [...
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import time
 
@@ -35,8 +36,9 @@ from visualization_msgs.msg import MarkerArray
 from tendon_grasp_ros.bag.cdr import header_stamp_s, joint_state_values
 from tendon_grasp_ros.experiment.request import TrialSettings
 from tendon_grasp_ros.experiment.sequencer import SUPERVISED
-from tendon_grasp_ros.experiment.session import TrialSession
+from tendon_grasp_ros.experiment.session import SUBSETS, TrialSession
 from tendon_grasp_ros.nodes import ros_common as rc
+from tendon_grasp_ros.nodes.params import Param
 
 RATE_HZ = 100.0
 TAIL_S = 0.3  # recording goes on this long after the last phase
@@ -76,34 +78,6 @@ RIG_SERVICES = (
     "/tension_controller/emergency_stop",
     "/jr3_node/bias",
 )
-DESCRIPTIONS = {
-    "study": "study YAML; empty: the package's config/study.yaml",
-    "grasp": "grasp of the study",
-    "design": "design of the study; empty: the study's selected design",
-    "pretension_n": "tension of every tendon between steps (N)",
-    "ramp_up_s": "ramp from the pretension to a vertex's tensions (s)",
-    "hold_s": "hold at a vertex's tensions (s)",
-    "ramp_down_s": "ramp back to the pretension (s)",
-    "rest_s": "rest at the pretension after each step (s)",
-    "max_steps": "steps of a quick subset; 0: every vertex pair",
-    "subset": "with max_steps: informative | first | random",
-    "shuffle_seed": "seed of a random subset or order; < 0: plan order",
-    "output_dir": "directory of the bags",
-    "bag_name": "bag name; empty: <time>_<grasp>_<design>",
-    "settle_s": "start of each hold not analysed: the tensions settle (s)",
-    "pretension_settle_s": "at the pretension this long before the JR3 is tared (s)",
-    "rig_id": "rig to run on (the rig nodes' rig_id); empty: the one rig on the graph",
-    "tension_tolerance_n": "a hold counts if each tendon's RMS error <= this (N) ...",
-    "tension_tolerance_fraction": "... plus this fraction of its set-point",
-    "min_sample_fraction": "a hold needs this fraction of the tension and JR3 samples",
-    "min_valid_hold_fraction": "a run needs valid holds for this fraction of its steps",
-    "max_hold_retries": "a step with a rejected hold is run again this often",
-    "liveness_periods": "no tension or JR3 sample for this many control periods aborts",
-    "min_controller_rate_fraction": "the controller below this fraction of its rate aborts",
-    "saturation_abort_s": "JR3 saturated this long aborts (s; 0: the first saturated sample;"
-    " shorter: the hold is rejected)",
-    "rig_wait_s": "the rig must come up within this long after the start (s)",
-}
 
 
 def theory_topics(grasp: str) -> dict[str, type]:
@@ -175,34 +149,47 @@ def tick_messages(
     return sp, progress
 
 
+def _settings_params() -> tuple[Param, ...]:
+    defaults = TrialSettings()
+    out = []
+    for f in dataclasses.fields(TrialSettings):
+        if f.name == "extra":
+            continue
+        low, high = TrialSettings.RANGES.get(f.name, (None, None))
+        out.append(
+            Param(f.name, getattr(defaults, f.name), TrialSettings.DESCRIPTIONS[f.name], low, high)
+        )
+    return tuple(out)
+
+
+#: The experiment node's parameters: every :class:`TrialSettings` field (its default,
+#: description and range held there), then the node's own.
+PARAMS = (
+    *_settings_params(),
+    Param("autostart", False, "start by itself (as ~/start)"),
+    Param("exit_when_done", False, "exit after the trial"),
+    Param("progress_stdout", False, "print progress lines on stdout"),
+    Param(
+        "liveness_wall_s",
+        0.5,
+        "no rig sample for this long in wall time (a stopped rig or clock) ends the trial at"
+        " once (s)",
+        0.05,
+        60.0,
+    ),
+)
+#: String parameters with a fixed set of values.
+CHOICES = {"subset": SUBSETS}
+
+
 class ExperimentNode(Node):
     """Walks the trial plan at 100 Hz, supervises the rig, records its topics to one bag."""
 
     def __init__(self, **kwargs) -> None:
         super().__init__("experiment_node", **kwargs)
-        defaults = TrialSettings()
-        params = [
-            rc.Param(k, v, DESCRIPTIONS.get(k, k))
-            for k, v in defaults.__dict__.items()
-            if k != "extra"
-        ]
-        params += [
-            rc.Param("autostart", False, "start by itself (as ~/start)"),
-            rc.Param("exit_when_done", False, "exit after the trial"),
-            rc.Param("progress_stdout", False, "print progress lines on stdout"),
-            rc.Param(
-                "liveness_wall_s",
-                0.5,
-                "no rig sample for this long in wall time (a stopped rig or clock) ends the"
-                " trial at once (s)",
-                0.05,
-                60.0,
-            ),
-        ]
-        p = self.opts = rc.declare(self, params)
-        self.session = TrialSession(
-            TrialSettings(**{k: p[k] for k in defaults.__dict__ if k != "extra"})
-        )
+        p = self.opts = rc.declare(self, PARAMS)
+        names = [f.name for f in dataclasses.fields(TrialSettings) if f.name != "extra"]
+        self.session = TrialSession(TrialSettings(**{k: p[k] for k in names}))
         plan = self.session.plan
         self.seq = self.session.sequencer(
             RATE_HZ, TAIL_S, require_rig=True, logger=rc.std_logger(self)

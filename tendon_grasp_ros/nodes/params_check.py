@@ -3,9 +3,10 @@
 rclpy parses a ``--params-file`` in ``rclpy.init`` and checks its values only when a node
 declares them: a bad file ends in ``RCLError: Couldn't parse params file`` or an
 ``InvalidParameterValueException`` traceback, neither naming the file. Here each file is
-read with the package's strict YAML loader (:mod:`tendon_grasp_ros.common.config_loader`) and every
-parameter of a node this package knows (``tension_controller``, ``jr3_node``,
-``theory_node``) is checked against the node's table of :class:`~.ros_common.Param`: its type
+read with the package's strict YAML loader (:mod:`tendon_grasp_ros.common.config_loader`)
+and every parameter of a node this package knows (``tension_controller``, ``jr3_node``,
+``theory_node``, ``experiment_node``, ``sim_rig``) is checked against the node's table of
+:class:`~.ros_common.Param`: its type
 (a double is written with a dot: ``100.0``), its range, its choices, finite numbers, and a
 name the node declares (unknown names with a did-you-mean). Sections ``<node>:``,
 ``/<node>:``, ``/<ns>/<node>:``, nested namespaces and the wildcards ``/**:`` / ``/*:`` are
@@ -36,16 +37,6 @@ STANDARD_PARAMS = (
 )
 #: Parameter name prefixes rclpy handles itself (QoS overrides of publishers/subscriptions).
 STANDARD_PREFIXES = ("qos_overrides.",)
-
-#: The theory node's parameters (declared in :mod:`tendon_grasp_ros.nodes.theory_node`).
-THEORY_PARAMS = (
-    Param("study", "", "study YAML path; empty: the package's config/study.yaml"),
-    Param("design", "", "design name; empty: the study's default design"),
-    Param("grasp", "", "grasp name; empty: every grasp of the study"),
-    Param("frame_id", "jr3_sensor", "frame of the force-set marker"),
-    Param("marker_scale_m_per_n", 0.005, "marker length per newton (m/N)", 1e-6, 1.0),
-    Param("losses_file", "", "a rig's measured losses (calibrate --out); empty: none"),
-)
 
 
 @dataclass(frozen=True)
@@ -213,8 +204,13 @@ def _tables() -> dict[str, NodeTable]:
             (*sim.SETTINGS, Param("rig_id", "", "identity of this rig"), *sim.FAULT_PARAMS),
             non_empty=("grasp",),
         )
+        theory = importlib.import_module("tendon_grasp_ros.nodes.theory_node")
         _TABLES["theory_node"] = NodeTable(
-            "theory_node", THEORY_PARAMS, non_empty=("frame_id",), check=_theory_check
+            "theory_node", theory.PARAMS, non_empty=("frame_id",), check=_theory_check
+        )
+        exp = importlib.import_module("tendon_grasp_ros.nodes.experiment_node")
+        _TABLES["experiment_node"] = NodeTable(
+            "experiment_node", exp.PARAMS, exp.CHOICES, non_empty=("grasp", "output_dir")
         )
     return _TABLES
 
@@ -338,7 +334,7 @@ def check_params_file(file: str, nodes: Sequence[str] | None = None) -> dict[str
     ``nodes``: the nodes of the process that reads the file (default: every node the
     package knows); a wildcard section (``/**``, as ``ros2 launch`` writes a node's
     parameters) applies to each of them, and is left to the process when none of its nodes
-    has a table here (the experiment node). A section for a node the package does not know
+    has a table here. A section for a node the package does not know
     is left to that node, unless its name is close to a known one (a typo: refused with a
     did-you-mean).
 

@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import json
 
-from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
@@ -30,11 +29,31 @@ from tendon_grasp_ros.design.study import evaluate_design, load_study
 from tendon_grasp_ros.hardware.sim.fingers import finger_tendon_names
 from tendon_grasp_ros.nodes import ros_common as rc
 from tendon_grasp_ros.nodes.msg_convert import array_to_multiarray, triangle_marker
+from tendon_grasp_ros.nodes.params import Param
 
 WRENCH_LABEL = "wrench[fx,fy,fz,tx/L,ty/L,tz/L]"
 VERTEX_LABELS = ["vertex", WRENCH_LABEL]
 FRAME_ID = "jr3_sensor"  # default frame of the marker
 MARKER_SCALE_M_PER_N = 0.005  # default marker length per newton
+RW = {"read_only": False}
+
+
+#: The theory node's parameters, writable: set them, then call ``~/recompute``.
+PARAMS = (
+    Param("study", "", "study YAML path; empty: the package's config/study.yaml", **RW),
+    Param("design", "", "design name; empty: the study's default design", **RW),
+    Param("grasp", "", "grasp name; empty: every grasp of the study", **RW),
+    Param("frame_id", FRAME_ID, "frame of the force-set marker", **RW),
+    Param(
+        "marker_scale_m_per_n",
+        MARKER_SCALE_M_PER_N,
+        "marker length per newton (m/N)",
+        1e-6,
+        1.0,
+        **RW,
+    ),
+    Param("losses_file", "", "a rig's measured losses (calibrate --out); empty: none", **RW),
+)
 
 
 class TheoryNode(Node):
@@ -42,18 +61,7 @@ class TheoryNode(Node):
 
     def __init__(self, **kwargs) -> None:
         super().__init__("theory_node", **kwargs)
-        self.declare_parameter("study", "", descriptor_text("study YAML path; empty: default"))
-        self.declare_parameter("design", "", descriptor_text("design name; empty: the study's"))
-        self.declare_parameter("grasp", "", descriptor_text("grasp name; empty: all grasps"))
-        self.declare_parameter("frame_id", FRAME_ID, descriptor_text("marker frame"))
-        self.declare_parameter(
-            "marker_scale_m_per_n",
-            MARKER_SCALE_M_PER_N,
-            descriptor_text("marker length per newton (m/N)"),
-        )
-        self.declare_parameter(
-            "losses_file", "", descriptor_text("a rig's measured losses; empty: none")
-        )
+        rc.declare(self, PARAMS)
         self._pubs: dict[str, object] = {}
         self.create_service(Trigger, "~/recompute", self._on_recompute)
         ok, message = self.publish_predictions()
@@ -137,10 +145,6 @@ def prediction_messages(g, ev, design, frame_id: str, scale_m_per_n: float, stam
     marker.header.stamp = stamp
     out.append((f"{base}/force_set_marker", MarkerArray(markers=[marker])))
     return out
-
-
-def descriptor_text(text: str) -> ParameterDescriptor:
-    return ParameterDescriptor(description=text)
 
 
 def main(args: list[str] | None = None) -> None:
