@@ -16,15 +16,13 @@ Usage: python bench/bench_campaign.py [--engine lockstep|nodes] [--designs ...]
 
 import argparse
 import json
-import os
 import subprocess
 import sys
 import tempfile
 import time
 from pathlib import Path
 
-os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-os.environ.setdefault("ROS_DOMAIN_ID", "61")
+from tendon_grasp_ros.common.ros_env import use_free_domain
 
 PHASES = (0.5, 1.0, 0.5)
 STREAMS = ("/tendons/setpoint", "/tendons/tension", "/tendons/motor_command", "/jr3/wrench")
@@ -90,4 +88,5 @@ def main() -> None:
 
 
 if __name__ == "__main__":
+    use_free_domain(61)  # before any rclpy: LOCALHOST, a domain no other graph is on
     main()

@@ -22,8 +22,8 @@ import time
 from pathlib import Path
 
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-os.environ.setdefault("ROS_DOMAIN_ID", "63")
 
+from tendon_grasp_ros.common.ros_env import use_free_domain
 from tendon_grasp_ros.experiment.request import TrialRequest
 from tendon_grasp_ros.launch.trial import run_trial
 
@@ -110,4 +110,5 @@ def main() -> None:
 
 
 if __name__ == "__main__":
+    use_free_domain(63)  # before any rclpy: LOCALHOST, a domain no other graph is on
     main()

@@ -55,12 +55,12 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-os.environ.setdefault("ROS_DOMAIN_ID", "62")
 
 import yaml
 
 from tendon_grasp_ros.bag.reader import read_bag
 from tendon_grasp_ros.common.paths import config_file
+from tendon_grasp_ros.common.ros_env import use_free_domain
 
 CONTROL_PERIOD_S = 0.01
 #: Targets.
@@ -573,4 +573,5 @@ def _first_reasons(runs: list[Run]) -> dict[tuple[str, str], str]:
 
 
 if __name__ == "__main__":
+    use_free_domain(62)  # before any rclpy: LOCALHOST, a domain no other graph is on
     sys.exit(main())

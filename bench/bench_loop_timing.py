@@ -18,7 +18,6 @@ from __future__ import annotations
 import os
 
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-os.environ.setdefault("ROS_DOMAIN_ID", str(1 + os.getpid() % 100))
 
 import logging
 import threading
@@ -31,6 +30,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 
+from tendon_grasp_ros.common.ros_env import use_free_domain
 from tendon_grasp_ros.control import PiConfig, PiController
 from tendon_grasp_ros.design.study import load_study
 from tendon_grasp_ros.hardware.sim import SimRig, load_sim_config
@@ -202,4 +202,5 @@ def main() -> None:
 
 
 if __name__ == "__main__":
+    use_free_domain(65)  # before any rclpy: LOCALHOST, a domain no other graph is on
     main()

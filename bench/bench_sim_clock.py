@@ -22,9 +22,9 @@ import tempfile
 from pathlib import Path
 
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-os.environ.setdefault("ROS_DOMAIN_ID", "62")
 
 from tendon_grasp_ros.bag.reader import read_bag
+from tendon_grasp_ros.common.ros_env import use_free_domain
 from tendon_grasp_ros.experiment.request import TrialRequest
 from tendon_grasp_ros.launch.trial import run_trial
 
@@ -97,4 +97,5 @@ def main() -> None:
 
 
 if __name__ == "__main__":
+    use_free_domain(64)  # before any rclpy: LOCALHOST, a domain no other graph is on
     main()

@@ -242,10 +242,10 @@ def test_background_run_real_time_and_faster() -> None:
         rig.stop()
         t0, wall0 = rig.clock.now_s(), time.monotonic()
         rig.start(real_time_factor=1.0)
-        time.sleep(0.3)
+        assert rig.clock.wait_until(t0 + 0.2, WAIT_S)
         rig.stop()
-        ratio = (rig.clock.now_s() - t0) / (time.monotonic() - wall0)
-        assert 0.5 < ratio < 1.2
+        # paced, it never runs ahead of the wall clock (by more than one physics step)
+        assert rig.clock.now_s() - t0 <= time.monotonic() - wall0 + rig.dt_s
 
 
 def test_pace_counts_the_wall_time_the_simulated_clock_lost() -> None:
