@@ -21,6 +21,7 @@ from rclpy.parameter import Parameter  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 from std_srvs.srv import SetBool, Trigger  # noqa: E402
 from trial_config import calibrated_cells  # noqa: E402
+from waits import require  # noqa: E402
 
 from tendon_grasp_ros.hardware import config_file, load_rig_config  # noqa: E402
 from tendon_grasp_ros.hardware.sim import SimRig, load_sim_config  # noqa: E402
@@ -62,13 +63,6 @@ def bench(tmp_path) -> Iterator[Bench]:
         rig.close()
 
 
-def wait_until(condition, what: str, timeout_s: float = 5.0) -> None:
-    deadline = time.monotonic() + timeout_s
-    while not condition():
-        assert time.monotonic() < deadline, f"timed out after {timeout_s} s waiting for {what}"
-        time.sleep(0.01)
-
-
 def enable(node, on: bool = True) -> SetBool.Response:
     return node.on_enable(SetBool.Request(data=on), SetBool.Response())
 
@@ -102,12 +96,12 @@ def test_the_controller_walks_every_transition(bench: Bench) -> None:
         assert enable(node).success and node.loop.enabled
         msg = JointState(name=list(node.names), effort=[5.0] * len(node.names))
         node.on_setpoint(msg)
-        wait_until(lambda: np.all(fw.drive_currents_a() > 0.1), "the motors driven")
+        require(lambda: np.all(fw.drive_currents_a() > 0.1), "the motors driven")
         # deactivate: every motor at zero and disabled, and no command after it
         assert node.trigger_deactivate() == OK
         assert node.lifecycle == "inactive" and not node.runner.running
         assert not node.loop.enabled
-        wait_until(lambda: np.all(fw.drive_currents_a() == 0.0), "the motors at zero")
+        require(lambda: np.all(fw.drive_currents_a() == 0.0), "the motors at zero")
         ticks = node.runner.timing.snapshot().iterations
         node.on_setpoint(msg)  # ignored while inactive
         time.sleep(0.05)
@@ -128,11 +122,11 @@ def test_the_controller_walks_every_transition(bench: Bench) -> None:
         node.array.wait_for_telemetry(2.0)  # a new bus: enable needs fresh telemetry first
         assert enable(node).success
         node.on_setpoint(msg)
-        wait_until(lambda: np.all(fw.drive_currents_a() > 0.1), "the motors driven again")
+        require(lambda: np.all(fw.drive_currents_a() > 0.1), "the motors driven again")
         # shutdown from active: zero first
         assert node.trigger_shutdown() == OK
         assert node.lifecycle == "finalized" and node.array is None
-        wait_until(lambda: np.all(fw.drive_currents_a() == 0.0), "the motors at zero")
+        require(lambda: np.all(fw.drive_currents_a() == 0.0), "the motors at zero")
     finally:
         node.destroy_node()
 
@@ -179,7 +173,7 @@ def test_the_jr3_node_walks_every_transition(bench: Bench) -> None:
         assert node.trigger_configure() == OK and node.jr3 is not None
         assert not node.runner.running and node.samples == 0
         assert node.trigger_activate() == OK
-        wait_until(lambda: node.samples > 20, "JR3 samples")
+        require(lambda: node.samples > 20, "JR3 samples")
         assert node.on_bias(Trigger.Request(), Trigger.Response()).success
         assert node.trigger_deactivate() == OK
         seen = node.samples
@@ -190,7 +184,7 @@ def test_the_jr3_node_walks_every_transition(bench: Bench) -> None:
         with pytest.raises(Exception, match="closed"):
             jr3.read()
         assert node.trigger_configure() == OK and node.trigger_activate() == OK
-        wait_until(lambda: node.samples > seen, "JR3 samples again")
+        require(lambda: node.samples > seen, "JR3 samples again")
         assert node.trigger_shutdown() == OK and node.lifecycle == "finalized"
     finally:
         node.destroy_node()
@@ -202,11 +196,9 @@ def test_a_destroyed_managed_node_leaves_the_graph_at_once(bench: Bench) -> None
     probe = rclpy.create_node("lifecycle_probe", context=bench.ctx)
     try:
         node = TensionControllerNode(context=bench.ctx, parameter_overrides=MANAGED)
-        wait_until(lambda: "tension_controller" in probe.get_node_names(), "the node", 10.0)
+        require(lambda: "tension_controller" in probe.get_node_names(), "the node", 10.0)
         node.destroy_node()
-        wait_until(
-            lambda: "tension_controller" not in probe.get_node_names(), "the node gone", 10.0
-        )
+        require(lambda: "tension_controller" not in probe.get_node_names(), "the node gone", 10.0)
     finally:
         probe.destroy_node()
 

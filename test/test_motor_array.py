@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import logging
-import time
 import uuid
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
@@ -13,6 +12,7 @@ import can
 import numpy as np
 import pytest
 from trial_config import calibrated_cells
+from waits import wait_for
 
 from tendon_grasp_ros.hardware import (
     DriverError,
@@ -33,15 +33,6 @@ WAIT_S = 2.0  # wall-time bound of every wait
 CURRENT_LSB_A = 0.001  # DBC resolution of currents
 TENSION_LSB_N = 0.002  # DBC resolution of tensions
 FAULTY = "f1_t3"  # not the last channel, so later channels prove its frame was handled
-
-
-def wait_until(predicate: Callable[[], bool], timeout_s: float = WAIT_S) -> bool:
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        if predicate():
-            return True
-        time.sleep(0.001)
-    return predicate()
 
 
 class Bench:
@@ -93,7 +84,9 @@ def bench() -> Iterator[Bench]:
 def enabled_at(b: Bench, current_a: float) -> None:
     b.array.enable()
     b.array.set_currents(np.full(12, current_a))
-    assert wait_until(lambda: np.allclose(b.rig.firmware.setpoint_a, current_a))
+    assert wait_for(
+        lambda: np.allclose(b.rig.firmware.setpoint_a, current_a), WAIT_S, poll_s=0.001
+    )
 
 
 def test_commands_arrive_and_telemetry_returns(bench: Bench) -> None:
@@ -101,7 +94,11 @@ def test_commands_arrive_and_telemetry_returns(bench: Bench) -> None:
     currents = np.linspace(0.1, 1.2, 12)
     b.array.enable()
     b.array.set_currents(currents)
-    assert wait_until(lambda: np.allclose(b.rig.firmware.setpoint_a, currents, atol=CURRENT_LSB_A))
+    assert wait_for(
+        lambda: np.allclose(b.rig.firmware.setpoint_a, currents, atol=CURRENT_LSB_A),
+        WAIT_S,
+        poll_s=0.001,
+    )
     assert b.rig.firmware.channel_enable.all()
     b.advance(0.3)
     motor = b.rig.config.motor
@@ -123,7 +120,9 @@ def test_commands_by_name_and_bad_input(bench: Bench) -> None:
         b.array.set_currents(np.zeros(12))
     b.array.enable()
     b.array.set_currents({"f2_t2": 0.7})
-    assert wait_until(lambda: b.rig.firmware.setpoint_a[7] == pytest.approx(0.7))
+    assert wait_for(
+        lambda: b.rig.firmware.setpoint_a[7] == pytest.approx(0.7), WAIT_S, poll_s=0.001
+    )
     assert np.count_nonzero(b.rig.firmware.setpoint_a) == 1
     with pytest.raises(ValueError, match="beyond the limit"):
         b.array.set_currents(np.full(12, 50.0))
@@ -153,7 +152,7 @@ def test_out_of_order_frame_is_counted_and_ignored(bench: Bench) -> None:
     last = b.array.samples()["f1_t1"]
     with can.Bus(interface="virtual", channel=b.rig.bus_channel) as intruder:
         intruder.send(b.rig.protocol.encode_telemetry(0, 9.0, 0.0, {}, last.counter - 2))
-        assert wait_until(lambda: b.array.stats()["f1_t1"].out_of_order == 1)
+        assert wait_for(lambda: b.array.stats()["f1_t1"].out_of_order == 1, WAIT_S, poll_s=0.001)
     latest = b.array.samples()["f1_t1"]
     assert latest.tension_n != 9.0 and latest.counter != (last.counter - 2) % 256
 
@@ -183,7 +182,7 @@ def test_close_commands_zero_and_is_idempotent(bench: Bench) -> None:
     b = bench
     enabled_at(b, 0.8)
     b.array.close()
-    assert wait_until(b.motors_at_zero)
+    assert wait_for(b.motors_at_zero, WAIT_S, poll_s=0.001)
     assert not b.rig.firmware.bus_enabled
     b.array.close()
     with pytest.raises(DriverError, match="closed"):
@@ -263,7 +262,7 @@ def _trips_to_zero(b: Bench, inject: Callable[[Bench], None], reason: str) -> No
             break
         b.advance(CHUNK_S, skip=skip)
         if inject is _bus_off:  # let the bus threads carry the host's frame and the error
-            wait_until(lambda: b.array.error_frames > 0, 0.05)
+            wait_for(lambda: b.array.error_frames > 0, 0.05, poll_s=0.001)
     assert b.array.fault is not None and reason in b.array.fault, b.array.fault
     if inject is _bus_off:
         # The drivers no longer hear the host: gone bus-off, they stop their motors.
@@ -272,7 +271,7 @@ def _trips_to_zero(b: Bench, inject: Callable[[Bench], None], reason: str) -> No
         assert np.all(b.rig.firmware.drive_currents_a() == 0)
         assert b.array.error_frames >= 1  # counted for the controller's diagnostics
     else:
-        assert wait_until(b.motors_at_zero)
+        assert wait_for(b.motors_at_zero, WAIT_S, poll_s=0.001)
     with pytest.raises(DriverFaultError, match="tripped"):
         b.array.set_currents(np.full(12, 0.5))
     with pytest.raises(DriverFaultError):
@@ -283,7 +282,7 @@ def test_reset_fault_then_enable_drives_again(bench: Bench) -> None:
     b = bench
     enabled_at(b, 0.5)
     b.array.trip("operator test")
-    assert wait_until(b.motors_at_zero)
+    assert wait_for(b.motors_at_zero, WAIT_S, poll_s=0.001)
     b.array.reset_fault()
     enabled_at(b, 0.4)
     assert b.rig.firmware.driven().all()
@@ -300,15 +299,15 @@ def test_jr3_saturation_is_flagged_and_trip_zeroes_motors(bench: Bench) -> None:
     w = jr3.read()
     assert w.saturated and w.near_saturation
     b.array.trip("JR3 saturated")
-    assert wait_until(b.motors_at_zero)
+    assert wait_for(b.motors_at_zero, WAIT_S, poll_s=0.001)
 
 
 def test_emergency_stop_latches_drivers_off(bench: Bench) -> None:
     b = bench
     enabled_at(b, 0.5)
     b.array.emergency_stop()
-    assert wait_until(lambda: b.rig.firmware.estop)
-    assert wait_until(b.motors_at_zero)
+    assert wait_for(lambda: b.rig.firmware.estop, WAIT_S, poll_s=0.001)
+    assert wait_for(b.motors_at_zero, WAIT_S, poll_s=0.001)
     assert "emergency stop" in b.array.fault
 
 
@@ -339,9 +338,9 @@ def test_watchdog_thread_trips_on_stale_telemetry() -> None:
         array.enable()
         array.set_currents(np.full(12, 0.3))
         rig.faults.silence("f2_t1")
-        assert wait_until(lambda: array.fault is not None)
+        assert wait_for(lambda: array.fault is not None, WAIT_S, poll_s=0.001)
         assert "f2_t1" in array.fault and "stale" in array.fault
-        assert wait_until(lambda: not rig.firmware.channel_enable.any())
+        assert wait_for(lambda: not rig.firmware.channel_enable.any(), WAIT_S, poll_s=0.001)
         rig.stop()
 
 

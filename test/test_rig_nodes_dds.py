@@ -29,6 +29,7 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import SetBool, Trigger
+from waits import wait_for
 
 READY_TIMEOUT_S = 30.0  # process start + first telemetry, on a loaded 2-core VM
 DISCOVERY_TIMEOUT_S = 20.0
@@ -39,15 +40,6 @@ JR3_RATE_HZ = 500.0  # configured on the command line below
 TRACK_TOL = 0.05  # tension within 5 % of the set-point after tracking
 STOP_TIMEOUT_S = 10.0
 NAMES = [f"f{f}_t{t}" for f in (1, 2) for t in range(1, 7)]
-
-
-def wait_for(predicate: Callable[[], bool], timeout_s: float, poll_s: float = 0.02) -> bool:
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        if predicate():
-            return True
-        time.sleep(poll_s)
-    return predicate()
 
 
 class Watcher:

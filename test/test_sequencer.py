@@ -9,7 +9,12 @@ import pytest
 from tendon_grasp_ros.analysis.hold_validation import HoldRules
 from tendon_grasp_ros.experiment.plan import PlanStep, TrialPlan
 from tendon_grasp_ros.experiment.runner import TrialRunner
-from tendon_grasp_ros.experiment.sequencer import LAG_GRACE_S, SupervisionRules, TrialSequencer
+from tendon_grasp_ros.experiment.sequencer import (
+    GRAPH_TAIL_S,
+    LAG_GRACE_S,
+    SupervisionRules,
+    TrialSequencer,
+)
 
 DT = 0.01
 NAMES = ["a", "b"]
@@ -277,6 +282,24 @@ def test_a_second_rig_refuses_the_start_and_aborts_a_running_trial():
     seq, rig = make()
     rig.run(events=[(2.0, second)])
     assert seq.stage == "aborted" and "rig ids a, b" in seq.reasons[0]
+
+
+def test_a_clock_that_goes_back_aborts_and_waits_to_name_the_second_rig():
+    """A second rig's /clock makes the time go back: the trial aborts at once, then stays
+    GRAPH_TAIL_S in its tail so that the graph check can name the other rig."""
+
+    def second_clock(r, t):
+        r.seq.tick(t - 0.8)
+
+    def named(r, t):
+        r.graph = ["more than one rig on the graph: rig ids other, scripted"]
+
+    seq, rig = make()
+    end = rig.run(events=[(1.5, second_clock), (2.5, named)])
+    assert seq.stage == "aborted"
+    assert seq.reasons[0] == "the clock went back by 0.790 s (more than one /clock?)"
+    assert any("rig ids other, scripted" in r for r in seq.reasons[1:]), seq.reasons
+    assert end >= 1.5 + GRAPH_TAIL_S - 1.0  # (the tail counts from the time that went back)
 
 
 def test_a_rig_that_never_comes_up_is_reported():

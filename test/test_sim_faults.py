@@ -33,6 +33,7 @@ from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from std_srvs.srv import SetBool, Trigger
+from waits import wait_for
 
 READY_TIMEOUT_S = 30.0  # process start + first telemetry, on a loaded 2-core VM
 CALL_TIMEOUT_S = 20.0
@@ -41,15 +42,6 @@ STOP_TIMEOUT_S = 10.0
 NAMES = [f"f{f}_t{t}" for f in (1, 2) for t in range(1, 7)]
 VICTIM = "f1_t3"
 MOTOR_ARRAY = "tension_controller: motor array"
-
-
-def wait_for(predicate: Callable[[], object], timeout_s: float, poll_s: float = 0.02) -> bool:
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        if predicate():
-            return True
-        time.sleep(poll_s)
-    return bool(predicate())
 
 
 def cli_value(text: str) -> ParameterValue:

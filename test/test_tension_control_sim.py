@@ -5,14 +5,14 @@ from __future__ import annotations
 
 import logging
 import re
-import time
 import uuid
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Iterator, Sequence
 from dataclasses import replace
 
 import numpy as np
 import pytest
 from trial_config import calibrated_cells
+from waits import wait_for
 
 from tendon_grasp_ros.control import PiConfig, PiController, TensionLoop, TensionSample
 from tendon_grasp_ros.design.study import load_study
@@ -35,15 +35,6 @@ SS_TOL = 0.02  # steady-state error: 2 %
 SETTLE_S = 0.5  # settling time (2 % band)
 PRETENSION_N = 1.0
 ZERO_A = 0.0
-
-
-def wait_until(predicate: Callable[[], bool], timeout_s: float = WAIT_S) -> bool:
-    deadline = time.monotonic() + timeout_s
-    while not predicate():
-        if time.monotonic() > deadline:
-            return False
-        time.sleep(0.0001)
-    return True
 
 
 class SimBench:
@@ -95,7 +86,11 @@ class SimBench:
             out.append(self.loop.tick(now, now - self.last_tick_s))
             self.last_tick_s = now
             if out[-1].enabled and not quiet:  # the drivers act on it before the next step
-                wait_until(lambda sent=sent: np.all(self.rig.firmware.commands_received > sent))
+                wait_for(
+                    lambda sent=sent: np.all(self.rig.firmware.commands_received > sent),
+                    WAIT_S,
+                    poll_s=0.0001,
+                )
         return out
 
     def start(self) -> None:

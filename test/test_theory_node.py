@@ -2,7 +2,6 @@
 
 import json
 import threading
-import time
 
 import numpy as np
 import pytest
@@ -15,6 +14,7 @@ from rclpy.parameter import Parameter  # noqa: E402
 from std_msgs.msg import Float64MultiArray, String  # noqa: E402
 from std_srvs.srv import Trigger  # noqa: E402
 from visualization_msgs.msg import Marker, MarkerArray  # noqa: E402
+from waits import require  # noqa: E402
 
 from tendon_grasp_ros.nodes.msg_convert import multiarray_to_array  # noqa: E402
 from tendon_grasp_ros.nodes.ros_common import LATCHED_QOS  # noqa: E402
@@ -52,13 +52,6 @@ def latest(probe, msg_type, topics):
     return got
 
 
-def wait_for(condition, what):
-    deadline = time.monotonic() + TIMEOUT_S
-    while not condition():
-        assert time.monotonic() < deadline, f"timed out after {TIMEOUT_S} s waiting for {what}"
-        time.sleep(0.02)
-
-
 def test_latched_predictions_equal_evaluate_design(graph):
     _, probe = graph
     ev = evaluate_design(load_study())["grasp_1"]
@@ -71,7 +64,7 @@ def test_latched_predictions_equal_evaluate_design(graph):
     got = latest(probe, Float64MultiArray, arrays)
     text = latest(probe, String, [f"{base}/summary"])
     markers = latest(probe, MarkerArray, [f"{base}/force_set_marker"])
-    wait_for(lambda: len(got) == len(arrays) and text and markers, "the latched predictions")
+    require(lambda: len(got) == len(arrays) and text and markers, "the latched predictions")
     V = got[f"{base}/grasp_wrench_vertices"]
     assert V.layout.dim[0].label == "vertex"
     assert V.layout.dim[1].label.startswith("wrench[fx,fy,fz,tx/L")
@@ -101,14 +94,14 @@ def test_recompute_after_a_parameter_change(graph):
 
     def call():
         future = client.call_async(Trigger.Request())
-        wait_for(future.done, "the recompute response")
+        require(future.done, "the recompute response")
         return future.result()
 
     theory.set_parameters([Parameter("grasp", value="grasp_2")])
     got = latest(probe, Float64MultiArray, ["/theory/grasp_2/quality"])
     response = call()
     assert response.success and "grasp_2" in response.message
-    wait_for(lambda: got, "grasp_2's quality")
+    require(lambda: got, "grasp_2's quality")
     assert multiarray_to_array(got["/theory/grasp_2/quality"])[0] == pytest.approx(ev2.quality)
     theory.set_parameters([Parameter("design", value="no_such_design")])
     response = call()
@@ -129,9 +122,9 @@ def test_a_losses_file_changes_the_latched_prediction(graph, tmp_path):
     theory.set_parameters([Parameter("losses_file", value=str(losses))])
     got = latest(probe, Float64MultiArray, ["/theory/grasp_1/quality"])
     future = client.call_async(Trigger.Request())
-    wait_for(future.done, "the recompute response")
+    require(future.done, "the recompute response")
     assert future.result().success and "measured losses" in future.result().message
-    wait_for(
+    require(
         lambda: (
             "/theory/grasp_1/quality" in got
             and multiarray_to_array(got["/theory/grasp_1/quality"])[0] < 0.9 * lossless
@@ -142,5 +135,5 @@ def test_a_losses_file_changes_the_latched_prediction(graph, tmp_path):
     assert q == pytest.approx(0.8 * lossless, rel=1e-9)
     theory.set_parameters([Parameter("losses_file", value=str(tmp_path / "none.yaml"))])
     future = client.call_async(Trigger.Request())
-    wait_for(future.done, "the recompute response")
+    require(future.done, "the recompute response")
     assert not future.result().success and "none.yaml" in future.result().message

@@ -63,6 +63,8 @@ FATAL_GRAPH_PROBLEMS = ("more than one", "rig id")
 #: The tail of a trial aborted for its graph (s): time for discovery to identify the other
 #: rig's nodes and for its state (its rig id) to arrive, so the reasons name it.
 GRAPH_TAIL_S = 3.0
+#: First reasons of an abort that a second rig causes, which get that tail.
+GRAPH_ABORTS = ("rig graph:", "start refused", "the clock went back")
 #: A tick this long (s) after the one before is late: its process was held up.
 LATE_TICK_S = 0.05
 #: A simulated rig's clock behind its limit for longer than this (s) spoils the trial.
@@ -384,9 +386,10 @@ class TrialSequencer:
         terminal = self.runner.state in ("done", "aborted", "ready")
         if self.stage == "tail" and self._terminal_at is None and terminal:
             self._terminal_at = now_s
-        # aborted for the graph: stay a little longer, so discovery can name the other rig
+        # aborted for the graph (or for a clock that went back, a second rig's /clock): stay
+        # a little longer, so discovery can name the other rig
         tail_s = self.rules.tail_s
-        if self.reasons and self.reasons[0].startswith(("rig graph:", "start refused")):
+        if self.reasons and self.reasons[0].startswith(GRAPH_ABORTS):
             tail_s = max(tail_s, GRAPH_TAIL_S)
         if self.stage == "tail" and (
             self._finish_now
