@@ -381,18 +381,19 @@ def refuse_start(name: str, err: BaseException) -> int:
     return 2
 
 
-#: Environment variable choosing the nodes' executor: ``single`` (default) or ``events``.
+#: Environment variable choosing the nodes' executor: ``events`` (default) or ``single``.
 EXECUTOR_ENV = "TENDON_GRASP_EXECUTOR"
 
 
 def make_executor():
-    """The nodes' executor: single-threaded (loops that must keep time run on threads of
-    their own). ``TENDON_GRASP_EXECUTOR=events`` picks rclpy's experimental
-    EventsExecutor instead (``bench/bench_experiment_cpu.py`` compares the two); any other
-    value is refused."""
+    """The nodes' executor: rclpy's EventsExecutor (``rclpy.experimental`` in Jazzy), which
+    dispatches a message for about a third of the CPU of the SingleThreadedExecutor
+    (``bench/bench_experiment_cpu.py`` compares the two in one run); the loops that must
+    keep time run on threads of their own. ``TENDON_GRASP_EXECUTOR=single`` picks the
+    SingleThreadedExecutor; any other value is refused."""
     import os
 
-    choice = os.environ.get(EXECUTOR_ENV, "single")
+    choice = os.environ.get(EXECUTOR_ENV, "events")
     if choice == "events":
         from rclpy.experimental import EventsExecutor
 
