@@ -4,8 +4,8 @@ Runs the same short nodes-engine trial (the rig, theory and experiment nodes as 
 real time) once per executor and repeat, alternating, with ``TENDON_GRASP_EXECUTOR`` set to
 ``single`` (rclpy's SingleThreadedExecutor) or ``events``
 (``rclpy.experimental.EventsExecutor``, the nodes' default), and samples the experiment
-node process's CPU time (``/proc/<pid>/stat``) while its plan runs. Prints the share of one core per run and the
-median per executor, with whether each trial's result was valid (a faster executor that
+node process's CPU time (``/proc/<pid>/stat``) while its plan runs. Prints the share of one
+core per run and the median per executor, with whether each trial's result was valid (a faster executor that
 loses the trial's validity is no gain).
 
 Usage: python bench/bench_experiment_cpu.py [--repeats K] [--steps N]
