@@ -5,8 +5,8 @@ real time) once per executor and repeat, alternating, with ``TENDON_GRASP_EXECUT
 ``single`` (rclpy's SingleThreadedExecutor) or ``events``
 (``rclpy.experimental.EventsExecutor``, the nodes' default), and samples the experiment
 node process's CPU time (``/proc/<pid>/stat``) while its plan runs. Prints the share of one
-core per run and the median per executor, with whether each trial's result was valid (a faster executor that
-loses the trial's validity is no gain).
+core per run and the median per executor, with whether each trial's result was valid (a
+faster executor that loses the trial's validity is no gain).
 
 Usage: python bench/bench_experiment_cpu.py [--repeats K] [--steps N]
 """
