@@ -19,6 +19,7 @@ topic act in every state.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import threading
 from dataclasses import replace
@@ -26,6 +27,7 @@ from dataclasses import replace
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.msg import SetParametersResult
+from rclpy.duration import Duration
 from rclpy.lifecycle import LifecycleState, TransitionCallbackReturn
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Empty, Float64MultiArray, String
@@ -46,6 +48,8 @@ from tendon_grasp_ros.nodes.ros_common import Param
 
 #: How often the controller looks for other set-point publishers on the graph (s).
 SETPOINT_GRAPH_PERIOD_S = 0.5
+#: At shutdown, how long (s) the zero command waits to reach its subscribers.
+ZERO_ACK_WAIT_S = 0.2
 STATE_FIELDS = ("setpoint_n", "error_n", "integral_a", "output_a", "saturated")
 LIVE = dict(read_only=False)
 #: The controller's defaults are PiConfig's, held once (config/tension_controller.yaml
@@ -228,6 +232,13 @@ class TensionControllerNode(ManagedDeviceNode):
         self.pub_cmd.publish(rc.joint_state(self.names, np.zeros(len(self.names)), t))
 
     def _release(self) -> None:
+        """Motors to zero first (the zero command published and, for a short while, waited
+        on until its subscribers have it), then the loop stopped and the bus closed."""
+        if self.loop is not None and self.loop.enabled:
+            self._zero()
+            # (a context already gone: the zero went out or not; the drivers stop anyway)
+            with contextlib.suppress(Exception):
+                self.pub_cmd.wait_for_all_acked(Duration(seconds=ZERO_ACK_WAIT_S))
         if self.runner is not None:
             self.runner.stop()
         if self.array is not None:
