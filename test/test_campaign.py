@@ -82,3 +82,44 @@ def test_campaign_stops_cleanly_on_sigterm(tmp_path):
         assert not bag.truncated and bag.count("/tendons/setpoint") > 0  # closed by its worker
         assert not (b / "result.json").exists()
     assert sorted(p.name for p in out.iterdir()) == sorted(b.name for b in bags)
+
+
+def test_a_campaign_with_faulted_tests_leaves_them_out_and_a_rerun_retries_them(tmp_path):
+    """A JR3 whose full scale every test exceeds: each trial aborts at its first saturated
+    sample. The campaign says INVALID for each, fits no regression over them, exits 1, and
+    keeps their bags; a rerun with a sound rig sets them aside (kept) and runs them again."""
+    import yaml
+
+    out = tmp_path / "campaign"
+    good = uniform_loss_config(tmp_path)
+    data = yaml.safe_load(Path(good).read_text())
+    data["jr3"].update(force_full_scale_n=[1.0, 1.0, 1.0], force_bias_n=[0.0, 0.0, 0.0])
+    bad = tmp_path / "saturating.yaml"
+    bad.write_text(yaml.safe_dump(data))
+
+    def campaign(sim: str) -> subprocess.CompletedProcess:
+        cmd = [
+            sys.executable, "-m", "tendon_grasp_ros.cli", "campaign", "--out", str(out),
+            "--designs", "naive_2n", "--steps", str(STEPS), "--jobs", "2", "--json",
+            "--phases", *map(str, PHASES), "--sim-config", sim, "--no-progress",
+        ]  # fmt: skip
+        return subprocess.run(cmd, env=ros_environment(), capture_output=True, text=True,
+                              timeout=300)  # fmt: skip
+
+    first = campaign(str(bad))
+    assert first.returncode == 1, first.stderr[-2000:]
+    assert first.stderr.count("INVALID: ") == 2, first.stderr[-2000:]
+    assert "the JR3 saturated" in first.stderr
+    summary = json.loads((out / "campaign_summary.json").read_text())["summary"]
+    assert len(summary["runs_invalid"]) == 2 and summary["runs_analysed"] == 0
+    assert "quality_slope" not in summary  # nothing fitted over faulted runs
+    again = campaign(good)
+    assert again.returncode == 0, again.stderr[-2000:]
+    assert again.stderr.count("the recorded run is invalid (kept as") == 2, again.stderr
+    summary = json.loads((out / "campaign_summary.json").read_text())["summary"]
+    assert summary["runs_invalid"] == [] and summary["runs_analysed"] == 2
+    assert summary["quality_slope"] == pytest.approx(UNIFORM_EFFICIENCY, abs=0.03)
+    for name in ("naive_2n__grasp_1", "naive_2n__grasp_2"):
+        kept = out / f"{name}.invalid-1"
+        assert json.loads((kept / "result.json").read_text())["valid"] is False
+        assert read_bag(kept).count("/tendons/setpoint") > 0  # the faulted bag, readable

@@ -207,6 +207,11 @@ class BagRecorder:
         while not self._stop.wait(self._period_s):
             self.flush()
 
+    @property
+    def closed(self) -> bool:
+        """True once :meth:`close` has run (nothing more is written)."""
+        return self._closed
+
     def _check_open(self) -> None:
         if self._closed:
             raise RuntimeError(f"bag {self.bag_dir} is closed; open a new BagRecorder")

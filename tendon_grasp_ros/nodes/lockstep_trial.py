@@ -206,6 +206,8 @@ class LockstepTrial:
         seq = getattr(self, "seq", None)
         if seq is None:  # the nodes' first state, as they are configured: before the trial
             return  # (the experiment node gets only the latest latched one, sent again later)
+        if self.session.recorder.closed:  # the trial has ended: the experiment node records
+            return  # nothing more (the rig's last messages, its zero at shutdown, go unheard)
         stamp_ns = self.stamp_ns()
         self.session.recorder.write(topic, serialize(msg), stamp_ns)
         # what the experiment node would learn from the same message
