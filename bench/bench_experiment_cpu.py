@@ -2,8 +2,8 @@
 
 Runs the same short nodes-engine trial (the rig, theory and experiment nodes as processes,
 real time) once per executor and repeat, alternating, with ``TENDON_GRASP_EXECUTOR`` set to
-``single`` (rclpy's SingleThreadedExecutor) or ``events``
-(``rclpy.experimental.EventsExecutor``, the nodes' default), and samples the experiment
+``single`` (rclpy's SingleThreadedExecutor, the nodes' default) or ``events``
+(``rclpy.experimental.EventsExecutor``), and samples the experiment
 node process's CPU time (``/proc/<pid>/stat``) while its plan runs. Prints the share of one
 core per run and the median per executor, with whether each trial's result was valid (a
 faster executor that loses the trial's validity is no gain).

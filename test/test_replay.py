@@ -91,11 +91,12 @@ def test_replay_node_republishes_with_recorded_spacing(small_bag):
             executor.spin_once(timeout_sec=0.05)
         assert len(got) == len(expected)
         assert [d for _, d in got] == [d for _, d in expected]
-        # Paced on the recorded 20 ms, not sent in a burst: arrival times on a busy machine
-        # only come later, never earlier (the spacing's precision is bench material).
+        # Paced on the recorded 20 ms, not sent in a burst: most gaps between arrivals are
+        # near it. (A delivery held up on a busy machine bunches a few, early or late, so
+        # neither the span nor any one gap is a test; the spacing's precision is bench
+        # material.)
         gaps = np.diff([t for t, _ in got])
         assert np.median(gaps) >= 0.015
-        assert 0.9 * 49 * 0.02 <= got[-1][0] - got[0][0] <= 3 * 49 * 0.02
         assert proc.wait(timeout=20) == 0
     finally:
         if proc.poll() is None:

@@ -381,19 +381,20 @@ def refuse_start(name: str, err: BaseException) -> int:
     return 2
 
 
-#: Environment variable choosing the nodes' executor: ``events`` (default) or ``single``.
+#: Environment variable choosing the nodes' executor: ``single`` (default) or ``events``.
 EXECUTOR_ENV = "TENDON_GRASP_EXECUTOR"
 
 
 def make_executor():
-    """The nodes' executor: rclpy's EventsExecutor (``rclpy.experimental`` in Jazzy), which
-    dispatches a message for about a third of the CPU of the SingleThreadedExecutor
-    (``bench/bench_experiment_cpu.py`` compares the two in one run); the loops that must
-    keep time run on threads of their own. ``TENDON_GRASP_EXECUTOR=single`` picks the
-    SingleThreadedExecutor; any other value is refused."""
+    """The nodes' executor: single-threaded (loops that must keep time run on threads of
+    their own). ``TENDON_GRASP_EXECUTOR=events`` picks rclpy's experimental EventsExecutor,
+    which dispatches a message for about a third of the CPU (``bench/bench_experiment_cpu.py``
+    compares the two in one run) but is not the default: once in a full suite a process
+    using it aborted at exit ("Destroying callback manager with callbacks remaining"), and a
+    rig node must not crash on its way to zeroing the motors. Any other value is refused."""
     import os
 
-    choice = os.environ.get(EXECUTOR_ENV, "events")
+    choice = os.environ.get(EXECUTOR_ENV, "single")
     if choice == "events":
         from rclpy.experimental import EventsExecutor
 
