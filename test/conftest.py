@@ -26,7 +26,7 @@ Watching the domain
     * its name is none of ours, in the root namespace: the package's nodes
       (``PACKAGE_NODES`` and the names the nodes in ``tendon_grasp_ros/nodes`` give
       themselves) and the node names the test files create (``Node("...")``,
-      ``create_node("...")``, read from them);
+      ``create_node("...")`` or ``probe_node("...")``, read from them);
     * at the end of the module two nodes have one name: a module stops what it started;
     * it was there at the end of a module more than ``LINGER_S`` ago and has been ever
       since: a process of ours is stopped at the end of its module, and one that was killed
@@ -98,7 +98,9 @@ def known_node_names() -> set[str]:
     for path in (HERE.parent / "tendon_grasp_ros" / "nodes").glob("*.py"):
         names.update(re.findall(r"super\(\)\.__init__\(\s*[\"'](\w+)[\"']", path.read_text()))
     for path in HERE.glob("*.py"):
-        names.update(re.findall(r"(?:\bNode|create_node)\(\s*[\"'](\w+)[\"']", path.read_text()))
+        names.update(
+            re.findall(r"(?:\bNode|create_node|probe_node)\(\s*[\"'](\w+)[\"']", path.read_text())
+        )
     return names
 
 

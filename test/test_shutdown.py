@@ -7,12 +7,12 @@ import os
 import signal
 import subprocess
 import sys
-import threading
 import time
 from pathlib import Path
 
 import numpy as np
 import pytest
+from ros_probe import probe_node
 from waits import require
 
 from tendon_grasp_ros.bag.reader import read_bag
@@ -77,22 +77,8 @@ def assert_clean_exit(p: Proc, status: int, took_s: float, expected: int = 0) ->
 
 @pytest.fixture
 def probe():
-    """An rclpy node of this test in its own context, spun in a thread."""
-    from rclpy.context import Context
-    from rclpy.executors import SingleThreadedExecutor
-
-    ctx = Context()
-    rclpy.init(context=ctx)
-    node = rclpy.create_node("test_shutdown_probe", context=ctx)
-    executor = SingleThreadedExecutor(context=ctx)
-    executor.add_node(node)
-    thread = threading.Thread(target=executor.spin, daemon=True)
-    thread.start()
-    yield node
-    executor.shutdown(timeout_sec=2.0)
-    node.destroy_node()
-    rclpy.shutdown(context=ctx)
-    thread.join(timeout=2.0)
+    with probe_node("test_shutdown_probe") as node:
+        yield node
 
 
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["sigint", "sigterm"])

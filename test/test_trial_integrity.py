@@ -13,6 +13,7 @@ import time
 from pathlib import Path
 
 import pytest
+from ros_probe import probe_node
 from trial_config import PHASES, SETTLE_S, sim_config
 
 from tendon_grasp_ros.bag.reader import read_bag
@@ -38,21 +39,8 @@ REAL_TIME_FACTOR = 1.0
 @pytest.fixture(scope="module")
 def ros():
     """An rclpy node of this test, spun in a thread, to inject faults as an operator would."""
-    from rclpy.context import Context
-    from rclpy.executors import SingleThreadedExecutor
-
-    ctx = Context()
-    rclpy.init(context=ctx)
-    node = rclpy.create_node("test_trial_integrity", context=ctx)
-    executor = SingleThreadedExecutor(context=ctx)
-    executor.add_node(node)
-    thread = threading.Thread(target=executor.spin, daemon=True)
-    thread.start()
-    yield node
-    executor.shutdown(timeout_sec=2.0)
-    node.destroy_node()
-    rclpy.shutdown(context=ctx)
-    thread.join(timeout=2.0)
+    with probe_node("test_trial_integrity") as node:
+        yield node
 
 
 def call(node, srv_type, name: str, request, timeout_s: float = 10.0):
