@@ -6,13 +6,11 @@ from __future__ import annotations
 import json
 import logging
 import time
-import uuid
 from collections.abc import Iterator
 from dataclasses import dataclass
 
 import numpy as np
 import pytest
-import yaml
 
 rclpy = pytest.importorskip("rclpy")
 from rclpy.context import Context  # noqa: E402
@@ -20,10 +18,10 @@ from rclpy.lifecycle import TransitionCallbackReturn  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 from std_srvs.srv import SetBool, Trigger  # noqa: E402
-from trial_config import calibrated_cells  # noqa: E402
+from trial_config import calibrated_cells, rig_yaml_of_own_channel  # noqa: E402
 from waits import require  # noqa: E402
 
-from tendon_grasp_ros.hardware import config_file, load_rig_config  # noqa: E402
+from tendon_grasp_ros.hardware import load_rig_config  # noqa: E402
 from tendon_grasp_ros.hardware.sim import SimRig, load_sim_config  # noqa: E402
 from tendon_grasp_ros.hardware.sim.demo import demo_fingers  # noqa: E402
 from tendon_grasp_ros.nodes import ros_common as rc  # noqa: E402
@@ -44,12 +42,7 @@ class Bench:
 @pytest.fixture
 def bench(tmp_path) -> Iterator[Bench]:
     """A simulated rig on a channel of this test and a context whose nodes find it."""
-    channel = f"test_lc_{uuid.uuid4().hex}"
-    data = yaml.safe_load(config_file("rig.yaml").read_text())
-    data["sim"]["bus_channel"] = channel
-    data["dbc_file"] = str(config_file(data["dbc_file"]))
-    rig_yaml = tmp_path / "rig.yaml"
-    rig_yaml.write_text(yaml.safe_dump(data))
+    rig_yaml = rig_yaml_of_own_channel(tmp_path, "test_lc")
     rig = SimRig(
         calibrated_cells(load_sim_config()), load_rig_config(rig_yaml), demo_fingers(), LOG
     )

@@ -13,7 +13,6 @@ import subprocess
 import sys
 import threading
 import time
-import uuid
 from collections.abc import Iterator
 from pathlib import Path
 from typing import ClassVar
@@ -28,6 +27,7 @@ from rclpy.exceptions import ParameterException
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from trial_config import rig_yaml_of_own_channel
 
 from tendon_grasp_ros.control.pi import PiConfigError
 from tendon_grasp_ros.hardware import config_file, load_rig_config
@@ -49,12 +49,7 @@ def yaml_params(name: str, node: str) -> dict:
 def ctx(tmp_path) -> Iterator[Context]:
     """A context with both params files, and a simulated rig on a channel of this test,
     named in a rig.yaml of this test that the nodes get through their rig_config parameter."""
-    channel = f"test_np_{uuid.uuid4().hex}"
-    data = yaml.safe_load(config_file("rig.yaml").read_text())
-    data["sim"]["bus_channel"] = channel
-    data["dbc_file"] = str(config_file(data["dbc_file"]))
-    rig_yaml = tmp_path / "rig.yaml"
-    rig_yaml.write_text(yaml.safe_dump(data))
+    rig_yaml = rig_yaml_of_own_channel(tmp_path, "test_np")
     rig = SimRig(load_sim_config(), load_rig_config(rig_yaml), demo_fingers(), LOG)
     rig.start(real_time_factor=1.0)
     context = Context()
@@ -73,7 +68,7 @@ def ctx(tmp_path) -> Iterator[Context]:
     finally:
         rclpy.try_shutdown(context=context)
         rig.close()
-        assert registry._rigs.get(channel) is None
+        assert registry._rigs.get(rig.bus_channel) is None
 
 
 SIM = [Parameter("driver", value="sim")]

@@ -35,6 +35,20 @@ def sim_config(
 UNIFORM_EFFICIENCY = 0.7
 
 
+def rig_yaml_of_own_channel(tmp_path: Path, prefix: str) -> Path:
+    """The shipped rig.yaml, its simulated bus on a virtual channel of this test only
+    (``<prefix>_<uuid>``), written under ``tmp_path``: nodes given it as their
+    ``rig_config`` find this test's simulated rig and no other."""
+    import uuid
+
+    data = yaml.safe_load((config_dir() / "rig.yaml").read_text())
+    data["sim"]["bus_channel"] = f"{prefix}_{uuid.uuid4().hex}"
+    data["dbc_file"] = str(config_dir() / data["dbc_file"])
+    path = tmp_path / "rig.yaml"
+    path.write_text(yaml.safe_dump(data))
+    return path
+
+
 def calibrated_cells(sim):
     """``sim`` with load cells that read the true tension (no gain or offset error): for
     tests of the controller or the driver, which the cells' calibration cannot concern."""
