@@ -298,6 +298,7 @@ class SimFaultsNode(Node):
         on the simulated clock, and the achieved factor is reported."""
         self._pace = pace
         self._lag_window: deque[tuple[float, float]] = deque()
+        self._state: dict[str, Any] | None = None
         self.pub_state = self.create_publisher(String, "/sim_rig/state", rc.LATCHED_QOS)
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", rc.DIAGNOSTICS_QOS)
         steady = Clock(clock_type=ClockType.STEADY_TIME)  # the wall clock it is compared with
@@ -329,10 +330,12 @@ class SimFaultsNode(Node):
         }
 
     def publish_state(self) -> None:
-        self.pub_state.publish(String(data=json.dumps(self.clock_state())))
+        self._state = self.clock_state()
+        self.pub_state.publish(String(data=json.dumps(self._state)))
 
     def publish_diagnostics(self) -> None:
-        st = self.clock_state()
+        """The last ``/sim_rig/state`` (at most :data:`STATE_PERIOD_S` old) as a status."""
+        st = self._state or self.clock_state()
         factor = st.get("real_time_factor")
         if factor is None:
             level, text = DiagnosticStatus.OK, "stepped by its owner (no wall-clock pace)"
