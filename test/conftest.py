@@ -53,6 +53,8 @@ from pathlib import Path
 
 import pytest
 
+from tendon_grasp_ros.common.ros_env import DEFAULT_DOMAINS
+
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 # ROS 2 wheels in a venv: ament_index looks for packages under the venv prefix.
 os.environ.setdefault("AMENT_PREFIX_PATH", sys.prefix)
@@ -60,7 +62,7 @@ os.environ.setdefault("AMENT_PREFIX_PATH", sys.prefix)
 DISCOVERY_WINDOW_S = 4.0  # see the module docstring
 PROBE_WIDTH = 3  # domains probed at once
 PROBE_ROUNDS = 3
-RESERVED_DOMAINS = {0, 42, 57}  # the ROS default and the scripts' defaults
+RESERVED_DOMAINS = set(DEFAULT_DOMAINS)  # the ROS default and the scripts' defaults
 DOMAIN_STRIDE = 37  # coprime with 101: the candidates go through 1..101
 POLL_S = 0.25  # the guard's graph poll
 SETTLE_S = 0.3  # before a second look when nodes are there (a stopped one leaving)

@@ -31,7 +31,8 @@ print("busy" if busy else "free", flush=True)
 node.destroy_node()
 rclpy.shutdown()
 """
-#: Domains the package's scripts use by default (env.sh, the CI): a script's probe skips them.
+#: The ROS default and the domains the package's scripts use by default (env.sh, the CI):
+#: a benchmark's probe and the test suite's both skip them.
 DEFAULT_DOMAINS = (0, 42, 57)
 
 
