@@ -97,8 +97,14 @@ class BagInfo:
         return path
 
 
+#: libyaml's emitter where PyYAML has it (the same text as the pure-Python one, about a
+#: quarter of the CPU): a recorder rewrites ``metadata.yaml`` at every flush.
+_DUMPER = getattr(yaml, "CSafeDumper", yaml.SafeDumper)
+
+
 def _dump(data: dict) -> str:
-    return yaml.safe_dump(data, sort_keys=False, default_flow_style=False, width=1000).strip()
+    text = yaml.dump(data, Dumper=_DUMPER, sort_keys=False, default_flow_style=False, width=1000)
+    return text.strip()
 
 
 def read_metadata_yaml(bag_dir: Path) -> dict:

@@ -224,8 +224,12 @@ def _run_trial(req: TrialRequest, progress: Callable[[dict], None] | None) -> di
             )
         return result
     finally:
-        for p in reversed(procs):  # the experiment node first: it closes the bag
-            p.stop()
+        # the experiment node first: it closes the bag. Each process's exit status goes
+        # with the result: a rig process that did not end cleanly (status 0 on the
+        # interrupt) is told, not hidden behind a valid trial.
+        exits = {p.name: p.stop() for p in reversed(procs)}
+        if result:
+            result["exit_status"] = exits
 
 
 def _param(value: Any) -> str:

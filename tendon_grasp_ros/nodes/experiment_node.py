@@ -188,6 +188,7 @@ class ExperimentNode(Node):
     def __init__(self, **kwargs) -> None:
         super().__init__("experiment_node", **kwargs)
         p = self.opts = rc.declare(self, PARAMS)
+        self._clock_handle = self.get_clock().handle
         names = [f.name for f in dataclasses.fields(TrialSettings) if f.name != "extra"]
         self.session = TrialSession(TrialSettings(**{k: p[k] for k in names}))
         plan = self.session.plan
@@ -257,8 +258,17 @@ class ExperimentNode(Node):
             f" recording to {self.session.bag_dir}"
         )
 
+    def now_ns(self) -> int:
+        """The node's clock (simulated time on a simulated rig), in ns.
+
+        Read from the clock's handle as ``Clock.now()`` does, without building a ``Time``
+        (about half of the cost of a recorded message's bookkeeping)."""
+        handle = self._clock_handle
+        with handle:
+            return handle.get_now().nanoseconds
+
     def now_s(self) -> float:
-        return self.get_clock().now().nanoseconds * 1e-9
+        return self.now_ns() * 1e-9
 
     # -- what the rig reports ---------------------------------------------------------------
     def _recorder_for(self, topic: str, watch=None):
@@ -266,7 +276,7 @@ class ExperimentNode(Node):
 
         def record(data: bytes) -> None:
             if self.finished is None:
-                rec.write(topic, data, self.get_clock().now().nanoseconds)
+                rec.write(topic, data, self.now_ns())
                 if watch is not None:
                     watch(data)
 

@@ -284,11 +284,46 @@ SPIN_WAKE_S = 0.2
 
 def spin(executor, until=None) -> None:
     """Spin ``executor`` until shutdown (or ``until()`` is true), waking every
-    :data:`SPIN_WAKE_S` for signals."""
-    import rclpy
+    :data:`SPIN_WAKE_S` for signals.
 
+    The events executor runs its callbacks in C++ for up to that long per call (one Python
+    call per wake, not one per message); the single-threaded one takes one callback per
+    call."""
+    import rclpy
+    from rclpy.task import Future
+
+    batched = is_events_executor(executor)
     while rclpy.ok(context=executor.context) and not (until is not None and until()):
-        executor.spin_once(timeout_sec=SPIN_WAKE_S)
+        if batched:
+            # a future that never completes: the call returns after SPIN_WAKE_S
+            executor.spin_until_future_complete(Future(), timeout_sec=SPIN_WAKE_S)
+        else:
+            executor.spin_once(timeout_sec=SPIN_WAKE_S)
+
+
+def is_events_executor(executor) -> bool:
+    """True for rclpy's (C++) EventsExecutor."""
+    return type(executor).__name__ == "EventsExecutor"
+
+
+def release_executor(executor, nodes) -> None:
+    """Take ``nodes`` off ``executor`` and shut it down before the nodes are destroyed.
+
+    The events executor holds a callback of every subscription, timer and service of its
+    nodes; shut down while the nodes still exist, it unregisters them all. Destroyed after
+    its nodes (or collected at interpreter exit), it may still hold some, and then aborts
+    the process ("Destroying callback manager with callbacks remaining"): a rig process must
+    not crash on its way to zeroing the motors. The single-threaded executor gets the same
+    order."""
+    if executor is None:
+        return
+    for node in nodes:
+        executor.remove_node(node)
+    executor.shutdown(timeout_sec=SHUTDOWN_WAIT_S)
+
+
+#: Longest wait for an executor's callback in progress at shutdown (s).
+SHUTDOWN_WAIT_S = 1.0
 
 
 def spin_node(
@@ -323,6 +358,7 @@ def spin_node(
 
     name = node_name_of(factory)
     node = None
+    executor = None
     status = 0
     try:
         check_params_args(sys.argv if args is None else args, [name])
@@ -341,6 +377,7 @@ def spin_node(
         print(f"{name}: error: {err}", file=sys.stderr)
         status = 2
     finally:
+        release_executor(executor, [] if node is None else [node])
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
@@ -381,26 +418,28 @@ def refuse_start(name: str, err: BaseException) -> int:
     return 2
 
 
-#: Environment variable choosing the nodes' executor: ``single`` (default) or ``events``.
+#: Environment variable choosing the nodes' executor: ``events`` (default) or ``single``.
 EXECUTOR_ENV = "TENDON_GRASP_EXECUTOR"
 
 
 def make_executor():
-    """The nodes' executor: single-threaded (loops that must keep time run on threads of
-    their own). ``TENDON_GRASP_EXECUTOR=events`` picks rclpy's experimental EventsExecutor,
-    which dispatches a message for about a third of the CPU (``bench/bench_experiment_cpu.py``
-    compares the two in one run) but is not the default: once in a full suite a process
-    using it aborted at exit ("Destroying callback manager with callbacks remaining"), and a
-    rig node must not crash on its way to zeroing the motors. Any other value is refused."""
+    """The nodes' executor: rclpy's EventsExecutor (``rclpy.experimental``, C++), which
+    dispatches a recorded message for a third to a quarter of the CPU of the
+    SingleThreadedExecutor (``bench/bench_experiment_cpu.py`` compares the two in one run).
+    Loops that must keep time run on threads of their own. A process using it must release
+    it before destroying its nodes (:func:`release_executor`; ``bench/bench_teardown.py``
+    starts and stops the rig and experiment processes many times to show it).
+    ``TENDON_GRASP_EXECUTOR=single`` picks the SingleThreadedExecutor; any other value is
+    refused."""
     import os
 
-    choice = os.environ.get(EXECUTOR_ENV, "single")
+    choice = os.environ.get(EXECUTOR_ENV, "events")
     if choice == "events":
         from rclpy.experimental import EventsExecutor
 
         return EventsExecutor()
     if choice != "single":
-        raise ValueError(f"{EXECUTOR_ENV}={choice!r}: choose 'single' or 'events'")
+        raise ValueError(f"{EXECUTOR_ENV}={choice!r}: choose 'events' or 'single'")
     from rclpy.executors import SingleThreadedExecutor
 
     return SingleThreadedExecutor()

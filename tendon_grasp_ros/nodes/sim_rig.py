@@ -240,10 +240,10 @@ def main(args: list[str] | None = None) -> None:
     finally:
         if clock_loop is not None:
             clock_loop.stop()
+        rc.release_executor(executor, nodes)  # before the nodes go (rc.release_executor)
         for node in nodes:
             node.destroy_node()  # loops stopped, motors zeroed, buses closed
         rig.close()
-        executor.shutdown(timeout_sec=1.0)
         rclpy.try_shutdown()
     if status:
         raise SystemExit(status)
