@@ -2,11 +2,12 @@
 
 Runs the same short nodes-engine trial (the rig, theory and experiment nodes as processes,
 real time) once per executor and repeat, alternating, with ``TENDON_GRASP_EXECUTOR`` set to
-``single`` (rclpy's SingleThreadedExecutor, the nodes' default) or ``events``
-(``rclpy.experimental.EventsExecutor``), and samples the experiment
-node process's CPU time (``/proc/<pid>/stat``) while its plan runs. Prints the share of one
-core per run and the median per executor, with whether each trial's result was valid (a
-faster executor that loses the trial's validity is no gain).
+``events`` (``rclpy.experimental.EventsExecutor``, the nodes' default) or ``single``
+(rclpy's SingleThreadedExecutor), and samples the experiment node process's CPU time
+(``/proc/<pid>/stat``) while its plan runs and for ``AFTER_S`` after its result, while it
+idles. Prints the shares of one core per run and the medians per executor, with whether
+each trial's result was valid (a faster executor that loses the trial's validity is no
+gain).
 
 Usage: python bench/bench_experiment_cpu.py [--repeats K] [--steps N]
 """
@@ -28,6 +29,8 @@ from tendon_grasp_ros.experiment.request import TrialRequest
 from tendon_grasp_ros.launch.trial import run_trial
 
 TICKS_S = os.sysconf("SC_CLK_TCK")
+#: How long the experiment node is watched idling after its result (s).
+AFTER_S = 5.0
 
 
 def find_pid(tag: str) -> int | None:
@@ -51,14 +54,19 @@ def cpu_s(pid: int) -> float | None:
     return (int(fields[11]) + int(fields[12])) / TICKS_S  # utime + stime
 
 
-def one_trial(out: Path, tag: str, executor: str, steps: int) -> tuple[float, bool]:
+def one_trial(out: Path, tag: str, executor: str, steps: int) -> tuple[float, float, bool]:
+    """The experiment node's share of a core while its plan runs and in the
+    ``AFTER_S`` after its result (it idles, as an operator's node stays up)."""
     os.environ["TENDON_GRASP_EXECUTOR"] = executor
     running = threading.Event()
-    samples: list[tuple[float, float]] = []
+    idle = threading.Event()
+    samples: dict[str, list[tuple[float, float]]] = {"during": [], "after": []}
     stop = threading.Event()
 
     def progress(info: dict) -> None:
-        if info.get("step", -1) >= 0:
+        if info.get("event") == "idle":
+            idle.set()
+        elif info.get("step", -1) >= 0:
             running.set()
 
     def sample() -> None:
@@ -68,7 +76,7 @@ def one_trial(out: Path, tag: str, executor: str, steps: int) -> tuple[float, bo
             if pid is not None and running.is_set():
                 c = cpu_s(pid)
                 if c is not None:
-                    samples.append((time.monotonic(), c))
+                    samples["after" if idle.is_set() else "during"].append((time.monotonic(), c))
             stop.wait(0.25)
 
     sampler = threading.Thread(target=sample, daemon=True)
@@ -78,14 +86,17 @@ def one_trial(out: Path, tag: str, executor: str, steps: int) -> tuple[float, bo
         ramp_up_s=0.3, hold_s=0.6, ramp_down_s=0.3, settle_s=0.3, timeout_s=300.0,
     )  # fmt: skip
     try:
-        result = run_trial(req, progress)
+        result = run_trial(req, progress, linger_s=AFTER_S)
     finally:
         stop.set()
         sampler.join(2.0)
-    if len(samples) < 2:
-        raise RuntimeError(f"{tag}: no CPU samples of the experiment node")
-    (t0, c0), (t1, c1) = samples[0], samples[-1]
-    return (c1 - c0) / (t1 - t0), bool(result.get("valid"))
+    shares = []
+    for what, s in samples.items():
+        if len(s) < 2:
+            raise RuntimeError(f"{tag}: no CPU samples of the experiment node {what} its trial")
+        (t0, c0), (t1, c1) = s[0], s[-1]
+        shares.append((c1 - c0) / (t1 - t0))
+    return shares[0], shares[1], bool(result.get("valid"))
 
 
 def main() -> None:
@@ -93,20 +104,25 @@ def main() -> None:
     ap.add_argument("--repeats", type=int, default=2)
     ap.add_argument("--steps", type=int, default=12)
     args = ap.parse_args()
-    shares: dict[str, list[float]] = {"single": [], "events": []}
+    shares: dict[str, list[tuple[float, float]]] = {"events": [], "single": []}
     with tempfile.TemporaryDirectory() as tmp:
         for k in range(args.repeats):
             for executor in shares:
                 tag = f"cpu_{executor}_{k}"
-                share, valid = one_trial(Path(tmp), tag, executor, args.steps)
-                shares[executor].append(share)
-                print(f"{tag}: experiment node {100 * share:.1f} % of a core, valid {valid}",
-                      flush=True)  # fmt: skip
+                during, after, valid = one_trial(Path(tmp), tag, executor, args.steps)
+                shares[executor].append((during, after))
+                print(
+                    f"{tag}: experiment node {100 * during:.1f} % of a core during the trial,"
+                    f" {100 * after:.1f} % after it; valid {valid}",
+                    flush=True,
+                )
     for executor, s in shares.items():
-        print(
-            f"{executor:6}: median {100 * statistics.median(s):.1f} % of a core "
-            f"(min {100 * min(s):.1f}, max {100 * max(s):.1f}, {len(s)} trials)"
-        )
+        for k, what in enumerate(("during", "after")):
+            v = [100 * x[k] for x in s]
+            print(
+                f"{executor:6} {what:6}: median {statistics.median(v):.1f} % of a core "
+                f"(min {min(v):.1f}, max {max(v):.1f}, {len(v)} trials)"
+            )
 
 
 if __name__ == "__main__":

@@ -1,33 +1,40 @@
-"""Test-wide setup: DDS discovery on this host only, on a ROS domain of this run alone.
+"""Test-wide setup: DDS discovery on this host only, on ROS domains of this run alone.
 
 This runs before any test module imports rclpy, so every ROS process a test starts (in
 this process or as a child, which inherits the environment) follows the network rule:
 ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` and the domain chosen here in
 ``ROS_DOMAIN_ID``.
 
-Choosing the domain
+Choosing the domains
     A guard process (this file run as a script) joins ``PROBE_WIDTH`` candidate domains at
-    once (from a pid-derived start in 1..101, never 0 nor 42 and 57, the scripts' defaults)
-    and lists the nodes it sees on each for ``DISCOVERY_WINDOW_S``. The first candidate
-    without a node is the run's. When all are busy, another round tries other domains;
-    after ``PROBE_ROUNDS`` rounds the session stops, naming the nodes found.
-    ``TENDON_GRASP_TEST_DOMAIN_ID`` forces a domain, which is still checked: the session
-    stops, naming the nodes, if any is there. The window: Fast DDS participants on this
-    host mostly discover each other within 0.2 s, but about a third of the time the first
-    announcements are missed and discovery waits for the periodic one (every 3 s), up to
-    3.3 s measured; hence 4 s. The probe runs while pytest collects the tests.
+    once (from a pid-derived start in 1..101, never 0 nor the scripts' and benchmarks'
+    defaults) and lists the nodes it sees on each for ``DISCOVERY_WINDOW_S``. The free
+    candidates (without a node) are the run's: the first is the run's home domain, and
+    each test module that starts ROS nodes (:func:`is_ros_module`) gets one of the others
+    to itself, set in ``ROS_DOMAIN_ID`` while its tests and fixtures run, so no module's
+    nodes (a rig it started, one still leaving the graph) meet another's. When fewer are
+    free than there are such modules, the rest share the home domain (a line says so).
+    When none is free, another round tries other domains; after ``PROBE_ROUNDS`` rounds the
+    session stops, naming the nodes found. ``TENDON_GRASP_TEST_DOMAIN_ID`` forces one
+    domain for every module, which is still checked: the session stops, naming the nodes,
+    if any is there. The window: Fast DDS participants on this host mostly discover each
+    other within 0.2 s, but about a third of the time the first announcements are missed
+    and discovery waits for the periodic one (every 3 s), up to 3.3 s measured; hence 4 s.
+    The probe runs while pytest collects the tests.
 
-Watching the domain
-    The guard then stays on the chosen domain (its hidden node ``_test_guard_<pid>`` shows
-    the domain taken to the probes of other runs) and follows the graph. After each test
-    module it is asked what it saw, and the module's last test errors, naming the node, if
-    a node is foreign (not started by this run, or left running by it), that is when:
+Watching the domains
+    The guard then stays on the run's domains (its hidden node ``_test_guard_<pid>`` shows
+    them taken to the probes of other runs) and follows their graphs. After each test
+    module it is asked what it saw, and the module's last test errors, naming the node and
+    its domain, if a node is foreign (not started by this run, or left running by it),
+    that is when:
 
     * its name is none of ours, in the root namespace: the package's nodes
       (``PACKAGE_NODES`` and the names the nodes in ``tendon_grasp_ros/nodes`` give
       themselves) and the node names the test files create (``Node("...")``,
       ``create_node("...")`` or ``probe_node("...")``, read from them);
-    * at the end of the module two nodes have one name: a module stops what it started;
+    * at the end of the module two nodes on its domain have one name: a module stops what
+      it started;
     * it was there at the end of a module more than ``LINGER_S`` ago and has been ever
       since: a process of ours is stopped at the end of its module, and one that was killed
       leaves the graph within the 20 s DDS lease (``LINGER_S`` allows for a lease checked late).
@@ -60,7 +67,7 @@ os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 os.environ.setdefault("AMENT_PREFIX_PATH", sys.prefix)
 
 DISCOVERY_WINDOW_S = 4.0  # see the module docstring
-PROBE_WIDTH = 3  # domains probed at once
+PROBE_WIDTH = 32  # domains probed at once: the home domain and one per ROS module
 PROBE_ROUNDS = 3
 RESERVED_DOMAINS = set(DEFAULT_DOMAINS)  # the ROS default and the scripts' defaults
 DOMAIN_STRIDE = 37  # coprime with 101: the candidates go through 1..101
@@ -112,8 +119,9 @@ def _emit(doc: dict) -> None:
 
 
 def guard_main(argv: list[str]) -> None:
-    """``conftest.py WINDOW_S NAME DOMAIN...``: probe the domains, then watch the first free
-    one, answering ``check`` lines on stdin with what it saw (JSON lines on stdout)."""
+    """``conftest.py WINDOW_S NAME DOMAIN...``: probe the domains; then, told on stdin which
+    free ones to keep (``keep D...``), watch those, answering ``check`` lines with what it
+    saw on each (JSON lines on stdout)."""
     import rclpy
     from rclpy.context import Context
     from rclpy.node import Node
@@ -131,21 +139,23 @@ def guard_main(argv: list[str]) -> None:
             f"{ns.rstrip('/')}/{n}" for n, ns in node.get_node_names_and_namespaces() if n != name
         )
 
+    def leave(d: int) -> None:
+        ctx, node = joined.pop(d)
+        node.destroy_node()
+        rclpy.try_shutdown(context=ctx)
+
     seen: dict[int, set[str]] = {d: set() for d in domains}
     deadline = time.monotonic() + window
     while time.monotonic() < deadline and not all(seen.values()):
         for d, (_, node) in joined.items():
             seen[d].update(others(node))
         time.sleep(0.05)
-    chosen = next((d for d in domains if not seen[d]), None)
-    for d, (ctx, node) in joined.items():
-        if d != chosen:
-            node.destroy_node()
-            rclpy.shutdown(context=ctx)
-    _emit({"probe": {str(d): sorted(seen[d]) for d in domains}, "domain": chosen})
-    if chosen is None:
+    free = [d for d in domains if not seen[d]]
+    for d in set(domains) - set(free):
+        leave(d)
+    _emit({"probe": {str(d): sorted(seen[d]) for d in domains}, "free": free})
+    if not free:
         return
-    ctx, node = joined[chosen]
     commands: queue.Queue[str] = queue.Queue()
 
     def read_stdin() -> None:
@@ -154,53 +164,79 @@ def guard_main(argv: list[str]) -> None:
         commands.put("quit")  # the test run is gone
 
     threading.Thread(target=read_stdin, daemon=True).start()
-    # One node instance is told from the next of the same name by the endpoint of its
-    # /rosout publisher (every rclpy node has one), so back-to-back trials, each with its
-    # own experiment_node, do not read as one node that lingers.
-    present: dict[str, float] = {}  # instance -> continuously present since (monotonic s)
-    since: dict[str, float] = {}  # name -> since of its oldest instance now present
-    seen_now: set[str] = set()
+    first = commands.get()
+    if not first.startswith("keep "):
+        for d in list(joined):
+            leave(d)
+        return
+    kept = [int(d) for d in first.split()[1:]]
+    for d in set(joined) - set(kept):
+        leave(d)
+    watches = {d: GraphWatch(joined[d][1], others) for d in kept}
 
-    def instances(names: list[str]) -> list[str]:
+    while True:
+        try:
+            cmd = commands.get(timeout=POLL_S)
+        except queue.Empty:
+            for w in watches.values():
+                w.poll()
+            continue
+        if cmd != "check":
+            break
+        polled = {d: w.poll() for d, w in watches.items()}
+        if any(polled.values()):
+            time.sleep(SETTLE_S)
+            polled = {d: w.poll() for d, w in watches.items()}
+        _emit(
+            {
+                "now": time.monotonic(),
+                "domains": {str(d): w.report(polled[d]) for d, w in watches.items()},
+            }
+        )
+    for d in list(joined):
+        leave(d)
+
+
+class GraphWatch:
+    """The guard's view of one domain: the nodes there and since when each has been."""
+
+    def __init__(self, node, others) -> None:
+        self.node, self.others = node, others
+        # One node instance is told from the next of the same name by the endpoint of its
+        # /rosout publisher (every rclpy node has one), so back-to-back trials, each with
+        # its own experiment_node, do not read as one node that lingers.
+        self.present: dict[str, float] = {}  # instance -> continuously present since
+        self.since: dict[str, float] = {}  # name -> since of its oldest instance now present
+        self.seen_now: set[str] = set()
+
+    def instances(self, names: list[str]) -> list[str]:
         gids: dict[str, set[str]] = {}
         try:
-            for info in node.get_publishers_info_by_topic("/rosout"):
+            for info in self.node.get_publishers_info_by_topic("/rosout"):
                 n = f"{info.node_namespace.rstrip('/')}/{info.node_name}"
                 gids.setdefault(n, set()).add(bytes(info.endpoint_gid).hex())
         except Exception:  # a graph query failing as a node leaves: names alone, this poll
             gids = {}
         return [f"{n}#{g}" for n in names for g in sorted(gids.get(n) or {""})]
 
-    def poll() -> list[str]:
-        now, names = time.monotonic(), others(node)
-        keys = instances(names)
-        for k in set(present) - set(keys):
-            del present[k]
+    def poll(self) -> list[str]:
+        now, names = time.monotonic(), self.others(self.node)
+        keys = self.instances(names)
+        for k in set(self.present) - set(keys):
+            del self.present[k]
         for k in keys:
-            present.setdefault(k, now)
-        since.clear()
-        for k, t in present.items():
+            self.present.setdefault(k, now)
+        self.since.clear()
+        for k, t in self.present.items():
             n = k.split("#", 1)[0]
-            since[n] = min(t, since.get(n, t))
-        seen_now.update(names)
+            self.since[n] = min(t, self.since.get(n, t))
+        self.seen_now.update(names)
         return names
 
-    while True:
-        try:
-            cmd = commands.get(timeout=POLL_S)
-        except queue.Empty:
-            poll()
-            continue
-        if cmd != "check":
-            break
-        names = poll()
-        if names:
-            time.sleep(SETTLE_S)
-            names = poll()
-        _emit({"now": time.monotonic(), "nodes": names, "since": since, "seen": sorted(seen_now)})
-        seen_now.clear()
-    node.destroy_node()
-    rclpy.try_shutdown(context=ctx)
+    def report(self, names: list[str]) -> dict:
+        out = {"nodes": names, "since": dict(self.since), "seen": sorted(self.seen_now)}
+        self.seen_now.clear()
+        return out
 
 
 # -- the test run's side --------------------------------------------------------------------
@@ -247,12 +283,19 @@ class DomainGuard:
         self.stderr.seek(0)
         return f"; it exited with {self.proc.returncode}: {self.stderr.read()[-2000:]}"
 
-    def check(self) -> dict:
+    def _send(self, line: str) -> None:
         try:
-            self.proc.stdin.write("check\n")
+            self.proc.stdin.write(line + "\n")
             self.proc.stdin.flush()
         except OSError as err:
             raise RuntimeError(f"the ROS domain guard is gone ({err}){self._why()}") from err
+
+    def keep(self, domains: list[int]) -> None:
+        """Watch these (free) domains from now on and leave the others."""
+        self._send("keep " + " ".join(map(str, domains)))
+
+    def check(self) -> dict:
+        self._send("check")
         return self.answer(10.0)
 
     def close(self) -> None:
@@ -272,8 +315,21 @@ class DomainGuard:
         self.stderr.close()
 
 
+#: What makes a test module a ROS one (its own domain): it starts nodes in its process or
+#: as processes (read from its text).
+ROS_MODULE_WORDS = ("rclpy", "ros_environment", "run_trial", "sim_rig", "tendon_grasp_ros.nodes")
+
+
+def is_ros_module(path: Path) -> bool:
+    try:
+        text = Path(path).read_text()
+    except OSError:
+        return False
+    return any(w in text for w in ROS_MODULE_WORDS)
+
+
 class DomainWatch:
-    """The run's domain: chosen by probing, then watched after every test module."""
+    """The run's domains: chosen by probing, then watched after every test module."""
 
     def __init__(self) -> None:
         forced = os.environ.get(FORCE_ENV)
@@ -290,16 +346,20 @@ class DomainWatch:
             ]
         )
         self.guard: DomainGuard | None = DomainGuard(self.rounds[0])  # meanwhile pytest collects
-        self.domain: int | None = None
+        self.domain: int | None = None  # the home domain
+        self.module_domains: dict[str, int] = {}  # ROS module -> its own domain
+        self.shared: list[str] = []  # ROS modules on the home domain (too few were free)
         self.waited_s = 0.0
         self.known = known_node_names() | {GUARD_NAME}
-        self.check_times: list[float] = []
+        self.check_times: dict[str, list[float]] = {}  # per domain
         self.reported: set[str] = set()
 
-    def resolve(self) -> int:
-        """The free domain (probing more rounds if needed); ``pytest.exit`` if none is."""
+    def resolve(self, ros_modules: list[str]) -> int:
+        """The home domain, and one domain of its own for each of ``ros_modules`` while
+        free ones last (probing more rounds if none is free); ``pytest.exit`` if none is."""
         t0 = time.monotonic()
         busy: dict[str, list[str]] = {}
+        free: list[int] = []
         for i, domains in enumerate(self.rounds):
             if i:
                 self.guard = DomainGuard(domains)
@@ -309,12 +369,12 @@ class DomainWatch:
                 self.close()
                 pytest.exit(str(err), returncode=pytest.ExitCode.USAGE_ERROR)
             busy.update({d: names for d, names in result["probe"].items() if names})
-            if result["domain"] is not None:
-                self.domain = result["domain"]
+            free = result["free"]
+            if free:
                 break
             self.guard.close()
         self.waited_s = time.monotonic() - t0
-        if self.domain is None:
+        if not free:
             self.guard = None
             found = "; ".join(f"domain {d}: {', '.join(n)}" for d, n in busy.items())
             if self.forced is not None:
@@ -330,27 +390,46 @@ class DomainWatch:
                     "domain."
                 )
             pytest.exit(msg, returncode=pytest.ExitCode.USAGE_ERROR)
+        self.domain, spare = free[0], list(free[1:])
+        for module in ros_modules:
+            if spare:
+                self.module_domains[module] = spare.pop(0)
+            else:
+                self.shared.append(module)
+        try:
+            self.guard.keep([self.domain, *self.module_domains.values()])
+        except RuntimeError as err:
+            self.close()
+            pytest.exit(str(err), returncode=pytest.ExitCode.USAGE_ERROR)
         os.environ["ROS_DOMAIN_ID"] = str(self.domain)
         return self.domain
 
+    def domain_of(self, module: str) -> int | None:
+        """A ROS module's own domain (None: it runs on the home domain)."""
+        return self.module_domains.get(module)
+
     def foreign(self) -> list[str]:
-        """Nodes on the domain that this run did not start (or left running), not yet
-        reported, each with the reason (the rules of the module docstring)."""
+        """Nodes on the run's domains that this run did not start (or left running), not
+        yet reported, each with its domain and the reason (the module docstring's rules)."""
         if self.guard is None:
             return []
         a = self.guard.check()
-        now, counts = a["now"], Counter(a["nodes"])
+        now = a["now"]
         found: dict[str, str] = {}
-        for n in sorted(set(a["seen"]) | set(counts)):
-            if n.removeprefix("/") not in self.known:  # ours are all in the root namespace
-                found[n] = "a node name no test or node of this package uses"
-        for n, c in counts.items():
-            if c > 1:
-                found.setdefault(n, f"{c} nodes of this name left at the end of the module")
-            first = a["since"][n]  # continuously present since (the guard's clock)
-            if any(first < t < now - LINGER_S for t in self.check_times):
-                found.setdefault(n, f"there for {now - first:.0f} s, across module ends")
-        self.check_times.append(now)
+        for d, g in a["domains"].items():
+            counts = Counter(g["nodes"])
+            times = self.check_times.setdefault(d, [])
+            for n in sorted(set(g["seen"]) | set(counts)):
+                if n.removeprefix("/") not in self.known:  # ours are all in the root namespace
+                    found[f"{n} on domain {d}"] = "a node name none of ours uses"
+            for n, c in counts.items():
+                key = f"{n} on domain {d}"
+                if c > 1:
+                    found.setdefault(key, f"{c} nodes of this name left at the end of the module")
+                first = g["since"][n]  # continuously present since (the guard's clock)
+                if any(first < t < now - LINGER_S for t in times):
+                    found.setdefault(key, f"there for {now - first:.0f} s, across module ends")
+            times.append(now)
         out = [f"{n} ({why})" for n, why in found.items() if n not in self.reported]
         self.reported.update(found)
         return out
@@ -365,13 +444,41 @@ def pytest_collection_finish(session: pytest.Session) -> None:
     if session.config.option.collectonly:
         WATCH.close()
         return
-    domain = WATCH.resolve()
+    ros_modules: list[str] = []
+    for item in session.items:
+        module = getattr(item, "module", None)
+        name = getattr(module, "__name__", None)
+        if name and name not in ros_modules and is_ros_module(item.path):
+            ros_modules.append(name)
+    domain = WATCH.resolve(ros_modules)
     reporter = session.config.pluginmanager.get_plugin("terminalreporter")
     if reporter is not None:
         how = "given" if WATCH.forced is not None else "free"
-        reporter.write_line(
-            f"ROS domain {domain} ({how}: no node on it; probed in {WATCH.waited_s:.1f} s)"
+        own = len(WATCH.module_domains)
+        line = (
+            f"ROS domain {domain} ({how}: no node on it; probed in {WATCH.waited_s:.1f} s);"
+            f" {own} of {len(ros_modules)} ROS test modules on a free domain of their own"
         )
+        if WATCH.shared:
+            line += f", {len(WATCH.shared)} on {domain} (too few free domains)"
+        reporter.write_line(line)
+
+
+@pytest.fixture(scope="module", autouse=True)
+def _module_ros_domain(request):
+    """A ROS test module's own domain in ``ROS_DOMAIN_ID`` while its fixtures and tests run
+    (the processes and rclpy contexts it starts inherit it)."""
+    domain = WATCH.domain_of(getattr(request.module, "__name__", ""))
+    if domain is None:
+        yield
+        return
+    home = os.environ.get("ROS_DOMAIN_ID")
+    os.environ["ROS_DOMAIN_ID"] = str(domain)
+    try:
+        yield
+    finally:
+        if home is not None:
+            os.environ["ROS_DOMAIN_ID"] = home
 
 
 @pytest.hookimpl(wrapper=True)
@@ -383,7 +490,7 @@ def pytest_runtest_teardown(item: pytest.Item, nextitem: pytest.Item | None):
         if foreign:
             where = getattr(module, "__name__", item.nodeid)
             raise RuntimeError(
-                f"foreign nodes on this run's ROS domain {WATCH.domain} after {where}: "
+                f"foreign nodes on this run's ROS domains after {where}: "
                 f"{'; '.join(foreign)}. Another graph shares the domain (or a test left a "
                 "node running); results that rely on DDS are suspect. If a name is a node "
                 "of ours, add it to PACKAGE_NODES in test/conftest.py."

@@ -107,10 +107,15 @@ class TerminateAsInterrupt:
             signal.signal(signal.SIGTERM, self.previous)
 
 
-def run_trial(req: TrialRequest, progress: Callable[[dict], None] | None = None) -> dict:
+def run_trial(
+    req: TrialRequest, progress: Callable[[dict], None] | None = None, *, linger_s: float = 0.0
+) -> dict:
     """Run one trial to the end; returns the experiment node's result (bag, qualities).
 
     ``req.engine`` picks the processes over DDS or the lockstep simulation in this process.
+    ``linger_s`` (nodes engine): keep every process running that long after the result,
+    the experiment node idle as an operator's would stay, ``progress`` told
+    ``{"event": "idle"}`` at its start (what ``bench/bench_experiment_cpu.py`` measures).
     """
     if req.engine not in ENGINES:
         raise ValueError(f"unknown engine '{req.engine}'; choose one of {ENGINES}")
@@ -119,10 +124,12 @@ def run_trial(req: TrialRequest, progress: Callable[[dict], None] | None = None)
             from tendon_grasp_ros.nodes.lockstep_trial import run_lockstep_trial
 
             return run_lockstep_trial(req, progress)
-        return _run_trial(req, progress)
+        return _run_trial(req, progress, linger_s)
 
 
-def _run_trial(req: TrialRequest, progress: Callable[[dict], None] | None) -> dict:
+def _run_trial(
+    req: TrialRequest, progress: Callable[[dict], None] | None, linger_s: float = 0.0
+) -> dict:
     env = ros_environment()
     logs = Path(req.output_dir) / "logs"
     logs.mkdir(parents=True, exist_ok=True)
@@ -191,7 +198,7 @@ def _run_trial(req: TrialRequest, progress: Callable[[dict], None] | None) -> di
             **req.node_params(),
             "bag_name": tag,
             "autostart": True,
-            "exit_when_done": True,
+            "exit_when_done": not linger_s > 0,
             "progress_stdout": True,
         }
         exp_args = ["tendon_grasp_ros.nodes.experiment_node", "--ros-args", *common]
@@ -203,8 +210,16 @@ def _run_trial(req: TrialRequest, progress: Callable[[dict], None] | None) -> di
         procs.append(exp)
         deadline = time.monotonic() + req.timeout_s
         stopped: dict[str, float] = {}
+        idle_from = None
         while exp.alive():
             now = time.monotonic()
+            if result and linger_s > 0:
+                if idle_from is None:
+                    idle_from = now
+                    if progress:
+                        progress({"event": "idle"})
+                if now - idle_from >= linger_s:
+                    break
             if now > deadline:
                 raise TrialFailed(f"the trial did not finish in {req.timeout_s:.0f} s")
             for p in procs[:2]:
@@ -217,7 +232,8 @@ def _run_trial(req: TrialRequest, progress: Callable[[dict], None] | None) -> di
                 proc = next(p for p in procs if p.name == name)
                 raise TrialFailed(f"{name} stopped:\n" + "\n".join(proc.lines))
             time.sleep(0.05)
-        exp.reader.join(timeout=5.0)
+        if idle_from is None:  # (the node ended by itself: its last lines)
+            exp.reader.join(timeout=5.0)
         if not result:
             raise TrialFailed(
                 "the experiment node ended without a result:\n" + "\n".join(exp.lines)

@@ -1,0 +1,114 @@
+"""The JR3 stream and the 100 Hz tension stream during whole trials over DDS, per JR3 rate.
+
+Runs the same short nodes-engine trial at real time (rig, theory and experiment processes)
+once per JR3 ``publish_rate_hz`` and repeat, optionally beside ``--busy N`` processes that
+spin a core each, and reads the trial's bag: the JR3 samples (``/jr3/wrench`` and
+``/jr3/wrench_saturated``) and the tensions over the span the trial ran, by their stamps
+(simulated time, which at real time stays within 50 ms of the wall clock or the trial is
+invalid). Prints per run the achieved JR3 rate and its fraction of the configured one, the
+tension rate and its longest gap (the controller's 50 ms stale-telemetry limit is what a
+long gap would trip), and whether the trial was valid.
+
+Usage: python bench/bench_jr3_rate.py [--rates 1000 500 250 100] [--repeats K] [--busy N]
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+
+import numpy as np
+
+from tendon_grasp_ros.bag.reader import read_bag
+from tendon_grasp_ros.common.ros_env import use_free_domain
+from tendon_grasp_ros.experiment.request import TrialRequest
+from tendon_grasp_ros.launch.trial import run_trial
+
+WRENCH_TOPICS = ("/jr3/wrench", "/jr3/wrench_saturated")
+TENSION_TOPIC = "/tendons/tension"
+#: The first and last second of the streams are left out (start-up and the bag's close).
+EDGE_S = 1.0
+
+
+def stamps_s(bag, topics) -> np.ndarray:
+    out = []
+    for topic in topics:
+        for _, msg in bag.decode(topic):
+            out.append(msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec)
+    return np.sort(np.asarray(out, dtype=float))
+
+
+def rate_over(t: np.ndarray, lo: float, hi: float) -> tuple[float, float]:
+    """Samples per second within [lo, hi] and the longest gap there (s)."""
+    sel = t[(t >= lo) & (t <= hi)]
+    if len(sel) < 2:
+        return 0.0, float("inf")
+    return (len(sel) - 1) / (sel[-1] - sel[0]), float(np.max(np.diff(sel)))
+
+
+def one_trial(out: Path, tag: str, rate_hz: float, steps: int) -> dict:
+    req = TrialRequest(
+        max_steps=steps, real_time_factor=1.0, output_dir=str(out), bag_name=tag,
+        ramp_up_s=0.3, hold_s=0.6, ramp_down_s=0.3, settle_s=0.3, timeout_s=300.0,
+        jr3_rate_hz=rate_hz,
+    )  # fmt: skip
+    result = run_trial(req)
+    bag = read_bag(result["bag"], [*WRENCH_TOPICS, TENSION_TOPIC])
+    tension = stamps_s(bag, [TENSION_TOPIC])
+    wrench = stamps_s(bag, WRENCH_TOPICS)
+    lo, hi = tension[0] + EDGE_S, tension[-1] - EDGE_S
+    w_rate, _ = rate_over(wrench, lo, hi)
+    t_rate, t_gap = rate_over(tension, lo, hi)
+    return {
+        "jr3_hz": w_rate,
+        "fraction": w_rate / rate_hz,
+        "tension_hz": t_rate,
+        "tension_gap_ms": 1e3 * t_gap,
+        "valid": bool(result.get("valid")),
+    }
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--rates", type=float, nargs="+", default=[1000.0, 500.0, 250.0, 100.0])
+    ap.add_argument("--repeats", type=int, default=2)
+    ap.add_argument("--steps", type=int, default=12)
+    ap.add_argument("--busy", type=int, default=0, help="processes spinning a core each")
+    args = ap.parse_args()
+    busy = [subprocess.Popen([sys.executable, "-c", "while True: pass"]) for _ in range(args.busy)]
+    rows: dict[float, list[dict]] = {r: [] for r in args.rates}
+    try:
+        with tempfile.TemporaryDirectory() as tmp:
+            for k in range(args.repeats):
+                for rate in args.rates:
+                    r = one_trial(Path(tmp), f"jr3_{rate:.0f}_{k}", rate, args.steps)
+                    rows[rate].append(r)
+                    print(
+                        f"JR3 at {rate:6.0f} Hz: achieved {r['jr3_hz']:7.1f} Hz"
+                        f" ({100 * r['fraction']:5.1f} %); tension {r['tension_hz']:6.1f} Hz,"
+                        f" longest gap {r['tension_gap_ms']:5.1f} ms; valid {r['valid']}",
+                        flush=True,
+                    )
+    finally:
+        for p in busy:  # started here, stopped by their pids
+            p.kill()
+            p.wait()
+    print(f"beside {args.busy} busy processes:")
+    for rate, rs in rows.items():
+        f = [100 * r["fraction"] for r in rs]
+        g = [r["tension_gap_ms"] for r in rs]
+        print(
+            f"  {rate:6.0f} Hz: {min(f):5.1f}-{max(f):5.1f} % of the rate;"
+            f" tension gap up to {max(g):.1f} ms; {sum(r['valid'] for r in rs)}/{len(rs)} valid"
+        )
+
+
+if __name__ == "__main__":
+    use_free_domain(65)  # before any rclpy: LOCALHOST, a domain no other graph is on
+    main()

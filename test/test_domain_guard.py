@@ -1,0 +1,117 @@
+"""The test run's ROS domain guard (test/conftest.py): its rules on what it sees, and the
+guard process itself finding a node on a domain it watches."""
+
+from __future__ import annotations
+
+import os
+
+import pytest
+from conftest import WATCH, DomainGuard, DomainWatch, candidate_domains, is_ros_module
+from waits import wait_for
+
+rclpy = pytest.importorskip("rclpy")
+
+
+class CannedGuard:
+    """Answers each check with the next of ``answers``."""
+
+    def __init__(self, answers: list[dict]) -> None:
+        self.answers = list(answers)
+
+    def check(self) -> dict:
+        return self.answers.pop(0)
+
+
+def watch_with(answers: list[dict]) -> DomainWatch:
+    w = DomainWatch.__new__(DomainWatch)  # no probe process: the rules alone
+    w.guard = CannedGuard(answers)
+    w.known = {"sim_rig", "experiment_node"}
+    w.check_times = {}
+    w.reported = set()
+    return w
+
+
+def graph(nodes: list[str], since: float) -> dict:
+    return {"nodes": nodes, "since": {n: since for n in nodes}, "seen": nodes}
+
+
+def test_an_unknown_node_is_reported_with_its_domain_once():
+    w = watch_with(
+        [
+            {"now": 10.0, "domains": {"17": graph(["/sim_rig", "/intruder"], 9.0)}},
+            {"now": 20.0, "domains": {"17": graph(["/intruder"], 9.0)}},
+        ]
+    )
+    found = w.foreign()
+    assert len(found) == 1 and "/intruder on domain 17" in found[0], found
+    assert w.foreign() == []  # told once
+
+
+def test_two_nodes_of_one_name_at_a_module_end_are_reported():
+    w = watch_with([{"now": 5.0, "domains": {"3": graph(["/sim_rig", "/sim_rig"], 4.0)}}])
+    (found,) = w.foreign()
+    assert "/sim_rig on domain 3" in found and "2 nodes of this name" in found
+
+
+def test_a_node_of_ours_left_running_across_module_ends_is_reported_on_its_domain():
+    # there since t=1 on domain 8, still there at checks 100 s apart (> LINGER_S); a node on
+    # another domain that came and went is not
+    w = watch_with(
+        [
+            {"now": 2.0, "domains": {"8": graph(["/sim_rig"], 1.0), "9": graph([], 0)}},
+            {"now": 3.0, "domains": {"8": graph(["/sim_rig"], 1.0), "9": graph([], 0)}},
+            {"now": 100.0, "domains": {"8": graph(["/sim_rig"], 1.0), "9": graph([], 0)}},
+        ]
+    )
+    assert w.foreign() == [] and w.foreign() == []
+    (found,) = w.foreign()
+    assert "/sim_rig on domain 8" in found and "across module ends" in found
+
+
+def test_ros_modules_are_told_by_their_text(tmp_path):
+    ros = tmp_path / "test_a.py"
+    ros.write_text("import rclpy\n")
+    plain = tmp_path / "test_b.py"
+    plain.write_text("import numpy\n")
+    assert is_ros_module(ros) and not is_ros_module(plain)
+
+
+def test_this_module_runs_on_a_domain_of_its_own():
+    own = WATCH.domain_of(__name__)
+    if own is None:  # fewer free domains than ROS modules, or one forced for the run
+        assert WATCH.forced is not None or __name__ in WATCH.shared
+        return
+    assert os.environ["ROS_DOMAIN_ID"] == str(own) != str(WATCH.domain)
+    assert len(set(WATCH.module_domains.values())) == len(WATCH.module_domains)
+
+
+def test_the_guard_process_sees_a_node_on_a_domain_it_keeps():
+    taken = {WATCH.domain, *WATCH.module_domains.values()}
+    candidates = [d for d in candidate_domains(os.getpid() + 11, 12) if d not in taken][:4]
+    guard = DomainGuard(candidates)
+    try:
+        free = guard.answer(30.0)["free"]
+        if not free:
+            pytest.fail(f"no free domain among {candidates} for the guard test")
+        domain = free[0]
+        guard.keep([domain])
+        assert guard.check()["domains"][str(domain)]["nodes"] == []
+        from rclpy.context import Context
+        from rclpy.node import Node
+
+        ctx = Context()
+        rclpy.init(context=ctx, domain_id=domain)
+        name = "guard_" + "visitor"  # (not a literal the guard's known-name scan reads)
+        node = Node(name, context=ctx)
+        try:
+
+            def seen() -> list[str]:
+                return guard.check()["domains"][str(domain)]["nodes"]
+
+            # discovery on this host: up to 3.3 s measured (see conftest)
+            assert wait_for(lambda: f"/{name}" in seen(), 15.0), seen()
+        finally:
+            node.destroy_node()
+            rclpy.try_shutdown(context=ctx)
+    finally:
+        guard.close()
