@@ -10,7 +10,8 @@ plain rclpy timer at 100 Hz does the same work (read the tensions, a PI step, pu
 3. A 50 ms stall of the loop thread right after a set-point step: overruns, the clamped
    step, the integral across the stall and the peak tension against the set-point.
 
-Run: ``python bench/bench_loop_timing.py`` (sets LOCALHOST discovery and a domain itself).
+Run: ``python bench/bench_loop_timing.py [--busy N]`` (sets LOCALHOST discovery and a free
+domain itself; ``--busy 2``: beside two processes that spin a core each).
 """
 
 from __future__ import annotations
@@ -201,6 +202,28 @@ def main() -> None:
         rclpy.try_shutdown()
 
 
+def with_busy(count: int) -> None:
+    """Run :func:`main` beside ``count`` processes spinning a core each (started here,
+    stopped by their pids)."""
+    import subprocess
+    import sys
+
+    busy = [subprocess.Popen([sys.executable, "-c", "while True: pass"]) for _ in range(count)]
+    try:
+        if count:
+            print(f"== beside {count} busy processes ==")
+        main()
+    finally:
+        for p in busy:
+            p.kill()
+            p.wait()
+
+
 if __name__ == "__main__":
+    import argparse
+
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--busy", type=int, default=0, help="processes spinning a core each")
+    args = ap.parse_args()
     use_free_domain(65)  # before any rclpy: LOCALHOST, a domain no other graph is on
-    main()
+    with_busy(args.busy)
