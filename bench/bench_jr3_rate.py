@@ -10,7 +10,6 @@ tension rate and its longest gap (the controller's 50 ms stale-telemetry limit i
 long gap would trip), and whether the trial was valid.
 
 Usage: python bench/bench_jr3_rate.py [--rates 1000 500 250 100] [--repeats K] [--busy N]
-       [--switch-intervals 0.005 0.0005]  (the node processes' interpreter switch interval)
 """
 
 from __future__ import annotations
@@ -30,7 +29,6 @@ from tendon_grasp_ros.bag.reader import read_bag
 from tendon_grasp_ros.common.ros_env import use_free_domain
 from tendon_grasp_ros.experiment.request import TrialRequest
 from tendon_grasp_ros.launch.trial import run_trial
-from tendon_grasp_ros.nodes.ros_common import GIL_SWITCH_ENV, GIL_SWITCH_S
 
 WRENCH_TOPICS = ("/jr3/wrench", "/jr3/wrench_saturated")
 TENSION_TOPIC = "/tendons/tension"
@@ -82,32 +80,19 @@ def main() -> None:
     ap.add_argument("--repeats", type=int, default=2)
     ap.add_argument("--steps", type=int, default=12)
     ap.add_argument("--busy", type=int, default=0, help="processes spinning a core each")
-    ap.add_argument(
-        "--switch-intervals",
-        type=float,
-        nargs="+",
-        default=[GIL_SWITCH_S],
-        help="the node processes' interpreter switch interval (s), each in turn; CPython's"
-        " default is 0.005",
-    )
     args = ap.parse_args()
     busy = [subprocess.Popen([sys.executable, "-c", "while True: pass"]) for _ in range(args.busy)]
-    rows: dict[tuple[float, float], list[dict]] = {
-        (sw, r): [] for sw in args.switch_intervals for r in args.rates
-    }
+    rows: dict[float, list[dict]] = {r: [] for r in args.rates}
     try:
         with tempfile.TemporaryDirectory() as tmp:
             for k in range(args.repeats):
-                for sw, rate in rows:
-                    os.environ[GIL_SWITCH_ENV] = repr(sw)
-                    tag = f"jr3_{rate:.0f}_{1e6 * sw:.0f}us_{k}"
-                    r = one_trial(Path(tmp), tag, rate, args.steps)
-                    rows[(sw, rate)].append(r)
+                for rate in args.rates:
+                    r = one_trial(Path(tmp), f"jr3_{rate:.0f}_{k}", rate, args.steps)
+                    rows[rate].append(r)
                     print(
-                        f"switch {1e3 * sw:5.2f} ms, JR3 at {rate:6.0f} Hz: achieved"
-                        f" {r['jr3_hz']:7.1f} Hz ({100 * r['fraction']:5.1f} %); tension"
-                        f" {r['tension_hz']:6.1f} Hz, longest gap {r['tension_gap_ms']:5.1f} ms;"
-                        f" valid {r['valid']}",
+                        f"JR3 at {rate:6.0f} Hz: achieved {r['jr3_hz']:7.1f} Hz"
+                        f" ({100 * r['fraction']:5.1f} %); tension {r['tension_hz']:6.1f} Hz,"
+                        f" longest gap {r['tension_gap_ms']:5.1f} ms; valid {r['valid']}",
                         flush=True,
                     )
     finally:
@@ -115,13 +100,12 @@ def main() -> None:
             p.kill()
             p.wait()
     print(f"beside {args.busy} busy processes:")
-    for (sw, rate), rs in rows.items():
+    for rate, rs in rows.items():
         f = [100 * r["fraction"] for r in rs]
         g = [r["tension_gap_ms"] for r in rs]
         print(
-            f"  switch {1e3 * sw:5.2f} ms, {rate:6.0f} Hz: {min(f):5.1f}-{max(f):5.1f} % of"
-            f" the rate; tension gap up to {max(g):.1f} ms;"
-            f" {sum(r['valid'] for r in rs)}/{len(rs)} valid"
+            f"  {rate:6.0f} Hz: {min(f):5.1f}-{max(f):5.1f} % of the rate;"
+            f" tension gap up to {max(g):.1f} ms; {sum(r['valid'] for r in rs)}/{len(rs)} valid"
         )
 
 

@@ -247,37 +247,6 @@ def configure_logging() -> None:
     logging.basicConfig(level=logging.INFO, format=LOG_FORMAT)
 
 
-#: The interpreter's thread switch interval in a node process (s). A loop thread waking for
-#: its period (the 100 Hz control loop, the JR3 stream) waits up to this long for the
-#: interpreter lock while another thread computes (the simulator's physics, a recording
-#: callback); CPython's default, 5 ms, is half a control period and five JR3 periods at
-#: 1 kHz. ``bench/bench_jr3_rate.py --switch-intervals`` compares the two.
-GIL_SWITCH_S = 0.0005
-#: Environment variable overriding :data:`GIL_SWITCH_S` (s, > 0; for the benchmark's
-#: baseline).
-GIL_SWITCH_ENV = "TENDON_GRASP_GIL_SWITCH_S"
-
-
-def gil_switch_s() -> float:
-    """:data:`GIL_SWITCH_S`, or the value of ``TENDON_GRASP_GIL_SWITCH_S`` when set."""
-    import math
-    import os
-
-    text = os.environ.get(GIL_SWITCH_ENV, "").strip()
-    if not text:
-        return GIL_SWITCH_S
-    try:
-        value = float(text)
-    except ValueError:
-        value = math.nan
-    if not (0.0 < value <= 1.0):
-        raise ValueError(
-            f"{GIL_SWITCH_ENV}={text!r}: give the switch interval in seconds, in (0, 1]"
-            f" (unset it for the default {GIL_SWITCH_S})"
-        )
-    return value
-
-
 def init_ros(args: Sequence[str] | None = None) -> None:
     """``rclpy.init`` with SIGINT and SIGTERM raising ``KeyboardInterrupt`` in the main thread,
     and the process's Python logging laid out as rclpy's (:func:`configure_logging`).
@@ -289,13 +258,11 @@ def init_ros(args: Sequence[str] | None = None) -> None:
     zero, the bag closed); SIGKILL still ends a process that does not stop.
     """
     import signal
-    import sys
 
     import rclpy
     from rclpy.signals import SignalHandlerOptions
 
     configure_logging()
-    sys.setswitchinterval(gil_switch_s())
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     stopping = False
 
