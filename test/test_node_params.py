@@ -425,3 +425,31 @@ def test_the_experiment_node_declares_its_settings_from_one_table(ctx: Context, 
         assert (r.from_value, r.to_value) == TrialSettings.RANGES["max_steps"]
     finally:
         node.destroy_node()
+
+
+@pytest.mark.parametrize(
+    ("user_args", "expected_hz"),
+    [
+        ([], 250.0),  # sim_rig's own rate for the JR3 it runs beside the simulator
+        (["--ros-args", "-p", "jr3_node:publish_rate_hz:=1000.0"], 1000.0),  # the caller's wins
+    ],
+)
+def test_the_simulated_rigs_jr3_rate_is_its_own_unless_the_caller_gives_one(
+    user_args, expected_hz
+):
+    from tendon_grasp_ros.nodes.sim_rig import SIM_JR3_RATE_HZ, ros_arguments
+
+    assert SIM_JR3_RATE_HZ == 250.0
+    assert yaml_params("jr3.yaml", "jr3_node")["publish_rate_hz"] == 1000.0  # the real node's
+    context = Context()
+    rclpy.init(context=context, args=ros_arguments(["sim_rig", *user_args]))
+    try:
+        node = Node(
+            "jr3_node", context=context, automatically_declare_parameters_from_overrides=True
+        )
+        try:
+            assert node.get_parameter("publish_rate_hz").value == expected_hz
+        finally:
+            node.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=context)

@@ -5,8 +5,11 @@ Usage: ``sim_rig [--study F] [--grasp grasp_1] [--design NAME] [--sim-config F]
 [--rig-config F] [--real-time-factor 1.0] [--ros-args ...]``. Each option is a read-only
 parameter of the ``sim_rig`` node (``-p sim_rig:grasp:=grasp_2``, or a params file); an
 option given on the command line wins. The nodes read
-``config/tension_controller.yaml`` and ``config/jr3.yaml``; ``--ros-args`` after them
-override (``-p jr3_node:publish_rate_hz:=200.0``). The loops run on the simulated clock,
+``config/tension_controller.yaml`` and ``config/jr3.yaml``, but the JR3 streams at
+:data:`SIM_JR3_RATE_HZ` (250 Hz) rather than the real node's 1 kHz: beside the simulator in
+one process it holds that rate through a whole trial (99.7 % and more, also beside two busy
+processes; about 70 % of 1 kHz: ``bench/bench_jr3_rate.py``). ``--ros-args`` after them
+override (``-p jr3_node:publish_rate_hz:=1000.0``). The loops run on the simulated clock,
 and ``/clock`` is published for the other processes (``use_sim_time``), at real time too. Prints
 ``sim_rig ready`` (flushed, with the rig id) once telemetry flows and the loops run.
 
@@ -50,6 +53,8 @@ CLOCK_RATE_HZ = 250.0  # least wall rate of /clock away from real time
 CLOCK_TICKS_PER_SIM_S = 200.0
 MAX_CLOCK_RATE_HZ = 1000.0
 TELEMETRY_WAIT_S = 10.0  # wall bound on the first telemetry
+#: The JR3 stream's rate in the simulated rig (Hz), before the caller's ROS arguments.
+SIM_JR3_RATE_HZ = 250.0
 
 
 @dataclass(frozen=True)
@@ -144,11 +149,25 @@ def build_rig(ns: RigOptions, *, receive_thread: bool = True) -> tuple[SimRig, l
     return rig, names
 
 
+def ros_arguments(argv: list[str]) -> list[str]:
+    """The process's arguments for rclpy: the rig nodes' params files and the simulated
+    JR3's rate first, then the caller's (later ROS arguments win)."""
+    return [
+        argv[0],
+        "--ros-args",
+        *rc.rig_params_files(),
+        "-p",
+        f"jr3_node:publish_rate_hz:={SIM_JR3_RATE_HZ}",
+        "--",
+        *argv[1:],
+    ]
+
+
 def main(args: list[str] | None = None) -> None:
     """Run the simulated rig; a refused configuration (a params file, the study, sim or rig
     config, an option) ends it with status 2 and one line on stderr."""
     argv = sys.argv if args is None else ["sim_rig", *args]
-    ros_argv = [argv[0], "--ros-args", *rc.rig_params_files(), "--", *argv[1:]]
+    ros_argv = ros_arguments(argv)
     try:
         check_params_args(ros_argv, ["tension_controller", "jr3_node", "sim_rig"])
         rc.init_ros(ros_argv)
