@@ -5,9 +5,9 @@ real time) once per executor and repeat, alternating, with ``TENDON_GRASP_EXECUT
 ``events`` (``rclpy.experimental.EventsExecutor``, the nodes' default) or ``single``
 (rclpy's SingleThreadedExecutor), and samples the experiment node process's CPU time
 (``/proc/<pid>/stat``) while its plan runs and for ``AFTER_S`` after its result, while it
-idles. Prints the shares of one core per run and the medians per executor, with whether
-each trial's result was valid (a faster executor that loses the trial's validity is no
-gain).
+idles (its first ``SETTLE_S`` apart). Prints the shares of one core per run and the
+medians per executor, with whether each trial's result was valid (a faster executor that
+loses the trial's validity is no gain).
 
 Usage: python bench/bench_experiment_cpu.py [--repeats K] [--steps N]
 """
@@ -29,8 +29,12 @@ from tendon_grasp_ros.experiment.request import TrialRequest
 from tendon_grasp_ros.launch.trial import run_trial
 
 TICKS_S = os.sysconf("SC_CLK_TCK")
-#: How long the experiment node is watched idling after its result (s).
-AFTER_S = 5.0
+#: How long the experiment node is watched idling after its result (s): the first
+#: ``SETTLE_S`` (the node drops its subscriptions and timers, the others' DDS readers and
+#: writers unmatch) and the rest, its steady idle, are told apart.
+AFTER_S = 8.0
+SETTLE_S = 2.0
+WINDOWS = ("during", "settling", "after")
 
 
 def find_pid(tag: str) -> int | None:
@@ -54,18 +58,19 @@ def cpu_s(pid: int) -> float | None:
     return (int(fields[11]) + int(fields[12])) / TICKS_S  # utime + stime
 
 
-def one_trial(out: Path, tag: str, executor: str, steps: int) -> tuple[float, float, bool]:
-    """The experiment node's share of a core while its plan runs and in the
-    ``AFTER_S`` after its result (it idles, as an operator's node stays up)."""
+def one_trial(out: Path, tag: str, executor: str, steps: int) -> tuple[float, ...]:
+    """The experiment node's share of a core while its plan runs, in the first
+    ``SETTLE_S`` after its result and in the rest of ``AFTER_S`` (it idles, as an
+    operator's node stays up); and whether the result was valid."""
     os.environ["TENDON_GRASP_EXECUTOR"] = executor
     running = threading.Event()
-    idle = threading.Event()
-    samples: dict[str, list[tuple[float, float]]] = {"during": [], "after": []}
+    idle_at: list[float] = []
+    samples: dict[str, list[tuple[float, float]]] = {w: [] for w in WINDOWS}
     stop = threading.Event()
 
     def progress(info: dict) -> None:
         if info.get("event") == "idle":
-            idle.set()
+            idle_at.append(time.monotonic())
         elif info.get("step", -1) >= 0:
             running.set()
 
@@ -74,9 +79,16 @@ def one_trial(out: Path, tag: str, executor: str, steps: int) -> tuple[float, fl
         while not stop.is_set():
             pid = pid or find_pid(tag)
             if pid is not None and running.is_set():
-                c = cpu_s(pid)
+                c, now = cpu_s(pid), time.monotonic()
                 if c is not None:
-                    samples["after" if idle.is_set() else "during"].append((time.monotonic(), c))
+                    if not idle_at:
+                        samples["during"].append((now, c))
+                    elif now - idle_at[0] < AFTER_S - 0.5:  # (then the launcher stops it)
+                        # each window starts with the last sample of the one before
+                        w = "settling" if now - idle_at[0] < SETTLE_S else "after"
+                        if not samples[w] and samples[WINDOWS[WINDOWS.index(w) - 1]]:
+                            samples[w].append(samples[WINDOWS[WINDOWS.index(w) - 1]][-1])
+                        samples[w].append((now, c))
             stop.wait(0.25)
 
     sampler = threading.Thread(target=sample, daemon=True)
@@ -93,10 +105,10 @@ def one_trial(out: Path, tag: str, executor: str, steps: int) -> tuple[float, fl
     shares = []
     for what, s in samples.items():
         if len(s) < 2:
-            raise RuntimeError(f"{tag}: no CPU samples of the experiment node {what} its trial")
+            raise RuntimeError(f"{tag}: too few CPU samples of the experiment node ({what})")
         (t0, c0), (t1, c1) = s[0], s[-1]
         shares.append((c1 - c0) / (t1 - t0))
-    return shares[0], shares[1], bool(result.get("valid"))
+    return (*shares, bool(result.get("valid")))
 
 
 def main() -> None:
@@ -104,23 +116,24 @@ def main() -> None:
     ap.add_argument("--repeats", type=int, default=2)
     ap.add_argument("--steps", type=int, default=12)
     args = ap.parse_args()
-    shares: dict[str, list[tuple[float, float]]] = {"events": [], "single": []}
+    shares: dict[str, list[tuple[float, ...]]] = {"events": [], "single": []}
     with tempfile.TemporaryDirectory() as tmp:
         for k in range(args.repeats):
             for executor in shares:
                 tag = f"cpu_{executor}_{k}"
-                during, after, valid = one_trial(Path(tmp), tag, executor, args.steps)
-                shares[executor].append((during, after))
+                *share, valid = one_trial(Path(tmp), tag, executor, args.steps)
+                shares[executor].append(tuple(share))
                 print(
-                    f"{tag}: experiment node {100 * during:.1f} % of a core during the trial,"
-                    f" {100 * after:.1f} % after it; valid {valid}",
+                    f"{tag}: experiment node {100 * share[0]:.1f} % of a core during the trial,"
+                    f" {100 * share[1]:.1f} % in the {SETTLE_S:.0f} s after it,"
+                    f" {100 * share[2]:.1f} % from then on; valid {valid}",
                     flush=True,
                 )
     for executor, s in shares.items():
-        for k, what in enumerate(("during", "after")):
+        for k, what in enumerate(WINDOWS):
             v = [100 * x[k] for x in s]
             print(
-                f"{executor:6} {what:6}: median {statistics.median(v):.1f} % of a core "
+                f"{executor:6} {what:8}: median {statistics.median(v):.1f} % of a core "
                 f"(min {min(v):.1f}, max {max(v):.1f}, {len(v)} trials)"
             )
 

@@ -2,7 +2,8 @@
 
 The simulated rig runs in real time as the hardware; the tension_controller node talks to it
 as it talks to the rig (``driver: can`` on the python-can virtual bus, wall monotonic clock),
-while the jr3 node streams at 1 kHz in the same executor. Side by side, in the same run, a
+while the jr3 node streams in the same executor at the simulated rig's JR3 rate (250 Hz,
+``sim_rig.SIM_JR3_RATE_HZ``; ``--jr3-rate-hz`` sets another). Side by side, in the same run, a
 plain rclpy timer at 100 Hz does the same work (read the tensions, a PI step, publish).
 
 1. Loop timing: period p50 / p99 / max, p99 period error and overruns of both.
@@ -10,8 +11,10 @@ plain rclpy timer at 100 Hz does the same work (read the tensions, a PI step, pu
 3. A 50 ms stall of the loop thread right after a set-point step: overruns, the clamped
    step, the integral across the stall and the peak tension against the set-point.
 
-Run: ``python bench/bench_loop_timing.py [--busy N]`` (sets LOCALHOST discovery and a free
-domain itself; ``--busy 2``: beside two processes that spin a core each).
+Run: ``python bench/bench_loop_timing.py [--busy N] [--thread-priorities 0 50]`` (sets
+LOCALHOST discovery and a free domain itself; ``--busy 2``: beside two processes that spin
+a core each; ``--thread-priorities``: one run per loop thread priority, 0 is normal
+scheduling).
 """
 
 from __future__ import annotations
@@ -38,9 +41,11 @@ from tendon_grasp_ros.hardware.sim import SimRig, load_sim_config
 from tendon_grasp_ros.hardware.sim.fingers import sim_fingers
 from tendon_grasp_ros.nodes import ros_common as rc
 from tendon_grasp_ros.nodes.jr3_node import Jr3Node
+from tendon_grasp_ros.nodes.sim_rig import SIM_JR3_RATE_HZ
 from tendon_grasp_ros.nodes.tension_controller import TensionControllerNode
 
 RATE_HZ = 100.0
+JR3_RATE_HZ = [SIM_JR3_RATE_HZ]  # (--jr3-rate-hz)
 TIMING_S = 10.0
 HOLD_N = 5.0
 STEP_N = 8.0
@@ -82,8 +87,10 @@ def periods_summary(periods_s: np.ndarray) -> str:
     )
 
 
-def main() -> None:
+def main(priority: int | None = None) -> None:
+    """One run; ``priority``: both nodes' ``thread_priority`` (None: their defaults)."""
     logging.basicConfig(level=logging.WARNING)
+    prio = [] if priority is None else [Parameter("thread_priority", value=priority)]
     rclpy.init(args=["bench", "--ros-args", *rc.rig_params_files()])
     fingers = sim_fingers(load_study(), "grasp_1")
     names = [n for f in fingers for n in f.tendon_names]
@@ -96,12 +103,14 @@ def main() -> None:
             Parameter("can_interface", value="virtual"),
             Parameter("can_channel", value=cfg.sim_bus_channel),
             Parameter("tendon_names", value=names),
+            *prio,
         ]
     )
     jr3 = Jr3Node(
         parameter_overrides=[
             Parameter("driver", value="sim"),
-            Parameter("publish_rate_hz", value=1000.0),
+            Parameter("publish_rate_hz", value=JR3_RATE_HZ[0]),
+            *prio,
         ]
     )
     twin = TimerTwin(ctl.array, names)
@@ -147,7 +156,7 @@ def main() -> None:
         timing = ctl.runner.timing.snapshot()
         print(
             f"== loop timing, {TIMING_S:.0f} s at {RATE_HZ:.0f} Hz, JR3 node streaming at "
-            "1 kHz in the same process =="
+            f"{JR3_RATE_HZ[0]:.0f} Hz in the same process =="
         )
         print(
             f"FixedRateLoop (own thread): {periods_summary(np.diff(loop_t))}  "
@@ -157,7 +166,7 @@ def main() -> None:
         e_loop = np.percentile(np.abs(np.diff(loop_t) - 1 / RATE_HZ), 99)
         e_twin = np.percentile(np.abs(np.diff(twin_t) - 1 / RATE_HZ), 99)
         print(f"p99 period error ratio loop/timer: {e_loop / e_twin:.2f} (target <= 0.33)")
-        print(f"JR3 publish rate achieved: {jr3_rate:.0f} Hz (configured 1000 Hz)")
+        print(f"JR3 publish rate achieved: {jr3_rate:.0f} Hz (configured {JR3_RATE_HZ[0]:.0f} Hz)")
         print(f"hold at {HOLD_N} N, 12 tendons: RMS tracking error {rms:.4f} N")
 
         # -- stall right after a set-point step
@@ -202,17 +211,18 @@ def main() -> None:
         rclpy.try_shutdown()
 
 
-def with_busy(count: int) -> None:
-    """Run :func:`main` beside ``count`` processes spinning a core each (started here,
-    stopped by their pids)."""
+def with_busy(count: int, priorities: list[int | None]) -> None:
+    """Run :func:`main` once per thread priority beside ``count`` processes spinning a core
+    each (started here, stopped by their pids)."""
     import subprocess
     import sys
 
     busy = [subprocess.Popen([sys.executable, "-c", "while True: pass"]) for _ in range(count)]
     try:
-        if count:
-            print(f"== beside {count} busy processes ==")
-        main()
+        for priority in priorities:
+            how = "the nodes' default" if priority is None else priority
+            print(f"== beside {count} busy processes, loop thread priority {how} ==")
+            main(priority)
     finally:
         for p in busy:
             p.kill()
@@ -224,6 +234,14 @@ if __name__ == "__main__":
 
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--busy", type=int, default=0, help="processes spinning a core each")
+    ap.add_argument("--jr3-rate-hz", type=float, default=SIM_JR3_RATE_HZ)
+    ap.add_argument(
+        "--thread-priorities",
+        type=int,
+        nargs="+",
+        help="the loops' thread_priority, one run each (0: normal scheduling, the nodes' default)",
+    )
     args = ap.parse_args()
+    JR3_RATE_HZ[0] = args.jr3_rate_hz
     use_free_domain(65)  # before any rclpy: LOCALHOST, a domain no other graph is on
-    with_busy(args.busy)
+    with_busy(args.busy, args.thread_priorities or [None])

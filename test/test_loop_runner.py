@@ -9,6 +9,7 @@ import uuid
 from dataclasses import replace
 
 import pytest
+from waits import wait_for
 
 from tendon_grasp_ros.control import (
     FixedRateLoop,
@@ -199,3 +200,70 @@ def test_a_loop_keeps_the_time_of_the_driver_it_serves() -> None:
             assert clock.now_s() == pytest.approx(0.005) == array.clock()
         finally:
             array.close()
+
+
+def _fifo_allowed() -> bool:
+    """Whether this system lets a thread of this process take SCHED_FIFO (probed on a
+    thread of its own, which is then discarded)."""
+    import os
+
+    out: list[bool] = []
+
+    def probe() -> None:
+        try:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(1))
+            out.append(True)
+        except (OSError, AttributeError):
+            out.append(False)
+
+    t = threading.Thread(target=probe)
+    t.start()
+    t.join()
+    return out[0]
+
+
+def _policy_in_loop(loop_priority: int) -> tuple[bool, list[int]]:
+    import os
+
+    seen: list[int] = []
+    loop = FixedRateLoop(
+        lambda now, dt: seen.append(os.sched_getscheduler(0)), 200.0, priority=loop_priority
+    )
+    with loop:
+        assert wait_for(lambda: len(seen) >= 3, 2.0)
+        realtime = loop.realtime
+    return realtime, seen
+
+
+def test_a_priority_puts_the_loop_thread_on_fifo_where_the_system_allows_it() -> None:
+    import os
+
+    realtime, seen = _policy_in_loop(5)
+    allowed = _fifo_allowed()
+    assert realtime is allowed
+    assert set(seen) == {os.SCHED_FIFO if allowed else os.SCHED_OTHER}
+    realtime, seen = _policy_in_loop(0)  # none asked: normal scheduling
+    assert realtime is False and set(seen) == {os.SCHED_OTHER}
+    assert os.sched_getscheduler(0) == os.SCHED_OTHER  # the caller's thread is untouched
+
+
+def test_a_refused_priority_is_warned_once_and_the_loop_runs(monkeypatch, caplog) -> None:
+    import os
+
+    def refuse(*args):
+        raise PermissionError(1, "Operation not permitted")
+
+    monkeypatch.setattr(os, "sched_setscheduler", refuse)
+    calls: list[float] = []
+    loop = FixedRateLoop(lambda now, dt: calls.append(now), 200.0, name="prio-test", priority=50)
+    with caplog.at_level(logging.WARNING), loop:
+        assert wait_for(lambda: len(calls) >= 3, 2.0)
+        assert loop.realtime is False
+    warned = [r for r in caplog.records if "real-time priority 50 refused" in r.getMessage()]
+    assert len(warned) == 1 and "thread_priority" in warned[0].getMessage()
+
+
+@pytest.mark.parametrize("bad", [-1, 100, 1.5, True])
+def test_a_priority_outside_0_to_99_is_refused(bad) -> None:
+    with pytest.raises(ValueError, match=r"0\.\.99"):
+        FixedRateLoop(lambda now, dt: None, 100.0, priority=bad)

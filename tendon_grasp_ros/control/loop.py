@@ -111,6 +111,16 @@ class FixedRateLoop:
         Thread name, used in log messages.
     logger : logging.Logger, optional
         Where callback errors go.
+    priority : int
+        Real-time priority of the loop thread (Linux ``SCHED_FIFO``, 1-99) as ros2_control
+        runs its loop; 0 (the nodes' default) keeps the normal scheduling. Beside two
+        processes that spin a core each, FIFO 50 took the 100 Hz loop's p99 period error
+        from 8.8-9.3 to 3.1-4.1 ms and its late periods from 41-71 to 5 in 10 s
+        (``bench/bench_loop_timing.py --busy 2 --thread-priorities 0 50``); but the frames
+        it reads still arrive on a receive thread of normal priority, and in one of two
+        such runs that thread fell behind the stale-telemetry limit. Where the system
+        refuses the priority (no ``rtprio`` allowance) the loop runs at normal priority
+        and says so once; :attr:`realtime` tells which.
     """
 
     def __init__(
@@ -120,9 +130,15 @@ class FixedRateLoop:
         clock: LoopClock | None = None,
         name: str = "fixed-rate-loop",
         logger: logging.Logger | None = None,
+        priority: int = 0,
     ) -> None:
         if not rate_hz > 0 or not math.isfinite(rate_hz):
             raise ValueError(f"loop rate must be a finite number > 0 Hz, got {rate_hz}")
+        if isinstance(priority, bool) or not (isinstance(priority, int) and 0 <= priority <= 99):
+            raise ValueError(f"loop thread priority must be an integer 0..99, got {priority!r}")
+        self.priority = priority
+        #: True while the loop thread runs at its real-time ``priority``.
+        self.realtime = False
         self.callback = callback
         self.period_s = 1.0 / rate_hz
         self.clock = clock or MonotonicClock()
@@ -154,7 +170,34 @@ class FixedRateLoop:
                 self.log.error("loop '%s' did not stop within %.1f s", self.name, JOIN_TIMEOUT_S)
         self._thread = None
 
+    def _raise_priority(self) -> None:
+        """Put this (the loop's) thread on ``SCHED_FIFO`` at :attr:`priority`, if allowed."""
+        import os
+
+        if self.priority <= 0:
+            return
+        try:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(self.priority))
+        except (OSError, AttributeError) as err:  # no rtprio allowance, or not Linux
+            self.log.warning(
+                "loop '%s': real-time priority %d refused (%s); it runs at normal priority"
+                " (allow it: an rtprio limit, e.g. in /etc/security/limits.d, or set the"
+                " node's thread_priority to 0 to ask for none)",
+                self.name,
+                self.priority,
+                err,
+            )
+            return
+        self.realtime = True
+
     def _run(self) -> None:
+        self._raise_priority()
+        try:
+            self._loop()
+        finally:
+            self.realtime = False
+
+    def _loop(self) -> None:
         clock, period = self.clock, self.period_s
         start = clock.now_s()
         k, last = 0, None

@@ -37,6 +37,14 @@ PARAMS = (
     Param("frame_id", "jr3_sensor", "frame of the wrenches (sensor = object frame)"),
     Param("publish_rate_hz", 1000.0, "publish rate of /jr3/wrench (Hz)", 1.0, 1000.0),
     Param(
+        "thread_priority",
+        0,
+        "SCHED_FIFO priority of the stream's thread, 1-99, below the control loop's; 0:"
+        " normal scheduling; refused by the system: normal, warned",
+        0,
+        99,
+    ),
+    Param(
         "filter_stage", 2, "JR3 low-pass stage: 0 none, n: 500/4^(n-1) Hz", 0, 6, read_only=False
     ),
     Param("tare_samples", 50, "readings averaged by ~/bias", 1, 10000, read_only=False),
@@ -100,7 +108,12 @@ class Jr3Node(ManagedDeviceNode):
         if p["tare_on_start"]:
             self.jr3.tare(p["tare_samples"])
         self.runner = self._loop_class(
-            self._tick, p["publish_rate_hz"], self.clock, "jr3-loop", rc.std_logger(self)
+            self._tick,
+            p["publish_rate_hz"],
+            self.clock,
+            "jr3-loop",
+            rc.std_logger(self),
+            priority=p["thread_priority"],
         )
 
     def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
@@ -199,6 +212,7 @@ class Jr3Node(ManagedDeviceNode):
             "node": self.get_fully_qualified_name(),
             "rig_id": self.p["rig_id"],
             "rate_hz": self.p["publish_rate_hz"],
+            "realtime": bool(getattr(self.runner, "realtime", False)),
             "achieved_rate_hz": rc.achieved_rate_hz(t),
             "saturated": c["saturated"],
             "lifecycle": self.lifecycle,

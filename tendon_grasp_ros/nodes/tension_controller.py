@@ -66,6 +66,9 @@ PARAMS = (
     Param("rate_hz", 100.0, "control loop rate (Hz)", 10.0, 1000.0),
     Param("spin_margin_s", 0.002, "wall clock: wake this early, poll to the deadline (s)",
           0.0, 0.005),
+    Param("thread_priority", 0, "SCHED_FIFO priority of the control loop thread, 1-99 (50:"
+          " ros2_control's); 0: normal scheduling; refused by the system: normal, warned",
+          0, 99),
     Param("kp_a_per_n", PI.kp_a_per_n, "proportional gain (A/N); finite", 0.0, 10.0, **LIVE),
     Param("ki_a_per_n_s", PI.ki_a_per_n_s, "integral gain (A/(N s)); finite", 0.0, 100.0, **LIVE),
     Param("antiwindup", PI.antiwindup, "back_calculation | conditional_integration | none",
@@ -200,7 +203,12 @@ class TensionControllerNode(ManagedDeviceNode):
         )
         self.clock = loop_clock_of(self.array.clock, p["spin_margin_s"])
         self.runner = self._loop_class(
-            self._tick, p["rate_hz"], self.clock, "tension-loop", rc.std_logger(self)
+            self._tick,
+            p["rate_hz"],
+            self.clock,
+            "tension-loop",
+            rc.std_logger(self),
+            priority=p["thread_priority"],
         )
 
     def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
@@ -283,6 +291,7 @@ class TensionControllerNode(ManagedDeviceNode):
                 rc.achieved_rate_hz(runner.timing.snapshot()) if runner is not None else None
             ),
             "setpoint_publishers": list(self.setpoint_publishers),
+            "realtime": bool(getattr(runner, "realtime", False)),
         }
 
     def publish_status(self) -> None:
