@@ -18,13 +18,15 @@ STEPS = 24
 #: experiment node's timer skips the ticks its process was held up for. The tension stream
 #: carries new telemetry only: on the nodes the 100 Hz telemetry and the 100 Hz loop run on
 #: two threads and a tick now and then finds nothing new (87-98 % at real time, one in five
-#: faster), while in lockstep they are in phase; every other stream is one message a period.
+#: faster; 78 % once in a full suite, the two threads near in phase), while in lockstep
+#: they are in phase; every other stream is one message a period, and the motor commands
+#: and controller states (one per tick, within 5 %) show that no tick went unrecorded.
 RATE_TOLERANCE = {
     "/tendons/setpoint": 0.10,
     "/tendons/motor_command": 0.05,
     "/tendons/controller_state": 0.05,
     "/jr3/wrench": 0.05,
-    "/tendons/tension": 0.20,
+    "/tendons/tension": 0.30,
 }
 
 
