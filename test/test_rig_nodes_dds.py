@@ -40,6 +40,7 @@ JR3_RATE_HZ = 500.0  # configured on the command line below
 TRACK_TOL = 0.05  # tension within 5 % of the set-point after tracking
 STOP_TIMEOUT_S = 10.0
 NAMES = [f"f{f}_t{t}" for f in (1, 2) for t in range(1, 7)]
+BEST_EFFORT = ReliabilityPolicy.BEST_EFFORT
 
 
 class Watcher:
@@ -234,6 +235,59 @@ def test_enable_setpoint_follow_and_emergency_stop(rig) -> None:
     assert not again.success and "emergency stop" in again.message  # latched
     assert "/tension_controller/clear_fault and /tension_controller/enable" in again.message
     assert w.call(Trigger, "/tension_controller/clear_fault", Trigger.Request()).success
+
+
+def test_a_best_effort_setpoint_publisher_drives_the_tendons(rig) -> None:
+    """The controller's set-point subscription is best effort: it takes the set-points of
+    a best-effort publisher (a joystick, ``ros2 topic pub`` with its default QoS) too."""
+    _, w = rig
+    pub = w.node.create_publisher(
+        JointState, "/tendons/setpoint", QoSProfile(depth=10, reliability=BEST_EFFORT)
+    )
+    try:
+        enabled = w.call(SetBool, "/tension_controller/enable", SetBool.Request(data=True))
+        assert enabled.success, enabled.message
+        name, target = NAMES[2], 4.0
+        msg = JointState(name=[name], effort=[target])
+
+        def tracked() -> bool:
+            pub.publish(msg)
+            recent = w.since("/tendons/tension", time.monotonic() - 0.2)
+            return bool(recent) and abs(recent[-1][1].effort[2] - target) <= TRACK_TOL * target
+
+        assert wait_for(tracked, 5.0, poll_s=0.05), "a best-effort set-point was not followed"
+    finally:
+        w.call(SetBool, "/tension_controller/enable", SetBool.Request(data=False))
+        w.node.destroy_publisher(pub)
+
+
+def test_the_jr3_bias_service_removes_the_sensor_offset(rig) -> None:
+    """Before a tare the wrench carries the sensor's offset (the simulated JR3's
+    ``force_bias_n``, fz 1.5 N in config/sim.yaml, as the README says); ``/jr3_node/bias``
+    answers with the bias it took, in plain numbers, and the stream reads about zero."""
+    _, w = rig
+    w.call(SetBool, "/tension_controller/enable", SetBool.Request(data=False))
+
+    def slack() -> bool:  # disabled: every tendon near 0 N, the object unloaded
+        recent = w.since("/tendons/tension", time.monotonic() - 0.2)
+        return bool(recent) and max(abs(e) for e in recent[-1][1].effort) < 0.3
+
+    assert wait_for(slack, 5.0, poll_s=0.05), "the tendons did not go slack"
+
+    def mean_fz(t0: float) -> float:
+        assert wait_for(lambda: len(w.since("/jr3/wrench", t0)) >= 50, 5.0), "no wrench"
+        return float(np.mean([m.wrench.force.z for _, m in w.since("/jr3/wrench", t0)]))
+
+    before = mean_fz(time.monotonic())
+    assert before == pytest.approx(1.5, abs=0.3)  # the offset, untared
+    res = w.call(Trigger, "/jr3_node/bias", Trigger.Request())
+    assert res.success, res.message
+    found = re.search(r"force \[([^\]]*)\] N", res.message)
+    assert found and "np." not in res.message, res.message
+    force = [float(x) for x in found.group(1).split(",")]
+    assert force[2] == pytest.approx(before, abs=0.1), res.message  # what was taken off
+    after = mean_fz(time.monotonic() + 0.05)
+    assert abs(after) < 0.1, after
 
 
 def test_the_controller_is_a_managed_node_over_dds(rig) -> None:
