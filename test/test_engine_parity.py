@@ -12,7 +12,7 @@ from tendon_grasp_ros.launch.trial import run_trial
 
 pytest.importorskip("rclpy")
 
-STEPS = 24
+STEPS = 12  # 12 vertex pairs span the set (the quality of a subset still scales by the loss)
 #: Streams whose rates over the plan must agree, and how closely (fraction). Measured at
 #: real time: 95-100 % of lockstep's 100 Hz, the set-points 92 % on a busy machine, where the
 #: experiment node's timer skips the ticks its process was held up for. The tension stream

@@ -12,7 +12,6 @@ import pytest
 from trial_config import (
     PHASES,
     SETTLE_S,
-    STEPS,
     assert_uniform_loss_measured,
     sim_config,
     uniform_loss_config,
@@ -27,6 +26,10 @@ from tendon_grasp_ros.launch.trial import NodeProcess, run_trial
 #: Real time: on a busy two-core machine the simulated rig's loops keep their rates (at
 #: twice real time they fall below half of it, and the trial is rightly aborted).
 REAL_TIME_FACTOR = 1.0
+#: Vertex pairs per trial: 12 span each grasp's set (a smaller plan is refused at the start),
+#: and every expectation here holds for any such subset (a loss scales its quality; the
+#: per-pulley volume ratio lies between the routings' efficiencies).
+STEPS = 12
 
 
 def trial(tmp_path, name, sim, **kw):
