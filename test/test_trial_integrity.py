@@ -15,6 +15,7 @@ from pathlib import Path
 import pytest
 from ros_probe import probe_node
 from trial_config import PHASES, SETTLE_S, sim_config
+from waits import require
 
 from tendon_grasp_ros.bag.reader import read_bag
 from tendon_grasp_ros.bag.run_info import PHASE_TOPIC, parse_phase_marker
@@ -460,6 +461,66 @@ def test_the_experiment_node_activates_an_inactive_rig(ros, tmp_path):
         for node in ("tension_controller", "jr3_node"):
             got = call(ros, GetState, f"/{node}/get_state", GetState.Request())
             assert got.current_state.id == State.PRIMARY_STATE_ACTIVE
+    finally:
+        if exp is not None:
+            exp.stop()
+        rig.stop()
+
+
+def test_the_operator_starts_pauses_resumes_and_aborts_a_trial_over_dds(ros, tmp_path):
+    """The experiment node's services as an operator calls them (``ros2 service call``):
+    ``~/start``, ``~/pause`` true and false, ``~/abort``; the trial ends invalid with the
+    operator's reason, and ``~/abort`` after the end says so."""
+    from std_srvs.srv import SetBool, Trigger
+
+    from tendon_grasp_ros.launch.trial import _param
+
+    rig_id = f"operator-{os.getpid()}"
+    rig = start_extra_rig(tmp_path, rig_id)
+    exp = None
+    try:
+        request = TrialRequest(
+            max_steps=STEPS, output_dir=str(tmp_path / "runs"), bag_name="operator",
+            ramp_up_s=PHASES[0], hold_s=PHASES[1], ramp_down_s=PHASES[2], rig_id=rig_id,
+            settle_s=SETTLE_S,
+        )  # fmt: skip
+        params = {
+            **request.node_params(), "bag_name": "operator", "autostart": False,
+            "exit_when_done": False, "progress_stdout": True,
+        }  # fmt: skip
+        args = ["tendon_grasp_ros.nodes.experiment_node", "--ros-args", "-p", "use_sim_time:=true"]
+        for k, v in params.items():
+            args += ["-p", f"{k}:={_param(v)}"]
+        exp = NodeProcess("experiment", args, ros_environment(), tmp_path / "experiment.log")
+
+        def state() -> str | None:
+            lines = [x for x in list(exp.lines) if x.startswith("PROGRESS ")]
+            return json.loads(lines[-1][9:]).get("state") if lines else None
+
+        def until(what: str, timeout_s: float = 60.0) -> None:
+            require(lambda: state() == what or not exp.alive(), f"progress {what}", timeout_s)
+            assert state() == what, "\n".join(list(exp.lines)[-20:])
+
+        srv = "/experiment_node"
+        res = call(ros, Trigger, f"{srv}/start", Trigger.Request(), timeout_s=30.0)
+        assert res.success, res.message
+        until("running")
+        res = call(ros, SetBool, f"{srv}/pause", SetBool.Request(data=True))
+        assert res.success and res.message == "paused", res.message
+        until("paused", 10.0)
+        res = call(ros, SetBool, f"{srv}/pause", SetBool.Request(data=False))
+        assert res.success and res.message == "resumed", res.message
+        until("running", 10.0)
+        res = call(ros, Trigger, f"{srv}/abort", Trigger.Request())
+        assert res.success and "motors at zero" in res.message, res.message
+        require(lambda: any(x.startswith("RESULT ") for x in exp.lines), "the result", 30.0)
+        result = json.loads(next(x for x in exp.lines if x.startswith("RESULT "))[7:])
+        assert not result["valid"], result
+        assert "aborted by the operator (~/abort)" in result["reasons"], result["reasons"]
+        res = call(ros, Trigger, f"{srv}/abort", Trigger.Request())
+        assert not res.success and "already ended" in res.message, res.message
+        phases = [m["phase"] for _, m in markers(result["bag"])]
+        assert phases.count("paused") == 1 and phases[-1] == "aborted", phases
     finally:
         if exp is not None:
             exp.stop()

@@ -449,6 +449,17 @@ class ExperimentNode(Node):
 
     # -- services ---------------------------------------------------------------------------
     def _on_start(self, _req, res):
+        if self._autostart:
+            res.success, res.message = False, "cannot start: the trial is starting already"
+            return res
+        if self.now_s() <= 0 and self.seq.stage == "idle":
+            # on simulated time before the first /clock: the clock reads 0, and a trial
+            # started at 0 would count the rig's whole epoch as its wait; start on the
+            # first tick, which comes with the rig's time
+            self._autostart = True
+            res.success = True
+            res.message = "trial starting on the rig's first clock tick: enable, settle, tare, run"
+            return res
         try:
             self.seq.start(self.now_s())
             res.success, res.message = True, "trial starting: enable, settle, tare, run"
