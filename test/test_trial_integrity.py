@@ -414,14 +414,28 @@ def test_the_controller_refuses_setpoints_from_two_publishers(ros, tmp_path):
         rig.stop()
 
 
+def start_experiment(tmp_path: Path, rig_id: str, name: str, **params) -> NodeProcess:
+    """An experiment node process of this test's short plan, on simulated time, for the rig
+    ``rig_id``, with ``params`` (autostart, exit_when_done, ...) over the plan's."""
+    from tendon_grasp_ros.launch.trial import _param
+
+    request = TrialRequest(
+        max_steps=STEPS, output_dir=str(tmp_path / "runs"), bag_name=name,
+        ramp_up_s=PHASES[0], hold_s=PHASES[1], ramp_down_s=PHASES[2], rig_id=rig_id,
+        settle_s=SETTLE_S,
+    )  # fmt: skip
+    args = ["tendon_grasp_ros.nodes.experiment_node", "--ros-args", "-p", "use_sim_time:=true"]
+    for k, v in {**request.node_params(), "bag_name": name, **params}.items():
+        args += ["-p", f"{k}:={_param(v)}"]
+    return NodeProcess("experiment", args, ros_environment(), tmp_path / "experiment.log")
+
+
 def test_the_experiment_node_activates_an_inactive_rig(ros, tmp_path):
     """A rig whose managed nodes were deactivated by hand (`ros2 lifecycle set ...
     deactivate`): the experiment node brings both to active while it waits for its rig, and
     the trial runs and is valid."""
     from lifecycle_msgs.msg import State, Transition
     from lifecycle_msgs.srv import ChangeState, GetState
-
-    from tendon_grasp_ros.launch.trial import _param
 
     rig_id = f"managed-{os.getpid()}"
     rig = start_extra_rig(tmp_path, rig_id)
@@ -433,20 +447,7 @@ def test_the_experiment_node_activates_an_inactive_rig(ros, tmp_path):
             assert call(ros, ChangeState, f"/{node}/change_state", req).success
             got = call(ros, GetState, f"/{node}/get_state", GetState.Request())
             assert got.current_state.id == State.PRIMARY_STATE_INACTIVE
-        request = TrialRequest(
-            max_steps=STEPS, output_dir=str(tmp_path / "runs"), bag_name="managed",
-            ramp_up_s=PHASES[0], hold_s=PHASES[1], ramp_down_s=PHASES[2], rig_id=rig_id,
-            settle_s=SETTLE_S,
-        )  # fmt: skip
-        params = {
-            **request.node_params(), "bag_name": "managed", "autostart": True,
-            "exit_when_done": True,
-        }  # fmt: skip
-        args = ["tendon_grasp_ros.nodes.experiment_node", "--ros-args"]
-        args += ["-p", "use_sim_time:=true"]
-        for k, v in params.items():
-            args += ["-p", f"{k}:={_param(v)}"]
-        exp = NodeProcess("experiment", args, ros_environment(), tmp_path / "experiment.log")
+        exp = start_experiment(tmp_path, rig_id, "managed", autostart=True, exit_when_done=True)
         deadline = time.monotonic() + 180.0
         while exp.alive():
             assert time.monotonic() < deadline, "\n".join(exp.lines)
@@ -473,25 +474,14 @@ def test_the_operator_starts_pauses_resumes_and_aborts_a_trial_over_dds(ros, tmp
     operator's reason, and ``~/abort`` after the end says so."""
     from std_srvs.srv import SetBool, Trigger
 
-    from tendon_grasp_ros.launch.trial import _param
-
     rig_id = f"operator-{os.getpid()}"
     rig = start_extra_rig(tmp_path, rig_id)
     exp = None
     try:
-        request = TrialRequest(
-            max_steps=STEPS, output_dir=str(tmp_path / "runs"), bag_name="operator",
-            ramp_up_s=PHASES[0], hold_s=PHASES[1], ramp_down_s=PHASES[2], rig_id=rig_id,
-            settle_s=SETTLE_S,
+        exp = start_experiment(
+            tmp_path, rig_id, "operator", autostart=False, exit_when_done=False,
+            progress_stdout=True,
         )  # fmt: skip
-        params = {
-            **request.node_params(), "bag_name": "operator", "autostart": False,
-            "exit_when_done": False, "progress_stdout": True,
-        }  # fmt: skip
-        args = ["tendon_grasp_ros.nodes.experiment_node", "--ros-args", "-p", "use_sim_time:=true"]
-        for k, v in params.items():
-            args += ["-p", f"{k}:={_param(v)}"]
-        exp = NodeProcess("experiment", args, ros_environment(), tmp_path / "experiment.log")
 
         def state() -> str | None:
             lines = [x for x in list(exp.lines) if x.startswith("PROGRESS ")]
