@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import logging
+import threading
 import uuid
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
@@ -362,3 +363,34 @@ def test_factories_choose_by_name_and_explain_mistakes() -> None:
     bad_bus = replace(cfg, bus=replace(cfg.bus, interface="socketcan", channel="nosuchcan9"))
     with pytest.raises(DriverIOError):
         make_motor_array("can", bad_bus, LOG)
+
+
+def test_the_receive_thread_takes_the_given_priority_where_the_system_allows_it() -> None:
+    """``receive_priority`` (the controller gives its loop's ``thread_priority``): the thread
+    reading the frames is put on SCHED_FIFO on its first frame, as the loop is, where the
+    system allows it, so the telemetry the loop reads is not held back by a lower one."""
+    import os
+
+    from tendon_grasp_ros.common.realtime import raise_thread_priority
+
+    channel = f"test_ma_{uuid.uuid4().hex}"
+    rig_cfg = replace(load_rig_config(), sim_bus_channel=channel)
+    rig = SimRig(calibrated_cells(load_sim_config()), rig_cfg, demo_fingers(), LOG)
+    array = make_motor_array("sim", rig_cfg, LOG, watchdog=False, receive_priority=7)
+    try:
+        b = Bench(rig, array)
+        b.advance(0.05)  # frames arrive: the receive thread has met its first
+        # the array's own Notifier thread (the rig's firmware has one on the same bus)
+        mine = [t for t in array._notifier._readers if isinstance(t, threading.Thread)]
+        assert len(mine) == 1, array._notifier._readers
+        allowed: list[bool] = []
+        probe = threading.Thread(target=lambda: allowed.append(raise_thread_priority(1, "p", LOG)))
+        probe.start()
+        probe.join()
+        policy = os.sched_getscheduler(mine[0].native_id)
+        assert policy == (os.SCHED_FIFO if allowed[0] else os.SCHED_OTHER)
+        if allowed[0]:
+            assert os.sched_getparam(mine[0].native_id).sched_priority == 7
+    finally:
+        array.close()
+        rig.close()

@@ -21,6 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from tendon_grasp_ros.common.log_throttle import ThrottledLogger
+from tendon_grasp_ros.common.realtime import check_priority, raise_thread_priority
 from tendon_grasp_ros.control.clocks import LoopClock, MonotonicClock
 
 #: Periods kept for the percentile statistics.
@@ -114,13 +115,14 @@ class FixedRateLoop:
     priority : int
         Real-time priority of the loop thread (Linux ``SCHED_FIFO``, 1-99) as ros2_control
         runs its loop; 0 (the nodes' default) keeps the normal scheduling. Beside two
-        processes that spin a core each, FIFO 50 took the 100 Hz loop's p99 period error
-        from 8.8-9.3 to 3.1-4.1 ms and its late periods from 41-71 to 5 in 10 s
-        (``bench/bench_loop_timing.py --busy 2 --thread-priorities 0 50``); but the frames
-        it reads still arrive on a receive thread of normal priority, and in one of two
-        such runs that thread fell behind the stale-telemetry limit. Where the system
-        refuses the priority (no ``rtprio`` allowance) the loop runs at normal priority
-        and says so once; :attr:`realtime` tells which.
+        processes that spin a core each, FIFO 50 (the loop and the CAN receive thread) took
+        the 100 Hz loop's p99 period error from 7.2-7.5 to 2.8-3.0 ms and its late periods
+        from 24-56 to 1-2 in 10 s (``bench/bench_loop_timing.py --busy 2
+        --thread-priorities 0 50``); the simulated rig's own threads stay at normal
+        priority there, and in one of two runs its telemetry fell behind the stale limit
+        after the benchmark's injected stall. Where the system refuses the priority (no
+        ``rtprio`` allowance) the loop runs at normal priority and says so once;
+        :attr:`realtime` tells which.
     """
 
     def __init__(
@@ -134,9 +136,7 @@ class FixedRateLoop:
     ) -> None:
         if not rate_hz > 0 or not math.isfinite(rate_hz):
             raise ValueError(f"loop rate must be a finite number > 0 Hz, got {rate_hz}")
-        if isinstance(priority, bool) or not (isinstance(priority, int) and 0 <= priority <= 99):
-            raise ValueError(f"loop thread priority must be an integer 0..99, got {priority!r}")
-        self.priority = priority
+        self.priority = check_priority(priority)
         #: True while the loop thread runs at its real-time ``priority``.
         self.realtime = False
         self.callback = callback
@@ -170,28 +170,8 @@ class FixedRateLoop:
                 self.log.error("loop '%s' did not stop within %.1f s", self.name, JOIN_TIMEOUT_S)
         self._thread = None
 
-    def _raise_priority(self) -> None:
-        """Put this (the loop's) thread on ``SCHED_FIFO`` at :attr:`priority`, if allowed."""
-        import os
-
-        if self.priority <= 0:
-            return
-        try:
-            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(self.priority))
-        except (OSError, AttributeError) as err:  # no rtprio allowance, or not Linux
-            self.log.warning(
-                "loop '%s': real-time priority %d refused (%s); it runs at normal priority"
-                " (allow it: an rtprio limit, e.g. in /etc/security/limits.d, or set the"
-                " node's thread_priority to 0 to ask for none)",
-                self.name,
-                self.priority,
-                err,
-            )
-            return
-        self.realtime = True
-
     def _run(self) -> None:
-        self._raise_priority()
+        self.realtime = raise_thread_priority(self.priority, f"loop '{self.name}'", self.log)
         try:
             self._loop()
         finally:

@@ -22,6 +22,7 @@ import can
 import numpy as np
 
 from tendon_grasp_ros.common.log_throttle import ThrottledLogger
+from tendon_grasp_ros.common.realtime import check_priority, raise_thread_priority
 from tendon_grasp_ros.hardware.can_errors import read_error_frame
 from tendon_grasp_ros.hardware.errors import (
     DriverError,
@@ -93,8 +94,13 @@ class MotorArray:
         bus: can.BusABC | None = None,
         watchdog: bool = True,
         receive_thread: bool = True,
+        receive_priority: int = 0,
     ) -> None:
+        """``receive_priority``: SCHED_FIFO priority of the thread that reads the frames
+        (0: normal scheduling), given with the control loop's so the telemetry the loop
+        reads is not left behind by a thread of lower priority."""
         self.config = config
+        self.receive_priority = check_priority(receive_priority)
         self.log = logger
         self._throttled = ThrottledLogger(logger)  # messages that can repeat every check
         self.clock = clock
@@ -508,8 +514,12 @@ class _Receiver(can.Listener):
 
     def __init__(self, array: MotorArray) -> None:
         self.array = array
+        self._prioritized = array.receive_priority == 0
 
     def on_message_received(self, msg: can.Message) -> None:
+        if not self._prioritized:  # the Notifier's thread, on its first frame
+            self._prioritized = True
+            raise_thread_priority(self.array.receive_priority, "CAN receive", self.array.log)
         self.array._on_frame(msg)
 
     def on_error(self, exc: Exception) -> None:

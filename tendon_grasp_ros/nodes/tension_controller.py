@@ -191,7 +191,7 @@ class TensionControllerNode(ManagedDeviceNode):
             )
         # checked against the rig's absolute limits before any motor is touched
         pi_config = PiConfig.from_flat(self._values(), limits=cfg.limits)
-        options = self._driver_options
+        options = dict(self._driver_options, receive_priority=p["thread_priority"])
         self.array = make_motor_array(p["driver"], cfg, rc.std_logger(self), **options)
         self.names = self.array.tendon_names
         self.loop = TensionLoop(
