@@ -256,6 +256,10 @@ def init_ros(args: Sequence[str] | None = None) -> None:
     the first signal interrupts: a second one (Ctrl-C under ``ros2 launch`` reaches a node
     twice, from the terminal and from launch) must not cut the cleanup short (motors to
     zero, the bag closed); SIGKILL still ends a process that does not stop.
+    While the executor spins, the interrupt is raised once its call returns (within
+    :data:`SPIN_WAKE_S`), never inside a callback it runs: through the events executor's
+    C++ loop an exception would leave it in a state its teardown crashed on (a ``sim_rig``
+    stopped right after it was ready ended with a segmentation fault once in a full suite).
     """
     import signal
 
@@ -265,11 +269,17 @@ def init_ros(args: Sequence[str] | None = None) -> None:
     configure_logging()
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     stopping = False
+    _INTERRUPT["pending"] = False
 
     def interrupt(signum, frame):
         nonlocal stopping
         if not stopping:
             stopping = True
+            if _INTERRUPT["spinning"]:
+                # inside the executor (a callback it runs): an exception raised there would
+                # unwind through its C++ loop; :func:`spin` raises it between its calls
+                _INTERRUPT["pending"] = True
+                return
             raise KeyboardInterrupt
 
     signal.signal(signal.SIGINT, interrupt)
@@ -280,6 +290,11 @@ def init_ros(args: Sequence[str] | None = None) -> None:
 #: a node with nothing to wake it (the theory node, once it has published) still stops on
 #: Ctrl-C or SIGTERM within this long.
 SPIN_WAKE_S = 0.2
+
+
+#: The process's interrupt (SIGINT, SIGTERM) while its executor spins: taken by the signal
+#: handler of :func:`init_ros`, raised by :func:`spin` once the executor's call has returned.
+_INTERRUPT = {"spinning": False, "pending": False}
 
 
 def spin(executor, until=None) -> None:
@@ -294,11 +309,17 @@ def spin(executor, until=None) -> None:
 
     batched = is_events_executor(executor)
     while rclpy.ok(context=executor.context) and not (until is not None and until()):
-        if batched:
-            # a future that never completes: the call returns after SPIN_WAKE_S
-            executor.spin_until_future_complete(Future(), timeout_sec=SPIN_WAKE_S)
-        else:
-            executor.spin_once(timeout_sec=SPIN_WAKE_S)
+        _INTERRUPT["spinning"] = True
+        try:
+            if batched:
+                # a future that never completes: the call returns after SPIN_WAKE_S
+                executor.spin_until_future_complete(Future(), timeout_sec=SPIN_WAKE_S)
+            else:
+                executor.spin_once(timeout_sec=SPIN_WAKE_S)
+        finally:
+            _INTERRUPT["spinning"] = False
+        if _INTERRUPT["pending"]:
+            raise KeyboardInterrupt
 
 
 def is_events_executor(executor) -> bool:
