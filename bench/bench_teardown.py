@@ -35,7 +35,7 @@ os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 
 from tendon_grasp_ros.common.ros_env import ros_environment, use_free_domain
 from tendon_grasp_ros.experiment.request import TrialRequest
-from tendon_grasp_ros.launch.trial import READY_LINE, run_trial
+from tendon_grasp_ros.launch.trial import READY_LINE, run_trial, unclean_exits
 
 CRASH_WORDS = ("Fatal Python error", "Traceback", "callbacks remaining", "core dumped")
 EXIT_WITHIN_S = 2.0
@@ -53,11 +53,7 @@ def one_trial(out: Path, tag: str) -> str | None:
     )  # fmt: skip
     result = run_trial(req)
     exits = result.get("exit_status", {})
-    # the rig and theory processes end on the launcher's SIGINT with 0; the experiment
-    # node by itself, 0 for a valid result and 1 for an invalid one
-    expected = {"sim_rig": 0, "theory_node": 0, "experiment_node": 0 if result.get("valid") else 1}
-    bad = {n: s for n, s in exits.items() if s != expected.get(n)}
-    if bad or len(exits) != 3:
+    if unclean_exits(result) or len(exits) != 3:
         return f"exit status {exits}"
     for log in sorted(Path(out).rglob(f"{tag}_*.log")):
         word = crash_text(log.read_text(errors="replace"))

@@ -143,3 +143,16 @@ def test_the_demo_warns_of_a_process_that_did_not_end_cleanly(capsys):
     err = capsys.readouterr().err
     assert "sim_rig did not end cleanly (exit status -6)" in err
     assert "theory_node" not in err and "experiment_node" not in err
+
+
+def test_unclean_exits_follow_the_documented_statuses():
+    from tendon_grasp_ros.launch.trial import unclean_exits
+
+    clean = {"sim_rig": 0, "theory_node": 0}
+    assert unclean_exits({"valid": True, "exit_status": {**clean, "experiment_node": 0}}) == {}
+    assert unclean_exits({"valid": False, "exit_status": {**clean, "experiment_node": 1}}) == {}
+    # a valid result from a node that exited 1 is told
+    assert unclean_exits({"valid": True, "exit_status": {**clean, "experiment_node": 1}}) == {
+        "experiment_node": 1
+    }
+    assert unclean_exits({"valid": False, "exit_status": {"sim_rig": None}}) == {"sim_rig": None}

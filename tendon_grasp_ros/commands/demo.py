@@ -6,7 +6,7 @@ import argparse
 import sys
 
 from tendon_grasp_ros.experiment.request import ENGINES, TrialFailed, TrialRequest
-from tendon_grasp_ros.launch.trial import run_trial
+from tendon_grasp_ros.launch.trial import run_trial, unclean_exits
 
 QUICK_STEPS = 24
 
@@ -113,14 +113,12 @@ def print_result(r: dict) -> None:
         f"  predicted volume^(1/{r['dimension']}) {fmt(r['predicted_volume_root'])} N"
         f"   measured {fmt(r['measured_volume_root'])} N"
     )
-    for name, status in r.get("exit_status", {}).items():
-        expected = (0, 1) if name == "experiment_node" else (0,)
-        if status not in expected:
-            print(
-                f"  warning: {name} did not end cleanly (exit status {status}); see its log"
-                " under the run's logs/ directory",
-                file=sys.stderr,
-            )
+    for name, status in unclean_exits(r).items():
+        print(
+            f"  warning: {name} did not end cleanly (exit status {status}); see its log"
+            " under the run's logs/ directory",
+            file=sys.stderr,
+        )
     for hold in r.get("rejected_holds", []):
         print(
             f"  rejected hold: step {hold['step']} attempt {hold['attempt']}: "

@@ -248,6 +248,18 @@ def _run_trial(
             result["exit_status"] = exits
 
 
+def unclean_exits(result: dict) -> dict[str, int | None]:
+    """The processes of a nodes-engine trial (``result["exit_status"]``) that did not end as
+    documented: the rig and theory processes with 0 on the launcher's interrupt, the
+    experiment node by itself with 0 for a valid result and 1 for an invalid one."""
+    expected = {"experiment_node": 0 if result.get("valid") else 1}
+    return {
+        name: status
+        for name, status in result.get("exit_status", {}).items()
+        if status != expected.get(name, 0)
+    }
+
+
 def _param(value: Any) -> str:
     if isinstance(value, bool):
         return str(value).lower()

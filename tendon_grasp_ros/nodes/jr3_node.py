@@ -212,7 +212,7 @@ class Jr3Node(ManagedDeviceNode):
             "node": self.get_fully_qualified_name(),
             "rig_id": self.p["rig_id"],
             "rate_hz": self.p["publish_rate_hz"],
-            "realtime": bool(getattr(self.runner, "realtime", False)),
+            "realtime": self.runner.realtime,
             "achieved_rate_hz": rc.achieved_rate_hz(t),
             "saturated": c["saturated"],
             "lifecycle": self.lifecycle,

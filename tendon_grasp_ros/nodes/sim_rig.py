@@ -259,7 +259,7 @@ def main(args: list[str] | None = None) -> None:
     finally:
         if clock_loop is not None:
             clock_loop.stop()
-        rc.release_executor(executor, nodes)  # before the nodes go (rc.release_executor)
+        rc.release_executor(executor, nodes)  # before the nodes are destroyed
         for node in nodes:
             node.destroy_node()  # loops stopped, motors zeroed, buses closed
         rig.close()

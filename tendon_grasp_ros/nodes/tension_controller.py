@@ -291,7 +291,7 @@ class TensionControllerNode(ManagedDeviceNode):
                 rc.achieved_rate_hz(runner.timing.snapshot()) if runner is not None else None
             ),
             "setpoint_publishers": list(self.setpoint_publishers),
-            "realtime": bool(getattr(runner, "realtime", False)),
+            "realtime": runner is not None and runner.realtime,
         }
 
     def publish_status(self) -> None:
