@@ -270,14 +270,22 @@ def test_a_machine_that_does_not_keep_up_with_real_time_invalidates_the_trial(tm
     assert_invalid_with_readable_bag(r, "gave up", "did not keep up")
     bag = read_bag(r["bag"], ["/diagnostics", "/sim_rig/state"])
     states = [json.loads(m.data) for _, m in bag.decode("/sim_rig/state")]
-    assert max(s["given_up_s"] for s in states) > MAX_LAG_WALL_S
-    levels = [
-        st.level
+    # Time the rig gave up before the recording began (a busy machine while the nodes
+    # start) is its baseline, as the experiment node takes it; the hold-ups add to it.
+    given_up0 = states[0]["given_up_s"]
+    assert max(s["given_up_s"] for s in states) - given_up0 > MAX_LAG_WALL_S
+    clock = [
+        (st.level, {kv.key: kv.value for kv in st.values})
         for _, m in bag.decode("/diagnostics")
         for st in m.status
         if st.name == "sim_rig: clock"
     ]
-    assert levels and levels[0] == 0 and 2 in levels, levels  # OK, then ERROR
+    assert clock
+    for level, values in clock:  # ERROR exactly while the rig says it lags
+        assert (level == 2) == (values["lagging"] == "True"), (level, values)
+        assert level in (0, 2), (level, values)
+    # The give-up of the hold-ups shows as ERROR.
+    assert any(lvl == 2 and float(v["given_up_s"]) > given_up0 for lvl, v in clock), clock
 
 
 def start_extra_rig(tmp_path: Path, name: str) -> NodeProcess:
