@@ -1,9 +1,9 @@
 """Replay of recorded bags: the schedule, and the replay node over DDS."""
 
 import os
+import signal
 import subprocess
 import sys
-import threading
 import time
 
 import numpy as np
@@ -50,45 +50,65 @@ def test_schedule_order_rate_offset_and_selection(small_bag):
         replay_schedule(bag, rate=0.0)
 
 
+class Listener:
+    """A node of its own context taking the raw wrench and phase messages, with arrival times."""
+
+    def __init__(self) -> None:
+        import rclpy
+        from geometry_msgs.msg import WrenchStamped
+        from rclpy.executors import SingleThreadedExecutor
+        from std_msgs.msg import String
+
+        self.ctx = rclpy.Context()
+        rclpy.init(context=self.ctx)
+        self.node = rclpy.create_node("replay_listener", context=self.ctx)
+        self.executor = SingleThreadedExecutor(context=self.ctx)
+        self.executor.add_node(self.node)
+        self.got: dict[str, list[tuple[float, bytes]]] = {WRENCH_TOPIC: [], PHASE_TOPIC: []}
+        for topic, kind in ((WRENCH_TOPIC, WrenchStamped), (PHASE_TOPIC, String)):
+            self.node.create_subscription(
+                kind, topic, lambda data, t=topic: self.got[t].append((time.monotonic(), data)),
+                100, raw=True,
+            )  # fmt: skip
+
+    def spin_until(self, done, timeout_s: float) -> None:
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline and not done():
+            self.executor.spin_once(timeout_sec=0.05)
+
+    def close(self) -> None:
+        import rclpy
+
+        self.executor.shutdown(timeout_sec=5.0)
+        self.node.destroy_node()
+        rclpy.try_shutdown(context=self.ctx)
+
+
+def start_replay(bag, *params: str) -> subprocess.Popen:
+    args = [a for p in (f"bag:={bag}", "wait_for_subscribers_s:=20.0", *params) for a in ("-p", p)]
+    return subprocess.Popen(
+        [sys.executable, "-m", "tendon_grasp_ros.nodes.replay_node", "--ros-args", *args],
+        env=os.environ.copy(), stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+    )  # fmt: skip
+
+
+def stop(proc: subprocess.Popen) -> None:
+    if proc.poll() is None:
+        proc.terminate()
+        try:
+            proc.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait(timeout=10)
+
+
 def test_replay_node_republishes_with_recorded_spacing(small_bag):
-    import rclpy
-    from geometry_msgs.msg import WrenchStamped
-    from rclpy.executors import SingleThreadedExecutor
-    from std_msgs.msg import String
-
     expected = read_bag(small_bag).messages[WRENCH_TOPIC]
-    ctx = rclpy.Context()
-    rclpy.init(context=ctx)
-    node = rclpy.create_node("replay_listener", context=ctx)
-    executor = SingleThreadedExecutor(context=ctx)
-    executor.add_node(node)
-    got, lock = [], threading.Lock()
-
-    def on_wrench(data):
-        with lock:
-            got.append((time.monotonic(), bytes(data)))
-
-    node.create_subscription(WrenchStamped, WRENCH_TOPIC, on_wrench, 100, raw=True)
-    node.create_subscription(String, PHASE_TOPIC, lambda m: None, 10)
-    proc = subprocess.Popen(
-        [
-            sys.executable,
-            "-m",
-            "tendon_grasp_ros.nodes.replay_node",
-            "--ros-args",
-            "-p",
-            f"bag:={small_bag}",
-            "-p",
-            "wait_for_subscribers_s:=20.0",
-        ],
-        env=os.environ.copy(),
-        stdout=subprocess.PIPE,
-        stderr=subprocess.STDOUT,
-    )
+    listener = Listener()
+    got = listener.got[WRENCH_TOPIC]
+    proc = start_replay(small_bag)
     try:
-        deadline = time.monotonic() + 40.0
-        while time.monotonic() < deadline and len(got) < len(expected):
-            executor.spin_once(timeout_sec=0.05)
+        listener.spin_until(lambda: len(got) >= len(expected), 40.0)
         assert len(got) == len(expected)
         assert [d for _, d in got] == [d for _, d in expected]
         # Paced on the recorded 20 ms, not sent in a burst: most gaps between arrivals are
@@ -99,12 +119,36 @@ def test_replay_node_republishes_with_recorded_spacing(small_bag):
         assert np.median(gaps) >= 0.015
         assert proc.wait(timeout=20) == 0
     finally:
-        if proc.poll() is None:
-            proc.terminate()
-            try:
-                proc.wait(timeout=10)
-            except subprocess.TimeoutExpired:
-                proc.kill()
-        executor.shutdown()
-        node.destroy_node()
-        rclpy.try_shutdown(context=ctx)
+        stop(proc)
+        listener.close()
+
+
+def test_replay_node_rate_loop_offset_and_topics(small_bag):
+    """``rate`` 2, ``loop``, ``start_offset_s`` 0.5 s and ``topics`` [the wrench]: only the
+    wrench messages from 0.5 s on (25 of 50), pass after pass, at twice the recorded pace,
+    and no phase topic at all; the looping node ends on SIGINT with status 0."""
+    recorded = read_bag(small_bag).messages[WRENCH_TOPIC]
+    one_pass = [d for t, d in recorded if t - recorded[0][0] >= 500_000_000]
+    assert len(one_pass) == 25
+    listener = Listener()
+    got = listener.got[WRENCH_TOPIC]
+    proc = start_replay(
+        small_bag, "rate:=2.0", "loop:=true", "start_offset_s:=0.5", f"topics:=[{WRENCH_TOPIC}]"
+    )
+    try:
+        listener.spin_until(lambda: len(got) >= 3 * len(one_pass) + 5, 40.0)
+        n = len(got)
+        assert n >= 3 * len(one_pass) + 5, n  # a third pass begun: it loops
+        assert [d for _, d in got] == (one_pass * 4)[:n]
+        assert listener.got[PHASE_TOPIC] == []
+        assert listener.node.count_publishers(PHASE_TOPIC) == 0
+        # At rate 2 the recorded 20 ms are 10 ms: within a pass, most gaps are well under
+        # 20 ms (a busy machine only bunches messages, which shortens gaps).
+        within = [b - a for k, ((a, _), (b, _)) in enumerate(zip(got, got[1:])) if (k + 1) % 25]
+        assert np.median(within) < 0.015, np.median(within)
+        assert proc.poll() is None  # a loop does not end by itself
+        proc.send_signal(signal.SIGINT)
+        assert proc.wait(timeout=10) == 0, proc.stdout.read().decode()
+    finally:
+        stop(proc)
+        listener.close()
