@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from ros_probe import probe_node
 from trial_config import (
     PHASES,
     SETTLE_S,
@@ -16,6 +17,7 @@ from trial_config import (
     sim_config,
     uniform_loss_config,
 )
+from waits import wait_for
 
 from tendon_grasp_ros.bag.reader import read_bag
 from tendon_grasp_ros.bag.repair import repair_bag
@@ -131,7 +133,14 @@ def test_the_bag_holds_every_channel(lossless):
 
 
 def test_interrupted_recording_stays_readable(tmp_path):
-    """Ctrl-C ends the trial with a complete bag; kill -9 leaves one that reads to the cut."""
+    """Ctrl-C ends the trial with a complete bag; kill -9 leaves one that reads to the cut.
+    Either way the rig falls back to the pretension once its set-points stop: the
+    controller's set-points all at it, and after kill -9 (the controller left enabled) the
+    measured tensions too."""
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import Float64MultiArray
+
+    pretension_n = TrialRequest().pretension_n
     env = ros_environment()
     out = tmp_path / "runs"
     rig = NodeProcess(
@@ -141,6 +150,25 @@ def test_interrupted_recording_stays_readable(tmp_path):
         tmp_path / "sim_rig.log",
     )
     procs = []
+    last: dict[str, object] = {}
+    probe = probe_node("e2e_interrupt_probe")
+    node = probe.__enter__()
+    node.create_subscription(
+        Float64MultiArray, "/tendons/controller_state", lambda m: last.update(state=m), 10
+    )
+    node.create_subscription(JointState, "/tendons/tension", lambda m: last.update(t=m), 10)
+
+    def setpoints():  # row 0 of the controller's state: the set-point it follows
+        m = last.get("state")
+        return None if m is None else np.asarray(m.data[: m.layout.dim[1].size])
+
+    def tensions():
+        m = last.get("t")
+        return None if m is None else np.asarray(m.effort)
+
+    def at_pretension(values, tol_n: float) -> bool:
+        return values is not None and bool(np.all(np.abs(values - pretension_n) <= tol_n))
+
     try:
         deadline = time.monotonic() + 90  # checked whether or not the rig prints anything
         while not any(line.startswith("sim_rig ready") for line in list(rig.lines)):
@@ -174,8 +202,13 @@ def test_interrupted_recording_stays_readable(tmp_path):
                 if mcap.exists() and read_bag(mcap).count("/tendons/setpoint") > 50:
                     break
                 time.sleep(0.5)
+            driving = lambda: setpoints() is not None and not at_pretension(setpoints(), 1e-6)  # noqa: E731
+            assert wait_for(driving, 60.0), "the trial never drove the tendons"
             exp.send_signal(sig)
             exp.wait(timeout=30)
+            assert wait_for(lambda: at_pretension(setpoints(), 1e-6), 10.0), setpoints()
+            if sig == signal.SIGKILL:
+                assert wait_for(lambda: at_pretension(tensions(), 0.2), 10.0), tensions()
             bag = read_bag(out / name)
             assert bag.count("/tendons/setpoint") > 50
             if sig == signal.SIGINT:
@@ -196,6 +229,7 @@ def test_interrupted_recording_stays_readable(tmp_path):
                     p.wait(timeout=15)
                 except subprocess.TimeoutExpired:
                     os.killpg(p.pid, signal.SIGKILL)
+        probe.__exit__(None, None, None)
         rig.stop()
 
 
