@@ -559,3 +559,12 @@ def pytest_terminal_summary(terminalreporter, exitstatus, config) -> None:
             f"test order: --random-order-bucket={order.bucket_type}"
             f" --random-order-seed={order.seed}"
         )
+
+
+@pytest.fixture(scope="module")
+def intact(tmp_path_factory):
+    """Intact bags of many small chunks, with the mcap library's account of their layout
+    (``damaged_bags.intact_bags``), for the tests that damage copies of them."""
+    from damaged_bags import intact_bags
+
+    return intact_bags(tmp_path_factory.mktemp("intact"))

@@ -1,152 +1,32 @@
-"""Damaged bags: cut, flipped bytes, empty, random, split over files; read, repaired, replayed.
+"""Damaged bags read: cut, flipped bytes, empty, random, split over files (repaired too
+where the reading decides what repair keeps; the repair itself: ``test_repair``;
+replayed: ``test_replay``).
 
 The expected counts come from the intact file, read with the mcap library itself: a
 message is readable from a damaged file if its chunk is whole (before a cut) and intact
 (not the one flipped).
 """
 
-import os
 import random
-import shutil
-import subprocess
-import sys
-from pathlib import Path
 
-import numpy as np
 import pytest
-import yaml
-from mcap.reader import make_reader
-from mcap.records import Message
-from mcap.stream_reader import StreamReader, breakup_chunk
+from damaged_bags import (
+    SEED,
+    T0_NS,
+    TOPICS,
+    Layout,
+    check_repaired,
+    damaged_copy,
+    message_set,
+    split_bag,
+    total,
+    write_listing,
+)
 
-from tendon_grasp_ros.analysis.replay import replay_check, replay_schedule
 from tendon_grasp_ros.bag.reader import bag_files, mcap_file, read_bag
-from tendon_grasp_ros.bag.recorder import BagRecorder
-from tendon_grasp_ros.bag.repair import REPAIR_RECORD, repair_bag, scan_mcap
-from tendon_grasp_ros.bag.run_info import PHASE_TOPIC, WRENCH_TOPIC, phase_marker
-from tendon_grasp_ros.experiment.synthetic import string_msg, wrench_msg
-
-SEED = 12
-T0_NS = 7 * 10**9
-STEP_NS = 10_000_000
-TOPICS = {
-    WRENCH_TOPIC: ("geometry_msgs/msg/WrenchStamped", "reliable"),
-    PHASE_TOPIC: ("std_msgs/msg/String", "latched"),
-}
-
-
-def record_bag(
-    bag_dir: Path,
-    n: int = 1200,
-    first: int = 0,
-    compression: str = "lz4",
-    order: tuple[str, ...] = (WRENCH_TOPIC, PHASE_TOPIC),
-) -> int:
-    """A small bag of many chunks (4 KiB each); messages ``first`` to ``first + n``."""
-    with BagRecorder(
-        bag_dir,
-        config={"test": "damage"},
-        compression=compression,
-        chunk_size_bytes=4096,
-        flush_period_s=600.0,
-    ) as rec:
-        for topic in order:
-            rec.add_topic(topic, *TOPICS[topic])
-        for k in range(first, first + n):
-            t = T0_NS + k * STEP_NS
-            if k % 20 == 0:
-                rec.write(PHASE_TOPIC, string_msg(phase_marker(k // 20, "hold", (k, 0))), t)
-            rec.write(WRENCH_TOPIC, wrench_msg(t, np.full(6, float(k))), t)
-        return rec.message_count
-
-
-class Layout:
-    """Chunks of an intact file per the mcap library: offset, length, messages, data span."""
-
-    def __init__(self, path: Path) -> None:
-        with path.open("rb") as f:
-            summary = make_reader(f).get_summary()
-        index = sorted(summary.chunk_indexes, key=lambda c: c.chunk_start_offset)
-        with path.open("rb") as f:
-            chunks = [
-                r for r in StreamReader(f, emit_chunks=True).records if type(r).__name__ == "Chunk"
-            ]
-        assert len(chunks) == len(index)
-        self.size = path.stat().st_size
-        self.offsets = [c.chunk_start_offset for c in index]
-        self.ends = [c.chunk_start_offset + c.chunk_length for c in index]
-        self.counts = [
-            sum(isinstance(r, Message) for r in breakup_chunk(c, validate_crc=True))
-            for c in chunks
-        ]
-        # the compressed records: after opcode, length, 3 x u64, u32 CRC, name, u64 length
-        self.data_spans = [
-            (o + 9 + 40 + len(c.compression), o + 9 + 40 + len(c.compression) + len(c.data))
-            for o, c in zip(self.offsets, chunks)
-        ]
-        self.total = summary.statistics.message_count
-        assert sum(self.counts) == self.total
-
-    def readable_before(self, cut: int) -> int:
-        """Messages of the chunks that lie whole before byte ``cut``."""
-        return sum(n for end, n in zip(self.ends, self.counts) if end <= cut)
-
-
-@pytest.fixture(scope="module")
-def intact(tmp_path_factory):
-    root = tmp_path_factory.mktemp("intact")
-    out = {}
-    for compression in ("lz4", "none"):
-        bag = root / compression
-        n = record_bag(bag, compression=compression)
-        file = bag / f"{compression}_0.mcap"
-        layout = Layout(file)
-        assert layout.total == n and len(layout.offsets) > 20
-        out[compression] = (bag, file, layout, read_bag(bag))
-    return out
-
-
-def damaged_copy(bag: Path, data: bytes, dest: Path) -> Path:
-    """A copy of the bag directory ``bag`` whose .mcap file holds ``data``."""
-    shutil.copytree(bag, dest)
-    (dest / f"{bag.name}_0.mcap").unlink()
-    file = dest / f"{dest.name}_0.mcap"
-    file.write_bytes(data)
-    meta = dest / "metadata.yaml"
-    info = yaml.safe_load(meta.read_text())
-    info["rosbag2_bagfile_information"]["relative_file_paths"] = [file.name]
-    meta.write_text(yaml.safe_dump(info))
-    return dest
-
-
-def message_set(bag) -> set[tuple[str, int, bytes]]:
-    return {(topic, t, d) for topic, msgs in bag.messages.items() for t, d in msgs}
-
-
-def total(bag) -> int:
-    return sum(bag.counts.values())
-
-
-def mcap_library_count(path: Path) -> int:
-    """Messages of a complete file as the mcap library's own reader sees them."""
-    with path.open("rb") as f:
-        return sum(1 for _ in make_reader(f).iter_messages())
-
-
-def check_repaired(bag_dir: Path, damaged: bytes, expected: int, suffix: str) -> None:
-    """Repair keeps the damaged bytes, and writes every readable message into a new file."""
-    report = repair_bag(bag_dir)
-    assert report.message_count == expected
-    assert report.backup_path.name.endswith(suffix)
-    assert report.backup_path.read_bytes() == damaged
-    again = read_bag(bag_dir)
-    assert not again.damaged, again.damage
-    assert total(again) == expected == mcap_library_count(report.mcap_path)
-    meta = yaml.safe_load((bag_dir / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
-    assert meta["message_count"] == expected
-    assert REPAIR_RECORD in again.metadata
-    assert again.metadata["tendon_grasp_ros"]["config_yaml"]  # records are carried over
-
+from tendon_grasp_ros.bag.repair import repair_bag, scan_mcap
+from tendon_grasp_ros.bag.run_info import PHASE_TOPIC
+from tendon_grasp_ros.experiment.synthetic import string_msg
 
 # ----------------------------------------------------------------------------- cuts
 
@@ -320,25 +200,6 @@ def test_cut_file_with_a_damaged_chunk_length_stops_there(intact, tmp_path):
 # ----------------------------------------------------------------------------- split bags
 
 
-def split_bag(tmp_path: Path, name: str, swap_ids: bool = False) -> tuple[Path, Path, Path]:
-    """A bag directory holding two recordings as ``<name>_0.mcap`` and ``<name>_1.mcap``."""
-    a, b = tmp_path / f"{name}_a", tmp_path / f"{name}_b"
-    record_bag(a, n=400, first=0)
-    order = (PHASE_TOPIC, WRENCH_TOPIC) if swap_ids else (WRENCH_TOPIC, PHASE_TOPIC)
-    record_bag(b, n=400, first=400, order=order)
-    bag = tmp_path / name
-    bag.mkdir()
-    first, second = bag / f"{name}_0.mcap", bag / f"{name}_1.mcap"
-    (a / f"{a.name}_0.mcap").replace(first)
-    (b / f"{b.name}_0.mcap").replace(second)
-    return bag, first, second
-
-
-def write_listing(bag: Path, names: list[str]) -> None:
-    info = {"rosbag2_bagfile_information": {"version": 9, "relative_file_paths": names}}
-    (bag / "metadata.yaml").write_text(yaml.safe_dump(info))
-
-
 @pytest.mark.parametrize("swap_ids", [False, True])
 def test_split_bag_reads_every_file_in_split_order(tmp_path, swap_ids):
     bag, first, second = split_bag(tmp_path, "split", swap_ids)
@@ -380,172 +241,7 @@ def test_split_bag_and_its_metadata_must_agree(tmp_path):
     ]
 
 
-def test_split_bag_with_a_cut_file_is_repaired_file_by_file(tmp_path):
-    bag, first, second = split_bag(tmp_path, "cutsplit")
-    layout = Layout(second)
-    cut = layout.ends[7] + 5
-    second.write_bytes(second.read_bytes()[:cut])
-    write_listing(bag, [first.name, second.name])
-    got = read_bag(bag)
-    assert got.truncated and not got.corrupt_chunks
-    expected = read_bag(first).count(WRENCH_TOPIC) + read_bag(first).count(PHASE_TOPIC)
-    expected += layout.readable_before(cut)
-    assert total(got) == expected
-    report = repair_bag(bag)
-    assert report.message_count == expected
-    assert [f.was_complete for f in report.files] == [True, False]
-    meta = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
-    assert meta["relative_file_paths"] == [first.name, second.name]
-    assert meta["message_count"] == expected
-    again = read_bag(bag)
-    assert not again.damaged and total(again) == expected
-
-
 # ----------------------------------------------------------------------------- repair
 
 
-def test_repair_into_a_new_directory_leaves_the_bag_untouched(intact, tmp_path):
-    bag, file, layout, _ = intact["lz4"]
-    damaged = bytearray(file.read_bytes())
-    lo, hi = layout.data_spans[3]
-    damaged[(lo + hi) // 2] ^= 0x55
-    copy = damaged_copy(bag, bytes(damaged), tmp_path / "orig")
-    before = {p.name: p.read_bytes() for p in copy.iterdir()}
-    report = repair_bag(copy, out_dir=tmp_path / "fixed")
-    assert {p.name: p.read_bytes() for p in copy.iterdir()} == before
-    assert report.message_count == layout.total - layout.counts[3]
-    assert [c.offset for c in report.skipped] == [layout.offsets[3]]
-    fixed = read_bag(tmp_path / "fixed")
-    assert not fixed.damaged and total(fixed) == report.message_count
-    with pytest.raises(ValueError, match="not empty"):
-        repair_bag(copy, out_dir=tmp_path / "fixed")
-
-
-def test_scan_mcap_reports_damage_without_raising(intact, tmp_path):
-    _, file, layout, _ = intact["lz4"]
-    damaged = bytearray(file.read_bytes())
-    lo, _ = layout.data_spans[0]
-    damaged[lo + 10] ^= 0xFF
-    path = tmp_path / "x.mcap"
-    path.write_bytes(bytes(damaged))
-    scan = scan_mcap(path)
-    assert scan.complete and not scan.intact and not scan.truncated
-    assert len(scan.messages) == layout.total - layout.counts[0]
-    assert scan.channels  # the summary gives them though chunk 0 defined them
-    path.write_bytes(b"")
-    assert scan_mcap(path).header is None
-
-
-def run_cli(*args: str, timeout_s: float = 120.0) -> subprocess.CompletedProcess:
-    return subprocess.run(
-        [sys.executable, "-m", "tendon_grasp_ros.cli", *args],
-        capture_output=True,
-        text=True,
-        timeout=timeout_s,
-        env=os.environ.copy(),
-    )
-
-
-def test_repair_command_never_shows_a_traceback(intact, tmp_path):
-    bag, file, layout, _ = intact["lz4"]
-    data = file.read_bytes()
-    flipped = bytearray(data)
-    flipped[layout.data_spans[7][0] + 1] ^= 0x80
-    corrupt = damaged_copy(bag, bytes(flipped), tmp_path / "corrupt")
-    cut = damaged_copy(bag, data[: layout.ends[9] + 100], tmp_path / "cut")
-    empty = damaged_copy(bag, b"", tmp_path / "empty")
-    noise = damaged_copy(bag, random.Random(SEED).randbytes(3000), tmp_path / "noise")
-    proc = run_cli("repair", str(corrupt), str(cut))
-    assert proc.returncode == 0, proc.stderr
-    assert "Traceback" not in proc.stderr + proc.stdout
-    assert f"chunk at byte {layout.offsets[7]:,} ({layout.counts[7]} messages" in proc.stdout
-    assert f"{layout.total - layout.counts[7]} messages" in proc.stdout
-    assert f"{layout.readable_before(layout.ends[9] + 100)} messages" in proc.stdout
-    proc = run_cli("repair", str(empty), str(noise), str(tmp_path / "nowhere"))
-    assert proc.returncode != 0
-    assert "Traceback" not in proc.stderr + proc.stdout
-    lines = proc.stderr.strip().splitlines()
-    assert len(lines) == 3 and all(
-        line.startswith("tendon-grasp repair: error:") for line in lines
-    )
-    assert "nothing readable" in lines[0] and "not an MCAP file" in lines[1]
-    assert (empty / "empty_0.mcap").read_bytes() == b""  # left as it is
-
-
 # ----------------------------------------------------------------------------- replay
-
-
-def test_replay_check_refuses_damaged_and_empty_bags(intact, tmp_path):
-    _, file, layout, full = intact["lz4"]
-    assert replay_check(full) == []
-    data = file.read_bytes()
-    flipped = bytearray(data)
-    flipped[layout.data_spans[2][0] + 3] ^= 0x01
-    cases = {
-        "damaged bag": bytes(flipped),
-        "cut before its first message": data[:200],
-        "not a readable bag": random.Random(SEED).randbytes(2000),
-    }
-    for words, content in cases.items():
-        path = tmp_path / f"{len(words)}.mcap"
-        path.write_bytes(content)
-        with pytest.raises(ValueError, match=words) as err:
-            replay_check(read_bag(path))
-        assert "\n" not in str(err.value)
-    cut = tmp_path / "cut.mcap"
-    cut.write_bytes(data[: layout.ends[4] + 1])
-    warnings = replay_check(read_bag(cut))
-    assert len(warnings) == 1 and "truncated" in warnings[0]
-    assert len(replay_schedule(read_bag(cut))) == layout.readable_before(layout.ends[4] + 1)
-    nothing = tmp_path / "nothing"
-    BagRecorder(nothing).close()
-    with pytest.raises(ValueError, match="no topics"):
-        replay_check(read_bag(nothing))
-
-
-def run_replay(bag: Path, timeout_s: float = 60.0) -> subprocess.CompletedProcess:
-    return subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "tendon_grasp_ros.nodes.replay_node",
-            "--ros-args",
-            "-p",
-            f"bag:={bag}",
-            "-p",
-            "rate:=50.0",
-        ],
-        capture_output=True,
-        text=True,
-        timeout=timeout_s,
-        env=os.environ.copy(),
-    )
-
-
-def test_replay_node_refuses_unreadable_bags_and_replays_a_cut_one(intact, tmp_path):
-    pytest.importorskip("rclpy")
-    bag, file, layout, _ = intact["lz4"]
-    data = file.read_bytes()
-    flipped = bytearray(data)
-    flipped[layout.data_spans[1][0] + 7] ^= 0x10
-    for name, content in {
-        "empty": b"",
-        "noise": random.Random(SEED).randbytes(4000),
-        "corrupt": bytes(flipped),
-        "header_only": data[:100],
-    }.items():
-        path = damaged_copy(bag, content, tmp_path / name)
-        proc = run_replay(path)
-        assert proc.returncode == 2, (name, proc.stderr)
-        assert "Traceback" not in proc.stderr, proc.stderr
-        errors = [line for line in proc.stderr.splitlines() if "error" in line]
-        assert len(errors) == 1 and errors[0].startswith("replay_node: error:"), proc.stderr
-        assert "replaying" not in proc.stderr  # refused before publishing
-    cut = damaged_copy(bag, data[: layout.ends[2] + 10], tmp_path / "cut")
-    proc = run_replay(cut)
-    assert proc.returncode == 0, proc.stderr
-    assert "Traceback" not in proc.stderr
-    assert "truncated bag, replayed up to the cut" in proc.stderr
-    assert f"replay finished: {layout.readable_before(layout.ends[2] + 10)} messages" in (
-        proc.stderr
-    )

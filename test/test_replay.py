@@ -1,15 +1,21 @@
 """Replay of recorded bags: the schedule, and the replay node over DDS."""
 
 import os
+import random
 import signal
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
+from damaged_bags import (
+    SEED,
+    damaged_copy,
+)
 
-from tendon_grasp_ros.analysis.replay import loop_schedule, replay_schedule
+from tendon_grasp_ros.analysis.replay import loop_schedule, replay_check, replay_schedule
 from tendon_grasp_ros.bag.reader import read_bag
 from tendon_grasp_ros.bag.recorder import BagRecorder
 from tendon_grasp_ros.bag.run_info import PHASE_TOPIC, WRENCH_TOPIC, phase_marker
@@ -152,3 +158,82 @@ def test_replay_node_rate_loop_offset_and_topics(small_bag):
     finally:
         stop(proc)
         listener.close()
+
+
+# ----------------------------------------------------------------------------- damaged bags
+
+
+def test_replay_check_refuses_damaged_and_empty_bags(intact, tmp_path):
+    _, file, layout, full = intact["lz4"]
+    assert replay_check(full) == []
+    data = file.read_bytes()
+    flipped = bytearray(data)
+    flipped[layout.data_spans[2][0] + 3] ^= 0x01
+    cases = {
+        "damaged bag": bytes(flipped),
+        "cut before its first message": data[:200],
+        "not a readable bag": random.Random(SEED).randbytes(2000),
+    }
+    for words, content in cases.items():
+        path = tmp_path / f"{len(words)}.mcap"
+        path.write_bytes(content)
+        with pytest.raises(ValueError, match=words) as err:
+            replay_check(read_bag(path))
+        assert "\n" not in str(err.value)
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(data[: layout.ends[4] + 1])
+    warnings = replay_check(read_bag(cut))
+    assert len(warnings) == 1 and "truncated" in warnings[0]
+    assert len(replay_schedule(read_bag(cut))) == layout.readable_before(layout.ends[4] + 1)
+    nothing = tmp_path / "nothing"
+    BagRecorder(nothing).close()
+    with pytest.raises(ValueError, match="no topics"):
+        replay_check(read_bag(nothing))
+
+
+def run_replay(bag: Path, timeout_s: float = 60.0) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "tendon_grasp_ros.nodes.replay_node",
+            "--ros-args",
+            "-p",
+            f"bag:={bag}",
+            "-p",
+            "rate:=50.0",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=timeout_s,
+        env=os.environ.copy(),
+    )
+
+
+def test_replay_node_refuses_unreadable_bags_and_replays_a_cut_one(intact, tmp_path):
+    pytest.importorskip("rclpy")
+    bag, file, layout, _ = intact["lz4"]
+    data = file.read_bytes()
+    flipped = bytearray(data)
+    flipped[layout.data_spans[1][0] + 7] ^= 0x10
+    for name, content in {
+        "empty": b"",
+        "noise": random.Random(SEED).randbytes(4000),
+        "corrupt": bytes(flipped),
+        "header_only": data[:100],
+    }.items():
+        path = damaged_copy(bag, content, tmp_path / name)
+        proc = run_replay(path)
+        assert proc.returncode == 2, (name, proc.stderr)
+        assert "Traceback" not in proc.stderr, proc.stderr
+        errors = [line for line in proc.stderr.splitlines() if "error" in line]
+        assert len(errors) == 1 and errors[0].startswith("replay_node: error:"), proc.stderr
+        assert "replaying" not in proc.stderr  # refused before publishing
+    cut = damaged_copy(bag, data[: layout.ends[2] + 10], tmp_path / "cut")
+    proc = run_replay(cut)
+    assert proc.returncode == 0, proc.stderr
+    assert "Traceback" not in proc.stderr
+    assert "truncated bag, replayed up to the cut" in proc.stderr
+    assert f"replay finished: {layout.readable_before(layout.ends[2] + 10)} messages" in (
+        proc.stderr
+    )
