@@ -129,22 +129,6 @@ def test_ament_index_finds_the_package_and_each_executable():
         assert out.returncode == 0 and "campaign" in out.stdout, out.stderr
 
 
-def test_the_demo_warns_of_a_process_that_did_not_end_cleanly(capsys):
-    from tendon_grasp_ros.commands.demo import print_result
-
-    result = {
-        "grasp": "grasp_1", "design": "naive_2n", "holds_used": 12, "steps_planned": 12,
-        "state": "done", "valid": True, "predicted_quality": 0.5, "measured_quality": 0.4,
-        "quality_ratio": 0.8, "dimension": 5, "predicted_volume_root": 1.3,
-        "measured_volume_root": 1.2, "bag": "runs/x",
-        "exit_status": {"experiment_node": 0, "theory_node": 0, "sim_rig": -6},
-    }  # fmt: skip
-    print_result(result)
-    err = capsys.readouterr().err
-    assert "sim_rig did not end cleanly (exit status -6)" in err
-    assert "theory_node" not in err and "experiment_node" not in err
-
-
 def test_unclean_exits_follow_the_documented_statuses():
     from tendon_grasp_ros.launch.trial import unclean_exits
 

@@ -9,6 +9,7 @@ engine, the simulated rig (real-time factor, sim config, rates) and a time limit
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass, field
 from typing import Any, ClassVar
 
@@ -151,6 +152,48 @@ class TrialRequest(TrialSettings):
     jr3_rate_hz: float = 100.0
     telemetry_rate_hz: float = 100.0
     timeout_s: float = 3600.0
+
+    #: The request's own ranges (inclusive; ``telemetry_rate_hz`` 0 is the sim config's
+    #: rate): the simulated rig's pace (``sim_rig --real-time-factor``: finite, > 0; up to
+    #: x1000, far beyond what a machine achieves, where the factor is an upper bound), the
+    #: JR3 node's ``publish_rate_hz`` range, the simulated drivers' telemetry range and a
+    #: wall-clock limit of at most a day.
+    REQUEST_RANGES: ClassVar[dict[str, tuple[float, float]]] = {
+        "real_time_factor": (1e-3, 1000.0),
+        "jr3_rate_hz": (1.0, 1000.0),
+        "telemetry_rate_hz": (0.0, 10_000.0),
+        "timeout_s": (1.0, 86_400.0),
+    }
+
+    REQUEST_DESCRIPTIONS: ClassVar[dict[str, str]] = {
+        "real_time_factor": "simulated seconds per wall second",
+        "jr3_rate_hz": "the JR3 stream's rate during the trial (Hz)",
+        "telemetry_rate_hz": "load-cell telemetry rate of the simulated drivers (Hz)",
+        "timeout_s": "wall-clock limit of the whole trial (s)",
+    }
+
+    def check(self) -> None:
+        """Refuse a request no engine can run, before anything starts: an unknown engine, a
+        setting outside its range (:attr:`TrialSettings.RANGES`, the experiment node's
+        parameter ranges) or a request value outside :attr:`REQUEST_RANGES`; NaN and inf
+        nowhere. ValueError naming the field, the value and what is expected."""
+        if self.engine not in ENGINES:
+            raise ValueError(f"unknown engine '{self.engine}'; choose one of {ENGINES}")
+        ranges = {**self.RANGES, **self.REQUEST_RANGES}
+        for name, (low, high) in ranges.items():
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, float)):
+                raise ValueError(f"trial {name}: expected a number, got {value!r}")
+            if not (math.isfinite(value) and low <= value <= high):
+                raise ValueError(
+                    f"trial {name} = {value}: expected a finite value in [{low:g}, {high:g}]"
+                    f" ({({**self.DESCRIPTIONS, **self.REQUEST_DESCRIPTIONS})[name]})"
+                )
+        if 0.0 < self.telemetry_rate_hz < 1.0:
+            raise ValueError(
+                f"trial telemetry_rate_hz = {self.telemetry_rate_hz}: expected 0 (the sim"
+                " config's rate) or at least 1 Hz"
+            )
 
     def settings(self) -> TrialSettings:
         """The trial's own settings (what the experiment node is given)."""

@@ -9,6 +9,7 @@ from __future__ import annotations
 import json
 import logging
 import time
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -24,7 +25,7 @@ from tendon_grasp_ros.bag.run_info import (
     RULES_RECORD,
     Prediction,
 )
-from tendon_grasp_ros.design.study import evaluate_design, load_study
+from tendon_grasp_ros.design.study import Study, evaluate_design, load_study
 from tendon_grasp_ros.experiment.plan import TrialPlan, informative_pairs, plan_from_study
 from tendon_grasp_ros.experiment.request import TrialSettings
 from tendon_grasp_ros.experiment.runner import TrialRunner
@@ -55,40 +56,65 @@ def _plan_quality(plan: TrialPlan, prediction: Prediction) -> float:
     return float(q)
 
 
+@dataclass(frozen=True)
+class TrialPlanning:
+    """What a trial's settings plan, before anything runs: the study, the prediction of the
+    grasp, the plan of vertex pairs and the plan's predicted quality."""
+
+    study: Study
+    prediction: Prediction
+    plan: TrialPlan
+    planned_quality: float
+
+
+def plan_trial(settings: TrialSettings) -> TrialPlanning:
+    """Plan the trial of ``settings``; ValueError (naming the setting and the fix) for one
+    that cannot run: an unknown grasp or subset, a random subset without a seed, too few
+    steps to span the grasp wrench set, a plan whose pairs cannot be compared with their
+    prediction. Both engines call it before they start anything (the nodes engine before
+    its processes), so a trial they cannot run is refused the same way."""
+    s = settings
+    study = load_study(s.study or None, s.design or None)
+    design = study.selected
+    evaluation = evaluate_design(study, design)
+    if s.grasp not in evaluation:
+        choices = list(evaluation)
+        raise ValueError(f"grasp '{s.grasp}' is not in the study; choose one of {choices}")
+    prediction = Prediction.from_evaluation(s.grasp, design.name, evaluation[s.grasp])
+    if s.subset not in SUBSETS:
+        raise ValueError(f"subset '{s.subset}' unknown; use one of {SUBSETS}")
+    pairs = None
+    if s.max_steps and s.subset == "informative":
+        pairs = informative_pairs(evaluation[s.grasp], s.max_steps)
+    if s.max_steps and s.subset == "random" and s.shuffle_seed < 0:
+        raise ValueError("a random subset needs shuffle_seed >= 0 (the seed of the draw)")
+    plan = plan_from_study(
+        study,
+        s.grasp,
+        design,
+        pretension_n=s.pretension_n,
+        ramp_up_s=s.ramp_up_s,
+        hold_s=s.hold_s,
+        ramp_down_s=s.ramp_down_s,
+        rest_s=s.rest_s,
+        pairs=pairs,
+        max_steps=s.max_steps or None,
+        shuffle_seed=None if s.shuffle_seed < 0 else s.shuffle_seed,
+    )
+    return TrialPlanning(study, prediction, plan, _plan_quality(plan, prediction))
+
+
 class TrialSession:
     """Plan and prediction of a trial, its runner and its bag."""
 
     def __init__(self, settings: TrialSettings) -> None:
         self.settings = s = settings
-        self.study = load_study(s.study or None, s.design or None)
+        planning = plan_trial(settings)
+        self.study = planning.study
         design = self.study.selected
-        evaluation = evaluate_design(self.study, design)
-        if s.grasp not in evaluation:
-            raise ValueError(
-                f"grasp '{s.grasp}' is not in the study; choose one of {list(evaluation)}"
-            )
-        self.prediction = Prediction.from_evaluation(s.grasp, design.name, evaluation[s.grasp])
-        if s.subset not in SUBSETS:
-            raise ValueError(f"subset '{s.subset}' unknown; use one of {SUBSETS}")
-        pairs = None
-        if s.max_steps and s.subset == "informative":
-            pairs = informative_pairs(evaluation[s.grasp], s.max_steps)
-        if s.max_steps and s.subset == "random" and s.shuffle_seed < 0:
-            raise ValueError("a random subset needs shuffle_seed >= 0 (the seed of the draw)")
-        self.plan: TrialPlan = plan_from_study(
-            self.study,
-            s.grasp,
-            design,
-            pretension_n=s.pretension_n,
-            ramp_up_s=s.ramp_up_s,
-            hold_s=s.hold_s,
-            ramp_down_s=s.ramp_down_s,
-            rest_s=s.rest_s,
-            pairs=pairs,
-            max_steps=s.max_steps or None,
-            shuffle_seed=None if s.shuffle_seed < 0 else s.shuffle_seed,
-        )
-        self.planned_quality = _plan_quality(self.plan, self.prediction)
+        self.prediction = planning.prediction
+        self.plan: TrialPlan = planning.plan
+        self.planned_quality = planning.planned_quality
         self.runner = TrialRunner(self.plan)
         self.hold_rules = s.hold_rules()
         name = s.bag_name or time.strftime("%Y%m%d_%H%M%S") + f"_{s.grasp}_{design.name}"

@@ -20,7 +20,8 @@ from pathlib import Path
 from typing import Any
 
 from tendon_grasp_ros.common.ros_env import ros_environment
-from tendon_grasp_ros.experiment.request import ENGINES, TrialFailed, TrialRequest
+from tendon_grasp_ros.experiment.request import TrialFailed, TrialRequest
+from tendon_grasp_ros.experiment.session import plan_trial
 
 READY_LINE = "sim_rig ready"
 READY_TIMEOUT_S = 90.0
@@ -117,8 +118,7 @@ def run_trial(
     the experiment node idle as an operator's would stay, ``progress`` told
     ``{"event": "idle"}`` at its start (what ``bench/bench_experiment_cpu.py`` measures).
     """
-    if req.engine not in ENGINES:
-        raise ValueError(f"unknown engine '{req.engine}'; choose one of {ENGINES}")
+    req.check()
     with TerminateAsInterrupt():
         if req.engine == "lockstep":
             from tendon_grasp_ros.nodes.lockstep_trial import run_lockstep_trial
@@ -130,16 +130,14 @@ def run_trial(
 def _run_trial(
     req: TrialRequest, progress: Callable[[dict], None] | None, linger_s: float = 0.0
 ) -> dict:
+    # The plan the experiment node will make, made here first: a trial it cannot run is
+    # refused before any process starts (the same ValueError as the lockstep engine's).
+    planning = plan_trial(req.settings())
     env = ros_environment()
     logs = Path(req.output_dir) / "logs"
     logs.mkdir(parents=True, exist_ok=True)
-    if not req.bag_name:
-        from tendon_grasp_ros.design.study import load_study
-
-        design = req.design or load_study(req.study or None).design
-        tag = f"{time.strftime('%Y%m%d_%H%M%S')}_{req.grasp}_{design}"
-    else:
-        tag = req.bag_name
+    design_name = planning.study.selected.name
+    tag = req.bag_name or f"{time.strftime('%Y%m%d_%H%M%S')}_{req.grasp}_{design_name}"
     # The simulated rig's time (its /clock) at every real-time factor: the experiment
     # node's phase markers and the rig's sample stamps then share one time base.
     common = ["-p", "use_sim_time:=true"]

@@ -1,0 +1,131 @@
+"""`tendon-grasp demo` (``commands/demo.py``) as a user runs it: what it prints, its exit
+status for a valid, an invalid, a failed and an interrupted trial, and a one-line error for
+a request it cannot run. (Over DDS, an e-stop during the demo: ``test_trial_integrity``.)"""
+
+import argparse
+import json
+import math
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from tendon_grasp_ros.commands import demo
+from tendon_grasp_ros.design.study import evaluate_design, load_study
+from tendon_grasp_ros.experiment.request import TrialFailed, TrialRequest
+
+
+def run_demo(*args: str, timeout_s: float = 120.0) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [sys.executable, "-m", "tendon_grasp_ros.cli", "demo", "--no-progress", *args],
+        capture_output=True, text=True, timeout=timeout_s,
+    )  # fmt: skip
+
+
+def test_the_demo_runs_a_trial_and_prints_what_its_bag_says(tmp_path):
+    """The lockstep engine (one process, no DDS), 12 vertex pairs: exit 0; the printed
+    numbers are the bag's result.json, the full set's quality the theory's own."""
+    proc = run_demo("--engine", "lockstep", "--steps", "12", "--out", str(tmp_path))
+    assert proc.returncode == 0, proc.stderr
+    out = proc.stdout
+    assert "grasp grasp_1, design naive_2n: 12 of 12 steps measured (done)" in out
+    assert "INVALID" not in out and "Traceback" not in proc.stderr
+    bag = Path(re.search(r"bag: (\S+)", out).group(1))
+    result = json.loads((bag / "result.json").read_text())
+    assert result["valid"] is True and result["holds_used"] == 12
+    q = re.search(r"predicted quality (\S+) N\s+measured (\S+) N\s+ratio (\S+)", out)
+    keys = ("predicted_quality", "measured_quality", "quality_ratio")
+    for printed, key in zip(q.groups(), keys):
+        assert float(printed) == pytest.approx(result[key], abs=5e-5), key
+    assert 0.0 < result["quality_ratio"] <= 1.0  # the simulated rig loses force, never gains
+    full = evaluate_design(load_study())["grasp_1"].quality
+    assert f"full set {full:.4f} N" in out
+
+
+@pytest.mark.parametrize(
+    ("args", "said"),
+    [
+        (["--steps", "2"], "needs at least 6 steps"),
+        (["--grasp", "grasp_7"], "grasp 'grasp_7' is not in the study"),
+        (["--real-time-factor", "nan"], "real_time_factor = nan: expected a finite value"),
+        (["--real-time-factor", "0", "--engine", "lockstep"], "real_time_factor = 0.0"),
+        (["--study", "no_such_study.yaml"], "no_such_study.yaml"),
+    ],
+)
+def test_a_demo_it_cannot_run_is_one_line_and_status_2(tmp_path, args, said):
+    proc = run_demo("--out", str(tmp_path / "runs"), *args, timeout_s=60.0)
+    assert proc.returncode == 2, (proc.stdout, proc.stderr)
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("tendon-grasp demo: error:"), proc.stderr
+    assert said in lines[0]
+    assert not (tmp_path / "runs").exists() or not any((tmp_path / "runs").iterdir())
+
+
+def test_a_request_is_checked_before_either_engine_starts():
+    for bad in (
+        {"real_time_factor": math.inf},
+        {"jr3_rate_hz": 0.0},
+        {"telemetry_rate_hz": 0.5},
+        {"timeout_s": math.nan},
+        {"hold_s": -1.0},
+        {"engine": "threads"},
+    ):
+        with pytest.raises(ValueError, match=next(iter(bad))):
+            TrialRequest(**bad).check()
+    TrialRequest().check()
+    TrialRequest(telemetry_rate_hz=0.0, real_time_factor=8.0, engine="lockstep").check()
+
+
+RESULT = {
+    "grasp": "grasp_1", "design": "naive_2n", "holds_used": 12, "steps_planned": 12,
+    "state": "done", "valid": True, "predicted_quality": 0.5, "measured_quality": 0.4,
+    "quality_ratio": 0.8, "dimension": 5, "predicted_volume_root": 1.3,
+    "measured_volume_root": 1.2, "bag": "runs/x",
+    "exit_status": {"experiment_node": 0, "theory_node": 0, "sim_rig": 0},
+}  # fmt: skip
+
+
+def demo_args(**kw) -> argparse.Namespace:
+    parser = argparse.ArgumentParser()
+    demo.register(parser.add_subparsers())
+    return parser.parse_args(["demo", "--no-progress", *kw.get("argv", [])])
+
+
+@pytest.mark.parametrize(
+    ("outcome", "status", "said"),
+    [
+        ({**RESULT}, 0, ""),
+        (
+            {**RESULT, "valid": False, "state": "aborted", "reasons": ["an e-stop", "no holds"]},
+            1,
+            "INVALID RESULT",
+        ),
+        (TrialFailed("the simulated rig did not start"), 1, "the trial failed: the simulated"),
+        (KeyboardInterrupt(), 130, "interrupted; every process stopped, the bag is closed"),
+    ],
+)
+def test_the_exit_status_says_whether_the_number_can_be_trusted(
+    monkeypatch, capsys, outcome, status, said
+):
+    def fake_run_trial(req, progress):
+        if isinstance(outcome, BaseException):
+            raise outcome
+        return outcome
+
+    monkeypatch.setattr(demo, "run_trial", fake_run_trial)
+    assert demo.run(demo_args()) == status
+    got = capsys.readouterr()
+    assert said in got.out + got.err
+    if status == 1 and isinstance(outcome, dict):
+        for reason in outcome["reasons"]:
+            assert f"  reason: {reason}" in got.out
+
+
+def test_the_demo_warns_of_a_process_that_did_not_end_cleanly(capsys):
+    result = {**RESULT, "exit_status": {"experiment_node": 0, "theory_node": 0, "sim_rig": -6}}
+    demo.print_result(result)
+    err = capsys.readouterr().err
+    assert "sim_rig did not end cleanly (exit status -6)" in err
+    assert "theory_node" not in err and "experiment_node" not in err
