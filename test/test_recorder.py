@@ -229,7 +229,9 @@ def test_qos_yaml_has_the_rosbag2_layout():
     assert qos_profiles_yaml([profile]).count("\n") == rosout["offered_qos_profiles"].count("\n")
 
 
-def test_concurrent_writers_and_throughput(tmp_path):
+def test_concurrent_writers_lose_nothing(tmp_path):
+    """Four threads writing at once: every message of each in the bag (the write rate is
+    bench material: bench/bench_recorder.py)."""
     bag = tmp_path / "threads"
     data = serialize_message(String(data="x" * 16))
     per_thread, threads = 5000, 4
@@ -241,16 +243,13 @@ def test_concurrent_writers_and_throughput(tmp_path):
             for k in range(per_thread):
                 rec.write(f"/t{i}", data, 1_000 + k)
 
-        start = time.perf_counter()
         workers = [threading.Thread(target=work, args=(i,)) for i in range(threads)]
         for w in workers:
             w.start()
         for w in workers:
             w.join()
-        rate = threads * per_thread / (time.perf_counter() - start)
     with AnyReader([bag]) as reader:
         assert sorted(c.msgcount for c in reader.connections) == [per_thread] * threads
-    assert rate > 20_000, f"{rate:.0f} msg/s"
 
 
 def test_bad_use_raises_clear_errors(tmp_path):
