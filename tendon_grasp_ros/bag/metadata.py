@@ -3,6 +3,11 @@
 The same information is written twice: as ``metadata.yaml`` in the bag directory (what
 ``ros2 bag info`` and rosbags read first) and as the ``serialized_metadata`` of the MCAP
 metadata record named ``rosbag2`` (what the rosbag2 MCAP plugin reads back from the file).
+
+Why not rosbags' writer, which writes ``metadata.yaml`` too: it writes it once, when the bag
+is closed, and only for the file it wrote itself. The recorder rewrites it atomically at
+every flush (a recording killed with SIGKILL leaves a directory rosbag2 and rosbags open,
+with the counts of its last flush), and the repair writes it for the files it salvaged.
 """
 
 from __future__ import annotations

@@ -6,6 +6,14 @@ separator line and ``MSG: pkg/Name``. The files are read from
 ``<prefix>/share/<pkg>/msg/<Name>.msg``; no message package is imported. The RIHS01 type hash
 (``topic_type_hash`` in the channel metadata, ``type_description_hash`` in ``metadata.yaml``)
 is read from the ``<Name>.json`` type description installed beside the ``.msg`` file.
+
+Why not rosbags' typestore (``generate_msgdef``, ``hash_rihs01``), which the reader uses to
+decode: its definitions are generated from the parsed types, the ``.msg`` text without its
+comments (12 characters for ``std_msgs/msg/String`` where rosbag2 writes the file's 263),
+so a bag would carry schemas no rosbag2 recording has; and its store knows only the
+message packages it bundles, where the installed files cover any package on the ament
+path. Its hashes are the check: ``test/test_msg_definitions.py`` compares every recorded
+type's hash with rosbags' and the schemas with those of a bag rosbag2 wrote.
 """
 
 from __future__ import annotations

@@ -7,6 +7,12 @@ Version 9 writes the policies as names (``keep_last``, ``reliable``, ``transient
 ``automatic``) where version 8 wrote their integer values. Readers such as rosbags match a
 ``metadata.yaml`` topic to an MCAP channel by topic, type *and* parsed QoS: a mismatch makes
 the topic's messages silently disappear, so both places are written from one profile here.
+
+Why not rosbags' ``Qos`` with ``dump_qos_v9`` and ``parse_qos``: its parser turns a policy
+it does not know (``keep_lost``) into ``unknown`` without a word, where a damaged or
+hand-edited profile must be an error naming it (:func:`parse_qos_yaml`); and its writer
+dumps the channel string with the keys sorted (``avoid_ros_namespace_conventions`` first),
+not in rosbag2's order (:func:`qos_profiles_yaml`, checked against a bag rosbag2 wrote).
 """
 
 from __future__ import annotations
