@@ -12,6 +12,7 @@ with the counts of its last flush), and the repair writes it for the files it sa
 
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -57,6 +58,7 @@ class BagInfo:
     start_ns: int | None = None
     end_ns: int | None = None
     custom_data: dict[str, str] = field(default_factory=dict)
+    _template: tuple | None = field(default=None, init=False, repr=False, compare=False)
 
     @property
     def message_count(self) -> int:
@@ -67,22 +69,31 @@ class BagInfo:
         count = self.message_count
         start = self.start_ns if count and self.start_ns is not None else NO_START_NS
         duration = (self.end_ns - self.start_ns) if count and self.start_ns is not None else 0
+        counts = [int(t.message_count) for t in self.topics]
+        return self._mapping(int(count), int(start), int(duration), counts)
+
+    def _mapping(self, count, start, duration, topic_counts) -> dict:
+        topics = []
+        for t, n in zip(self.topics, topic_counts):
+            d = t.to_dict()
+            d["message_count"] = n
+            topics.append(d)
         return {
             "version": BAG_FORMAT_VERSION,
             "storage_identifier": "mcap",
-            "duration": {"nanoseconds": int(duration)},
-            "starting_time": {"nanoseconds_since_epoch": int(start)},
-            "message_count": int(count),
-            "topics_with_message_count": [t.to_dict() for t in self.topics],
+            "duration": {"nanoseconds": duration},
+            "starting_time": {"nanoseconds_since_epoch": start},
+            "message_count": count,
+            "topics_with_message_count": topics,
             "compression_format": "",
             "compression_mode": "",
             "relative_file_paths": [self.file_name],
             "files": [
                 {
                     "path": self.file_name,
-                    "starting_time": {"nanoseconds_since_epoch": int(start)},
-                    "duration": {"nanoseconds": int(duration)},
-                    "message_count": int(count),
+                    "starting_time": {"nanoseconds_since_epoch": start},
+                    "duration": {"nanoseconds": duration},
+                    "message_count": count,
                 }
             ],
             "custom_data": {str(k): str(v) for k, v in self.custom_data.items()} or None,
@@ -91,15 +102,54 @@ class BagInfo:
 
     def serialized(self) -> str:
         """The YAML of :meth:`to_dict` (the MCAP ``rosbag2`` record's ``serialized_metadata``)."""
-        return _dump(self.to_dict())
+        return self._yaml(wrapped=False)
 
     def write_yaml(self, bag_dir: Path) -> Path:
         """Write ``metadata.yaml`` atomically (a reader never sees half a file)."""
         path = Path(bag_dir) / "metadata.yaml"
         tmp = path.with_suffix(".yaml.tmp")
-        tmp.write_text(_dump({"rosbag2_bagfile_information": self.to_dict()}) + "\n")
+        tmp.write_text(self._yaml(wrapped=True) + "\n")
         tmp.replace(path)
         return path
+
+    def _yaml(self, wrapped: bool) -> str:
+        """The YAML text of :meth:`to_dict` (``wrapped``: under ``rosbag2_bagfile_information``),
+        the same text as dumping it, from a template of everything but the counts and times.
+
+        A recorder rewrites ``metadata.yaml`` at every flush, and dumping the whole mapping
+        (every topic's QoS profiles) cost it about 12 ms each time, 7 % of the experiment
+        node's CPU during a trial; the template is dumped once per set of topics."""
+        key = (
+            wrapped,
+            self.file_name,
+            tuple((t.name, t.type, tuple(t.qos), t.type_hash) for t in self.topics),
+            tuple(self.custom_data.items()),
+        )
+        if self._template is None or self._template[0] != key:
+            n = len(self.topics)
+            marks = [f"ZQ{k}QZ" for k in range(3 + n)]  # plain scalars nowhere else
+            mapping = self._mapping(marks[0], marks[1], marks[2], marks[3:])
+            text = _dump({"rosbag2_bagfile_information": mapping} if wrapped else mapping)
+            parts, slots = [], []
+            pattern = re.compile("|".join(marks))
+            pos = 0
+            for m in pattern.finditer(text):
+                parts.append(text[pos : m.start()])
+                slots.append(marks.index(m.group(0)))
+                pos = m.end()
+            parts.append(text[pos:])
+            self._template = (key, parts, slots)
+        _, parts, slots = self._template
+        count = self.message_count
+        start = self.start_ns if count and self.start_ns is not None else NO_START_NS
+        duration = (self.end_ns - self.start_ns) if count and self.start_ns is not None else 0
+        values = [str(int(v)) for v in (count, start, duration)]
+        values += [str(int(t.message_count)) for t in self.topics]
+        out = [parts[0]]
+        for slot, part in zip(slots, parts[1:]):
+            out.append(values[slot])
+            out.append(part)
+        return "".join(out)
 
 
 #: libyaml's emitter where PyYAML has it (the same text as the pure-Python one, about a
