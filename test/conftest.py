@@ -46,6 +46,7 @@ Watching the domains
 from __future__ import annotations
 
 import json
+import logging
 import os
 import queue
 import re
@@ -56,11 +57,16 @@ import tempfile
 import threading
 import time
 from collections import Counter
+from collections.abc import Iterator
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import pytest
 
 from tendon_grasp_ros.common.ros_env import DEFAULT_DOMAINS
+
+if TYPE_CHECKING:  # rclpy only inside the fixtures: some tests run without it
+    from rclpy.context import Context
 
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 # ROS 2 wheels in a venv: ament_index looks for packages under the venv prefix.
@@ -568,3 +574,41 @@ def intact(tmp_path_factory):
     from damaged_bags import intact_bags
 
     return intact_bags(tmp_path_factory.mktemp("intact"))
+
+
+CTX_LOG = logging.getLogger("test_ctx")
+
+
+@pytest.fixture
+def ctx(tmp_path) -> Iterator[Context]:
+    """A context with both params files, and a simulated rig on a channel of this test,
+    named in a rig.yaml of this test that the nodes get through their rig_config parameter."""
+    import rclpy
+    from rclpy.context import Context
+    from trial_config import rig_yaml_of_own_channel
+
+    from tendon_grasp_ros.hardware import load_rig_config
+    from tendon_grasp_ros.hardware.sim import SimRig, load_sim_config, registry
+    from tendon_grasp_ros.hardware.sim.demo import demo_fingers
+    from tendon_grasp_ros.nodes import ros_common as rc
+
+    rig_yaml = rig_yaml_of_own_channel(tmp_path, "test_np")
+    rig = SimRig(load_sim_config(), load_rig_config(rig_yaml), demo_fingers(), CTX_LOG)
+    rig.start(real_time_factor=1.0)
+    context = Context()
+    rclpy.init(
+        context=context,
+        args=[
+            "test",
+            "--ros-args",
+            *rc.rig_params_files(),
+            "-p",
+            f"rig_config:={rig_yaml}",
+        ],
+    )
+    try:
+        yield context
+    finally:
+        rclpy.try_shutdown(context=context)
+        rig.close()
+        assert registry._rigs.get(rig.bus_channel) is None

@@ -1,9 +1,11 @@
 """An rclpy node of a test, in a context of its own, spun in a thread: to call the rig's
-services, set its parameters and watch its topics as an operator's tools would."""
+services, set its parameters and watch its topics as an operator's tools would; and a
+service call from such a node."""
 
 from __future__ import annotations
 
 import threading
+import time
 from collections.abc import Iterator
 from contextlib import contextmanager
 
@@ -29,3 +31,19 @@ def probe_node(name: str) -> Iterator:
         node.destroy_node()
         rclpy.shutdown(context=ctx)
         thread.join(timeout=2.0)
+
+
+def call(node, srv_type, name: str, request, timeout_s: float = 10.0):
+    client = node.create_client(srv_type, name)
+    try:
+        deadline = time.monotonic() + timeout_s
+        while not client.service_is_ready():
+            assert time.monotonic() < deadline, f"no server of {name}"
+            time.sleep(0.05)
+        future = client.call_async(request)
+        while not future.done():
+            assert time.monotonic() < deadline, f"no answer from {name}"
+            time.sleep(0.01)
+        return future.result()
+    finally:
+        node.destroy_client(client)

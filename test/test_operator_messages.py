@@ -1,8 +1,11 @@
-"""What the rig nodes tell an operator: service answers that name services and carry plain
-numbers, and diagnostics whose level matches what the sensor delivers.
+"""What the rig nodes tell an operator: the JR3 node's bias answer in plain numbers, and
+diagnostics whose level matches what the sensor delivers; a node process's log lines with
+their time, and its cleanup that a second signal does not cut short. (The tension
+controller's enable refusal: test_tension_controller.py; the experiment node's answers:
+test_experiment_node.py.)
 
-The nodes run in this process against a simulated rig (``driver: sim``, the ``ctx``
-fixture of test_node_params.py); nothing here needs another process.
+The nodes run in this process against a simulated rig (``driver: sim``, the ``ctx`` fixture
+of conftest.py); the log-line and signal cases start a Python process.
 """
 
 from __future__ import annotations
@@ -10,19 +13,14 @@ from __future__ import annotations
 import re
 import time
 
-import test_node_params
 from diagnostic_msgs.msg import DiagnosticStatus
+from node_fixtures import SIM
 from rclpy.context import Context
 from rclpy.parameter import Parameter
-from std_srvs.srv import SetBool, Trigger
+from std_srvs.srv import Trigger
 
 from tendon_grasp_ros.control import SteppedLoop
-from tendon_grasp_ros.nodes import ros_common as rc
 from tendon_grasp_ros.nodes.jr3_node import Jr3Node, bias_message, sensor_status
-from tendon_grasp_ros.nodes.tension_controller import TensionControllerNode
-
-SIM = test_node_params.SIM
-ctx = test_node_params.ctx  # the fixture: the nodes' context and its simulated rig
 
 NUMBER = r"-?\d+(\.\d+)?(e-?\d+)?"
 TRIPLE = rf"\[{NUMBER}, {NUMBER}, {NUMBER}\]"
@@ -36,23 +34,6 @@ class Published:
 
     def publish(self, msg) -> None:
         self.msgs.append(msg)
-
-
-def test_enable_refused_names_the_services_that_clear_the_fault(ctx: Context) -> None:
-    node = TensionControllerNode(context=ctx, parameter_overrides=SIM)
-    try:
-        node.array.wait_for_telemetry(5.0)
-        node.emergency_stop()
-        res = node.on_enable(SetBool.Request(data=True), SetBool.Response())
-        assert not res.success
-        assert res.message == (
-            "enable refused: motor array tripped: emergency stop requested; motors are at"
-            " zero. Fix the cause, then call /tension_controller/clear_fault and"
-            " /tension_controller/enable"
-        )
-        assert "reset_fault()" not in res.message
-    finally:
-        node.destroy_node()
 
 
 def test_the_bias_answer_carries_plain_numbers(ctx: Context) -> None:
@@ -170,108 +151,6 @@ def test_every_python_logging_line_of_a_node_process_has_its_time() -> None:
         )
         assert m, line
         assert t0 - 1.0 <= float(m.group(1)) <= time.time() + 1.0
-
-
-def test_the_bag_records_the_qos_each_publisher_offers(ctx: Context, tmp_path) -> None:
-    """Every topic the experiment node records carries, as its ``offered_qos_profiles``, the
-    QoS its publisher was made with (the rig's streams depth 50, the experiment's events
-    depth 100, latched states and predictions), not a preset of depth 10."""
-    from tendon_grasp_ros.nodes.experiment_node import ExperimentNode
-    from tendon_grasp_ros.nodes.sim_faults import SimFaultsNode
-    from tendon_grasp_ros.nodes.theory_node import TheoryNode
-
-    nodes = [
-        TensionControllerNode(context=ctx, parameter_overrides=SIM),
-        Jr3Node(context=ctx, parameter_overrides=SIM),
-        TheoryNode(context=ctx, parameter_overrides=[Parameter("grasp", value="grasp_1")]),
-        SimFaultsNode(context=ctx),
-    ]
-    nodes[-1].watch_clock(lambda: None)  # the simulated rig's /sim_rig/state
-    try:
-        nodes.append(
-            ExperimentNode(
-                context=ctx, parameter_overrides=[Parameter("output_dir", value=str(tmp_path))]
-            )
-        )
-        offered = {}
-        for node in nodes:
-            for pub in node.publishers:
-                offered.setdefault(pub.topic_name, set()).add(rc.offered_qos(pub.qos_profile))
-        recorded = {t.name: t.qos for t in nodes[-1].session.recorder.info.topics}
-        assert set(recorded) <= set(offered), set(recorded) - set(offered)
-        for topic, qos in recorded.items():
-            assert set(qos) == offered[topic], topic
-        depths = {t: q[0].depth for t, q in recorded.items()}
-        assert depths["/tendons/tension"] == 50 and depths["/tendons/setpoint"] == 100
-        assert depths["/theory/grasp_1/quality"] == 1 and depths["/sim_rig/state"] == 1
-    finally:
-        for node in nodes:
-            node.destroy_node()
-
-
-def test_abort_after_the_trial_has_ended_says_so(ctx: Context, tmp_path) -> None:
-    from tendon_grasp_ros.nodes.experiment_node import ExperimentNode
-
-    node = ExperimentNode(
-        context=ctx, parameter_overrides=[Parameter("output_dir", value=str(tmp_path))]
-    )
-    try:
-        first = node._on_abort(Trigger.Request(), Trigger.Response())
-        assert first.success
-        assert first.message == "aborted before the trial started: nothing was enabled"
-        again = node._on_abort(Trigger.Request(), Trigger.Response())
-        assert not again.success
-        assert again.message == "the trial has already ended (aborted)"
-    finally:
-        node.destroy_node()
-
-
-def test_after_its_trial_the_experiment_node_idles_and_latches_its_last_progress(
-    ctx: Context, tmp_path
-) -> None:
-    """Once the trial has ended the node drops every subscription, /clock included (it
-    followed the rig's time at hundreds of messages a second), and a subscriber that comes
-    later (``ros2 topic echo`` with transient-local durability) gets the last progress: the
-    end of the trial."""
-    import json
-
-    from rclpy.executors import SingleThreadedExecutor
-    from rclpy.node import Node
-    from std_msgs.msg import String
-
-    from tendon_grasp_ros.nodes.experiment_node import ExperimentNode
-
-    node = ExperimentNode(
-        context=ctx,
-        parameter_overrides=[
-            Parameter("output_dir", value=str(tmp_path)),
-            Parameter("use_sim_time", value=True),
-        ],
-    )
-    late = Node("late_echo", context=ctx)
-    try:
-        assert "/clock" in {s.topic_name for s in node.subscriptions}
-        node._on_abort(Trigger.Request(), Trigger.Response())
-        node._tick()  # the tick that ends the trial
-        assert node.finished is not None and node.finished["state"] == "aborted"
-        assert list(node.subscriptions) == []
-        got: list[dict] = []
-        late.create_subscription(
-            String,
-            "/experiment/progress",
-            lambda m: got.append(json.loads(m.data)),
-            rc.LATCHED_QOS,
-        )
-        executor = SingleThreadedExecutor(context=ctx)
-        executor.add_node(late)
-        deadline = time.monotonic() + 10.0
-        while not got and time.monotonic() < deadline:
-            executor.spin_once(timeout_sec=0.1)
-        executor.shutdown(timeout_sec=1.0)
-        assert got and got[-1]["state"] == "aborted", got
-    finally:
-        late.destroy_node()
-        node.destroy_node()
 
 
 def test_a_second_signal_does_not_cut_a_node_s_cleanup_short() -> None:

@@ -13,28 +13,24 @@ import time
 from pathlib import Path
 
 import pytest
-from ros_probe import probe_node
+from ros_probe import call, probe_node
 from trial_config import PHASES, SETTLE_S, sim_config
-from waits import require
+from trial_nodes import REAL_TIME_FACTOR, STEPS, markers, start_extra_rig
 
 from tendon_grasp_ros.bag.reader import read_bag
-from tendon_grasp_ros.bag.run_info import PHASE_TOPIC, parse_phase_marker
+from tendon_grasp_ros.bag.run_info import PHASE_TOPIC
 from tendon_grasp_ros.common.ros_env import ros_environment
 from tendon_grasp_ros.experiment.request import TrialRequest
 from tendon_grasp_ros.hardware.sim.rig import MAX_LAG_WALL_S
-from tendon_grasp_ros.launch.trial import NodeProcess, run_trial
+from tendon_grasp_ros.launch.trial import run_trial
 
 rclpy = pytest.importorskip("rclpy")
 
-STEPS = 12  # the smallest informative plan of grasp 1 whose predicted quality is > 0
 CONTROL_PERIOD_S = 0.01
 #: The news-to-abort bound: two control periods, plus one tick of the simulated clock the
 #: experiment node keeps (/clock moves in steps of 5 ms of simulated time), since both the
 #: news and the abort are timed on that clock.
 ABORT_BOUND_S = 2 * CONTROL_PERIOD_S + 0.005
-#: Real time: the rig's loops then keep their rates on a busy two-core machine too (faster
-#: than real time they fall short, and the trial says so).
-REAL_TIME_FACTOR = 1.0
 
 
 @pytest.fixture(scope="module")
@@ -42,22 +38,6 @@ def ros():
     """An rclpy node of this test, spun in a thread, to inject faults as an operator would."""
     with probe_node("test_trial_integrity") as node:
         yield node
-
-
-def call(node, srv_type, name: str, request, timeout_s: float = 10.0):
-    client = node.create_client(srv_type, name)
-    try:
-        deadline = time.monotonic() + timeout_s
-        while not client.service_is_ready():
-            assert time.monotonic() < deadline, f"no server of {name}"
-            time.sleep(0.05)
-        future = client.call_async(request)
-        while not future.done():
-            assert time.monotonic() < deadline, f"no answer from {name}"
-            time.sleep(0.01)
-        return future.result()
-    finally:
-        node.destroy_client(client)
 
 
 def set_rig_param(node, name: str, value) -> None:
@@ -122,11 +102,6 @@ class Trial:
         if self.error is not None:
             raise self.error
         return self.result
-
-
-def markers(bag_dir: str) -> list[tuple[int, dict]]:
-    bag = read_bag(bag_dir, [PHASE_TOPIC])
-    return [(t, parse_phase_marker(m.data)) for t, m in bag.decode(PHASE_TOPIC)]
 
 
 def assert_invalid_with_readable_bag(r: dict, *words: str) -> None:
@@ -288,24 +263,6 @@ def test_a_machine_that_does_not_keep_up_with_real_time_invalidates_the_trial(tm
     assert any(lvl == 2 and float(v["given_up_s"]) > given_up0 for lvl, v in clock), clock
 
 
-def start_extra_rig(tmp_path: Path, name: str) -> NodeProcess:
-    """A simulated rig as every trial route starts one: the JR3 at the trial's 100 Hz (its
-    node's 1 kHz default is for live inspection; a full trial's load beside it thins it)."""
-    rate = TrialRequest().jr3_rate_hz
-    rig = NodeProcess(
-        "extra_rig",
-        ["tendon_grasp_ros.nodes.sim_rig", "--real-time-factor", str(REAL_TIME_FACTOR),
-         "--ros-args",
-         "-p", f"sim_rig:rig_id:={name}", "-p", f"jr3_node:publish_rate_hz:={rate}"],
-        ros_environment(), tmp_path / f"{name}.log",
-    )  # fmt: skip
-    deadline = time.monotonic() + 60.0
-    while not any(line.startswith("sim_rig ready") for line in list(rig.lines)):
-        assert rig.alive() and time.monotonic() < deadline, "\n".join(rig.lines)
-        time.sleep(0.05)
-    return rig
-
-
 @pytest.mark.parametrize("when", ["before", "during"])
 def test_a_second_rig_on_the_domain_is_refused(tmp_path, when):
     extra_id = f"extra-{when}-{os.getpid()}"
@@ -419,107 +376,4 @@ def test_the_controller_refuses_setpoints_from_two_publishers(ros, tmp_path):
             ros.destroy_subscription(sub)
         ros.destroy_publisher(first)
         second_node.destroy_node()
-        rig.stop()
-
-
-def start_experiment(tmp_path: Path, rig_id: str, name: str, **params) -> NodeProcess:
-    """An experiment node process of this test's short plan, on simulated time, for the rig
-    ``rig_id``, with ``params`` (autostart, exit_when_done, ...) over the plan's."""
-    from tendon_grasp_ros.launch.trial import _param
-
-    request = TrialRequest(
-        max_steps=STEPS, output_dir=str(tmp_path / "runs"), bag_name=name,
-        ramp_up_s=PHASES[0], hold_s=PHASES[1], ramp_down_s=PHASES[2], rig_id=rig_id,
-        settle_s=SETTLE_S,
-    )  # fmt: skip
-    args = ["tendon_grasp_ros.nodes.experiment_node", "--ros-args", "-p", "use_sim_time:=true"]
-    for k, v in {**request.node_params(), "bag_name": name, **params}.items():
-        args += ["-p", f"{k}:={_param(v)}"]
-    return NodeProcess("experiment", args, ros_environment(), tmp_path / "experiment.log")
-
-
-def test_the_experiment_node_activates_an_inactive_rig(ros, tmp_path):
-    """A rig whose managed nodes were deactivated by hand (`ros2 lifecycle set ...
-    deactivate`): the experiment node brings both to active while it waits for its rig, and
-    the trial runs and is valid."""
-    from lifecycle_msgs.msg import State, Transition
-    from lifecycle_msgs.srv import ChangeState, GetState
-
-    rig_id = f"managed-{os.getpid()}"
-    rig = start_extra_rig(tmp_path, rig_id)
-    exp = None
-    try:
-        for node in ("tension_controller", "jr3_node"):
-            req = ChangeState.Request()
-            req.transition.id = Transition.TRANSITION_DEACTIVATE
-            assert call(ros, ChangeState, f"/{node}/change_state", req).success
-            got = call(ros, GetState, f"/{node}/get_state", GetState.Request())
-            assert got.current_state.id == State.PRIMARY_STATE_INACTIVE
-        exp = start_experiment(tmp_path, rig_id, "managed", autostart=True, exit_when_done=True)
-        deadline = time.monotonic() + 180.0
-        while exp.alive():
-            assert time.monotonic() < deadline, "\n".join(exp.lines)
-            time.sleep(0.1)
-        assert exp.proc.returncode == 0, "\n".join(exp.lines)
-        text = "\n".join(exp.lines)
-        assert "/tension_controller is inactive: bringing it to active" in text, text
-        assert "/jr3_node is inactive: bringing it to active" in text, text
-        result = json.loads((tmp_path / "runs" / "managed" / "result.json").read_text())
-        assert result["valid"], result["reasons"]
-        assert result["holds_used"] >= STEPS - 1  # (a hold a busy machine spoilt is left out)
-        for node in ("tension_controller", "jr3_node"):
-            got = call(ros, GetState, f"/{node}/get_state", GetState.Request())
-            assert got.current_state.id == State.PRIMARY_STATE_ACTIVE
-    finally:
-        if exp is not None:
-            exp.stop()
-        rig.stop()
-
-
-def test_the_operator_starts_pauses_resumes_and_aborts_a_trial_over_dds(ros, tmp_path):
-    """The experiment node's services as an operator calls them (``ros2 service call``):
-    ``~/start``, ``~/pause`` true and false, ``~/abort``; the trial ends invalid with the
-    operator's reason, and ``~/abort`` after the end says so."""
-    from std_srvs.srv import SetBool, Trigger
-
-    rig_id = f"operator-{os.getpid()}"
-    rig = start_extra_rig(tmp_path, rig_id)
-    exp = None
-    try:
-        exp = start_experiment(
-            tmp_path, rig_id, "operator", autostart=False, exit_when_done=False,
-            progress_stdout=True,
-        )  # fmt: skip
-
-        def state() -> str | None:
-            lines = [x for x in list(exp.lines) if x.startswith("PROGRESS ")]
-            return json.loads(lines[-1][9:]).get("state") if lines else None
-
-        def until(what: str, timeout_s: float = 60.0) -> None:
-            require(lambda: state() == what or not exp.alive(), f"progress {what}", timeout_s)
-            assert state() == what, "\n".join(list(exp.lines)[-20:])
-
-        srv = "/experiment_node"
-        res = call(ros, Trigger, f"{srv}/start", Trigger.Request(), timeout_s=30.0)
-        assert res.success, res.message
-        until("running")
-        res = call(ros, SetBool, f"{srv}/pause", SetBool.Request(data=True))
-        assert res.success and res.message == "paused", res.message
-        until("paused", 10.0)
-        res = call(ros, SetBool, f"{srv}/pause", SetBool.Request(data=False))
-        assert res.success and res.message == "resumed", res.message
-        until("running", 10.0)
-        res = call(ros, Trigger, f"{srv}/abort", Trigger.Request())
-        assert res.success and "motors at zero" in res.message, res.message
-        require(lambda: any(x.startswith("RESULT ") for x in exp.lines), "the result", 30.0)
-        result = json.loads(next(x for x in exp.lines if x.startswith("RESULT "))[7:])
-        assert not result["valid"], result
-        assert "aborted by the operator (~/abort)" in result["reasons"], result["reasons"]
-        res = call(ros, Trigger, f"{srv}/abort", Trigger.Request())
-        assert not res.success and "already ended" in res.message, res.message
-        phases = [m["phase"] for _, m in markers(result["bag"])]
-        assert phases.count("paused") == 1 and phases[-1] == "aborted", phases
-    finally:
-        if exp is not None:
-            exp.stop()
         rig.stop()
