@@ -9,7 +9,7 @@ idles (its first ``SETTLE_S`` apart). Prints the shares of one core per run and 
 medians per executor, with whether each trial's result was valid (a faster executor that
 loses the trial's validity is no gain).
 
-Usage: python bench/bench_experiment_cpu.py [--repeats K] [--steps N]
+Usage: python bench/bench_experiment_cpu.py [--repeats K] [--steps N] [--executors events]
 """
 
 from __future__ import annotations
@@ -115,8 +115,11 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--repeats", type=int, default=2)
     ap.add_argument("--steps", type=int, default=12)
+    ap.add_argument(
+        "--executors", nargs="+", choices=("events", "single"), default=["events", "single"]
+    )
     args = ap.parse_args()
-    shares: dict[str, list[tuple[float, ...]]] = {"events": [], "single": []}
+    shares: dict[str, list[tuple[float, ...]]] = {e: [] for e in args.executors}
     with tempfile.TemporaryDirectory() as tmp:
         for k in range(args.repeats):
             for executor in shares:

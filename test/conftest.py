@@ -73,8 +73,8 @@ os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 os.environ.setdefault("AMENT_PREFIX_PATH", sys.prefix)
 
 DISCOVERY_WINDOW_S = 4.0  # see the module docstring
-PROBE_WIDTH = 32  # domains probed at once: the home domain and one per ROS module
-PROBE_ROUNDS = 3
+PROBE_WIDTH = 40  # domains probed at once: the home domain and one per ROS module (30)
+PROBE_ROUNDS = 2
 RESERVED_DOMAINS = set(DEFAULT_DOMAINS)  # the ROS default and the scripts' defaults
 DOMAIN_STRIDE = 37  # coprime with 101: the candidates go through 1..101
 POLL_S = 0.25  # the guard's graph poll
