@@ -32,7 +32,8 @@ from tendon_grasp_ros.nodes.tension_controller import TensionControllerNode
 
 @pytest.fixture(scope="module")
 def ros():
-    """An rclpy node of this test, spun in a thread, to inject faults as an operator would."""
+    """An rclpy node of this test, spun in a thread, to call the rig's and the experiment
+    node's services as an operator would."""
     with probe_node("test_experiment_node") as node:
         yield node
 

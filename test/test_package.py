@@ -140,3 +140,23 @@ def test_unclean_exits_follow_the_documented_statuses():
         "experiment_node": 1
     }
     assert unclean_exits({"valid": False, "exit_status": {"sim_rig": None}}) == {"sim_rig": None}
+
+
+def test_the_test_map_names_every_module_and_every_test_file():
+    """test/README.md: one row per module of the package, each naming test files that exist,
+    and every test file named somewhere in it (where a new test belongs is written down)."""
+    text = (ROOT / "test" / "README.md").read_text()
+    rows = re.findall(r"^\| `([\w/]+\.py)` \| (.+) \|$", text, re.M)
+    modules = sorted(
+        str(p.relative_to(ROOT / "tendon_grasp_ros"))
+        for p in (ROOT / "tendon_grasp_ros").rglob("*.py")
+        if p.name != "__init__.py"
+    )
+    named = [m for m, _ in rows]
+    assert sorted(named) == modules, set(named) ^ set(modules)
+    tests = {p.name for p in (ROOT / "test").glob("test_*.py")}
+    for module, cells in rows:
+        files = re.findall(r"`(test_\w+\.py)`", cells)
+        assert files and set(files) <= tests, (module, set(files) - tests)
+    mentioned = set(re.findall(r"`(test_\w+\.py)`", text))
+    assert tests <= mentioned, tests - mentioned
