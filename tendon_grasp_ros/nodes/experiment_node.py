@@ -26,7 +26,6 @@ from lifecycle_msgs.srv import ChangeState
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rclpy.serialization import serialize_message
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, String
@@ -42,7 +41,6 @@ from tendon_grasp_ros.nodes.params import Param
 
 RATE_HZ = 100.0
 TAIL_S = 0.3  # recording goes on this long after the last phase
-EVENT_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
 #: Latched topics of the rig: the last state reaches a late subscriber.
 STATE_TOPICS = ("/tension_controller/state", "/jr3_node/state")
 #: The rig's managed (lifecycle) nodes.
@@ -104,14 +102,14 @@ def is_latched(topic: str) -> bool:
 
 #: The QoS of each recorded stream's publisher (the rig nodes', this node's own).
 PUBLISHER_QOS = {
-    "/tendons/setpoint": EVENT_QOS,
+    "/tendons/setpoint": rc.EVENT_QOS,
     "/tendons/tension": rc.STREAM_QOS,
     "/tendons/motor_command": rc.STREAM_QOS,
     "/tendons/controller_state": rc.STREAM_QOS,
     "/jr3/wrench": rc.STREAM_QOS,
     "/jr3/wrench_saturated": rc.STREAM_QOS,
     "/diagnostics": rc.DIAGNOSTICS_QOS,
-    "/experiment/phase": EVENT_QOS,
+    "/experiment/phase": rc.EVENT_QOS,
     # latched: a late ``ros2 topic echo`` (transient local) gets the last progress, the end
     "/experiment/progress": rc.LATCHED_QOS,
 }
@@ -226,12 +224,12 @@ class ExperimentNode(Node):
                     msg_type,
                     topic,
                     self._recorder_for(topic, watch.get(topic)),
-                    rc.LATCHED_QOS if latched else EVENT_QOS,
+                    rc.LATCHED_QOS if latched else rc.EVENT_QOS,
                     raw=True,
                 )
             )
-        self.pub_sp = self.create_publisher(JointState, "/tendons/setpoint", EVENT_QOS)
-        self.pub_phase = self.create_publisher(String, "/experiment/phase", EVENT_QOS)
+        self.pub_sp = self.create_publisher(JointState, "/tendons/setpoint", rc.EVENT_QOS)
+        self.pub_phase = self.create_publisher(String, "/experiment/phase", rc.EVENT_QOS)
         self.pub_progress = self.create_publisher(
             String, "/experiment/progress", PUBLISHER_QOS["/experiment/progress"]
         )

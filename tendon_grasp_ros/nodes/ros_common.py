@@ -45,6 +45,9 @@ LATCHED_QOS = QoSProfile(
     depth=1,
     durability=DurabilityPolicy.TRANSIENT_LOCAL,
 )
+#: The experiment node's set-points, phase markers and the subscriptions it records with:
+#: reliable and deep enough that a burst (a machine holding the node up) is kept.
+EVENT_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
 #: /diagnostics, as diagnostic_updater publishes it.
 DIAGNOSTICS_QOS = QoSProfile(
     reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST, depth=10
