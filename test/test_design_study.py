@@ -116,3 +116,40 @@ def test_a_rigs_losses_change_the_study_and_refuse_to_resume_without_them(tmp_pa
     ResultsFile(tmp_path, study_fingerprint(study, StudySettings()))
     with pytest.raises(ValueError, match="other settings"):
         ResultsFile(tmp_path, study_fingerprint(study, StudySettings(), losses))
+
+
+def test_the_readme_design_study_figures_are_what_reproduce_computes(tmp_path):
+    """The README's table of the design study (seed 0, the default 600 MCMC steps) is what
+    ``tendon-grasp reproduce`` computes, and holds the paper's findings: every step raises
+    fitness, the naive 2N design gains the most, and the optimized N+1 design beats every
+    unoptimized N+2 and 2N design."""
+    import re
+    from pathlib import Path
+
+    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    section = readme.split("## The design study", 1)[1].split("\n## ", 1)[0]
+    rows = {
+        m[0]: [float(x) for x in m[1:4]] + [float(m[4])]
+        for m in re.findall(
+            r"^\| (best N\+1|best N\+2|best 2N|naive 2N) \| ([\d.]+) \| ([\d.]+) \| ([\d.]+)"
+            r" \| \+(\d+) %",
+            section,
+            re.M,
+        )
+    }
+    assert set(rows) == {"best N+1", "best N+2", "best 2N", "naive 2N"}, rows
+    out = tmp_path / "study"
+    assert main(["reproduce", "--out", str(out), "--no-progress", "--seed", "0"]) == 0
+    designs = json.loads((out / "results.json").read_text())["designs"]
+    for name, (before, pulleys, tensions, gain) in rows.items():
+        e = designs[name]
+        got = [e["initial"]["fitness"], e["pulley"]["fitness"], e["mcmc"]["fitness"]]
+        assert [round(x, 3) for x in got] == [before, pulleys, tensions], name
+        assert round(100 * (got[2] / got[0] - 1)) == gain, name
+        assert got[0] <= got[1] <= got[2], name
+    gains = {n: designs[n]["mcmc"]["fitness"] / designs[n]["initial"]["fitness"] for n in rows}
+    assert max(gains, key=gains.get) == "naive 2N"
+    unoptimized = [designs[n]["initial"]["fitness"] for n in ("best N+2", "best 2N")]
+    assert designs["best N+1"]["mcmc"]["fitness"] > max(unoptimized)
+    said = re.search(r"naive 2N optimization made (\d+) of its 12 moment arms small", section)
+    assert said and int(said.group(1)) == designs["naive 2N"]["pulley"]["small_count"]
