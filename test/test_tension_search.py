@@ -135,9 +135,13 @@ def test_parallel_proposals_do_not_change_the_path():
     assert serial.proposals_n.shape == (240, 4)
     steps = serial.accepted.reshape(60, 4)
     assert np.all(steps.sum(axis=1) <= 1)
-    for step, values in zip(steps, serial.proposal_fitness.reshape(60, 4), strict=True):
-        if step.any():
-            assert values[step.argmax()] == values.max()
+    taken = [
+        (step, values)
+        for step, values in zip(steps, serial.proposal_fitness.reshape(60, 4), strict=True)
+        if step.any()
+    ]
+    assert len(taken) == len(serial.chain_fitness) - 1 > 0  # each accepted step, the best
+    assert all(values[step.argmax()] == values.max() for step, values in taken)
     assert np.all(np.diff(serial.chain_fitness) > 0)
     _assert_on_simplex(serial.proposals_n)
     with pytest.raises(ValueError, match="proposals_per_step"):
