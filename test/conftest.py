@@ -32,7 +32,8 @@ Watching the domains
     * its name is none of ours, in the root namespace: the package's nodes
       (``PACKAGE_NODES`` and the names the nodes in ``tendon_grasp_ros/nodes`` give
       themselves) and the node names the test files create (``Node("...")``,
-      ``create_node("...")`` or ``probe_node("...")``, read from them);
+      ``create_node("...")``, ``probe_node("...")`` or the rig watchers' ``RigWatcher("...")``
+      and ``Probe("...")``, read from them);
     * at the end of the module two nodes on its domain have one name: a module stops what
       it started;
     * it was there at the end of a module more than ``LINGER_S`` ago and has been ever
@@ -114,7 +115,10 @@ def known_node_names() -> set[str]:
         names.update(re.findall(r"super\(\)\.__init__\(\s*[\"'](\w+)[\"']", path.read_text()))
     for path in HERE.glob("*.py"):
         names.update(
-            re.findall(r"(?:\bNode|create_node|probe_node)\(\s*[\"'](\w+)[\"']", path.read_text())
+            re.findall(
+                r"(?:\bNode|create_node|probe_node|RigWatcher|Probe)\(\s*[\"'](\w+)[\"']",
+                path.read_text(),
+            )
         )
     return names
 

@@ -18,10 +18,12 @@ from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rig_watch import CALL_TIMEOUT_S as DISCOVERY_TIMEOUT_S
+from rig_watch import NAMES, SimRigProcess
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Empty
 from std_srvs.srv import SetBool, Trigger
-from test_rig_nodes_dds import DISCOVERY_TIMEOUT_S, NAMES, SimRigProcess, wait_for
+from waits import wait_for
 
 from tendon_grasp_ros.nodes import ros_common as rc
 

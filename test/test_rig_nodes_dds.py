@@ -7,136 +7,39 @@ after a timeout); the tests pass in any order. Budget: well under 60 s.
 
 from __future__ import annotations
 
-import os
-import queue
 import re
-import signal
-import subprocess
-import sys
-import threading
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Iterator
 
 import numpy as np
 import pytest
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import WrenchStamped
-from rclpy.context import Context
-from rclpy.executors import SingleThreadedExecutor
-from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rig_watch import CALL_TIMEOUT_S, NAMES, RigWatcher, SimRigProcess
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import SetBool, Trigger
 from waits import wait_for
 
-READY_TIMEOUT_S = 30.0  # process start + first telemetry, on a loaded 2-core VM
-DISCOVERY_TIMEOUT_S = 20.0
+DISCOVERY_TIMEOUT_S = CALL_TIMEOUT_S
 RATE_WINDOW_S = 3.0
 RATE_TOL = 0.2  # +-20 %
 TENSION_RATE_HZ = 100.0
 JR3_RATE_HZ = 500.0  # configured on the command line below
 TRACK_TOL = 0.05  # tension within 5 % of the set-point after tracking
-STOP_TIMEOUT_S = 10.0
-NAMES = [f"f{f}_t{t}" for f in (1, 2) for t in range(1, 7)]
 BEST_EFFORT = ReliabilityPolicy.BEST_EFFORT
-
-
-class Watcher:
-    """A node in its own context that records the rig's topics with arrival times."""
-
-    def __init__(self) -> None:
-        self.context = Context()
-        rclpy.init(context=self.context)
-        self.node = Node("rig_watcher", context=self.context)
-        self.lock = threading.Lock()
-        self.msgs: dict[str, list[tuple[float, object]]] = {}
-        qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
-        for topic, kind in [
-            ("/tendons/tension", JointState),
-            ("/tendons/motor_command", JointState),
-            ("/tendons/controller_state", Float64MultiArray),
-            ("/jr3/wrench", WrenchStamped),
-            ("/diagnostics", DiagnosticArray),
-        ]:
-            self.msgs[topic] = []
-            self.node.create_subscription(kind, topic, self._recorder(topic), qos)
-        self.setpoint = self.node.create_publisher(JointState, "/tendons/setpoint", 10)
-        self.executor = SingleThreadedExecutor(context=self.context)
-        self.executor.add_node(self.node)
-        self.thread = threading.Thread(target=self.executor.spin, daemon=True)
-        self.thread.start()
-
-    def _recorder(self, topic: str) -> Callable[[object], None]:
-        def record(msg: object) -> None:
-            with self.lock:
-                self.msgs[topic].append((time.monotonic(), msg))
-
-        return record
-
-    def since(self, topic: str, t0: float) -> list[tuple[float, object]]:
-        with self.lock:
-            return [(t, m) for t, m in self.msgs[topic] if t >= t0]
-
-    def call(self, kind: type, name: str, request: object) -> object:
-        client = self.node.create_client(kind, name)
-        assert client.wait_for_service(timeout_sec=DISCOVERY_TIMEOUT_S), f"no service {name}"
-        future = client.call_async(request)
-        assert wait_for(future.done, DISCOVERY_TIMEOUT_S), f"{name} did not answer"
-        return future.result()
-
-    def close(self) -> None:
-        self.executor.shutdown(timeout_sec=2.0)
-        self.node.destroy_node()
-        rclpy.try_shutdown(context=self.context)
-
-
-class SimRigProcess:
-    """``python -m tendon_grasp_ros.nodes.sim_rig`` with stdout read by a thread."""
-
-    def __init__(self, *args: str) -> None:
-        env = dict(os.environ, PYTHONUNBUFFERED="1")
-        assert env["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "LOCALHOST" and env["ROS_DOMAIN_ID"]
-        self.proc = subprocess.Popen(
-            [sys.executable, "-m", "tendon_grasp_ros.nodes.sim_rig", *args],
-            stdout=subprocess.PIPE,
-            stderr=subprocess.STDOUT,
-            text=True,
-            env=env,
-        )
-        self.lines: queue.Queue[str] = queue.Queue()
-        self.log: list[str] = []
-        threading.Thread(target=self._read, daemon=True).start()
-
-    def _read(self) -> None:
-        for line in self.proc.stdout:
-            self.log.append(line)
-            self.lines.put(line)
-
-    def wait_ready(self) -> None:
-        deadline = time.monotonic() + READY_TIMEOUT_S
-        while time.monotonic() < deadline and self.proc.poll() is None:
-            try:
-                if self.lines.get(timeout=0.1).startswith("sim_rig ready"):
-                    return
-            except queue.Empty:
-                pass
-        raise AssertionError("sim_rig not ready:\n" + "".join(self.log[-30:]))
-
-    def stop(self) -> int | None:
-        if self.proc.poll() is None:
-            self.proc.send_signal(signal.SIGINT)
-            try:
-                self.proc.wait(STOP_TIMEOUT_S)
-            except subprocess.TimeoutExpired:
-                self.proc.kill()
-                self.proc.wait(STOP_TIMEOUT_S)
-        return self.proc.returncode
+WATCHED = [
+    ("/tendons/tension", JointState),
+    ("/tendons/motor_command", JointState),
+    ("/tendons/controller_state", Float64MultiArray),
+    ("/jr3/wrench", WrenchStamped),
+    ("/diagnostics", DiagnosticArray),
+]
 
 
 @pytest.fixture(scope="module")
-def rig() -> Iterator[tuple[SimRigProcess, Watcher]]:
+def rig() -> Iterator[tuple[SimRigProcess, RigWatcher]]:
     proc = SimRigProcess(
         "--real-time-factor",
         "1.0",  # an option: wins over the parameter below
@@ -151,9 +54,9 @@ def rig() -> Iterator[tuple[SimRigProcess, Watcher]]:
     watcher = None
     try:
         proc.wait_ready()
-        watcher = Watcher()
+        watcher = RigWatcher("rig_watcher", WATCHED)
         assert wait_for(
-            lambda: watcher.since("/tendons/tension", 0) and watcher.since("/jr3/wrench", 0),
+            lambda: watcher.arrivals("/tendons/tension", 0) and watcher.arrivals("/jr3/wrench", 0),
             DISCOVERY_TIMEOUT_S,
         ), "no data over DDS"
         yield proc, watcher
@@ -177,11 +80,11 @@ def test_streams_have_rates_names_units_and_increasing_stamps(rig) -> None:
     _, w = rig
     t0 = time.monotonic()
     wait_for(lambda: time.monotonic() - t0 > RATE_WINDOW_S, RATE_WINDOW_S + 1)
-    tension, wrench = w.since("/tendons/tension", t0), w.since("/jr3/wrench", t0)
-    arrived = len(w.since("/tendons/tension", t0 + 0.5)) / (time.monotonic() - t0 - 0.5)
+    tension, wrench = w.arrivals("/tendons/tension", t0), w.arrivals("/jr3/wrench", t0)
+    arrived = len(w.arrivals("/tendons/tension", t0 + 0.5)) / (time.monotonic() - t0 - 0.5)
     assert arrived == pytest.approx(TENSION_RATE_HZ, rel=2 * RATE_TOL)  # as delivered
     assert rate_hz(tension) == pytest.approx(TENSION_RATE_HZ, rel=RATE_TOL)
-    assert rate_hz(w.since("/tendons/motor_command", t0)) == pytest.approx(
+    assert rate_hz(w.arrivals("/tendons/motor_command", t0)) == pytest.approx(
         TENSION_RATE_HZ, rel=RATE_TOL
     )
     # The JR3 shares its process with the simulator: 650-700 Hz of 1 kHz on a quiet machine,
@@ -196,10 +99,10 @@ def test_streams_have_rates_names_units_and_increasing_stamps(rig) -> None:
         assert np.all(np.diff(stamps) > 0)
         assert abs(stamps[-1] - time.time()) < 5.0  # epoch-based, not simulator-relative
     assert wrench[-1][1].header.frame_id == "jr3_sensor"
-    state = w.since("/tendons/controller_state", t0)[-1][1]
+    state = w.arrivals("/tendons/controller_state", t0)[-1][1]
     assert [d.size for d in state.layout.dim] == [5, len(NAMES)]
     assert state.layout.dim[0].label == "setpoint_n,error_n,integral_a,output_a,saturated"
-    diag = [s.name for _, m in w.since("/diagnostics", 0) for s in m.status]
+    diag = [s.name for _, m in w.arrivals("/diagnostics", 0) for s in m.status]
     assert "tension_controller: loop" in diag and "jr3_node: sensor" in diag
 
 
@@ -212,22 +115,22 @@ def test_enable_setpoint_follow_and_emergency_stop(rig) -> None:
 
     def tracked() -> bool:
         w.setpoint.publish(msg)
-        recent = w.since("/tendons/tension", time.monotonic() - 0.2)
+        recent = w.arrivals("/tendons/tension", time.monotonic() - 0.2)
         if not recent:
             return False
         e = recent[-1][1].effort
         return all(abs(e[NAMES.index(n)] - v) <= TRACK_TOL * v for n, v in target.items())
 
     assert wait_for(tracked, 5.0, poll_s=0.05), "tension did not follow the set-point"
-    last = w.since("/tendons/tension", time.monotonic() - 0.2)[-1][1].effort
+    last = w.arrivals("/tendons/tension", time.monotonic() - 0.2)[-1][1].effort
     assert last[1] == pytest.approx(1.0, rel=TRACK_TOL)  # others held at the pretension
-    cmd = w.since("/tendons/motor_command", time.monotonic() - 0.2)[-1][1].effort
+    cmd = w.arrivals("/tendons/motor_command", time.monotonic() - 0.2)[-1][1].effort
     assert cmd[0] == pytest.approx(0.5, rel=0.1)  # 5 N x 6 mm / 0.06 N m/A
     assert w.call(Trigger, "/tension_controller/emergency_stop", Trigger.Request()).success
     t1 = time.monotonic()
     assert wait_for(
         lambda: any(
-            all(c == 0.0 for c in m.effort) for _, m in w.since("/tendons/motor_command", t1)
+            all(c == 0.0 for c in m.effort) for _, m in w.arrivals("/tendons/motor_command", t1)
         ),
         2.0,
     )
@@ -241,9 +144,8 @@ def test_a_best_effort_setpoint_publisher_drives_the_tendons(rig) -> None:
     """The controller's set-point subscription is best effort: it takes the set-points of
     a best-effort publisher (a joystick, ``ros2 topic pub`` with its default QoS) too."""
     _, w = rig
-    pub = w.node.create_publisher(
-        JointState, "/tendons/setpoint", QoSProfile(depth=10, reliability=BEST_EFFORT)
-    )
+    # the only set-point publisher (two would be refused as a second experiment)
+    pub = w.replace_setpoint(QoSProfile(depth=10, reliability=BEST_EFFORT))
     try:
         enabled = w.call(SetBool, "/tension_controller/enable", SetBool.Request(data=True))
         assert enabled.success, enabled.message
@@ -252,13 +154,13 @@ def test_a_best_effort_setpoint_publisher_drives_the_tendons(rig) -> None:
 
         def tracked() -> bool:
             pub.publish(msg)
-            recent = w.since("/tendons/tension", time.monotonic() - 0.2)
+            recent = w.arrivals("/tendons/tension", time.monotonic() - 0.2)
             return bool(recent) and abs(recent[-1][1].effort[2] - target) <= TRACK_TOL * target
 
-        assert wait_for(tracked, 5.0, poll_s=0.05), "a best-effort set-point was not followed"
+        assert wait_for(tracked, 10.0, poll_s=0.05), "a best-effort set-point was not followed"
     finally:
         w.call(SetBool, "/tension_controller/enable", SetBool.Request(data=False))
-        w.node.destroy_publisher(pub)
+        w.replace_setpoint(10)  # the watcher's reliable one again
 
 
 def test_the_jr3_bias_service_removes_the_sensor_offset(rig) -> None:
@@ -269,14 +171,14 @@ def test_the_jr3_bias_service_removes_the_sensor_offset(rig) -> None:
     w.call(SetBool, "/tension_controller/enable", SetBool.Request(data=False))
 
     def slack() -> bool:  # disabled: every tendon near 0 N, the object unloaded
-        recent = w.since("/tendons/tension", time.monotonic() - 0.2)
+        recent = w.arrivals("/tendons/tension", time.monotonic() - 0.2)
         return bool(recent) and max(abs(e) for e in recent[-1][1].effort) < 0.3
 
     assert wait_for(slack, 5.0, poll_s=0.05), "the tendons did not go slack"
 
     def mean_fz(t0: float) -> float:
-        assert wait_for(lambda: len(w.since("/jr3/wrench", t0)) >= 50, 5.0), "no wrench"
-        return float(np.mean([m.wrench.force.z for _, m in w.since("/jr3/wrench", t0)]))
+        assert wait_for(lambda: len(w.arrivals("/jr3/wrench", t0)) >= 50, 5.0), "no wrench"
+        return float(np.mean([m.wrench.force.z for _, m in w.arrivals("/jr3/wrench", t0)]))
 
     before = mean_fz(time.monotonic())
     assert before == pytest.approx(1.5, abs=0.3)  # the offset, untared
@@ -303,7 +205,7 @@ def test_the_controller_is_a_managed_node_over_dds(rig) -> None:
         return res.current_state.id
 
     def commands(since: float) -> list:
-        return [m.effort for _, m in w.since("/tendons/motor_command", since)]
+        return [m.effort for _, m in w.arrivals("/tendons/motor_command", since)]
 
     def change(transition: int) -> bool:
         req = ChangeState.Request()

@@ -9,15 +9,9 @@ rig is always stopped (SIGINT, then SIGKILL). Budget: about 40 s.
 
 from __future__ import annotations
 
-import os
-import queue
 import re
-import signal
-import subprocess
-import sys
-import threading
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Iterator
 
 import pytest
 import rclpy
@@ -27,19 +21,12 @@ from geometry_msgs.msg import WrenchStamped
 from rcl_interfaces.msg import Parameter as ParameterMsg
 from rcl_interfaces.msg import ParameterType, ParameterValue
 from rcl_interfaces.srv import GetParameters, SetParameters
-from rclpy.context import Context
-from rclpy.executors import SingleThreadedExecutor
-from rclpy.node import Node
-from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rig_watch import CALL_TIMEOUT_S, NAMES, RigWatcher, SimRigProcess
 from sensor_msgs.msg import JointState
 from std_srvs.srv import SetBool, Trigger
 from waits import wait_for
 
-READY_TIMEOUT_S = 30.0  # process start + first telemetry, on a loaded 2-core VM
-CALL_TIMEOUT_S = 20.0
 TRIP_TIMEOUT_S = 5.0  # fault -> zero commands and the fault in /diagnostics (~1 Hz)
-STOP_TIMEOUT_S = 10.0
-NAMES = [f"f{f}_t{t}" for f in (1, 2) for t in range(1, 7)]
 VICTIM = "f1_t3"
 MOTOR_ARRAY = "tension_controller: motor array"
 
@@ -66,52 +53,8 @@ def cli_value(text: str) -> ParameterValue:
     return ParameterValue(type=t.PARAMETER_STRING, string_value=text)
 
 
-class Probe:
-    """A node in its own context: the rig's topics recorded with arrival times, parameter
-    and service calls."""
-
-    def __init__(self) -> None:
-        self.context = Context()
-        rclpy.init(context=self.context)
-        self.node = Node("fault_probe", context=self.context)
-        self.lock = threading.Lock()
-        self.msgs: dict[str, list[tuple[float, object]]] = {}
-        qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
-        for topic, kind in [
-            ("/tendons/tension", JointState),
-            ("/tendons/motor_command", JointState),
-            ("/jr3/wrench", WrenchStamped),
-            ("/jr3/wrench_saturated", WrenchStamped),
-            ("/diagnostics", DiagnosticArray),
-        ]:
-            self.msgs[topic] = []
-            self.node.create_subscription(kind, topic, self._recorder(topic), qos)
-        self.setpoint = self.node.create_publisher(JointState, "/tendons/setpoint", 10)
-        self.clients: dict[str, object] = {}
-        self.executor = SingleThreadedExecutor(context=self.context)
-        self.executor.add_node(self.node)
-        self.thread = threading.Thread(target=self.executor.spin, daemon=True)
-        self.thread.start()
-
-    def _recorder(self, topic: str) -> Callable[[object], None]:
-        def record(msg: object) -> None:
-            with self.lock:
-                self.msgs[topic].append((time.monotonic(), msg))
-
-        return record
-
-    def since(self, topic: str, t0: float) -> list[object]:
-        with self.lock:
-            return [m for t, m in self.msgs[topic] if t >= t0]
-
-    def call(self, kind: type, name: str, request: object) -> object:
-        if name not in self.clients:
-            self.clients[name] = self.node.create_client(kind, name)
-        client = self.clients[name]
-        assert client.wait_for_service(timeout_sec=CALL_TIMEOUT_S), f"no service {name}"
-        future = client.call_async(request)
-        assert wait_for(future.done, CALL_TIMEOUT_S), f"{name} did not answer"
-        return future.result()
+class Probe(RigWatcher):
+    """The rig's topics recorded with arrival times, and parameter and service calls."""
 
     def param_set(self, name: str, text: str) -> tuple[bool, str]:
         """``ros2 param set /sim_rig NAME TEXT``: (successful, reason)."""
@@ -145,59 +88,22 @@ class Probe:
         rclpy.try_shutdown(context=self.context)
 
 
-class SimRigProcess:
-    """``python -m tendon_grasp_ros.nodes.sim_rig`` with stdout read by a thread."""
-
-    def __init__(self, *args: str) -> None:
-        env = dict(os.environ, PYTHONUNBUFFERED="1")
-        assert env["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "LOCALHOST" and env["ROS_DOMAIN_ID"]
-        self.proc = subprocess.Popen(
-            [sys.executable, "-m", "tendon_grasp_ros.nodes.sim_rig", *args],
-            stdout=subprocess.PIPE,
-            stderr=subprocess.STDOUT,
-            text=True,
-            env=env,
-        )
-        self.lines: queue.Queue[str] = queue.Queue()
-        self.log: list[str] = []
-        self.ready_line = ""
-        threading.Thread(target=self._read, daemon=True).start()
-
-    def _read(self) -> None:
-        for line in self.proc.stdout:
-            self.log.append(line)
-            self.lines.put(line)
-
-    def wait_ready(self) -> None:
-        deadline = time.monotonic() + READY_TIMEOUT_S
-        while time.monotonic() < deadline and self.proc.poll() is None:
-            try:
-                line = self.lines.get(timeout=0.1)
-            except queue.Empty:
-                continue
-            if line.startswith("sim_rig ready"):
-                self.ready_line = line
-                return
-        raise AssertionError("sim_rig not ready:\n" + "".join(self.log[-30:]))
-
-    def stop(self) -> int | None:
-        if self.proc.poll() is None:
-            self.proc.send_signal(signal.SIGINT)
-            try:
-                self.proc.wait(STOP_TIMEOUT_S)
-            except subprocess.TimeoutExpired:
-                self.proc.kill()
-                self.proc.wait(STOP_TIMEOUT_S)
-        return self.proc.returncode
-
-
 @pytest.fixture(scope="module")
 def rig() -> Iterator[tuple[SimRigProcess, Probe]]:
     proc = SimRigProcess("--grasp", "grasp_1", "--real-time-factor", "1.0")
     probe = None
     try:
         proc.wait_ready()
-        probe = Probe()
+        probe = Probe(
+            "fault_probe",
+            [
+                ("/tendons/tension", JointState),
+                ("/tendons/motor_command", JointState),
+                ("/jr3/wrench", WrenchStamped),
+                ("/jr3/wrench_saturated", WrenchStamped),
+                ("/diagnostics", DiagnosticArray),
+            ],
+        )
         assert wait_for(
             lambda: probe.since("/tendons/tension", 0) and probe.since("/jr3/wrench", 0),
             CALL_TIMEOUT_S,

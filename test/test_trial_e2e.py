@@ -110,9 +110,11 @@ def test_the_bag_holds_every_channel(lossless):
     for topic, hz in rate.items():
         assert bag.count(topic) >= 0.8 * hz * duration, topic
     assert bag.count("/experiment/phase") == 3 * STEPS + 1
-    for topic in bag.topics:
-        if topic.startswith("/theory/grasp_1/"):
-            assert bag.count(topic) == 1, topic
+    from tendon_grasp_ros.nodes.experiment_node import theory_topics
+
+    theory = sorted(t for t in bag.topics if t.startswith("/theory/"))
+    assert theory == sorted(theory_topics("grasp_1"))  # every prediction, latched: once each
+    assert all(bag.count(t) == 1 for t in theory), {t: bag.count(t) for t in theory}
     assert bag.count("/diagnostics") > 0
     assert {
         "tendon_grasp_ros",
