@@ -5,13 +5,13 @@ from __future__ import annotations
 import logging
 import threading
 import uuid
-from collections.abc import Callable, Iterator, Sequence
-from contextlib import contextmanager
+from collections.abc import Callable, Iterator
 from dataclasses import replace
 
 import can
 import numpy as np
 import pytest
+from sim_bench import DriverBench, make_driver_bench
 from trial_config import calibrated_cells
 from waits import wait_for
 
@@ -20,7 +20,6 @@ from tendon_grasp_ros.hardware import (
     DriverFaultError,
     DriverIOError,
     DriverTimeoutError,
-    MotorArray,
     load_rig_config,
     make_jr3,
     make_motor_array,
@@ -36,53 +35,13 @@ TENSION_LSB_N = 0.002  # DBC resolution of tensions
 FAULTY = "f1_t3"  # not the last channel, so later channels prove its frame was handled
 
 
-class Bench:
-    """A simulated rig plus the driver under test, stepped by the test."""
-
-    def __init__(self, rig: SimRig, array: MotorArray) -> None:
-        self.rig = rig
-        self.array = array
-
-    def advance(self, duration_s: float, skip: Sequence[str] = ()) -> None:
-        """Step the rig, let the driver catch up (except on ``skip``), run its check."""
-        healthy = [n for n in self.array.tendon_names if n not in skip]
-        for _ in range(max(1, round(duration_s / CHUNK_S))):
-            t0 = self.rig.clock.now_s()
-            self.rig.run_for(CHUNK_S)
-            self.array.wait_for_telemetry(WAIT_S, newer_than_s=t0, tendons=healthy)
-            self.array.check()
-
-    def motors_at_zero(self) -> bool:
-        fw = self.rig.firmware
-        return bool(
-            np.all(fw.setpoint_a == 0)
-            and not fw.channel_enable.any()
-            and np.all(fw.drive_currents_a() == 0)
-        )
-
-
-@contextmanager
-def make_bench(**motor: object) -> Iterator[Bench]:
-    """A rig and its driver; ``motor``: rig.yaml ``motor`` values to change."""
-    channel = f"test_ma_{uuid.uuid4().hex}"
-    rig_cfg = replace(load_rig_config(), sim_bus_channel=channel)
-    rig_cfg = replace(rig_cfg, motor=replace(rig_cfg.motor, **motor))
-    rig = SimRig(calibrated_cells(load_sim_config()), rig_cfg, demo_fingers(), LOG)
-    array = make_motor_array("sim", rig_cfg, LOG, watchdog=False)
-    try:
-        yield Bench(rig, array)
-    finally:
-        array.close()
-        rig.close()
-
-
 @pytest.fixture
-def bench() -> Iterator[Bench]:
-    with make_bench() as b:
+def bench() -> Iterator[DriverBench]:
+    with make_driver_bench() as b:
         yield b
 
 
-def enabled_at(b: Bench, current_a: float) -> None:
+def enabled_at(b: DriverBench, current_a: float) -> None:
     b.array.enable()
     b.array.set_currents(np.full(12, current_a))
     assert wait_for(
@@ -90,7 +49,7 @@ def enabled_at(b: Bench, current_a: float) -> None:
     )
 
 
-def test_commands_arrive_and_telemetry_returns(bench: Bench) -> None:
+def test_commands_arrive_and_telemetry_returns(bench: DriverBench) -> None:
     b = bench
     currents = np.linspace(0.1, 1.2, 12)
     b.array.enable()
@@ -115,7 +74,7 @@ def test_commands_arrive_and_telemetry_returns(bench: Bench) -> None:
     assert np.all(b.array.ages_s() <= 1.0 / rate_hz + 1e-9)
 
 
-def test_commands_by_name_and_bad_input(bench: Bench) -> None:
+def test_commands_by_name_and_bad_input(bench: DriverBench) -> None:
     b = bench
     with pytest.raises(DriverError, match="not enabled"):
         b.array.set_currents(np.zeros(12))
@@ -135,7 +94,7 @@ def test_commands_by_name_and_bad_input(bench: Bench) -> None:
         b.array.set_currents(np.full(12, np.nan))
 
 
-def test_counter_gap_counts_lost_frames(bench: Bench) -> None:
+def test_counter_gap_counts_lost_frames(bench: DriverBench) -> None:
     b = bench
     b.advance(0.05)
     b.rig.faults.drop_frames(FAULTY, 3)
@@ -147,7 +106,7 @@ def test_counter_gap_counts_lost_frames(bench: Bench) -> None:
     assert b.array.fault is None
 
 
-def test_out_of_order_frame_is_counted_and_ignored(bench: Bench) -> None:
+def test_out_of_order_frame_is_counted_and_ignored(bench: DriverBench) -> None:
     b = bench
     b.advance(0.05)
     last = b.array.samples()["f1_t1"]
@@ -158,7 +117,7 @@ def test_out_of_order_frame_is_counted_and_ignored(bench: Bench) -> None:
     assert latest.tension_n != 9.0 and latest.counter != (last.counter - 2) % 256
 
 
-def test_a_channel_back_from_a_long_silence_is_heard_at_once(bench: Bench) -> None:
+def test_a_channel_back_from_a_long_silence_is_heard_at_once(bench: DriverBench) -> None:
     """Its counter ran on while it was silent: 0.8 s at 200 Hz is 160 frames, past half the
     8-bit counter's modulus, so the counter alone would call every frame back "out of
     order" for the next 0.64 s. Received after more than the telemetry timeout, the first
@@ -179,7 +138,7 @@ def test_a_channel_back_from_a_long_silence_is_heard_at_once(bench: Bench) -> No
     assert b.array.fault is None, b.array.fault
 
 
-def test_close_commands_zero_and_is_idempotent(bench: Bench) -> None:
+def test_close_commands_zero_and_is_idempotent(bench: DriverBench) -> None:
     b = bench
     enabled_at(b, 0.8)
     b.array.close()
@@ -190,28 +149,28 @@ def test_close_commands_zero_and_is_idempotent(bench: Bench) -> None:
         b.array.enable()
 
 
-def _drop_many(b: Bench) -> None:
+def _drop_many(b: DriverBench) -> None:
     b.rig.faults.drop_frames(FAULTY, 10)
 
 
-def _silence(b: Bench) -> None:
+def _silence(b: DriverBench) -> None:
     b.rig.faults.silence(FAULTY)
 
 
-def _delay(b: Bench) -> None:
+def _delay(b: DriverBench) -> None:
     b.rig.faults.delay_frames(FAULTY, 0.3)
 
 
-def _break(b: Bench) -> None:
+def _break(b: DriverBench) -> None:
     b.rig.faults.break_tendon(FAULTY)
 
 
-def _freeze(b: Bench) -> None:
+def _freeze(b: DriverBench) -> None:
     b.rig.faults.freeze_load_cell(FAULTY)
     b.array.set_currents(np.full(12, 1.0))
 
 
-def _bus_off(b: Bench) -> None:
+def _bus_off(b: DriverBench) -> None:
     b.rig.faults.bus_off()
 
 
@@ -246,13 +205,13 @@ NO_SKEW = {"telemetry_skew_s": 0.0}  # the slower checks behind the skew check
     ],
 )
 def test_injected_fault_trips_to_zero(
-    inject: Callable[[Bench], None], reason: str, motor: dict
+    inject: Callable[[DriverBench], None], reason: str, motor: dict
 ) -> None:
-    with make_bench(**motor) as b:
+    with make_driver_bench(**motor) as b:
         _trips_to_zero(b, inject, reason)
 
 
-def _trips_to_zero(b: Bench, inject: Callable[[Bench], None], reason: str) -> None:
+def _trips_to_zero(b: DriverBench, inject: Callable[[DriverBench], None], reason: str) -> None:
     enabled_at(b, 0.5)
     b.advance(0.3)
     assert b.array.fault is None
@@ -279,7 +238,7 @@ def _trips_to_zero(b: Bench, inject: Callable[[Bench], None], reason: str) -> No
         b.array.enable()
 
 
-def test_reset_fault_then_enable_drives_again(bench: Bench) -> None:
+def test_reset_fault_then_enable_drives_again(bench: DriverBench) -> None:
     b = bench
     enabled_at(b, 0.5)
     b.array.trip("operator test")
@@ -289,7 +248,7 @@ def test_reset_fault_then_enable_drives_again(bench: Bench) -> None:
     assert b.rig.firmware.driven().all()
 
 
-def test_jr3_saturation_is_flagged_and_trip_zeroes_motors(bench: Bench) -> None:
+def test_jr3_saturation_is_flagged_and_trip_zeroes_motors(bench: DriverBench) -> None:
     b = bench
     jr3 = make_jr3("sim", replace(load_rig_config(), sim_bus_channel=b.rig.bus_channel), LOG)
     enabled_at(b, 0.5)
@@ -303,7 +262,7 @@ def test_jr3_saturation_is_flagged_and_trip_zeroes_motors(bench: Bench) -> None:
     assert wait_for(b.motors_at_zero, WAIT_S, poll_s=0.001)
 
 
-def test_emergency_stop_latches_drivers_off(bench: Bench) -> None:
+def test_emergency_stop_latches_drivers_off(bench: DriverBench) -> None:
     b = bench
     enabled_at(b, 0.5)
     b.array.emergency_stop()
@@ -312,7 +271,9 @@ def test_emergency_stop_latches_drivers_off(bench: Bench) -> None:
     assert "emergency stop" in b.array.fault
 
 
-def test_send_error_is_chained_and_latched(bench: Bench, monkeypatch: pytest.MonkeyPatch) -> None:
+def test_send_error_is_chained_and_latched(
+    bench: DriverBench, monkeypatch: pytest.MonkeyPatch
+) -> None:
     b = bench
     b.array.enable()
 
@@ -345,7 +306,7 @@ def test_watchdog_thread_trips_on_stale_telemetry() -> None:
         rig.stop()
 
 
-def test_wait_for_telemetry_times_out_as_timeout_error(bench: Bench) -> None:
+def test_wait_for_telemetry_times_out_as_timeout_error(bench: DriverBench) -> None:
     with pytest.raises(TimeoutError):
         bench.array.wait_for_telemetry(0.05)
     with pytest.raises(DriverTimeoutError, match="older than"):
@@ -378,7 +339,7 @@ def test_the_receive_thread_takes_the_given_priority_where_the_system_allows_it(
     rig = SimRig(calibrated_cells(load_sim_config()), rig_cfg, demo_fingers(), LOG)
     array = make_motor_array("sim", rig_cfg, LOG, watchdog=False, receive_priority=7)
     try:
-        b = Bench(rig, array)
+        b = DriverBench(rig, array)
         b.advance(0.05)  # frames arrive: the receive thread has met its first
         # the array's own Notifier thread (the rig's firmware has one on the same bus)
         mine = [t for t in array._notifier._readers if isinstance(t, threading.Thread)]

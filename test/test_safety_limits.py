@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from test_tension_control_sim import SimBench
+from sim_bench import LoopBench
 
 from tendon_grasp_ros.common.config_loader import load_yaml_mapping
 from tendon_grasp_ros.common.log_throttle import ThrottledLogger
@@ -221,14 +221,14 @@ def test_a_controller_keeps_the_limits_it_was_built_with() -> None:
 # -- the loop, the driver and the simulated rig ---------------------------------------------
 @pytest.fixture
 def bench():
-    b = SimBench(noise=True, calibrated=False)  # the shipped rig: cells off by a few per cent
+    b = LoopBench(noise=True, calibrated=False)  # the shipped rig: cells off by a few per cent
     try:
         yield b
     finally:
         b.close()
 
 
-def test_the_loop_refuses_non_finite_values(bench: SimBench) -> None:
+def test_the_loop_refuses_non_finite_values(bench: LoopBench) -> None:
     loop, now = bench.loop, bench.rig.clock.now_s()
     for bad in (NAN, INF, -INF):
         with pytest.raises(ValueError, match="finite"):
@@ -250,7 +250,7 @@ def test_the_loop_refuses_non_finite_values(bench: SimBench) -> None:
         )  # fmt: skip
 
 
-def test_the_driver_refuses_currents_beyond_the_limits(bench: SimBench) -> None:
+def test_the_driver_refuses_currents_beyond_the_limits(bench: LoopBench) -> None:
     bench.start()
     n = len(bench.names)
     for bad, said in [(3.01, "beyond the limit 3.0 A"), (1e6, "beyond"), (-0.1, "cannot push")]:
@@ -262,7 +262,7 @@ def test_the_driver_refuses_currents_beyond_the_limits(bench: SimBench) -> None:
     assert np.all(bench.rig.firmware.setpoint_a <= 3.0)
 
 
-def test_a_setpoint_of_a_million_newtons_stays_below_the_ceiling(bench: SimBench) -> None:
+def test_a_setpoint_of_a_million_newtons_stays_below_the_ceiling(bench: LoopBench) -> None:
     """The rig's operating settings (ceiling 28 N, 2.9 A, 0.06 A per step); 1e6 N on every
     tendon for 1.5 s holds the load cells at the ceiling, and the ceiling cannot be raised."""
     ceiling = 28.0

@@ -3,111 +3,32 @@ controller ticked at 100 Hz of simulated time, the rig stepped by the test."""
 
 from __future__ import annotations
 
-import logging
 import re
-import uuid
-from collections.abc import Iterator, Sequence
-from dataclasses import replace
+from collections.abc import Iterator
 
 import numpy as np
 import pytest
-from trial_config import calibrated_cells
-from waits import wait_for
+from sim_bench import (
+    PERIOD_S,
+    PRETENSION_N,
+    STALE_S,
+    ZERO_A,
+    LoopBench,
+)
 
-from tendon_grasp_ros.control import PiConfig, PiController, TensionLoop, TensionSample
-from tendon_grasp_ros.design.study import load_study
 from tendon_grasp_ros.hardware import (
     DriverError,
     DriverFaultError,
-    load_rig_config,
-    make_motor_array,
 )
 from tendon_grasp_ros.hardware.motor_array import name_tendons
-from tendon_grasp_ros.hardware.sim import SimRig, load_sim_config
-from tendon_grasp_ros.hardware.sim.fingers import sim_fingers
 
-LOG = logging.getLogger("test_tension_control_sim")
-PERIOD_S = 0.01  # 100 Hz control
-WAIT_S = 2.0  # wall bound of each telemetry wait
-STALE_S = 0.05  # telemetry age that trips the loop
-SETPOINT_TIMEOUT_S = 0.5
 SS_TOL = 0.02  # steady-state error: 2 %
 SETTLE_S = 0.5  # settling time (2 % band)
-PRETENSION_N = 1.0
-ZERO_A = 0.0
-
-
-class SimBench:
-    """SimRig + MotorArray (watchdog run by hand) + TensionLoop, all on simulated time."""
-
-    def __init__(self, noise: bool, calibrated: bool = True) -> None:
-        sim = load_sim_config()
-        if calibrated:  # the cells read the true tension: what the loop holds is the truth
-            sim = calibrated_cells(sim)
-        if not noise:
-            sim = replace(sim, load_cell=replace(sim.load_cell, noise_std_n=0.0))
-        study = load_study()
-        fingers = sim_fingers(study, "grasp_1")
-        names = [n for f in fingers for n in f.tendon_names]
-        base = load_rig_config()
-        self.cfg = replace(
-            base,
-            sim_bus_channel=f"test_tc_{uuid.uuid4().hex}",
-            channels={n: base.channels[n] for n in names},
-        )
-        self.rig = SimRig(sim, self.cfg, fingers, LOG)
-        self.array = make_motor_array("sim", self.cfg, LOG, watchdog=False)
-        ctrl = PiController(
-            len(names),
-            PiConfig(pretension_n=PRETENSION_N, tension_ceiling_n=15.0, output_max_a=2.0),
-        )
-        self.loop = TensionLoop(
-            self.array,
-            ctrl,
-            stale_telemetry_s=STALE_S,
-            setpoint_timeout_s=SETPOINT_TIMEOUT_S,
-            logger=LOG,
-        )
-        self.names = names
-        self.last_tick_s = 0.0
-
-    def run(
-        self, duration_s: float, silent: Sequence[str] = (), quiet: bool = False
-    ) -> list[TensionSample]:
-        """Step ``duration_s`` in control periods; wait for the telemetry that is sent."""
-        out = []
-        heard = [] if quiet else [n for n in self.names if n not in silent]
-        for _ in range(round(duration_s / PERIOD_S)):
-            t0 = self.rig.clock.now_s()
-            now = self.rig.run_for(PERIOD_S)
-            self.array.wait_for_telemetry(WAIT_S, newer_than_s=t0, tendons=heard)
-            self.array.check()
-            sent = self.rig.firmware.commands_received.copy()
-            out.append(self.loop.tick(now, now - self.last_tick_s))
-            self.last_tick_s = now
-            if out[-1].enabled and not quiet:  # the drivers act on it before the next step
-                wait_for(
-                    lambda sent=sent: np.all(self.rig.firmware.commands_received > sent),
-                    WAIT_S,
-                    poll_s=0.0001,
-                )
-        return out
-
-    def start(self) -> None:
-        self.run(0.05)
-        self.loop.enable()
-
-    def motors_at_zero(self) -> bool:
-        return bool(np.all(self.rig.firmware.drive_currents_a() == ZERO_A))
-
-    def close(self) -> None:
-        self.array.close()
-        self.rig.close()
 
 
 @pytest.fixture(params=[False, True], ids=["no-noise", "default-noise"])
-def bench(request: pytest.FixtureRequest) -> Iterator[SimBench]:
-    b = SimBench(noise=request.param)
+def bench(request: pytest.FixtureRequest) -> Iterator[LoopBench]:
+    b = LoopBench(noise=request.param)
     try:
         yield b
     finally:
@@ -120,7 +41,7 @@ def settling_time_s(t: np.ndarray, x: np.ndarray, target: np.ndarray) -> float:
     return 0.0 if outside.size == 0 else float(t[min(outside[-1] + 1, len(t) - 1)] - t[0])
 
 
-def test_holds_setpoints_within_2_percent_and_settles_in_half_a_second(bench: SimBench) -> None:
+def test_holds_setpoints_within_2_percent_and_settles_in_half_a_second(bench: LoopBench) -> None:
     bench.start()
     target = np.linspace(2.0, 10.0, len(bench.names))
     t_step = bench.rig.clock.now_s()
@@ -143,7 +64,7 @@ def test_holds_setpoints_within_2_percent_and_settles_in_half_a_second(bench: Si
     assert np.all(np.array([s.current_a for s in samples]) <= 2.0)
 
 
-def test_emergency_stop_zeroes_and_latches(bench: SimBench) -> None:
+def test_emergency_stop_zeroes_and_latches(bench: LoopBench) -> None:
     bench.start()
     bench.loop.set_setpoints({n: 6.0 for n in bench.names}, bench.rig.clock.now_s())
     bench.run(0.3)
@@ -165,7 +86,7 @@ def test_emergency_stop_zeroes_and_latches(bench: SimBench) -> None:
 
 
 @pytest.mark.parametrize("fault", ["silence", "break_tendon"])
-def test_channel_faults_zero_every_motor_and_latch(bench: SimBench, fault: str) -> None:
+def test_channel_faults_zero_every_motor_and_latch(bench: LoopBench, fault: str) -> None:
     bench.start()
     bench.loop.set_setpoints({n: 5.0 for n in bench.names}, bench.rig.clock.now_s())
     bench.run(0.3)
@@ -187,7 +108,7 @@ def test_channel_faults_zero_every_motor_and_latch(bench: SimBench, fault: str) 
         bench.loop.enable()
 
 
-def test_bus_off_trips_host_and_the_drivers_stop(bench: SimBench) -> None:
+def test_bus_off_trips_host_and_the_drivers_stop(bench: LoopBench) -> None:
     bench.start()
     bench.loop.set_setpoints({n: 5.0 for n in bench.names}, bench.rig.clock.now_s())
     bench.run(0.3)
@@ -202,7 +123,7 @@ def test_bus_off_trips_host_and_the_drivers_stop(bench: SimBench) -> None:
     assert not bench.rig.firmware.bus_enabled and bench.motors_at_zero()
 
 
-def test_lost_heartbeat_stops_the_drivers(bench: SimBench) -> None:
+def test_lost_heartbeat_stops_the_drivers(bench: LoopBench) -> None:
     """The drivers' own watchdog: a host that stops sending heartbeats (hung, unplugged)
     leaves no motor driven after ``heartbeat_timeout_s``."""
     bench.start()
@@ -216,7 +137,7 @@ def test_lost_heartbeat_stops_the_drivers(bench: SimBench) -> None:
     assert bench.rig.firmware.watchdog_tripped and bench.motors_at_zero()
 
 
-def test_stale_setpoints_fall_back_to_pretension(bench: SimBench) -> None:
+def test_stale_setpoints_fall_back_to_pretension(bench: LoopBench) -> None:
     bench.start()
     bench.loop.set_setpoints({n: 6.0 for n in bench.names}, bench.rig.clock.now_s())
     before = bench.run(0.4)[-1]
@@ -226,7 +147,7 @@ def test_stale_setpoints_fall_back_to_pretension(bench: SimBench) -> None:
     assert np.allclose(after.tension_n, PRETENSION_N, rtol=0.05)
 
 
-def test_partial_setpoints_and_floor(bench: SimBench) -> None:
+def test_partial_setpoints_and_floor(bench: LoopBench) -> None:
     bench.start()
     now = bench.rig.clock.now_s()
     bench.loop.set_setpoints({bench.names[0]: 4.0, bench.names[1]: -2.0}, now)
@@ -241,7 +162,7 @@ def test_partial_setpoints_and_floor(bench: SimBench) -> None:
 
 
 def test_enable_refused_without_telemetry() -> None:
-    b = SimBench(noise=False)
+    b = LoopBench(noise=False)
     try:
         with pytest.raises(DriverError) as info:
             b.loop.enable()
@@ -256,7 +177,7 @@ def test_a_fault_of_every_tendon_is_told_in_one_short_line() -> None:
     """Telemetry lost on every channel: the latched fault (the /diagnostics message, the
     enable refusal) says "every tendon" rather than listing twelve quoted names, so the
     whole line shows where a string is cut at 128 characters (``ros2 topic echo``)."""
-    b = SimBench(noise=False)
+    b = LoopBench(noise=False)
     try:
         b.start()
         for name in b.names:
