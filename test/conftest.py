@@ -33,7 +33,9 @@ Watching the domains
       (``PACKAGE_NODES`` and the names the nodes in ``tendon_grasp_ros/nodes`` give
       themselves) and the node names the test files create (``Node("...")``,
       ``create_node("...")``, ``probe_node("...")`` or the rig watchers' ``RigWatcher("...")``
-      and ``Probe("...")``, read from them);
+      and ``Probe("...")``, read from them); another run's guard (``_test_guard_<pid>``)
+      probing the domains for free ones of its own sees this run's guard and leaves: it is
+      let pass, unless it stays (below);
     * at the end of the module two nodes on its domain have one name: a module stops what
       it started;
     * it was there at the end of a module more than ``LINGER_S`` ago and has been ever
@@ -83,7 +85,8 @@ SETTLE_S = 0.3  # before a second look when nodes are there (a stopped one leavi
 LINGER_S = 45.0  # > the 20 s participant lease of Fast DDS: a destroyed node of a test was
 # seen 31 s after its module ended on a machine loaded beyond its two cores (its leave
 # announcement lost, the lease then checked late)
-GUARD_NAME = f"_test_guard_{os.getpid()}"
+GUARD_PREFIX = "_test_guard_"
+GUARD_NAME = f"{GUARD_PREFIX}{os.getpid()}"
 FORCE_ENV = "TENDON_GRASP_TEST_DOMAIN_ID"
 PACKAGE_NODES = (
     "tension_controller",
@@ -430,6 +433,8 @@ class DomainWatch:
             counts = Counter(g["nodes"])
             times = self.check_times.setdefault(d, [])
             for n in sorted(set(g["seen"]) | set(counts)):
+                if n.startswith(f"/{GUARD_PREFIX}"):
+                    continue  # another run's guard probing: it leaves (or lingers, below)
                 if n.removeprefix("/") not in self.known:  # ours are all in the root namespace
                     found[f"{n} on domain {d}"] = "a node name none of ours uses"
             for n, c in counts.items():

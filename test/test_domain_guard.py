@@ -68,6 +68,24 @@ def test_a_node_of_ours_left_running_across_module_ends_is_reported_on_its_domai
     assert "/sim_rig on domain 8" in found and "across module ends" in found
 
 
+def test_another_runs_guard_probing_passes_and_one_that_stays_is_reported():
+    """Another run's guard seen while it probes (it then picks other domains) is no
+    intruder; one still there across module ends more than LINGER_S apart is a run that
+    keeps this domain too."""
+    other = "/_test_guard_99999"
+    w = watch_with(
+        [
+            {"now": 10.0, "domains": {"4": {**graph([], 0), "seen": [other]}}},
+            {"now": 20.0, "domains": {"4": graph([other], 15.0)}},
+            {"now": 30.0, "domains": {"4": graph([other], 15.0)}},
+            {"now": 90.0, "domains": {"4": graph([other], 15.0)}},
+        ]
+    )
+    assert w.foreign() == [] and w.foreign() == [] and w.foreign() == []
+    (found,) = w.foreign()
+    assert f"{other} on domain 4" in found and "across module ends" in found
+
+
 def test_ros_modules_are_told_by_their_text(tmp_path):
     ros = tmp_path / "test_a.py"
     ros.write_text("import rclpy\n")

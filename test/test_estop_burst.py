@@ -156,9 +156,8 @@ def test_a_burst_of_mixed_requests_is_answered_in_full(rig) -> None:
     assert all(r.success for r in by_kind["estop"] + by_kind["clear"])
     enables = [r for (kind, value), (_, r) in zip(kinds, answers) if kind == "enable" and value]
     # an enable fails only on the latched e-stop, never on anything else
-    assert all(r.success or latched_by_estop(r.message) for r in enables), [
-        r.message for r in enables if not r.success
-    ]
+    other = sorted({r.message for r in enables if not (r.success or latched_by_estop(r.message))})
+    assert not other, other
     # after the last e-stop taken, the latch shows: an enable refused, a clear_fault that
     # cleared it, or (neither came later) the fault still latched now
     refused = any(not r.success for r in enables)
