@@ -12,6 +12,7 @@ from pathlib import Path
 
 import pytest
 
+from tendon_grasp_ros.cli import main
 from tendon_grasp_ros.commands import demo
 from tendon_grasp_ros.design.study import evaluate_design, load_study
 from tendon_grasp_ros.experiment.request import TrialFailed, TrialRequest
@@ -54,12 +55,18 @@ def test_the_demo_runs_a_trial_and_prints_what_its_bag_says(tmp_path):
         (["--study", "no_such_study.yaml"], "no_such_study.yaml"),
     ],
 )
-def test_a_demo_it_cannot_run_is_one_line_and_status_2(tmp_path, args, said):
-    proc = run_demo("--out", str(tmp_path / "runs"), *args, timeout_s=60.0)
-    assert proc.returncode == 2, (proc.stdout, proc.stderr)
-    lines = proc.stderr.strip().splitlines()
-    assert len(lines) == 1 and lines[0].startswith("tendon-grasp demo: error:"), proc.stderr
+def test_a_demo_it_cannot_run_is_one_line_and_status_2(tmp_path, capsys, args, said):
+    """In this process (the command's own main), so no node process could hide a
+    traceback; the first case also as a user runs it."""
+    status = main(["demo", "--no-progress", "--out", str(tmp_path / "runs"), *args])
+    err = capsys.readouterr().err
+    assert status == 2, err
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("tendon-grasp demo: error:"), err
     assert said in lines[0]
+    if args == ["--steps", "2"]:
+        proc = run_demo("--out", str(tmp_path / "runs"), *args, timeout_s=60.0)
+        assert proc.returncode == 2 and proc.stderr.strip() == lines[0], proc.stderr
     assert not (tmp_path / "runs").exists() or not any((tmp_path / "runs").iterdir())
 
 

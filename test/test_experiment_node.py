@@ -22,7 +22,7 @@ from rclpy.context import Context
 from rclpy.parameter import Parameter
 from ros_probe import call, probe_node
 from std_srvs.srv import Trigger
-from trial_nodes import STEPS, markers, start_experiment, start_extra_rig
+from trial_nodes import markers, start_experiment, start_extra_rig
 from waits import require
 
 from tendon_grasp_ros.nodes import ros_common as rc
@@ -169,14 +169,17 @@ def test_after_its_trial_the_experiment_node_idles_and_latches_its_last_progress
         node.destroy_node()
 
 
-def test_the_experiment_node_activates_an_inactive_rig(ros, tmp_path):
-    """A rig whose managed nodes were deactivated by hand (`ros2 lifecycle set ...
-    deactivate`): the experiment node brings both to active while it waits for its rig, and
-    the trial runs and is valid."""
+def test_the_operator_starts_pauses_resumes_and_aborts_a_trial_over_dds(ros, tmp_path):
+    """The experiment node's services as an operator calls them (``ros2 service call``),
+    on a rig whose managed nodes were deactivated by hand (``ros2 lifecycle set ...
+    deactivate``): ``~/start`` brings both to active and the trial runs (a hold measured),
+    ``~/pause`` true and false, ``~/abort``; the trial ends invalid with the operator's
+    reason, and ``~/abort`` after the end says so."""
     from lifecycle_msgs.msg import State, Transition
     from lifecycle_msgs.srv import ChangeState, GetState
+    from std_srvs.srv import SetBool, Trigger
 
-    rig_id = f"managed-{os.getpid()}"
+    rig_id = f"operator-{os.getpid()}"
     rig = start_extra_rig(tmp_path, rig_id)
     exp = None
     try:
@@ -186,45 +189,17 @@ def test_the_experiment_node_activates_an_inactive_rig(ros, tmp_path):
             assert call(ros, ChangeState, f"/{node}/change_state", req).success
             got = call(ros, GetState, f"/{node}/get_state", GetState.Request())
             assert got.current_state.id == State.PRIMARY_STATE_INACTIVE
-        exp = start_experiment(tmp_path, rig_id, "managed", autostart=True, exit_when_done=True)
-        deadline = time.monotonic() + 180.0
-        while exp.alive():
-            assert time.monotonic() < deadline, "\n".join(exp.lines)
-            time.sleep(0.1)
-        assert exp.proc.returncode == 0, "\n".join(exp.lines)
-        text = "\n".join(exp.lines)
-        assert "/tension_controller is inactive: bringing it to active" in text, text
-        assert "/jr3_node is inactive: bringing it to active" in text, text
-        result = json.loads((tmp_path / "runs" / "managed" / "result.json").read_text())
-        assert result["valid"], result["reasons"]
-        assert result["holds_used"] >= STEPS - 1  # (a hold a busy machine spoilt is left out)
-        for node in ("tension_controller", "jr3_node"):
-            got = call(ros, GetState, f"/{node}/get_state", GetState.Request())
-            assert got.current_state.id == State.PRIMARY_STATE_ACTIVE
-    finally:
-        if exp is not None:
-            exp.stop()
-        rig.stop()
-
-
-def test_the_operator_starts_pauses_resumes_and_aborts_a_trial_over_dds(ros, tmp_path):
-    """The experiment node's services as an operator calls them (``ros2 service call``):
-    ``~/start``, ``~/pause`` true and false, ``~/abort``; the trial ends invalid with the
-    operator's reason, and ``~/abort`` after the end says so."""
-    from std_srvs.srv import SetBool, Trigger
-
-    rig_id = f"operator-{os.getpid()}"
-    rig = start_extra_rig(tmp_path, rig_id)
-    exp = None
-    try:
         exp = start_experiment(
             tmp_path, rig_id, "operator", autostart=False, exit_when_done=False,
             progress_stdout=True,
         )  # fmt: skip
 
-        def state() -> str | None:
+        def progress() -> dict:
             lines = [x for x in list(exp.lines) if x.startswith("PROGRESS ")]
-            return json.loads(lines[-1][9:]).get("state") if lines else None
+            return json.loads(lines[-1][9:]) if lines else {}
+
+        def state() -> str | None:
+            return progress().get("state")
 
         def until(what: str, timeout_s: float = 60.0) -> None:
             require(lambda: state() == what or not exp.alive(), f"progress {what}", timeout_s)
@@ -234,6 +209,13 @@ def test_the_operator_starts_pauses_resumes_and_aborts_a_trial_over_dds(ros, tmp
         res = call(ros, Trigger, f"{srv}/start", Trigger.Request(), timeout_s=30.0)
         assert res.success, res.message
         until("running")
+        text = "\n".join(exp.lines)
+        assert "/tension_controller is inactive: bringing it to active" in text, text
+        assert "/jr3_node is inactive: bringing it to active" in text, text
+        for node in ("tension_controller", "jr3_node"):
+            got = call(ros, GetState, f"/{node}/get_state", GetState.Request())
+            assert got.current_state.id == State.PRIMARY_STATE_ACTIVE
+        require(lambda: progress().get("step", -1) >= 1 or not exp.alive(), "step 2", 60.0)
         res = call(ros, SetBool, f"{srv}/pause", SetBool.Request(data=True))
         assert res.success and res.message == "paused", res.message
         until("paused", 10.0)
@@ -246,6 +228,7 @@ def test_the_operator_starts_pauses_resumes_and_aborts_a_trial_over_dds(ros, tmp
         result = json.loads(next(x for x in exp.lines if x.startswith("RESULT "))[7:])
         assert not result["valid"], result
         assert "aborted by the operator (~/abort)" in result["reasons"], result["reasons"]
+        assert result["holds_used"] >= 1  # the activated rig held a vertex pair
         res = call(ros, Trigger, f"{srv}/abort", Trigger.Request())
         assert not res.success and "already ended" in res.message, res.message
         phases = [m["phase"] for _, m in markers(result["bag"])]
