@@ -39,7 +39,8 @@ Watching the domains
     * at the end of the module two nodes on its domain have one name: a module stops what
       it started;
     * it was there at the end of a module more than ``LINGER_S`` ago and has been ever
-      since: a process of ours is stopped at the end of its module, and one that was killed
+      since, and its process still runs (:func:`ghost`): a process of ours is stopped at the
+      end of its module, and one that was killed
       leaves the graph within the 20 s DDS lease (``LINGER_S`` allows for a lease checked late).
 
     Each foreign node is reported once. A query costs a pipe round trip (0.3 s more when a
@@ -240,14 +241,21 @@ class GraphWatch:
         for k in keys:
             self.present.setdefault(k, now)
         self.since.clear()
+        self.oldest: dict[str, str] = {}  # name -> its oldest instance now present
         for k, t in self.present.items():
             n = k.split("#", 1)[0]
-            self.since[n] = min(t, self.since.get(n, t))
+            if t < self.since.get(n, float("inf")):
+                self.since[n], self.oldest[n] = t, k
         self.seen_now.update(names)
         return names
 
     def report(self, names: list[str]) -> dict:
-        out = {"nodes": names, "since": dict(self.since), "seen": sorted(self.seen_now)}
+        out = {
+            "nodes": names,
+            "since": dict(self.since),
+            "oldest": dict(getattr(self, "oldest", {})),
+            "seen": sorted(self.seen_now),
+        }
         self.seen_now.clear()
         return out
 
@@ -331,6 +339,24 @@ class DomainGuard:
 #: What makes a test module a ROS one (its own domain): it starts nodes in its process or
 #: as processes (read from its text).
 ROS_MODULE_WORDS = ("rclpy", "ros_environment", "run_trial", "sim_rig", "tendon_grasp_ros.nodes")
+
+
+def ghost(instance: str) -> bool:
+    """Whether a node instance (``name#gid``, its /rosout publisher's endpoint gid) is what
+    the graph still shows of a process that has ended: its leave announcement lost, its lease
+    checked late (seen for minutes on a machine loaded beyond its two cores). Fast DDS
+    (vendor 01.0f) writes the low 16 bits of the participant's pid into bytes 4-5 of every
+    GUID; no process of this host with those bits means none of ours runs it. Other vendors,
+    or a pid that may be alive: not a ghost."""
+    gid = instance.split("#", 1)[1] if "#" in instance else ""
+    if len(gid) < 12 or not gid.startswith("010f"):
+        return False
+    pid16 = int.from_bytes(bytes.fromhex(gid[8:12]), "little")
+    try:
+        alive = {int(p) & 0xFFFF for p in os.listdir("/proc") if p.isdigit()}
+    except OSError:
+        return False
+    return pid16 not in alive
 
 
 def is_ros_module(path: Path) -> bool:
@@ -442,7 +468,8 @@ class DomainWatch:
                 if c > 1:
                     found.setdefault(key, f"{c} nodes of this name left at the end of the module")
                 first = g["since"][n]  # continuously present since (the guard's clock)
-                if any(first < t < now - LINGER_S for t in times):
+                stayed = any(first < t < now - LINGER_S for t in times)
+                if stayed and not ghost(g.get("oldest", {}).get(n, "")):
                     found.setdefault(key, f"there for {now - first:.0f} s, across module ends")
             times.append(now)
         out = [f"{n} ({why})" for n, why in found.items() if n not in self.reported]

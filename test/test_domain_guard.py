@@ -86,6 +86,34 @@ def test_another_runs_guard_probing_passes_and_one_that_stays_is_reported():
     assert f"{other} on domain 4" in found and "across module ends" in found
 
 
+def fast_dds_gid(pid: int) -> str:
+    """A /rosout endpoint gid as Fast DDS makes it for a participant of process ``pid``."""
+    return "010f" + "78fd" + (pid & 0xFFFF).to_bytes(2, "little").hex() + "e9f4" + "00" * 8
+
+
+def test_a_lingering_node_whose_process_has_ended_is_a_ghost_not_an_intruder():
+    """The graph can show a node minutes after its process ended (its leave announcement
+    lost on a loaded machine): with no process of that pid on this host it is not reported;
+    with the pid of a running process (this one's) it is."""
+    import os
+
+    from conftest import ghost
+
+    alive = {int(p) & 0xFFFF for p in os.listdir("/proc") if p.isdigit()}
+    dead = next(k for k in range(1, 0xFFFF) if k not in alive)
+    assert ghost(f"/sim_rig#{fast_dds_gid(dead)}")
+    assert not ghost(f"/sim_rig#{fast_dds_gid(os.getpid())}")
+    assert not ghost("/sim_rig#") and not ghost("/sim_rig#" + "01aa" + "00" * 14)  # not told
+    for pid, reported in ((dead, False), (os.getpid(), True)):
+        key = f"/sim_rig#{fast_dds_gid(pid)}"
+        at = {"nodes": ["/sim_rig"], "since": {"/sim_rig": 1.0}, "oldest": {"/sim_rig": key}}
+        w = watch_with(
+            [{"now": t, "domains": {"8": {**at, "seen": ["/sim_rig"]}}} for t in (2.0, 100.0)]
+        )
+        assert w.foreign() == []
+        assert bool(w.foreign()) is reported, pid
+
+
 def test_ros_modules_are_told_by_their_text(tmp_path):
     ros = tmp_path / "test_a.py"
     ros.write_text("import rclpy\n")
