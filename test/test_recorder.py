@@ -199,13 +199,15 @@ def test_metadata_yaml_qos_must_match_the_channel_qos(tmp_path):
     path = bag / "metadata.yaml"
     data = yaml.safe_load(path.read_text())
     first = data["rosbag2_bagfile_information"]["topics_with_message_count"][0]
-    first["topic_metadata"]["offered_qos_profiles"][0]["reliability"] = "reliable"
+    profile = first["topic_metadata"]["offered_qos_profiles"][0]
+    assert profile["reliability"] != "reliable"  # so the edit below is a change
+    profile["reliability"] = "reliable"
     path.write_text(yaml.safe_dump(data, sort_keys=False))
     with AnyReader([bag]) as reader:
         lost = sum(
             1 for c, _, _ in reader.messages() if c.topic == first["topic_metadata"]["name"]
         )
-    assert first["topic_metadata"]["offered_qos_profiles"] and lost == 0
+    assert counts[first["topic_metadata"]["name"]] > 0 and lost == 0
 
 
 def test_qos_yaml_has_the_rosbag2_layout():
