@@ -64,13 +64,19 @@ class BagInfo:
     def message_count(self) -> int:
         return sum(t.message_count for t in self.topics)
 
+    def _numbers(self) -> list[int]:
+        """What changes as messages come: the count, starting time and duration of the bag,
+        then each topic's count (rosbag2's values for a bag without messages)."""
+        count = self.message_count
+        timed = count and self.start_ns is not None
+        start = self.start_ns if timed else NO_START_NS
+        duration = (self.end_ns - self.start_ns) if timed else 0
+        return [int(v) for v in (count, start, duration, *(t.message_count for t in self.topics))]
+
     def to_dict(self) -> dict:
         """The ``rosbag2_bagfile_information`` mapping."""
-        count = self.message_count
-        start = self.start_ns if count and self.start_ns is not None else NO_START_NS
-        duration = (self.end_ns - self.start_ns) if count and self.start_ns is not None else 0
-        counts = [int(t.message_count) for t in self.topics]
-        return self._mapping(int(count), int(start), int(duration), counts)
+        count, start, duration, *counts = self._numbers()
+        return self._mapping(count, start, duration, counts)
 
     def _mapping(self, count, start, duration, topic_counts) -> dict:
         topics = []
@@ -117,8 +123,9 @@ class BagInfo:
         the same text as dumping it, from a template of everything but the counts and times.
 
         A recorder rewrites ``metadata.yaml`` at every flush, and dumping the whole mapping
-        (every topic's QoS profiles) cost it about 12 ms each time, 7 % of the experiment
-        node's CPU during a trial; the template is dumped once per set of topics."""
+        (every topic's QoS profiles) took 3.8 ms for 24 topics (0.03 ms from the template),
+        7 % of the experiment node's CPU during a trial by py-spy; the template is dumped
+        once per set of topics."""
         key = (
             wrapped,
             self.file_name,
@@ -126,30 +133,15 @@ class BagInfo:
             tuple(self.custom_data.items()),
         )
         if self._template is None or self._template[0] != key:
-            n = len(self.topics)
-            marks = [f"ZQ{k}QZ" for k in range(3 + n)]  # plain scalars nowhere else
+            marks = [f"ZQ{k}QZ" for k in range(3 + len(self.topics))]  # plain, unique scalars
             mapping = self._mapping(marks[0], marks[1], marks[2], marks[3:])
             text = _dump({"rosbag2_bagfile_information": mapping} if wrapped else mapping)
-            parts, slots = [], []
-            pattern = re.compile("|".join(marks))
-            pos = 0
-            for m in pattern.finditer(text):
-                parts.append(text[pos : m.start()])
-                slots.append(marks.index(m.group(0)))
-                pos = m.end()
-            parts.append(text[pos:])
-            self._template = (key, parts, slots)
-        _, parts, slots = self._template
-        count = self.message_count
-        start = self.start_ns if count and self.start_ns is not None else NO_START_NS
-        duration = (self.end_ns - self.start_ns) if count and self.start_ns is not None else 0
-        values = [str(int(v)) for v in (count, start, duration)]
-        values += [str(int(t.message_count)) for t in self.topics]
-        out = [parts[0]]
-        for slot, part in zip(slots, parts[1:]):
-            out.append(values[slot])
-            out.append(part)
-        return "".join(out)
+            # text, mark, text, mark, ..., text: each mark then stands for its number
+            pieces = re.split(f"({'|'.join(marks)})", text)
+            self._template = (key, pieces, {m: k for k, m in enumerate(marks)})
+        _, pieces, slot = self._template
+        values = [str(v) for v in self._numbers()]
+        return "".join(values[slot[p]] if i % 2 else p for i, p in enumerate(pieces))
 
 
 #: libyaml's emitter where PyYAML has it (the same text as the pure-Python one, about a
