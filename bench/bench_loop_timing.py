@@ -45,7 +45,6 @@ from tendon_grasp_ros.nodes.sim_rig import SIM_JR3_RATE_HZ
 from tendon_grasp_ros.nodes.tension_controller import TensionControllerNode
 
 RATE_HZ = 100.0
-JR3_RATE_HZ = [SIM_JR3_RATE_HZ]  # (--jr3-rate-hz)
 TIMING_S = 10.0
 HOLD_N = 5.0
 STEP_N = 8.0
@@ -87,7 +86,7 @@ def periods_summary(periods_s: np.ndarray) -> str:
     )
 
 
-def main(priority: int | None = None) -> None:
+def main(priority: int | None = None, jr3_rate_hz: float = SIM_JR3_RATE_HZ) -> None:
     """One run; ``priority``: both nodes' ``thread_priority`` (None: their defaults)."""
     logging.basicConfig(level=logging.WARNING)
     prio = [] if priority is None else [Parameter("thread_priority", value=priority)]
@@ -109,7 +108,7 @@ def main(priority: int | None = None) -> None:
     jr3 = Jr3Node(
         parameter_overrides=[
             Parameter("driver", value="sim"),
-            Parameter("publish_rate_hz", value=JR3_RATE_HZ[0]),
+            Parameter("publish_rate_hz", value=jr3_rate_hz),
             *prio,
         ]
     )
@@ -156,7 +155,7 @@ def main(priority: int | None = None) -> None:
         timing = ctl.runner.timing.snapshot()
         print(
             f"== loop timing, {TIMING_S:.0f} s at {RATE_HZ:.0f} Hz, JR3 node streaming at "
-            f"{JR3_RATE_HZ[0]:.0f} Hz in the same process =="
+            f"{jr3_rate_hz:.0f} Hz in the same process =="
         )
         print(
             f"FixedRateLoop (own thread): {periods_summary(np.diff(loop_t))}  "
@@ -166,7 +165,7 @@ def main(priority: int | None = None) -> None:
         e_loop = np.percentile(np.abs(np.diff(loop_t) - 1 / RATE_HZ), 99)
         e_twin = np.percentile(np.abs(np.diff(twin_t) - 1 / RATE_HZ), 99)
         print(f"p99 period error ratio loop/timer: {e_loop / e_twin:.2f} (target <= 0.33)")
-        print(f"JR3 publish rate achieved: {jr3_rate:.0f} Hz (configured {JR3_RATE_HZ[0]:.0f} Hz)")
+        print(f"JR3 publish rate achieved: {jr3_rate:.0f} Hz (configured {jr3_rate_hz:.0f} Hz)")
         print(f"hold at {HOLD_N} N, 12 tendons: RMS tracking error {rms:.4f} N")
 
         # -- stall right after a set-point step
@@ -211,7 +210,7 @@ def main(priority: int | None = None) -> None:
         rclpy.try_shutdown()
 
 
-def with_busy(count: int, priorities: list[int | None]) -> None:
+def with_busy(count: int, priorities: list[int | None], jr3_rate_hz: float) -> None:
     """Run :func:`main` once per thread priority beside ``count`` processes spinning a core
     each (started here, stopped by their pids)."""
     import subprocess
@@ -222,7 +221,7 @@ def with_busy(count: int, priorities: list[int | None]) -> None:
         for priority in priorities:
             how = "the nodes' default" if priority is None else priority
             print(f"== beside {count} busy processes, loop thread priority {how} ==")
-            main(priority)
+            main(priority, jr3_rate_hz)
     finally:
         for p in busy:
             p.kill()
@@ -242,6 +241,5 @@ if __name__ == "__main__":
         help="the loops' thread_priority, one run each (0: normal scheduling, the nodes' default)",
     )
     args = ap.parse_args()
-    JR3_RATE_HZ[0] = args.jr3_rate_hz
     use_free_domain(65)  # before any rclpy: LOCALHOST, a domain no other graph is on
-    with_busy(args.busy, args.thread_priorities or [None])
+    with_busy(args.busy, args.thread_priorities or [None], args.jr3_rate_hz)
