@@ -86,8 +86,9 @@ def one_trial(out: Path, tag: str, executor: str, steps: int) -> tuple[float, ..
                     elif now - idle_at[0] < AFTER_S - 0.5:  # (then the launcher stops it)
                         # each window starts with the last sample of the one before
                         w = "settling" if now - idle_at[0] < SETTLE_S else "after"
-                        if not samples[w] and samples[WINDOWS[WINDOWS.index(w) - 1]]:
-                            samples[w].append(samples[WINDOWS[WINDOWS.index(w) - 1]][-1])
+                        before = samples[WINDOWS[WINDOWS.index(w) - 1]]
+                        if not samples[w] and before:
+                            samples[w].append(before[-1])
                         samples[w].append((now, c))
             stop.wait(0.25)
 
