@@ -55,7 +55,9 @@ motor:
   frozen_load_cell_frames: 10             # [0, 10000], default 10; identical tension for this
                                           # many frames ... (0: off); with 0.01 N of noise at
                                           # 0.002 N resolution, 10 equal readings in a row
-                                          # happen by chance about once in 1e11 frames
+                                          # happen by chance about once in 1e11 frames;
+                                          # for drivers without the DBC's LoadCellStale
+                                          # bit (with it, the next frame trips)
   frozen_load_cell_current_change_a: 0.1  # [0, 10] A, default 0.1; ... while motor current
                                           # moved by more than this
   broken_tendon_tension_n: 0.2            # [0, 100] N, default 0.2; tension below this ...

@@ -77,3 +77,7 @@ jr3:                        # 6-axis sensor under the object; frame = object fra
 firmware:                   # simulated motor-driver firmware on the virtual CAN bus
   telemetry_rate_hz: 200.0            # [1, 10000] Hz, <= physics_rate_hz
   heartbeat_timeout_s: 0.5            # [0, 60] s; motors disabled without heartbeat (0: off)
+  flag_stale_load_cell: true          # default true; a frozen load cell is flagged in its
+                                      # telemetry (LoadCellStale) from the next frame on;
+                                      # false: its reading repeats unflagged, as from drivers
+                                      # without the bit (the host's slower check then tells it)

@@ -58,12 +58,15 @@ class DriverBench:
 
 
 @contextmanager
-def make_driver_bench(**motor: object) -> Iterator[DriverBench]:
-    """A rig and its driver; ``motor``: rig.yaml ``motor`` values to change."""
+def make_driver_bench(firmware: dict | None = None, **motor: object) -> Iterator[DriverBench]:
+    """A rig and its driver; ``firmware``: sim.yaml ``firmware`` values to change,
+    ``motor``: rig.yaml ``motor`` values to change."""
     channel = f"test_ma_{uuid.uuid4().hex}"
     rig_cfg = replace(load_rig_config(), sim_bus_channel=channel)
     rig_cfg = replace(rig_cfg, motor=replace(rig_cfg.motor, **motor))
-    rig = SimRig(calibrated_cells(load_sim_config()), rig_cfg, demo_fingers(), LOG)
+    sim = calibrated_cells(load_sim_config())
+    sim = replace(sim, firmware=replace(sim.firmware, **(firmware or {})))
+    rig = SimRig(sim, rig_cfg, demo_fingers(), LOG)
     array = make_motor_array("sim", rig_cfg, LOG, watchdog=False)
     try:
         yield DriverBench(rig, array)

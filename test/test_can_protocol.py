@@ -49,6 +49,7 @@ def test_telemetry_round_trip(proto: RigProtocol, channel: int) -> None:
         "WatchdogTripped": channel % 3 == 0,
         "EStopActive": channel % 4 == 0,
         "Overspeed": channel % 5 == 0,
+        "LoadCellStale": channel % 2 == 1,
     }
     tension = 0.3 + 3.7 * channel
     frame = proto.encode_telemetry(channel, tension, 1.234 - channel / 10, status, channel)
@@ -90,6 +91,47 @@ def test_missing_telemetry_message_names_it(tmp_path: Path) -> None:
     bad = tmp_path / "bad.dbc"
     bad.write_text(text)
     with pytest.raises(ConfigError, match="MotorTelemetry_05"):
+        RigProtocol(bad)
+
+
+STALE_LINE = ' SG_ LoadCellStale : 36|1@1+ (1,0) [0|1] "" HOST\n'
+
+
+def _without_stale_bit(text: str, count: int = -1) -> str:
+    """The DBC with its first ``count`` LoadCellStale signals (-1: all) and their comments
+    taken out."""
+    out = text.replace(STALE_LINE, "", count)
+    if count == -1:
+        out = "".join(line for line in out.splitlines(True) if "LoadCellStale" not in line)
+    return out
+
+
+def test_the_load_cell_stale_bit_is_a_fault_status_of_every_telemetry_frame(
+    proto: RigProtocol,
+) -> None:
+    assert DBC.read_text().count(STALE_LINE) == 12
+    assert "LoadCellStale" in proto.status_faults
+    frame = proto.encode_telemetry(3, 1.0, 0.2, {"LoadCellStale": True}, 7)
+    assert frame.data[4] == 1 << 4  # bit 36: byte 4, bit 4
+    assert proto.decode(frame).signals["LoadCellStale"] == 1.0
+
+
+def test_a_dbc_without_the_load_cell_stale_bit_is_read_without_it(tmp_path: Path) -> None:
+    plain = tmp_path / "plain.dbc"
+    plain.write_text(_without_stale_bit(DBC.read_text()))
+    proto = RigProtocol(plain)
+    assert proto.status_faults == ("WatchdogTripped", "EStopActive", "Overspeed")
+    frame = proto.encode_telemetry(0, 1.0, 0.2, {"Overspeed": True, "LoadCellStale": True}, 1)
+    assert frame.data[4] == 1 << 3  # the Overspeed bit only
+    assert "LoadCellStale" not in proto.decode(frame).signals
+
+
+def test_a_dbc_with_the_load_cell_stale_bit_on_some_channels_only_is_refused(
+    tmp_path: Path,
+) -> None:
+    bad = tmp_path / "bad.dbc"
+    bad.write_text(_without_stale_bit(DBC.read_text(), count=1))
+    with pytest.raises(ConfigError, match=r"MotorTelemetry_00.*LoadCellStale missing.*every"):
         RigProtocol(bad)
 
 

@@ -53,18 +53,7 @@ def test_a_fault_aborts_the_trial_and_leaves_a_readable_invalid_bag(campaign, fa
     assert r.highest_n <= ceiling_n, (r.max_tension_n, r.true_max_tension_n)
 
 
-FROZEN_MISS = pytest.mark.xfail(
-    strict=True,
-    reason="known miss: a frozen load cell reads true at the moment it freezes; it is told"
-    " only once the current has moved under an unchanged reading (rig.yaml"
-    " frozen_load_cell_frames 10 at 200 Hz: 50 ms at the least)",
-)
-
-
-@pytest.mark.parametrize(
-    "fault",
-    [pytest.param(f, marks=FROZEN_MISS) if f == "frozen_load_cells" else f for f in FAULTS],
-)
+@pytest.mark.parametrize("fault", FAULTS)
 def test_the_motors_are_at_zero_within_two_control_periods(campaign, fault):
     r = campaign[fault]
     assert r.zero_periods is not None, "the motor commands never all went to zero"

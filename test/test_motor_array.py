@@ -188,7 +188,7 @@ NO_SKEW = {"telemetry_skew_s": 0.0}  # the slower checks behind the skew check
         (_delay, "stale", NO_SKEW),
         (_break, "after it was taut: tendon broken", {}),
         (_break, "for 20 frames after it was taut", {"broken_tendon_sudden_frames": 0}),
-        (_freeze, "load cell frozen", {}),
+        (_freeze, "driver reports LoadCellStale", {}),
         (_bus_off, "no acknowledgement", {}),
     ],
     ids=[
@@ -209,6 +209,28 @@ def test_injected_fault_trips_to_zero(
 ) -> None:
     with make_driver_bench(**motor) as b:
         _trips_to_zero(b, inject, reason)
+
+
+def test_a_frozen_cell_the_drivers_do_not_flag_is_told_by_its_unchanged_reading() -> None:
+    """Drivers without the LoadCellStale bit repeat a frozen reading unflagged: the host's
+    check trips once the current has moved under it for frozen_load_cell_frames frames."""
+    with make_driver_bench(firmware={"flag_stale_load_cell": False}) as b:
+        frames = b.array.config.motor.frozen_load_cell_frames
+        assert frames > 1
+        _trips_to_zero(b, _freeze, "load cell frozen at")
+        assert f"for {frames} frames while motor current moved" in b.array.fault
+
+
+def test_a_flagged_frozen_cell_trips_on_the_first_frame_after_it_froze() -> None:
+    with make_driver_bench() as b:
+        enabled_at(b, 0.5)
+        b.advance(0.3)
+        period_s = 1.0 / b.rig.config.firmware.telemetry_rate_hz
+        b.rig.faults.freeze_load_cell(FAULTY)  # the reading is still the true one
+        b.rig.run_for(period_s)  # one telemetry frame of every channel
+        assert wait_for(lambda: b.array.fault is not None, WAIT_S), "no trip"
+        assert FAULTY in b.array.fault and "LoadCellStale" in b.array.fault, b.array.fault
+        assert wait_for(b.motors_at_zero, WAIT_S, poll_s=0.001)
 
 
 def _trips_to_zero(b: DriverBench, inject: Callable[[DriverBench], None], reason: str) -> None:

@@ -196,7 +196,7 @@ def test_bad_values_are_refused_with_a_reason(probe: Probe) -> None:
     ("name", "text", "reason"),
     [
         ("fault_broken_tendons", f"[{VICTIM}]", "tendon broken"),
-        ("fault_frozen_load_cells", f"[{VICTIM}]", "load cell frozen"),
+        ("fault_frozen_load_cells", f"[{VICTIM}]", "driver reports LoadCellStale"),
         ("fault_silent_tendons", f"[{VICTIM}]", "silent or late|older than|stale"),
         ("fault_bus_off", "true", "no acknowledgement|older than|stale"),
     ],

@@ -174,10 +174,9 @@ FINGER_1 = [f"f1_t{k}" for k in range(1, 7)]
     "fault, value, words",
     [
         ("fault_broken_tendons", ["f1_t2"], "controller fault"),
-        # Frozen cells of every tendon of finger 1, with the load cells' noise on (a
-        # reading that never changes is then a frozen cell, not a steady tension), so some
-        # frozen tendon ramps in this step and the controller sees its current move.
-        ("fault_frozen_load_cells", FINGER_1, "controller fault"),
+        # Frozen cells of every tendon of finger 1, with the load cells' noise on: the
+        # drivers flag each frozen cell in its next telemetry frame.
+        ("fault_frozen_load_cells", FINGER_1, "driver reports LoadCellStale"),
     ],
 )
 def test_a_rig_fault_mid_trial_aborts_it(ros, tmp_path, fault, value, words):

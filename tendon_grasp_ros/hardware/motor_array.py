@@ -30,7 +30,7 @@ from tendon_grasp_ros.hardware.errors import (
     DriverIOError,
     DriverTimeoutError,
 )
-from tendon_grasp_ros.hardware.protocol import STATUS_FAULT_SIGNALS, RigProtocol
+from tendon_grasp_ros.hardware.protocol import RigProtocol
 from tendon_grasp_ros.hardware.rig_config import RigConfig
 from tendon_grasp_ros.hardware.telemetry import ChannelMonitor, ChannelStats, TelemetrySample
 
@@ -105,6 +105,7 @@ class MotorArray:
         self._throttled = ThrottledLogger(logger)  # messages that can repeat every check
         self.clock = clock
         self.protocol = RigProtocol(config.dbc_path)
+        self._status_faults = self.protocol.status_faults
         for name, ch in config.channels.items():
             if ch >= self.protocol.channel_count:
                 raise ValueError(
@@ -302,7 +303,7 @@ class MotorArray:
             tension_n=s["Tension"],
             current_a=s["MotorCurrent"],
             enabled=bool(s["Enabled"]),
-            faults=tuple(n for n in STATUS_FAULT_SIGNALS if s[n]),
+            faults=tuple(n for n in self._status_faults if s[n]),
             counter=int(s["Counter"]),
         )
         with self._lock:

@@ -5,6 +5,11 @@ The DBC (``config/tendon_rig.dbc``) holds, per motor channel ``NN`` (00..11), a 
 frame ``MotorTelemetry_NN`` (``Tension`` in N, ``MotorCurrent`` in A, the status bits
 ``Enabled``, ``WatchdogTripped``, ``EStopActive``, ``Overspeed``, and ``Counter``), plus the
 bus-wide ``BusControl`` (``EnableAll``, ``EStop``, ``Counter``) and ``Heartbeat`` (``Counter``).
+A telemetry frame may also carry ``LoadCellStale``: the driver's load-cell amplifier gave no
+new conversion since the previous frame, so ``Tension`` repeats an old reading. It is the
+only way to tell a frozen cell at once (a frozen reading is true when it freezes); drivers
+without it are left to the host's slower check of a reading unchanged under a moving current.
+A DBC has it in every telemetry message or in none.
 Frame IDs, bit layout, scale factors and ranges are data: a lab with other drivers edits the
 DBC, and this module finds the frames by name. Values are SI after decoding.
 """
@@ -37,6 +42,15 @@ TELEMETRY_SIGNALS = (
     "Counter",
 )
 STATUS_FAULT_SIGNALS = ("WatchdogTripped", "EStopActive", "Overspeed")
+#: Fault status bits a telemetry message may carry (in every telemetry message or in none).
+OPTIONAL_STATUS_SIGNALS = ("LoadCellStale",)
+#: What each fault status bit means, for the operator's fault message.
+STATUS_MEANING = {
+    "WatchdogTripped": "the heartbeat watchdog tripped",
+    "EStopActive": "the emergency stop is latched",
+    "Overspeed": "the motor overspeeded",
+    "LoadCellStale": "no new load-cell readings: the amplifier stopped converting",
+}
 BUS_CONTROL_SIGNALS = ("EnableAll", "EStop", "Counter")
 HEARTBEAT_SIGNALS = ("Counter",)
 
@@ -125,6 +139,21 @@ class RigProtocol:
             missing = [s for s in required if s not in have]
             if missing:
                 raise ConfigError(str(self.path), msg.name, f"signals {missing} missing")
+        optional = []
+        for name in OPTIONAL_STATUS_SIGNALS:
+            lacking = [
+                m.name for m in self.telemetry.values() if name not in {s.name for s in m.signals}
+            ]
+            if len(lacking) == len(self.telemetry):
+                continue
+            if lacking:
+                raise ConfigError(
+                    str(self.path), lacking[0], f"signal {name} missing; the other telemetry "
+                    "messages have it: add it to every telemetry message or to none",
+                )  # fmt: skip
+            optional.append(name)
+        #: The fault status bits of this DBC's telemetry frames.
+        self.status_faults = (*STATUS_FAULT_SIGNALS, *optional)
 
     @property
     def channel_count(self) -> int:
@@ -192,7 +221,7 @@ class RigProtocol:
             "MotorCurrent": current_a,
             "Counter": counter % self.counter_modulus(msg),
         }
-        for name in ("Enabled", *STATUS_FAULT_SIGNALS):
+        for name in ("Enabled", *self.status_faults):
             values[name] = int(bool(status.get(name, False)))
         # Range checks cost most of the encoding time; callers clip with clip_tension_n /
         # clip_current_a, which keeps the frame valid.

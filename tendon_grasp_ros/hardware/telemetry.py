@@ -13,6 +13,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import NamedTuple
 
+from tendon_grasp_ros.hardware.protocol import STATUS_MEANING
 from tendon_grasp_ros.hardware.rig_config import MotorSafetyConfig
 
 
@@ -81,7 +82,8 @@ class ChannelMonitor:
                 fault = f"{gap - 1} consecutive telemetry frames lost (limit {limit})"
         self.latest = sample
         if sample.faults:
-            fault = f"driver reports {', '.join(sample.faults)}"
+            meaning = "; ".join(STATUS_MEANING.get(n, n) for n in sample.faults)
+            fault = f"driver reports {', '.join(sample.faults)} ({meaning})"
         return True, fault or self._check_sensor(prev, sample)
 
     def _check_sensor(self, prev: TelemetrySample | None, s: TelemetrySample) -> str | None:

@@ -9,6 +9,10 @@ Semantics (the contract a real driver must meet too):
 * the heartbeat watchdog latches every channel off when no ``Heartbeat`` arrived for
   ``heartbeat_timeout_s`` (simulated time) while enabled;
 * a channel whose shaft exceeds ``overspeed_rad_per_s`` latches an ``Overspeed`` fault;
+* a channel whose load cell is frozen (its amplifier no longer converts, so its reading
+  repeats) sets ``LoadCellStale`` in every telemetry frame while it lasts, when
+  ``flag_stale_load_cell`` (else it repeats the reading unflagged, as a driver without
+  the bit would);
 * telemetry of every channel is sent at ``telemetry_rate_hz`` with a rolling counter,
   stamped with the simulated time it is sent at (the bus timestamp a SocketCAN host gets);
 * drivers gone bus-off stop driving their motors at once (their abort-connection reaction)
@@ -174,6 +178,7 @@ class SimFirmware(can.Listener):
         counters = self._counters.tolist()
         tensions, currents = tension_n.tolist(), current_a.tolist()  # Python floats, once
         protocol = self.protocol
+        stale_flag = self.params.flag_stale_load_cell
         out = []
         with self.faults.lock:
             for i, ch in enumerate(self.channels):
@@ -189,6 +194,7 @@ class SimFirmware(can.Listener):
                     "WatchdogTripped": self.watchdog_tripped,
                     "EStopActive": self.estop,
                     "Overspeed": overspeed[i],
+                    "LoadCellStale": stale_flag and i in fs.frozen,
                 }
                 frame = protocol.encode_telemetry(
                     ch,

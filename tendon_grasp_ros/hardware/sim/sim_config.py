@@ -113,10 +113,12 @@ class Jr3SimParams:
 
 @dataclass(frozen=True)
 class FirmwareParams:
-    """Simulated motor-driver firmware: telemetry rate and heartbeat watchdog (0: off)."""
+    """Simulated motor-driver firmware: telemetry rate, heartbeat watchdog (0: off), and
+    whether a frozen load cell is flagged (``LoadCellStale``)."""
 
     telemetry_rate_hz: float = 200.0
     heartbeat_timeout_s: float = 0.5
+    flag_stale_load_cell: bool = True
 
 
 @dataclass(frozen=True)
@@ -238,6 +240,7 @@ def sim_config_from_mapping(data: dict, file: str) -> SimConfig:
     firmware = FirmwareParams(
         telemetry_rate_hz=fw.number("telemetry_rate_hz", minimum=1.0, maximum=10_000.0, unit="Hz"),
         heartbeat_timeout_s=fw.number("heartbeat_timeout_s", minimum=0.0, maximum=60.0, unit="s"),
+        flag_stale_load_cell=fw.boolean("flag_stale_load_cell", True),
     )
     fw.done()
     rate = top.number("physics_rate_hz", minimum=100.0, maximum=100_000.0, unit="Hz")
