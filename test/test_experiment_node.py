@@ -169,6 +169,35 @@ def test_after_its_trial_the_experiment_node_idles_and_latches_its_last_progress
         node.destroy_node()
 
 
+def test_the_node_records_what_it_publishes_as_it_publishes_it(ctx: Context, tmp_path) -> None:
+    """Its set-points, markers and progress go into the bag as it publishes them, with no
+    subscription of its own: one set-point per tick, and the last tick's messages (after
+    which the bag closes) too."""
+    from tendon_grasp_ros.bag.reader import read_bag
+    from tendon_grasp_ros.nodes.experiment_node import OWN_TOPICS, ExperimentNode
+
+    node = ExperimentNode(
+        context=ctx, parameter_overrides=[Parameter("output_dir", value=str(tmp_path))]
+    )
+    try:
+        assert not {s.topic_name for s in node.subscriptions} & set(OWN_TOPICS)
+        for _ in range(12):
+            node._tick()
+        node._on_abort(Trigger.Request(), Trigger.Response())
+        node._tick()  # the last tick: its set-point, marker and progress, then the bag closes
+        assert node.finished is not None and node.finished["state"] == "aborted"
+        bag = read_bag(node.session.bag_dir)
+        assert not bag.damaged
+        assert node.ticks == 13 and bag.count("/tendons/setpoint") == 13
+        progress = [json.loads(m.data) for _, m in bag.decode("/experiment/progress")]
+        assert len(progress) == 2  # every tenth tick's and the last one's
+        assert progress[-1]["state"] == "aborted", progress
+        phases = [m.data for _, m in bag.decode("/experiment/phase")]
+        assert phases and '"aborted"' in phases[-1], phases
+    finally:
+        node.destroy_node()
+
+
 def test_the_operator_starts_pauses_resumes_and_aborts_a_trial_over_dds(ros, tmp_path):
     """The experiment node's services as an operator calls them (``ros2 service call``),
     on a rig whose managed nodes were deactivated by hand (``ros2 lifecycle set ...

@@ -96,6 +96,10 @@ def theory_topics(grasp: str) -> dict[str, type]:
 SIM_STATE_TOPIC = "/sim_rig/state"
 
 
+#: The topics this node publishes, recorded as it publishes them, not through a subscription.
+OWN_TOPICS = ("/tendons/setpoint", "/experiment/phase", "/experiment/progress")
+
+
 def is_latched(topic: str) -> bool:
     return topic.startswith("/theory/") or topic in (*STATE_TOPICS, SIM_STATE_TOPIC)
 
@@ -219,6 +223,8 @@ class ExperimentNode(Node):
                 f"{msg_type.__module__.split('.')[0]}/msg/{msg_type.__name__}",
                 recorded_qos(topic),
             )
+            if topic in OWN_TOPICS:
+                continue  # recorded as published (see _publish)
             self.subs.append(
                 self.create_subscription(
                     msg_type,
@@ -522,25 +528,26 @@ class ExperimentNode(Node):
             self.seq.state,
             final=out.finished,
         )
-        self.pub_sp.publish(sp)
+        stamp_ns = self.now_ns()
+        self._publish(self.pub_sp, "/tendons/setpoint", sp, stamp_ns)
         for marker in out.markers:
-            self.pub_phase.publish(String(data=marker))
+            self._publish(self.pub_phase, "/experiment/phase", String(data=marker), stamp_ns)
         if out.aborted:
             print("ABORT " + json.dumps({"reasons": list(out.aborted)}), flush=True)
         if progress is not None:
-            self.pub_progress.publish(progress)
+            self._publish(self.pub_progress, "/experiment/progress", progress, stamp_ns)
             if self.opts["progress_stdout"]:
                 print("PROGRESS " + progress.data, flush=True)
         if out.finished:
-            # This tick's markers cannot come back through the subscription before the
-            # bag closes (a trial ended at once, its rig gone): record them directly.
-            for marker in out.markers:
-                self.session.recorder.write(
-                    "/experiment/phase",
-                    serialize_message(String(data=marker)),
-                    self.get_clock().now().nanoseconds,
-                )
             self._finish()
+
+    def _publish(self, pub, topic: str, msg, stamp_ns: int) -> None:
+        """Publish ``msg`` on ``pub`` and record it as ``topic``, serialized once for both.
+        (Through a subscription of its own, every message would cost the executor a
+        dispatch, and the last tick's would come back after the bag closed.)"""
+        data = serialize_message(msg)
+        pub.publish(data)
+        self.session.recorder.write(topic, data, stamp_ns)
 
     def destroy_node(self) -> None:
         if self.finished is None:

@@ -47,10 +47,12 @@ from tendon_grasp_ros.nodes.sim_faults import SimFaultsNode
 from tendon_grasp_ros.nodes.tension_controller import TensionControllerNode
 
 READY = "sim_rig ready"
-CLOCK_RATE_HZ = 250.0  # least wall rate of /clock away from real time
 #: /clock ticks per simulated second: every 100 Hz timer of a node on simulated time sees
 #: each of its periods (two clock updates per 10 ms).
 CLOCK_TICKS_PER_SIM_S = 200.0
+#: Least wall rate of /clock (slower than real time too): at real time, the rate above.
+#: Every message costs the experiment node a dispatch (about 0.1 ms), so no more than that.
+CLOCK_RATE_HZ = 200.0
 MAX_CLOCK_RATE_HZ = 1000.0
 TELEMETRY_WAIT_S = 10.0  # wall bound on the first telemetry
 #: The JR3 stream's rate in the simulated rig (Hz), before the caller's ROS arguments.
