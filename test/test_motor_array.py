@@ -211,6 +211,26 @@ def test_injected_fault_trips_to_zero(
         _trips_to_zero(b, inject, reason)
 
 
+def test_on_trip_is_called_once_per_latched_fault_after_the_zero_went_out(
+    bench: DriverBench,
+) -> None:
+    calls = []
+
+    def on_trip(reason: str) -> None:
+        calls.append((reason, bench.array.enabled, bench.array.fault))
+        raise RuntimeError("a broken callback")  # must not undo or hide the trip
+
+    bench.array.on_trip = on_trip
+    enabled_at(bench, 0.5)
+    bench.array.trip("first")
+    bench.array.trip("second")  # latched already
+    assert calls == [("first", False, "first")]
+    assert wait_for(bench.motors_at_zero, WAIT_S, poll_s=0.001)
+    bench.array.reset_fault()
+    bench.array.emergency_stop()
+    assert [c[0] for c in calls] == ["first", "emergency stop requested"]
+
+
 def test_a_frozen_cell_the_drivers_do_not_flag_is_told_by_its_unchanged_reading() -> None:
     """Drivers without the LoadCellStale bit repeat a frozen reading unflagged: the host's
     check trips once the current has moved under it for frozen_load_cell_frames frames."""

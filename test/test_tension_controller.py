@@ -124,6 +124,44 @@ def test_enable_refused_names_the_services_that_clear_the_fault(ctx: Context) ->
         node.destroy_node()
 
 
+class _Tap:
+    """A publisher that also keeps what it publishes, with the thread that published it."""
+
+    def __init__(self, pub) -> None:
+        self.pub, self.sent = pub, []
+
+    def publish(self, msg) -> None:
+        self.sent.append((threading.current_thread().name, msg))
+        self.pub.publish(msg)
+
+    def __getattr__(self, name):
+        return getattr(self.pub, name)
+
+
+def test_a_driver_trip_publishes_its_zero_command_at_once(ctx: Context) -> None:
+    """A fault the driver finds in its receive thread (a frozen load cell, which the drivers
+    flag) is published as a zero motor command by that thread, when the motors are stopped,
+    not at the next control period; once per latched fault."""
+    from tendon_grasp_ros.hardware.sim.registry import running_rig
+
+    node = TensionControllerNode(context=ctx, parameter_overrides=SIM)
+    try:
+        rig = running_rig(node.array.config.sim_bus_channel)
+        node.array.wait_for_telemetry(5.0)
+        tap = node.pub_cmd = _Tap(node.pub_cmd)
+        assert node.on_enable(SetBool.Request(data=True), SetBool.Response()).success
+        assert wait_for(lambda: any(n == "tension-loop" for n, _ in tap.sent), 5.0)
+        rig.faults.freeze_load_cell(node.names[0])
+        assert wait_for(lambda: node.loop.fault is not None, 5.0)
+        assert "LoadCellStale" in node.loop.fault
+        at_once = [m for n, m in tap.sent if n != "tension-loop"]
+        assert len(at_once) == 1 and not any(at_once[0].effort), at_once
+        node.emergency_stop()  # the fault is latched already: the motors were stopped then
+        assert len([m for n, m in tap.sent if n != "tension-loop"]) == 1
+    finally:
+        node.destroy_node()
+
+
 # -- limits that no parameter can raise -----------------------------------------------------
 INF, NAN = math.inf, math.nan
 #: (parameter, refused value, what the refusal says besides the parameter's name)

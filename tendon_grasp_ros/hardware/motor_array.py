@@ -129,6 +129,9 @@ class MotorArray:
         modulus = self.protocol.counter_modulus(self.protocol.telemetry[0])
         self._monitors = {ch: ChannelMonitor(modulus, config.motor) for ch in self.channels}
         self._lock = threading.RLock()
+        #: Called once per latched fault, after the zero command went out (a quick callable
+        #: of the reason: the controller node publishes that zero at once).
+        self.on_trip: Callable[[str], None] | None = None
         self._counters = {ch: 0 for ch in self.channels}
         #: bus timestamp of each channel's latest frame since the last enable
         self._bus_stamps: dict[int, float] = {}
@@ -269,8 +272,11 @@ class MotorArray:
         self._enabled = False
 
     def trip(self, reason: str) -> None:
-        """Latch ``reason``, command zero and disable every channel (best effort)."""
+        """Latch ``reason``, command zero and disable every channel (best effort); then,
+        if no fault was latched before, call :attr:`on_trip` with the reason (in the thread
+        that found the fault: the receive thread, the watchdog, a service)."""
         with self._lock:
+            first = self._fault is None
             self._latch(reason)
             try:
                 self._send_all(np.zeros(len(self.channels)), enable=False)
@@ -279,6 +285,11 @@ class MotorArray:
                 self._throttled.error(
                     "trip-send", "could not command zero after trip: %s", err.__cause__
                 )
+            if first and self.on_trip is not None:
+                try:
+                    self.on_trip(reason)
+                except Exception as err:  # the trip itself is done: never undo it
+                    self._throttled.error("on-trip", "trip callback failed: %r", err)
 
     def reset_fault(self) -> None:
         """Clear the latched fault; channels stay disabled until :meth:`enable`."""

@@ -194,6 +194,7 @@ class TensionControllerNode(ManagedDeviceNode):
         options = dict(self._driver_options, receive_priority=p["thread_priority"])
         self.array = make_motor_array(p["driver"], cfg, rc.std_logger(self), **options)
         self.names = self.array.tendon_names
+        self.array.on_trip = self._publish_trip
         self.loop = TensionLoop(
             self.array,
             PiController(len(self.names), pi_config),
@@ -368,12 +369,18 @@ class TensionControllerNode(ManagedDeviceNode):
         )
 
     def emergency_stop(self) -> None:
-        """Motors to zero and the fault latched; the zero command is published at once, not
-        at the next control period, so the record shows when the motors were stopped. In
-        every lifecycle state (unconfigured: no motor is driven)."""
+        """Motors to zero and the fault latched (its zero command published at once, see
+        :meth:`_publish_trip`). In every lifecycle state (unconfigured: no motor is driven)."""
         if self.loop is None:
             return
         self.loop.emergency_stop()
+
+    def _publish_trip(self, reason: str) -> None:
+        """A fault just latched (an e-stop, or a fault the driver found in any of its
+        threads): the zero command it sent is published at once, not at the next control
+        period, so the record shows when the motors were stopped."""
+        if self.clock is None:  # tripped while being configured: no record yet
+            return
         t = self.clock.epoch_offset_s + self.clock.now_s()
         self.pub_cmd.publish(rc.joint_state(self.names, np.zeros(len(self.names)), t))
 
