@@ -16,12 +16,15 @@ when it begins its ramp up, so a frozen tendon is driven and its current moves):
 
 On the nodes engine (``run_trial``: the rig, theory and experiment node as processes over
 DDS, real time by default) faults are set over ``/sim_rig/set_parameters`` from an rclpy
-node of this script; the injection time is the rig's ``/clock`` when the request is sent
-(the fault acts between then and the answer, whose ``/clock`` is kept too). On the lockstep
+node of this script; the request's time is the rig's ``/clock`` when it is sent, and the
+fault's is the rig's own record of when it acted (``faults_changed_s`` on
+``/sim_rig/state``, published at once, in the bag), between the request and its answer,
+whose ``/clock`` is kept too; the e-stops act when the controller receives them, timed from
+the request. On the lockstep
 engine (one process) the fault goes into ``trial.rig.faults`` at the tick, whose time is
 exact. Each repeat uses another simulator seed (noise, frame drops).
 
-Per fault and engine the table gives: the time from the injection to the first
+Per fault and engine the table gives: the time from the fault to the first
 ``/tendons/motor_command`` whose efforts are all 0 (control periods of 10 ms, on the bag's
 header stamps; min / median / max), how many trials ended ``aborted``, how many bags read
 complete (``read_bag``: not truncated, no damage), how many results are invalid (``valid``
@@ -156,7 +159,12 @@ class Run:
     injected_s: float | None = None
     #: nodes: the rig's clock when the fault request was answered (the fault acted before)
     answered_s: float | None = None
+    #: nodes: when the fault acted, the rig's record of it (its faults_changed_s)
+    acted_s: float | None = None
+    #: from the fault (acted_s where known, else injected_s) to the motors' zero
     zero_periods: float | None = None
+    #: nodes: from the request to the motors' zero (an upper bound)
+    request_zero_periods: float | None = None
     aborted: bool = False
     readable: bool = False
     result_invalid: bool = False
@@ -212,13 +220,29 @@ def measure(run: Run) -> None:
     bag = read_bag(run.bag)
     run.readable = not bag.truncated and not bag.damage
     cmds = [_stamp_s(m) for _, m in bag.decode("/tendons/motor_command") if not any(m.effort)]
+
+    def zero_after(t0: float) -> float | None:
+        # a small margin below the fault: the zero command of the very tick it acts in
+        later = [t for t in cmds if t >= t0 - 1e-6]
+        return (later[0] - t0) / CONTROL_PERIOD_S if later else None
+
     if run.injected_s is not None:
-        # a small margin below the injection: the zero command of the very tick it acts in
-        later = [t for t in cmds if t >= run.injected_s - 1e-6]
-        if later:
-            run.zero_periods = (later[0] - run.injected_s) / CONTROL_PERIOD_S
+        if run.engine == "nodes":
+            run.acted_s = acted_s(bag, run.injected_s)
+            run.request_zero_periods = zero_after(run.injected_s)
+        run.zero_periods = zero_after(run.acted_s or run.injected_s)
     tensions = [max(m.effort) for _, m in bag.decode("/tendons/tension") if len(m.effort)]
     run.max_tension_n = max(tensions) if tensions else None
+
+
+def acted_s(bag, since_s: float) -> float | None:
+    """The rig's first record (``/sim_rig/state`` ``faults_changed_s``) of a fault change at
+    or after ``since_s``; None for a fault the rig does not make (the e-stops)."""
+    for _, msg in bag.decode("/sim_rig/state"):
+        changed = json.loads(msg.data).get("faults_changed_s")
+        if changed is not None and changed >= since_s - 1e-6:
+            return float(changed)
+    return None
 
 
 def analyze_verdicts(runs: list[Run]) -> None:
@@ -532,8 +556,9 @@ def main() -> int:
 
 
 def answer_table(runs: list[Run]) -> list[str]:
-    """Nodes engine: when the rig answered the fault's request (its /clock), and the motors'
-    zero counted from that answer (a lower bound; the table's figure is an upper bound)."""
+    """Nodes engine, from each fault's request: when the fault acted (the rig's record),
+    when the request was answered (its /clock), and the motors' zero (an upper bound of the
+    table's figure, which counts from the fault's act)."""
     rows: dict[tuple[str, str], list[Run]] = {}
     for r in runs:
         if r.answered_s is not None and r.injected_s is not None:
@@ -542,9 +567,10 @@ def answer_table(runs: list[Run]) -> list[str]:
         return []
     lines = [
         "",
-        "nodes engine: injection timed when the request was sent; the rig's answer and the"
-        " zero counted from it (periods):",
-        f"{'fault':<18} {'answered min/med/max':<22} {'zero after answer min/med/max':<30}",
+        "nodes engine, counted from the request (periods): when the fault acted (the rig's"
+        " record), when the request was answered, and the zero (an upper bound):",
+        f"{'fault':<18} {'acted min/med/max':<20} {'answered min/med/max':<22}"
+        f" {'zero min/med/max':<20}",
     ]
 
     def mmm(xs: list[float]) -> str:
@@ -553,11 +579,10 @@ def answer_table(runs: list[Run]) -> list[str]:
         return f"{min(xs):.1f} / {statistics.median(xs):.1f} / {max(xs):.1f}"
 
     for (fault, _), rs in rows.items():
+        acted = [(r.acted_s - r.injected_s) / CONTROL_PERIOD_S for r in rs if r.acted_s]
         ack = [(r.answered_s - r.injected_s) / CONTROL_PERIOD_S for r in rs]
-        zero = [
-            r.zero_periods - a for r, a in zip(rs, ack, strict=True) if r.zero_periods is not None
-        ]
-        lines.append(f"{fault:<18} {mmm(ack):<22} {mmm(zero):<30}")
+        zero = [r.request_zero_periods for r in rs if r.request_zero_periods is not None]
+        lines.append(f"{fault:<18} {mmm(acted):<20} {mmm(ack):<22} {mmm(zero):<20}")
     return lines
 
 

@@ -89,7 +89,7 @@ class ScriptedRig:
                 ) else -1  # fmt: skip
                 err = self.tension_error(t - 1000.0, step)
                 seq.on_tension(t, t, self.setpoints + np.array([err, 0.0]))
-            if t < 1000.0 + self.silent_after["wrench"]:
+            if self.streams_from["wrench"] <= t - 1000.0 < self.silent_after["wrench"]:
                 if self.saturated(t - 1000.0):
                     seq.on_saturated(t, t)
                 else:
@@ -308,6 +308,22 @@ def test_a_rig_that_never_comes_up_is_reported():
     rig.run()
     assert "did not come up in 1 s" in seq.reasons[0]
     assert "no publisher of /tendons/tension" in seq.reasons[0]
+
+
+def test_the_motors_are_enabled_only_once_the_jr3_streams_too():
+    """A JR3 whose stream starts after the controller's (its node activated with the trial)
+    is waited for; one that never streams is reported, and nothing was enabled."""
+    seq, rig = make()
+    rig.streams_from["wrench"] = 0.5
+    rig.run()
+    assert seq.state == "done", seq.reasons
+    enabled_at = next(t for t, what in rig.requests if what == "enable")
+    assert enabled_at >= 0.5
+    seq, rig = make(rig_wait_s=1.0)
+    rig.streams_from["wrench"] = np.inf
+    rig.run()
+    assert "did not come up in 1 s" in seq.reasons[0] and "no /jr3/wrench" in seq.reasons[0]
+    assert not any(what == "enable" for _, what in rig.requests), rig.requests
 
 
 def test_a_hold_off_its_setpoint_is_rejected_and_run_again():

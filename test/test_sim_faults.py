@@ -9,6 +9,7 @@ rig is always stopped (SIGINT, then SIGKILL). Budget: about 40 s.
 
 from __future__ import annotations
 
+import json
 import re
 import time
 from collections.abc import Iterator
@@ -23,6 +24,7 @@ from rcl_interfaces.msg import ParameterType, ParameterValue
 from rcl_interfaces.srv import GetParameters, SetParameters
 from rig_watch import CALL_TIMEOUT_S, NAMES, RigWatcher, SimRigProcess
 from sensor_msgs.msg import JointState
+from std_msgs.msg import String
 from std_srvs.srv import SetBool, Trigger
 from waits import wait_for
 
@@ -102,6 +104,7 @@ def rig() -> Iterator[tuple[SimRigProcess, Probe]]:
                 ("/jr3/wrench", WrenchStamped),
                 ("/jr3/wrench_saturated", WrenchStamped),
                 ("/diagnostics", DiagnosticArray),
+                ("/sim_rig/state", String),
             ],
         )
         assert wait_for(
@@ -266,6 +269,39 @@ def test_drop_probability_loses_frames(probe: Probe) -> None:
     assert wait_for(lambda: lost() > before + 50, 4.0, poll_s=0.1), "no frames lost"
     assert probe.param_set("fault_drop_probability", "0") == (True, "")
     assert probe.param_get("/sim_rig", "fault_drop_probability") == 0.0
+
+
+def test_a_fault_change_is_on_the_rigs_state_at_once_with_the_rigs_time(probe: Probe) -> None:
+    """/sim_rig/state goes out when a fault changes, not only every 0.25 s, with
+    ``faults_changed_s``: when the fault acted on the rig's clock, which lies between the
+    telemetry before the request and the telemetry after its answer."""
+
+    def changes(t0: float) -> list[dict]:
+        states = [json.loads(m.data) for m in probe.since("/sim_rig/state", t0)]
+        return [s for s in states if s.get("faults_changed_s") is not None]
+
+    def newest_stamp() -> float:
+        st = probe.since("/tendons/tension", 0)[-1].header.stamp
+        return st.sec + st.nanosec * 1e-9
+
+    for action in ("set", "clear"):
+        before_s, t0 = newest_stamp(), time.monotonic()
+        seen = {s["faults_changed_s"] for s in changes(0)}
+        if action == "set":
+            assert probe.param_set("fault_drop_probability", "0.01") == (True, "")
+        else:
+            assert probe.call(Trigger, "/sim_rig/clear_faults", Trigger.Request()).success
+        # the answer is in: three control periods of telemetry later, the newest stamp is
+        # past the fault
+        t1 = time.monotonic()
+        assert wait_for(lambda t1=t1: len(probe.since("/tendons/tension", t1)) >= 3, 2.0)
+        after_s = newest_stamp()
+        assert wait_for(lambda t0=t0: changes(t0), 2.0), "no state with the change"
+        state = changes(t0)[0]
+        assert state["faults_changed_s"] not in seen
+        assert before_s <= state["faults_changed_s"] <= after_s, (before_s, state, after_s)
+        active = "fault_drop_probability=0.01" in state["faults"]
+        assert active == (action == "set"), state["faults"]
 
 
 def test_clear_faults_clears_every_fault(probe: Probe) -> None:

@@ -5,7 +5,8 @@ process). Its inputs are the time and what the rig reports; its outputs are the 
 phase markers and progress of each control tick, and the requests the engine must carry out
 (enable the controller, tare the JR3). The stages::
 
-    idle -> waiting (for one rig on the graph) -> enabling -> settling (at the pretension)
+    idle -> waiting (for one rig on the graph, its tension and JR3 streams flowing)
+         -> enabling -> settling (at the pretension)
          -> taring -> running (the plan, holds checked as they end) -> tail -> done
 
 and from any stage after ``idle``: a problem -> abort (the set-points back to the pretension,
@@ -466,7 +467,11 @@ class TrialSequencer:
             return
         if extra:
             return
-        alive = now_s - self._last_tension <= self.rules.liveness_s
+        # both sensor streams flowing before the motors are enabled (a JR3 node activated
+        # with the trial may start its stream after the controller's)
+        tension_alive = now_s - self._last_tension <= self.rules.liveness_s
+        wrench_alive = now_s - self._last_wrench <= self.rules.liveness_s
+        alive = tension_alive and wrench_alive
         stable = (
             self._graph_ok_since is not None
             and now_s - self._graph_ok_since >= self.rules.graph_stable_s - 1e-9
@@ -481,8 +486,10 @@ class TrialSequencer:
             return
         if now_s - self._stage_at > self.rules.rig_wait_s:
             missing = list(problems)
-            if not alive:
+            if not tension_alive:
                 missing.append("no /tendons/tension samples")
+            if not wrench_alive:
+                missing.append("no /jr3/wrench samples")
             if self._controller is None:
                 missing.append("no /tension_controller/state")
             self.abort(

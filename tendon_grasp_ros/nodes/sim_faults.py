@@ -139,6 +139,11 @@ class SimFaultsNode(Node):
         #: the rig's build settings (:data:`SETTINGS`), as given
         self.settings = rc.declare(self, SETTINGS)
         self.faults: FaultInjector | None = None
+        #: the rig's time (epoch-based s, as its stamps) of the last fault change, once the
+        #: rig's clock is watched; ``None`` before any change
+        self.faults_changed_s: float | None = None
+        self._now_s: Callable[[], float] | None = None
+        self.pub_state = None
         self.rig_id = (
             self.declare_parameter(
                 "rig_id",
@@ -259,6 +264,21 @@ class SimFaultsNode(Node):
         return None
 
     def _apply(self, params: Sequence[Parameter]) -> None:
+        before = dict(self.applied)
+        self._apply_each(params)
+        if self.applied != before:
+            self._changed()
+
+    def _changed(self) -> None:
+        """The faults changed: when, on the rig's clock, published at once (not at the next
+        state period), so the bag holds the moment a fault campaign counts from."""
+        if self._now_s is None:  # the faults given at start: no clock watched yet
+            return
+        self.faults_changed_s = round(self._now_s(), 6)
+        if self.pub_state is not None:
+            self.publish_state()
+
+    def _apply_each(self, params: Sequence[Parameter]) -> None:
         f = self.faults
         for p in params:
             if p.name not in NONE:
@@ -287,9 +307,12 @@ class SimFaultsNode(Node):
             self.applied[p.name] = new
 
     # -- the simulated clock against the wall clock ------------------------------------------
-    def watch_clock(self, pace: Callable[[], dict | None]) -> None:
+    def watch_clock(
+        self, pace: Callable[[], dict | None], now_s: Callable[[], float] | None = None
+    ) -> None:
         """Publish ``pace()`` (:meth:`SimRig.clock_pace`) on ``/sim_rig/state`` (String, JSON,
-        latched, every :data:`STATE_PERIOD_S` wall s) and in ``/diagnostics`` (1 s).
+        latched, every :data:`STATE_PERIOD_S` wall s, and at once when a fault changes, with
+        ``faults_changed_s`` from ``now_s``, the rig's time) and in ``/diagnostics`` (1 s).
 
         At a real-time factor <= 1, a simulated clock more than ``clock_lag_limit_s`` behind
         the wall clock is a lag (``lagging``: the machine did not keep up; the experiment node
@@ -297,6 +320,7 @@ class SimFaultsNode(Node):
         upper bound: the rig runs as fast as the machine lets it, every stamp and limit is
         on the simulated clock, and the achieved factor is reported."""
         self._pace = pace
+        self._now_s = now_s
         self._lag_window: deque[tuple[float, float]] = deque()
         self._state: dict[str, Any] | None = None
         self.pub_state = self.create_publisher(String, "/sim_rig/state", rc.LATCHED_QOS)
@@ -327,6 +351,7 @@ class SimFaultsNode(Node):
             "clock_lag_limit_s": limit,
             "lagging": factor <= 1.0 and (pace.get("behind_s", 0.0) > limit or recent > 0),
             "faults": self.active(),
+            "faults_changed_s": self.faults_changed_s,
         }
 
     def publish_state(self) -> None:
@@ -389,6 +414,8 @@ class SimFaultsNode(Node):
             self.set_parameters([Parameter(k, TYPES[k], v) for k, v in NONE.items()])
         finally:
             self._clearing = False
+        if active:
+            self._changed()
         self.get_logger().info(f"faults cleared: {', '.join(active) or 'none injected'}")
         res.success = True
         res.message = (

@@ -225,7 +225,8 @@ def main(args: list[str] | None = None) -> None:
             Parameter("autostart", value=False),  # managed here: configured, then activated
         ]
         rig.start(ns.real_time_factor)
-        faults.watch_clock(rig.clock_pace)
+        sim = sim_loop_clock(rig.clock)
+        faults.watch_clock(rig.clock_pace, lambda: sim.epoch_offset_s + sim.now_s())
         nodes.append(
             TensionControllerNode(
                 parameter_overrides=[
