@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from ros_probe import probe_node
+from ros_probe import call, probe_node
 from trial_config import (
     PHASES,
     SETTLE_S,
@@ -177,6 +177,12 @@ def test_interrupted_recording_stays_readable(tmp_path):
             assert rig.alive() and time.monotonic() < deadline, "\n".join(rig.lines)
             time.sleep(0.05)
         for name, sig in (("sigint", signal.SIGINT), ("sigkill", signal.SIGKILL)):
+            # This test's own rig: a fault it latched meanwhile (a machine loaded beyond the
+            # 50 ms telemetry limit trips it, rightly) is cleared, so the next trial starts.
+            from std_srvs.srv import Trigger
+
+            clear = call(node, Trigger, "/tension_controller/clear_fault", Trigger.Request())
+            assert clear.success, clear.message
             exp = subprocess.Popen(
                 [
                     sys.executable,
