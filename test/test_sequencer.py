@@ -44,6 +44,7 @@ class ScriptedRig:
         self.streams_from = {"tension": 0.0, "wrench": 0.0}
         self.silent_after = {"tension": np.inf, "wrench": np.inf, "cycles": np.inf}
         self.saturated = lambda t: False
+        self.at_once: list[bool] = []  # what on_saturated answered, sample by sample
         self.graph: list[str] = []
         self.enable_ok = True
         self.markers: list[dict] = []
@@ -91,7 +92,7 @@ class ScriptedRig:
                 seq.on_tension(t, t, self.setpoints + np.array([err, 0.0]))
             if self.streams_from["wrench"] <= t - 1000.0 < self.silent_after["wrench"]:
                 if self.saturated(t - 1000.0):
-                    seq.on_saturated(t, t)
+                    self.at_once.append(seq.on_saturated(t, t))
                 else:
                     seq.on_wrench(t, t)
             out = seq.tick(t)
@@ -366,6 +367,7 @@ def test_a_short_saturation_spoils_a_hold_a_long_one_aborts():
     rig.saturated = lambda t: t >= 1.7
     rig.run()
     assert seq.stage == "aborted" and "the JR3 saturated for" in seq.reasons[0]
+    assert not any(rig.at_once)  # tolerated for a while: no tick out of turn
 
 
 def test_the_first_saturated_sample_aborts_by_default():
@@ -374,6 +376,7 @@ def test_the_first_saturated_sample_aborts_by_default():
     rig.run()
     assert seq.stage == "aborted" and "the JR3 saturated" in seq.reasons[0]
     assert ("disable" in [w for _, w in rig.requests]) and not rig.enabled
+    assert rig.at_once == [True]  # the engine is asked to tick at once
 
 
 def test_an_abort_disables_the_controller_it_enabled_at_once_and_only_then():

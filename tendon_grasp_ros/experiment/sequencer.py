@@ -314,12 +314,16 @@ class TrialSequencer:
         if self._collecting():
             self._w_stamps.append(stamp_s)
 
-    def on_saturated(self, now_s: float, stamp_s: float) -> None:
+    def on_saturated(self, now_s: float, stamp_s: float) -> bool:
+        """A saturated JR3 sample. True when it aborts the trial at the next tick (the first
+        such sample, with ``saturation_abort_s`` 0): an engine ticking on a timer of its
+        own ticks at once, so the motors stop without waiting for it."""
         self._last_wrench = max(now_s, stamp_s)  # the sensor is talking
         if self._saturated_since is None:
             self._saturated_since = now_s
         if self._collecting():
             self._sat_stamps.append(stamp_s)
+        return self.rules.saturation_abort_s == 0 and self.stage in SUPERVISED
 
     def on_enable_result(self, now_s: float, ok: bool, message: str) -> None:
         self._pending.discard("enable")

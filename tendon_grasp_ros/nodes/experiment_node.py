@@ -303,10 +303,8 @@ class ExperimentNode(Node):
 
     def _on_saturated(self, data: bytes) -> None:
         self.wall_seen["wrench"] = time.monotonic()
-        self.seq.on_saturated(self.now_s(), header_stamp_s(data))
-        if self.seq.rules.saturation_abort_s == 0 and self.seq.stage in SUPERVISED:
-            # the abort (the controller disabled) at once, not at the next tick
-            self._tick()
+        if self.seq.on_saturated(self.now_s(), header_stamp_s(data)):
+            self._tick()  # the abort (the controller disabled) at once
 
     def _on_cycle(self, data: bytes) -> None:
         self.seq.on_controller_cycle(self.now_s(), header_stamp_s(data))

@@ -27,6 +27,7 @@ import argparse
 import logging
 import math
 import sys
+from collections.abc import Callable
 from dataclasses import dataclass, replace
 
 import rclpy
@@ -225,8 +226,7 @@ def main(args: list[str] | None = None) -> None:
             Parameter("autostart", value=False),  # managed here: configured, then activated
         ]
         rig.start(ns.real_time_factor)
-        sim = sim_loop_clock(rig.clock)
-        faults.watch_clock(rig.clock_pace, lambda: sim.epoch_offset_s + sim.now_s())
+        faults.watch_clock(rig.clock_pace, rig_time_of(rig))
         nodes.append(
             TensionControllerNode(
                 parameter_overrides=[
@@ -271,12 +271,18 @@ def main(args: list[str] | None = None) -> None:
         raise SystemExit(status)
 
 
-def clock_publisher(node: Node, rig: SimRig, real_time_factor: float) -> FixedRateLoop:
-    """Publish the simulated time on ``/clock`` (epoch-based, like every stamp of the rig)."""
-    pub = node.create_publisher(Clock, "/clock", 10)
+def rig_time_of(rig: SimRig) -> Callable[[], float]:
+    """The rig's simulated time now (s), epoch-based like every stamp of the rig."""
     sim = sim_loop_clock(rig.clock)
+    return lambda: sim.epoch_offset_s + sim.now_s()
+
+
+def clock_publisher(node: Node, rig: SimRig, real_time_factor: float) -> FixedRateLoop:
+    """Publish the simulated time on ``/clock`` (:func:`rig_time_of`)."""
+    pub = node.create_publisher(Clock, "/clock", 10)
+    rig_time_s = rig_time_of(rig)
     loop = FixedRateLoop(
-        lambda now, dt: pub.publish(Clock(clock=rc.stamp(sim.epoch_offset_s + sim.now_s()))),
+        lambda now, dt: pub.publish(Clock(clock=rc.stamp(rig_time_s()))),
         min(MAX_CLOCK_RATE_HZ, max(CLOCK_RATE_HZ, CLOCK_TICKS_PER_SIM_S * real_time_factor)),
         MonotonicClock(),
         "sim-clock",

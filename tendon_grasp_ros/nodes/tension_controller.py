@@ -237,8 +237,7 @@ class TensionControllerNode(ManagedDeviceNode):
             self.loop.disable()
         except DriverError as err:  # the bus is gone: the drivers' heartbeat stops them
             self.get_logger().error(f"could not disable the motors: {err}")
-        t = self.clock.epoch_offset_s + self.clock.now_s()
-        self.pub_cmd.publish(rc.joint_state(self.names, np.zeros(len(self.names)), t))
+        self._publish_zero()
 
     def _release(self) -> None:
         """Motors to zero first (the zero command published and, for a short while, waited
@@ -379,8 +378,11 @@ class TensionControllerNode(ManagedDeviceNode):
         """A fault just latched (an e-stop, or a fault the driver found in any of its
         threads): the zero command it sent is published at once, not at the next control
         period, so the record shows when the motors were stopped."""
-        if self.clock is None:  # tripped while being configured: no record yet
-            return
+        if self.clock is not None:  # (tripped while being configured: no record yet)
+            self._publish_zero()
+
+    def _publish_zero(self) -> None:
+        """The zero motor command, stamped now, published at once."""
         t = self.clock.epoch_offset_s + self.clock.now_s()
         self.pub_cmd.publish(rc.joint_state(self.names, np.zeros(len(self.names)), t))
 
