@@ -11,14 +11,15 @@ plain rclpy timer at 100 Hz does the same work (read the tensions, a PI step, pu
 3. A 50 ms stall of the loop thread right after a set-point step: overruns, the clamped
    step, the integral across the stall and the peak tension against the set-point.
 
-Run: ``python bench/bench_loop_timing.py [--busy N] [--thread-priorities 0 50]`` (sets
-LOCALHOST discovery and a free domain itself; ``--busy 2``: beside two processes that spin
-a core each; ``--thread-priorities``: one run per loop thread priority, 0 is normal
-scheduling).
+Run: ``python bench/bench_loop_timing.py [--busy N] [--thread-priorities 0 50 50/10]``
+(sets LOCALHOST discovery and a free domain itself; ``--busy 2``: beside two processes that
+spin a core each; ``--thread-priorities``: one run per setting, 0 is normal scheduling,
+``50/10`` the loops on 50 and every other thread of the process on 10).
 """
 
 from __future__ import annotations
 
+import contextlib
 import os
 
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
@@ -86,10 +87,20 @@ def periods_summary(periods_s: np.ndarray) -> str:
     )
 
 
-def main(priority: int | None = None, jr3_rate_hz: float = SIM_JR3_RATE_HZ) -> None:
-    """One run; ``priority``: both nodes' ``thread_priority`` (None: their defaults)."""
+def priority_params(priority: str | None) -> list[Parameter]:
+    """``"50"``: both nodes' ``thread_priority``; ``"50/10"``: and their ``process_priority``
+    (every other thread of this process, the simulated rig's and the twin's too)."""
+    if priority is None:
+        return []
+    thread, _, process = priority.partition("/")
+    out = [Parameter("thread_priority", value=int(thread))]
+    return out + ([Parameter("process_priority", value=int(process))] if process else [])
+
+
+def main(priority: str | None = None, jr3_rate_hz: float = SIM_JR3_RATE_HZ) -> None:
+    """One run; ``priority``: see :func:`priority_params` (None: the nodes' defaults)."""
     logging.basicConfig(level=logging.WARNING)
-    prio = [] if priority is None else [Parameter("thread_priority", value=priority)]
+    prio = priority_params(priority)
     rclpy.init(args=["bench", "--ros-args", *rc.rig_params_files()])
     fingers = sim_fingers(load_study(), "grasp_1")
     names = [n for f in fingers for n in f.tendon_names]
@@ -121,8 +132,9 @@ def main(priority: int | None = None, jr3_rate_hz: float = SIM_JR3_RATE_HZ) -> N
         if stall.is_set():
             stall.clear()
             time.sleep(STALL_S)  # the injected stall of the loop thread
+        woke = time.monotonic()  # the period is counted at the call, as the twin's is
         s = tick(now_s, dt_s)
-        samples.append((time.monotonic(), s, rig.tensions_n()))
+        samples.append((woke, s, rig.tensions_n()))
         return s
 
     ctl.loop.tick = recorded_tick
@@ -208,9 +220,17 @@ def main(priority: int | None = None, jr3_rate_hz: float = SIM_JR3_RATE_HZ) -> N
             n.destroy_node()
         rig.close()
         rclpy.try_shutdown()
+        normal_scheduling()  # the next run starts as this one did
 
 
-def with_busy(count: int, priorities: list[int | None], jr3_rate_hz: float) -> None:
+def normal_scheduling() -> None:
+    """Every thread of this process back on normal scheduling (after a ``50/10`` run)."""
+    for tid in os.listdir("/proc/self/task"):
+        with contextlib.suppress(OSError):  # a thread that ended meanwhile
+            os.sched_setscheduler(int(tid), os.SCHED_OTHER, os.sched_param(0))
+
+
+def with_busy(count: int, priorities: list[str | None], jr3_rate_hz: float) -> None:
     """Run :func:`main` once per thread priority beside ``count`` processes spinning a core
     each (started here, stopped by their pids)."""
     import subprocess
@@ -236,9 +256,9 @@ if __name__ == "__main__":
     ap.add_argument("--jr3-rate-hz", type=float, default=SIM_JR3_RATE_HZ)
     ap.add_argument(
         "--thread-priorities",
-        type=int,
         nargs="+",
-        help="the loops' thread_priority, one run each (0: normal scheduling, the nodes' default)",
+        help="one run each: the loops' thread_priority (0: normal scheduling, the nodes'"
+        " default), or thread/process priority (50/10: the process's other threads on 10)",
     )
     args = ap.parse_args()
     use_free_domain(65)  # before any rclpy: LOCALHOST, a domain no other graph is on

@@ -10,6 +10,8 @@ jr3_node:
     publish_rate_hz: 1000.0    # [1, 1000] Hz; /jr3/wrench rate
     thread_priority: 0         # [0, 99]; SCHED_FIFO priority of the stream's thread (below the
                                # control loop's); 0: normal scheduling; refused: normal, warned
+    process_priority: 0        # [0, 98]; SCHED_FIFO priority of the process's other threads,
+                               # below thread_priority; 0: normal scheduling
     filter_stage: 2            # [0, 6]; low-pass stage, n > 0 cuts at 500/4^(n-1) Hz
     tare_samples: 50           # [1, 10000]; readings averaged by ~/bias
     tare_on_start: false       # true | false; tare at start (only with the object unloaded)

@@ -22,6 +22,9 @@ tension_controller:
     spin_margin_s: 0.002             # [0, 0.005] s; wake 2 ms early, poll to the deadline
     thread_priority: 0               # [0, 99]; SCHED_FIFO priority of the loop thread (50:
                                      # ros2_control's); 0: normal scheduling; refused: normal, warned
+    process_priority: 0              # [0, 98]; SCHED_FIFO priority of the process's other threads,
+                                     # below thread_priority (10 beside 50): in Python a thread holding
+                                     # the interpreter lock must not wait behind a normal process; 0: normal
     kp_a_per_n: 0.05                 # [0, 10] A/N
     ki_a_per_n_s: 2.0                # [0, 100] A/(N s)
     antiwindup: back_calculation     # back_calculation | conditional_integration | none

@@ -116,6 +116,43 @@ def test_the_experiment_and_theory_nodes_refuse_a_bad_parameter_in_one_line(
     assert line.startswith(f"{module}: cannot start: ") and said in line, line
 
 
+@pytest.mark.parametrize("module", ["tension_controller", "jr3_node"])
+def test_a_process_priority_not_below_the_threads_is_refused_in_one_line(module: str) -> None:
+    """``process_priority`` (the process's other threads) must stay below ``thread_priority``
+    (the loop's), or the loop would not preempt them: refused before any device opens."""
+    done = subprocess.run(
+        [sys.executable, "-m", f"tendon_grasp_ros.nodes.{module}", "--ros-args",
+         "-p", "thread_priority:=10", "-p", "process_priority:=10"],
+        capture_output=True, text=True, timeout=60,
+    )  # fmt: skip
+    assert done.returncode == 2 and "Traceback" not in done.stderr, done.stderr
+    line = done.stderr.strip().splitlines()[-1]
+    assert line.startswith(f"{module}: cannot start: "), line
+    assert "process_priority 10 must be below thread_priority 10" in line, line
+
+
+def test_the_jr3_node_puts_its_process_on_the_given_priority(ctx: Context, monkeypatch) -> None:
+    """The node hands ``process_priority`` to the process-wide scheduling at configure (the
+    call is recorded here, so this test process keeps its normal scheduling)."""
+    from tendon_grasp_ros.common import realtime
+
+    asked: list[int] = []
+    monkeypatch.setattr(realtime, "raise_process_priority", lambda p, what, log: asked.append(p))
+    node = Jr3Node(
+        context=ctx,
+        parameter_overrides=[*SIM, Parameter("thread_priority", value=0),
+                             Parameter("process_priority", value=0)],
+    )  # fmt: skip
+    node.destroy_node()
+    from tendon_grasp_ros.control import loop
+
+    monkeypatch.setattr(loop, "raise_thread_priority", lambda *a: False)  # the loop: normal
+    prio = [Parameter("thread_priority", value=9), Parameter("process_priority", value=7)]
+    node = Jr3Node(context=ctx, parameter_overrides=[*SIM, *prio])
+    node.destroy_node()
+    assert asked == [0, 7]
+
+
 @pytest.mark.parametrize(
     ("user_args", "expected_hz"),
     [

@@ -45,6 +45,14 @@ PARAMS = (
         99,
     ),
     Param(
+        "process_priority",
+        0,
+        "SCHED_FIFO priority of the process's other threads, below thread_priority (the"
+        " control loop's process_priority where they share a process); 0: normal scheduling",
+        0,
+        98,
+    ),
+    Param(
         "filter_stage", 2, "JR3 low-pass stage: 0 none, n: 500/4^(n-1) Hz", 0, 6, read_only=False
     ),
     Param("tare_samples", 50, "readings averaged by ~/bias", 1, 10000, read_only=False),
@@ -102,6 +110,7 @@ class Jr3Node(ManagedDeviceNode):
     # -- lifecycle ---------------------------------------------------------------------------
     def _configure(self) -> None:
         p = self.p
+        rc.raise_process_priority(p, "jr3_node", rc.std_logger(self))
         self.jr3 = make_jr3(p["driver"], rc.rig_config(p["rig_config"]), rc.std_logger(self))
         self.jr3.filter_stage = self.get_parameter("filter_stage").value
         self.clock = loop_clock_of(self.jr3.clock)

@@ -17,6 +17,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
 from tendon_grasp_ros.bag.qos import INFINITE_S_NS, QosProfile
+from tendon_grasp_ros.common import realtime
 from tendon_grasp_ros.control import LoopTiming, TensionLoop
 from tendon_grasp_ros.hardware import RigConfig, load_rig_config
 from tendon_grasp_ros.nodes.params import Param
@@ -170,6 +171,23 @@ def rig_config(
         channel=can_channel or cfg.bus.channel,
     )
     return replace(cfg, bus=bus)
+
+
+def raise_process_priority(p: dict[str, Any], what: str, log: logging.Logger) -> int:
+    """The node's ``process_priority`` for the threads of its process (below its
+    ``thread_priority``; ConfigError naming both otherwise); returns the threads moved."""
+    from tendon_grasp_ros.hardware import ConfigError
+
+    base, top = p["process_priority"], p["thread_priority"]
+    if base and base >= top:
+        raise ConfigError(
+            f"{what} parameters",
+            "process_priority",
+            f"process_priority {base} must be below thread_priority {top} (the loop's thread"
+            " must preempt the others)",
+            "thread_priority above it (e.g. 50 with 10) or process_priority 0",
+        )
+    return realtime.raise_process_priority(base, what, log)
 
 
 def std_logger(node: Node) -> logging.Logger:

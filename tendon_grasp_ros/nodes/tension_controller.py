@@ -69,6 +69,10 @@ PARAMS = (
     Param("thread_priority", 0, "SCHED_FIFO priority of the control loop thread, 1-99 (50:"
           " ros2_control's); 0: normal scheduling; refused by the system: normal, warned",
           0, 99),
+    Param("process_priority", 0, "SCHED_FIFO priority of the process's other threads, below"
+          " thread_priority (10 beside 50), so no holder of Python's lock waits behind a"
+          " normal process; 0: normal scheduling",
+          0, 98),
     Param("kp_a_per_n", PI.kp_a_per_n, "proportional gain (A/N); finite", 0.0, 10.0, **LIVE),
     Param("ki_a_per_n_s", PI.ki_a_per_n_s, "integral gain (A/(N s)); finite", 0.0, 100.0, **LIVE),
     Param("antiwindup", PI.antiwindup, "back_calculation | conditional_integration | none",
@@ -182,6 +186,7 @@ class TensionControllerNode(ManagedDeviceNode):
     # -- lifecycle ---------------------------------------------------------------------------
     def _configure(self) -> None:
         p = self.p
+        rc.raise_process_priority(p, "tension_controller", rc.std_logger(self))
         names = [n for n in p["tendon_names"] if n]
         chans = [c for c in p["motor_channels"] if c >= 0]
         cfg = rc.rig_config(p["rig_config"], names, chans, p["can_interface"], p["can_channel"])
