@@ -10,6 +10,8 @@ tension rate and its longest gap (the controller's 50 ms stale-telemetry limit i
 long gap would trip), and whether the trial was valid.
 
 Usage: python bench/bench_jr3_rate.py [--rates 1000 500 250 100] [--repeats K] [--busy N]
+[--priorities 0 50/10] (``50/10``: the rig's control loop on SCHED_FIFO 50, the JR3 stream
+on 49, the rig process's other threads on 10)
 """
 
 from __future__ import annotations
@@ -52,11 +54,18 @@ def rate_over(t: np.ndarray, lo: float, hi: float) -> tuple[float, float]:
     return (len(sel) - 1) / (sel[-1] - sel[0]), float(np.max(np.diff(sel)))
 
 
-def one_trial(out: Path, tag: str, rate_hz: float, steps: int) -> dict:
+def parse_priority(text: str) -> tuple[int, int]:
+    """``"0"``: normal scheduling; ``"50/10"``: the rig's loop on 50, its other threads on 10."""
+    thread, _, process = text.partition("/")
+    return int(thread), int(process or 0)
+
+
+def one_trial(out: Path, tag: str, rate_hz: float, steps: int, priority: str = "0") -> dict:
+    thread, process = parse_priority(priority)
     req = TrialRequest(
         max_steps=steps, real_time_factor=1.0, output_dir=str(out), bag_name=tag,
         ramp_up_s=0.3, hold_s=0.6, ramp_down_s=0.3, settle_s=0.3, timeout_s=300.0,
-        jr3_rate_hz=rate_hz,
+        jr3_rate_hz=rate_hz, thread_priority=thread, process_priority=process,
     )  # fmt: skip
     result = run_trial(req)
     bag = read_bag(result["bag"], [*WRENCH_TOPICS, TENSION_TOPIC])
@@ -71,6 +80,7 @@ def one_trial(out: Path, tag: str, rate_hz: float, steps: int) -> dict:
         "tension_hz": t_rate,
         "tension_gap_ms": 1e3 * t_gap,
         "valid": bool(result.get("valid")),
+        "reasons": result.get("reasons", []),
     }
 
 
@@ -80,19 +90,31 @@ def main() -> None:
     ap.add_argument("--repeats", type=int, default=2)
     ap.add_argument("--steps", type=int, default=12)
     ap.add_argument("--busy", type=int, default=0, help="processes spinning a core each")
+    ap.add_argument(
+        "--priorities",
+        nargs="+",
+        default=["0"],
+        help="the rig's scheduling, one trial each: 0 normal, 50/10 the control loop on"
+        " SCHED_FIFO 50 and the rig process's other threads on 10",
+    )
     args = ap.parse_args()
     busy = [subprocess.Popen([sys.executable, "-c", "while True: pass"]) for _ in range(args.busy)]
-    rows: dict[float, list[dict]] = {r: [] for r in args.rates}
+    rows: dict[tuple[float, str], list[dict]] = {
+        (r, p): [] for r in args.rates for p in args.priorities
+    }
     try:
         with tempfile.TemporaryDirectory() as tmp:
             for k in range(args.repeats):
-                for rate in args.rates:
-                    r = one_trial(Path(tmp), f"jr3_{rate:.0f}_{k}", rate, args.steps)
-                    rows[rate].append(r)
+                for rate, prio in rows:
+                    tag = f"jr3_{rate:.0f}_{prio.replace('/', '_')}_{k}"
+                    r = one_trial(Path(tmp), tag, rate, args.steps, prio)
+                    rows[rate, prio].append(r)
                     print(
-                        f"JR3 at {rate:6.0f} Hz: achieved {r['jr3_hz']:7.1f} Hz"
-                        f" ({100 * r['fraction']:5.1f} %); tension {r['tension_hz']:6.1f} Hz,"
-                        f" longest gap {r['tension_gap_ms']:5.1f} ms; valid {r['valid']}",
+                        f"JR3 at {rate:6.0f} Hz, priority {prio:>5}: achieved"
+                        f" {r['jr3_hz']:7.1f} Hz ({100 * r['fraction']:5.1f} %); tension"
+                        f" {r['tension_hz']:6.1f} Hz, longest gap {r['tension_gap_ms']:5.1f} ms;"
+                        f" valid {r['valid']}"
+                        + ("" if r["valid"] else f" ({'; '.join(map(str, r['reasons']))})"),
                         flush=True,
                     )
     finally:
@@ -100,11 +122,11 @@ def main() -> None:
             p.kill()
             p.wait()
     print(f"beside {args.busy} busy processes:")
-    for rate, rs in rows.items():
+    for (rate, prio), rs in rows.items():
         f = [100 * r["fraction"] for r in rs]
         g = [r["tension_gap_ms"] for r in rs]
         print(
-            f"  {rate:6.0f} Hz: {min(f):5.1f}-{max(f):5.1f} % of the rate;"
+            f"  {rate:6.0f} Hz, priority {prio:>5}: {min(f):5.1f}-{max(f):5.1f} % of the rate;"
             f" tension gap up to {max(g):.1f} ms; {sum(r['valid'] for r in rs)}/{len(rs)} valid"
         )
 

@@ -53,6 +53,7 @@ def test_the_demo_runs_a_trial_and_prints_what_its_bag_says(tmp_path):
         (["--real-time-factor", "nan"], "real_time_factor = nan: expected a finite value"),
         (["--real-time-factor", "0", "--engine", "lockstep"], "real_time_factor = 0.0"),
         (["--study", "no_such_study.yaml"], "no_such_study.yaml"),
+        (["--process-priority", "10"], "process_priority = 10: expected below thread_priority"),
     ],
 )
 def test_a_demo_it_cannot_run_is_one_line_and_status_2(tmp_path, capsys, args, said):
@@ -78,11 +79,33 @@ def test_a_request_is_checked_before_either_engine_starts():
         {"timeout_s": math.nan},
         {"hold_s": -1.0},
         {"engine": "threads"},
+        {"thread_priority": 100},
+        {"thread_priority": 5.0},
+        {"process_priority": 10},  # not below thread_priority 0
+        {"process_priority": 50, "thread_priority": 50},
     ):
         with pytest.raises(ValueError, match=next(iter(bad))):
             TrialRequest(**bad).check()
     TrialRequest().check()
     TrialRequest(telemetry_rate_hz=0.0, real_time_factor=8.0, engine="lockstep").check()
+    TrialRequest(thread_priority=50, process_priority=10).check()
+
+
+def test_the_rigs_priorities_go_to_its_nodes_as_ros_arguments():
+    """``thread_priority`` / ``process_priority`` of a nodes-engine trial: the controller's
+    loop on the one and the rig process on the other, the JR3 stream one below the loop; the
+    default (0) leaves the rig's nodes their own parameters."""
+    from tendon_grasp_ros.launch.trial import rig_priority_args
+
+    assert rig_priority_args(0, 0) == []
+    args = rig_priority_args(50, 10)
+    given = dict(a.split(":=") for a in args[1::2])
+    assert args[::2] == ["-p"] * 3
+    assert given == {
+        "tension_controller:thread_priority": "50",
+        "tension_controller:process_priority": "10",
+        "jr3_node:thread_priority": "49",
+    }
 
 
 RESULT = {

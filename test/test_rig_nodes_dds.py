@@ -267,3 +267,62 @@ def test_shuts_down_cleanly_on_sigint() -> None:
     assert logged, "".join(proc.log)
     untimed = [line for line in logged if not re.match(r"\[[A-Z]+\] \[\d+\.\d+\] \[", line)]
     assert untimed == [], "".join(untimed)
+
+
+def _fifo_allowed() -> bool:
+    """Whether this system lets a thread take SCHED_FIFO (probed on a thread of its own)."""
+    import os
+    import threading
+
+    out: list[bool] = []
+
+    def probe() -> None:
+        try:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(1))
+            out.append(True)
+        except (OSError, AttributeError):
+            out.append(False)
+
+    t = threading.Thread(target=probe)
+    t.start()
+    t.join()
+    return out[0]
+
+
+def test_the_rig_process_takes_the_requested_real_time_priorities() -> None:
+    """A trial's ``thread_priority`` 50 / ``process_priority`` 10 as the nodes engine hands
+    them to the rig: the control loop and its CAN receive thread on SCHED_FIFO 50, the JR3
+    stream on 49, every other thread of the process (the simulated rig's, the executor's,
+    the middleware's) on 10, none left on normal scheduling; where the system refuses,
+    every thread stays normal and the rig says so, and runs."""
+    import contextlib
+    import os
+
+    from tendon_grasp_ros.launch.trial import rig_priority_args
+
+    proc = SimRigProcess("--real-time-factor", "1.0", "--ros-args", *rig_priority_args(50, 10))
+    try:
+        proc.wait_ready()
+        pid = proc.proc.pid
+
+        def policies() -> list[tuple[int, int]]:
+            out = []
+            for tid in map(int, os.listdir(f"/proc/{pid}/task")):
+                with contextlib.suppress(ProcessLookupError):  # a thread that just ended
+                    out.append((os.sched_getscheduler(tid), os.sched_getparam(tid).sched_priority))
+            return out
+
+        if _fifo_allowed():
+            # the CAN receive thread takes its priority on its first frame: wait for it
+            assert wait_for(lambda: sum(p == (os.SCHED_FIFO, 50) for p in policies()) >= 2, 10.0)
+            seen = policies()
+            assert all(policy == os.SCHED_FIFO for policy, _ in seen), seen
+            counts = {prio: sum(p == prio for _, p in seen) for prio in (50, 49, 10)}
+            assert counts[50] == 2 and counts[49] == 1, seen  # loop + CAN receive; JR3 stream
+            assert counts[10] == len(seen) - 3 and counts[10] >= 3, seen
+        else:
+            assert all(policy == os.SCHED_OTHER for policy, _ in policies())
+            assert any("real-time priority" in line and "refused" in line for line in proc.log)
+    finally:
+        status = proc.stop()
+    assert status == 0, "".join(proc.log[-20:])

@@ -41,6 +41,20 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         default="nodes",
         help="nodes (default): separate processes over DDS; lockstep: one process",
     )
+    p.add_argument(
+        "--thread-priority",
+        type=int,
+        default=0,
+        help="nodes engine: SCHED_FIFO priority of the rig's control loop, 1-99 (the JR3"
+        " stream one below); default 0, normal scheduling. Where the system allows it",
+    )
+    p.add_argument(
+        "--process-priority",
+        type=int,
+        default=0,
+        help="nodes engine: SCHED_FIFO priority of the rig process's other threads, below"
+        " --thread-priority (e.g. 50 and 10: on a loaded machine)",
+    )
     p.add_argument("--no-progress", action="store_true")
     p.set_defaults(func=run)
 
@@ -56,6 +70,8 @@ def run(args: argparse.Namespace) -> int:
         real_time_factor=args.real_time_factor,
         output_dir=args.out,
         engine=args.engine,
+        thread_priority=args.thread_priority,
+        process_priority=args.process_priority,
     )
     bar = tqdm(
         total=100,

@@ -114,14 +114,18 @@ class FixedRateLoop:
         Where callback errors go.
     priority : int
         Real-time priority of the loop thread (Linux ``SCHED_FIFO``, 1-99) as ros2_control
-        runs its loop; 0 (the nodes' default) keeps the normal scheduling. Beside two
-        processes that spin a core each, FIFO 50 (the loop and the CAN receive thread) took
-        the 100 Hz loop's p99 period error from 7.2-7.5 to 2.8-3.0 ms and its late periods
-        from 24-56 to 1-2 in 10 s (``bench/bench_loop_timing.py --busy 2
-        --thread-priorities 0 50``); the simulated rig's own threads stay at normal
-        priority there, and in one of two runs its telemetry fell behind the stale limit
-        after the benchmark's injected stall. Where the system refuses the priority (no
-        ``rtprio`` allowance) the loop runs at normal priority and says so once;
+        runs its loop; 0 (the nodes' default) keeps the normal scheduling. In Python the
+        thread also needs the interpreter lock, which a preempted thread of normal priority
+        can hold: the nodes' ``process_priority`` puts the process's other threads on a
+        lower FIFO priority (:func:`~tendon_grasp_ros.common.realtime.raise_process_priority`).
+        Beside two processes that spin a core each (``bench/bench_loop_timing.py --busy 2
+        --thread-priorities 0 50 50/10``, three runs), the 100 Hz loop's p99 period error
+        was 7.6-9.5 ms at normal priority, 2.3-4.5 ms with the loop alone on FIFO 50 (whose
+        other threads then starve: the simulated rig's telemetry went stale after the
+        injected stall in all three) and 0.03-0.8 ms (five runs) with the rest of the
+        process on 10. Where the
+        system refuses the priority (no ``rtprio`` allowance) the loop runs at normal
+        priority and says so once;
         :attr:`realtime` tells which.
     """
 

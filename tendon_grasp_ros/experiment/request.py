@@ -152,6 +152,12 @@ class TrialRequest(TrialSettings):
     jr3_rate_hz: float = 100.0
     telemetry_rate_hz: float = 100.0
     timeout_s: float = 3600.0
+    #: The simulated rig process's real-time scheduling (nodes engine; Linux SCHED_FIFO
+    #: where the system allows it, 0: normal): the control loop's ``thread_priority`` (the
+    #: JR3 stream's one below it) and the ``process_priority`` of its other threads, below
+    #: it. The lockstep engine steps everything on the caller's thread: nothing to schedule.
+    thread_priority: int = 0
+    process_priority: int = 0
 
     #: The request's own ranges (inclusive; ``telemetry_rate_hz`` 0 is the sim config's
     #: rate): the simulated rig's pace (``sim_rig --real-time-factor``: finite, > 0; up to
@@ -189,6 +195,15 @@ class TrialRequest(TrialSettings):
                     f"trial {name} = {value}: expected a finite value in [{low:g}, {high:g}]"
                     f" ({({**self.DESCRIPTIONS, **self.REQUEST_DESCRIPTIONS})[name]})"
                 )
+        for name in ("thread_priority", "process_priority"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or not 0 <= value <= 99:
+                raise ValueError(f"trial {name} = {value!r}: expected an integer in [0, 99]")
+        if self.process_priority and self.process_priority >= self.thread_priority:
+            raise ValueError(
+                f"trial process_priority = {self.process_priority}: expected below"
+                f" thread_priority ({self.thread_priority}), e.g. 50 and 10, or 0"
+            )
         if 0.0 < self.telemetry_rate_hz < 1.0:
             raise ValueError(
                 f"trial telemetry_rate_hz = {self.telemetry_rate_hz}: expected 0 (the sim"

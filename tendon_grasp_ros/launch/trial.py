@@ -127,6 +127,19 @@ def run_trial(
         return _run_trial(req, progress, linger_s)
 
 
+def rig_priority_args(thread_priority: int, process_priority: int) -> list[str]:
+    """ROS arguments of the rig's real-time scheduling: the control loop (and its CAN
+    receive thread) on ``thread_priority``, the JR3 stream one below, the process's other
+    threads on ``process_priority`` (set by the controller, configured first)."""
+    if not thread_priority:
+        return []
+    return [
+        "-p", f"tension_controller:thread_priority:={thread_priority}",
+        "-p", f"tension_controller:process_priority:={process_priority}",
+        "-p", f"jr3_node:thread_priority:={thread_priority - 1}",
+    ]  # fmt: skip
+
+
 def _run_trial(
     req: TrialRequest, progress: Callable[[dict], None] | None, linger_s: float = 0.0
 ) -> dict:
@@ -164,6 +177,7 @@ def _run_trial(
     ]
     if req.rig_id:
         rig_args += ["-p", f"sim_rig:rig_id:={req.rig_id}"]
+    rig_args += rig_priority_args(req.thread_priority, req.process_priority)
     ready = threading.Event()
     result: dict = {}
 

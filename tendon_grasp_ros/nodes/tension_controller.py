@@ -187,6 +187,13 @@ class TensionControllerNode(ManagedDeviceNode):
     def _configure(self) -> None:
         p = self.p
         rc.raise_process_priority(p, "tension_controller", rc.std_logger(self))
+        if p["thread_priority"] and not p["process_priority"]:
+            self.get_logger().warning(
+                f"thread_priority {p['thread_priority']} with process_priority 0: the loop"
+                " waits for Python's lock whenever a thread of normal priority holding it is"
+                " preempted, and those threads starve beside busy processes; set"
+                " process_priority too (e.g. 10)"
+            )
         names = [n for n in p["tendon_names"] if n]
         chans = [c for c in p["motor_channels"] if c >= 0]
         cfg = rc.rig_config(p["rig_config"], names, chans, p["can_interface"], p["can_channel"])
