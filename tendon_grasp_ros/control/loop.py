@@ -123,10 +123,8 @@ class FixedRateLoop:
         was 7.6-9.5 ms at normal priority, 2.3-4.5 ms with the loop alone on FIFO 50 (whose
         other threads then starve: the simulated rig's telemetry went stale after the
         injected stall in all three) and 0.03-0.8 ms (five runs) with the rest of the
-        process on 10. Where the
-        system refuses the priority (no ``rtprio`` allowance) the loop runs at normal
-        priority and says so once;
-        :attr:`realtime` tells which.
+        process on 10. Where the system refuses the priority (no ``rtprio`` allowance) the
+        loop runs at normal priority and says so once; :attr:`realtime` tells which.
     """
 
     def __init__(

@@ -47,8 +47,8 @@ PARAMS = (
     Param(
         "process_priority",
         0,
-        "SCHED_FIFO priority of the process's other threads, below thread_priority (the"
-        " control loop's process_priority where they share a process); 0: normal scheduling",
+        "SCHED_FIFO priority of the process's other threads, below thread_priority; 0:"
+        " normal scheduling (beside the controller in sim_rig, the controller's sets it)",
         0,
         98,
     ),
