@@ -9,6 +9,7 @@ import uuid
 from dataclasses import replace
 
 import pytest
+from realtime_probe import fifo_allowed
 from waits import wait_for
 
 from tendon_grasp_ros.control import (
@@ -202,26 +203,6 @@ def test_a_loop_keeps_the_time_of_the_driver_it_serves() -> None:
             array.close()
 
 
-def _fifo_allowed() -> bool:
-    """Whether this system lets a thread of this process take SCHED_FIFO (probed on a
-    thread of its own, which is then discarded)."""
-    import os
-
-    out: list[bool] = []
-
-    def probe() -> None:
-        try:
-            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(1))
-            out.append(True)
-        except (OSError, AttributeError):
-            out.append(False)
-
-    t = threading.Thread(target=probe)
-    t.start()
-    t.join()
-    return out[0]
-
-
 def _policy_in_loop(loop_priority: int) -> tuple[bool, list[int]]:
     import os
 
@@ -239,7 +220,7 @@ def test_a_priority_puts_the_loop_thread_on_fifo_where_the_system_allows_it() ->
     import os
 
     realtime, seen = _policy_in_loop(5)
-    allowed = _fifo_allowed()
+    allowed = fifo_allowed()
     assert realtime is allowed
     assert set(seen) == {os.SCHED_FIFO if allowed else os.SCHED_OTHER}
     realtime, seen = _policy_in_loop(0)  # none asked: normal scheduling

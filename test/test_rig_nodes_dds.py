@@ -16,6 +16,7 @@ import pytest
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import WrenchStamped
 from rclpy.qos import QoSProfile, ReliabilityPolicy
+from realtime_probe import fifo_allowed
 from rig_watch import CALL_TIMEOUT_S, NAMES, RigWatcher, SimRigProcess
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
@@ -269,26 +270,6 @@ def test_shuts_down_cleanly_on_sigint() -> None:
     assert untimed == [], "".join(untimed)
 
 
-def _fifo_allowed() -> bool:
-    """Whether this system lets a thread take SCHED_FIFO (probed on a thread of its own)."""
-    import os
-    import threading
-
-    out: list[bool] = []
-
-    def probe() -> None:
-        try:
-            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(1))
-            out.append(True)
-        except (OSError, AttributeError):
-            out.append(False)
-
-    t = threading.Thread(target=probe)
-    t.start()
-    t.join()
-    return out[0]
-
-
 def test_the_rig_process_takes_the_requested_real_time_priorities() -> None:
     """A trial's ``thread_priority`` 50 / ``process_priority`` 10 as the nodes engine hands
     them to the rig: the control loop and its CAN receive thread on SCHED_FIFO 50, the JR3
@@ -312,7 +293,7 @@ def test_the_rig_process_takes_the_requested_real_time_priorities() -> None:
                     out.append((os.sched_getscheduler(tid), os.sched_getparam(tid).sched_priority))
             return out
 
-        if _fifo_allowed():
+        if fifo_allowed():
             # the CAN receive thread takes its priority on its first frame: wait for it
             assert wait_for(lambda: sum(p == (os.SCHED_FIFO, 50) for p in policies()) >= 2, 10.0)
             seen = policies()
