@@ -8,8 +8,10 @@ plain rclpy timer at 100 Hz does the same work (read the tensions, a PI step, pu
 
 1. Loop timing: period p50 / p99 / max, p99 period error and overruns of both.
 2. Tracking during a hold (RMS error, N) and the JR3 publish rate achieved.
-3. A 50 ms stall of the loop thread right after a set-point step: overruns, the clamped
-   step, the integral across the stall and the peak tension against the set-point.
+3. A 50 ms stall of the loop thread at a set-point step, twice: the step arriving while the
+   loop stalls (seen after it, over a 60 ms step), and the step's first output held through
+   the stall; overruns, the clamped step, the integral across the stall and the peak
+   tension against the set-point.
 
 Run: ``python bench/bench_loop_timing.py [--busy N] [--thread-priorities 0 50 50/10]``
 (sets LOCALHOST discovery and a free domain itself; ``--busy 2``: beside two processes that
@@ -87,20 +89,21 @@ def periods_summary(periods_s: np.ndarray) -> str:
     )
 
 
-def priority_params(priority: str | None) -> list[Parameter]:
-    """``"50"``: both nodes' ``thread_priority``; ``"50/10"``: and their ``process_priority``
-    (every other thread of this process, the simulated rig's and the twin's too)."""
+def priority_params(priority: str | None, below: int = 0) -> list[Parameter]:
+    """``"50"``: the node's ``thread_priority`` (``below`` less: the JR3 stream one below
+    the loop, as a trial runs them); ``"50/10"``: and ``process_priority`` 10 (every other
+    thread of this process, the simulated rig's and the twin's too)."""
     if priority is None:
         return []
     thread, _, process = priority.partition("/")
-    out = [Parameter("thread_priority", value=int(thread))]
+    out = [Parameter("thread_priority", value=max(0, int(thread) - below))]
     return out + ([Parameter("process_priority", value=int(process))] if process else [])
 
 
 def main(priority: str | None = None, jr3_rate_hz: float = SIM_JR3_RATE_HZ) -> None:
     """One run; ``priority``: see :func:`priority_params` (None: the nodes' defaults)."""
     logging.basicConfig(level=logging.WARNING)
-    prio = priority_params(priority)
+    prio, jr3_prio = priority_params(priority), priority_params(priority, below=1)
     rclpy.init(args=["bench", "--ros-args", *rc.rig_params_files()])
     fingers = sim_fingers(load_study(), "grasp_1")
     names = [n for f in fingers for n in f.tendon_names]
@@ -120,13 +123,14 @@ def main(priority: str | None = None, jr3_rate_hz: float = SIM_JR3_RATE_HZ) -> N
         parameter_overrides=[
             Parameter("driver", value="sim"),
             Parameter("publish_rate_hz", value=jr3_rate_hz),
-            *prio,
+            *jr3_prio,
         ]
     )
     twin = TimerTwin(ctl.array, names)
     samples = []
     tick = ctl.loop.tick
-    stall = threading.Event()
+    stall = threading.Event()  # the stall comes before the next call
+    stall_after = threading.Event()  # after the first call that sees the step
 
     def recorded_tick(now_s: float, dt_s: float):
         if stall.is_set():
@@ -135,6 +139,9 @@ def main(priority: str | None = None, jr3_rate_hz: float = SIM_JR3_RATE_HZ) -> N
         woke = time.monotonic()  # the period is counted at the call, as the twin's is
         s = tick(now_s, dt_s)
         samples.append((woke, s, rig.tensions_n()))
+        if stall_after.is_set() and np.all(s.setpoint_n >= STEP_N):
+            stall_after.clear()
+            time.sleep(STALL_S)  # the step's first output held for the stall
         return s
 
     ctl.loop.tick = recorded_tick
@@ -180,39 +187,15 @@ def main(priority: str | None = None, jr3_rate_hz: float = SIM_JR3_RATE_HZ) -> N
         print(f"JR3 publish rate achieved: {jr3_rate:.0f} Hz (configured {jr3_rate_hz:.0f} Hz)")
         print(f"hold at {HOLD_N} N, 12 tendons: RMS tracking error {rms:.4f} N")
 
-        # -- stall right after a set-point step
-        before = ctl.loop.controller.integral_a.copy()
-        clamped0 = ctl.loop.controller.dt_clamped
-        over0 = ctl.runner.timing.snapshot()
-        setpoints.update(dict.fromkeys(names, STEP_N))
-        ctl.loop.set_setpoints(setpoints, ctl.clock.now_s())
-        n1 = len(samples)
-        stall.set()
-        time.sleep(1.0)
-        after = ctl.runner.timing.snapshot()
-        seg = samples[n1:] or samples[-2:]
-        peak_meas = max(float(np.max(s[1].tension_n)) for s in seg)
-        peak_true = max(float(np.max(s[2])) for s in seg)
-        dts = np.diff([s[1].now_s for s in seg])
-        print(
-            f"== {1e3 * STALL_S:.0f} ms stall of the loop thread after a {HOLD_N} -> {STEP_N} N "
-            "step =="
-        )
-        print(
-            f"longest step seen {1e3 * dts.max():.1f} ms, clamped steps "
-            f"{ctl.loop.controller.dt_clamped - clamped0}, overruns "
-            f"{after.overruns - over0.overruns}, missed periods "
-            f"{after.missed_periods - over0.missed_periods}"
-        )
-        print(
-            f"integral before/after (mean, A): {before.mean():+.4f} / "
-            f"{ctl.loop.controller.integral_a.mean():+.4f}"
-        )
-        print(
-            f"peak tension: measured {peak_meas:.3f} N, true {peak_true:.3f} N against "
-            f"{STEP_N} N (+{100 * (max(peak_meas, peak_true) / STEP_N - 1):.2f} %, limit "
-            f"+{100 * SPIKE_LIMIT:.0f} %); fault: {ctl.loop.fault}"
-        )
+        # -- a stall at a set-point step: the step seen after it, or its first output held
+        for where, event in (
+            ("the step seen after the stall", stall),
+            ("the step's first output held through it", stall_after),
+        ):
+            setpoints.update(dict.fromkeys(names, HOLD_N))
+            ctl.loop.set_setpoints(setpoints, ctl.clock.now_s())
+            time.sleep(1.0)  # back at the hold
+            stall_at_step(ctl, rig, samples, setpoints, names, event, where)
         feeder_stop.set()
     finally:
         ex.shutdown(timeout_sec=2.0)
@@ -221,6 +204,43 @@ def main(priority: str | None = None, jr3_rate_hz: float = SIM_JR3_RATE_HZ) -> N
         rig.close()
         rclpy.try_shutdown()
         normal_scheduling()  # the next run starts as this one did
+
+
+def stall_at_step(ctl, rig, samples, setpoints, names, event, where: str) -> None:
+    """A HOLD_N -> STEP_N step with a STALL_S stall of the loop thread (``event`` says
+    where); prints the clamped step, overruns, the integral and the peak tension."""
+    before = ctl.loop.controller.integral_a.copy()
+    clamped0 = ctl.loop.controller.dt_clamped
+    over0 = ctl.runner.timing.snapshot()
+    setpoints.update(dict.fromkeys(names, STEP_N))
+    ctl.loop.set_setpoints(setpoints, ctl.clock.now_s())
+    n1 = len(samples)
+    event.set()
+    time.sleep(1.0)
+    after = ctl.runner.timing.snapshot()
+    seg = samples[n1:] or samples[-2:]
+    peak_meas = max(float(np.max(s[1].tension_n)) for s in seg)
+    peak_true = max(float(np.max(s[2])) for s in seg)
+    dts = np.diff([s[1].now_s for s in seg])
+    print(
+        f"== {1e3 * STALL_S:.0f} ms stall of the loop thread at a {HOLD_N} -> {STEP_N} N step,"
+        f" {where} =="
+    )
+    print(
+        f"longest step seen {1e3 * dts.max():.1f} ms, clamped steps "
+        f"{ctl.loop.controller.dt_clamped - clamped0}, overruns "
+        f"{after.overruns - over0.overruns}, missed periods "
+        f"{after.missed_periods - over0.missed_periods}"
+    )
+    print(
+        f"integral before/after (mean, A): {before.mean():+.4f} / "
+        f"{ctl.loop.controller.integral_a.mean():+.4f}"
+    )
+    print(
+        f"peak tension: measured {peak_meas:.3f} N, true {peak_true:.3f} N against "
+        f"{STEP_N} N (+{100 * (max(peak_meas, peak_true) / STEP_N - 1):.2f} %, limit "
+        f"+{100 * SPIKE_LIMIT:.0f} %); fault: {ctl.loop.fault}"
+    )
 
 
 def normal_scheduling() -> None:

@@ -119,10 +119,10 @@ class FixedRateLoop:
         can hold: the nodes' ``process_priority`` puts the process's other threads on a
         lower FIFO priority (:func:`~tendon_grasp_ros.common.realtime.raise_process_priority`).
         Beside two processes that spin a core each (``bench/bench_loop_timing.py --busy 2
-        --thread-priorities 0 50 50/10``, three runs), the 100 Hz loop's p99 period error
-        was 7.6-9.5 ms at normal priority, 2.3-4.5 ms with the loop alone on FIFO 50 (whose
-        other threads then starve: the simulated rig's telemetry went stale after the
-        injected stall in all three) and 0.03-0.8 ms (five runs) with the rest of the
+        --thread-priorities 0 50 50/10``), the 100 Hz loop's p99 period error was 6.9-9.5 ms
+        at normal priority (seven runs), 1.1-4.5 ms with the loop alone on FIFO 50 (five
+        runs; its other threads then starve: the simulated rig's telemetry went stale after
+        the injected stalls in all five) and 0.03-0.22 ms (five runs) with the rest of the
         process on 10. Where the system refuses the priority (no ``rtprio`` allowance) the
         loop runs at normal priority and says so once; :attr:`realtime` tells which.
     """
