@@ -11,7 +11,9 @@ plain rclpy timer at 100 Hz does the same work (read the tensions, a PI step, pu
 3. A 50 ms stall of the loop thread at a set-point step, twice: the step arriving while the
    loop stalls (seen after it, over a 60 ms step), and the step's first output held through
    the stall; overruns, the clamped step, the integral across the stall and the peak
-   tension against the set-point.
+   tension against the set-point, beside the peak of the same step without a stall (the
+   load cells' noise and calibration errors alone put the true or measured peak of the 12
+   tendons a few percent over the set-point).
 
 Run: ``python bench/bench_loop_timing.py [--busy N] [--thread-priorities 0 50 50/10]``
 (sets LOCALHOST discovery and a free domain itself; ``--busy 2``: beside two processes that
@@ -187,15 +189,20 @@ def main(priority: str | None = None, jr3_rate_hz: float = SIM_JR3_RATE_HZ) -> N
         print(f"JR3 publish rate achieved: {jr3_rate:.0f} Hz (configured {jr3_rate_hz:.0f} Hz)")
         print(f"hold at {HOLD_N} N, 12 tendons: RMS tracking error {rms:.4f} N")
 
-        # -- a stall at a set-point step: the step seen after it, or its first output held
+        # -- a stall at a set-point step: the step seen after it, or its first output held;
+        # beside them the same step without a stall (the peak then is the load cells' noise
+        # and calibration errors: the baseline of the stall's own share)
+        baseline = None
         for where, event in (
+            ("no stall (the baseline)", threading.Event()),
             ("the step seen after the stall", stall),
             ("the step's first output held through it", stall_after),
         ):
             setpoints.update(dict.fromkeys(names, HOLD_N))
             ctl.loop.set_setpoints(setpoints, ctl.clock.now_s())
             time.sleep(1.0)  # back at the hold
-            stall_at_step(ctl, rig, samples, setpoints, names, event, where)
+            peak = stall_at_step(ctl, rig, samples, setpoints, names, event, where, baseline)
+            baseline = peak if baseline is None else baseline
         feeder_stop.set()
     finally:
         ex.shutdown(timeout_sec=2.0)
@@ -206,9 +213,12 @@ def main(priority: str | None = None, jr3_rate_hz: float = SIM_JR3_RATE_HZ) -> N
         normal_scheduling()  # the next run starts as this one did
 
 
-def stall_at_step(ctl, rig, samples, setpoints, names, event, where: str) -> None:
+def stall_at_step(
+    ctl, rig, samples, setpoints, names, event, where: str, baseline: float | None
+) -> float:
     """A HOLD_N -> STEP_N step with a STALL_S stall of the loop thread (``event`` says
-    where); prints the clamped step, overruns, the integral and the peak tension."""
+    where; one never set: no stall); prints the clamped step, overruns, the integral and
+    the peak tension (above the ``baseline`` peak too), and returns that peak (%)."""
     before = ctl.loop.controller.integral_a.copy()
     clamped0 = ctl.loop.controller.dt_clamped
     over0 = ctl.runner.timing.snapshot()
@@ -236,11 +246,14 @@ def stall_at_step(ctl, rig, samples, setpoints, names, event, where: str) -> Non
         f"integral before/after (mean, A): {before.mean():+.4f} / "
         f"{ctl.loop.controller.integral_a.mean():+.4f}"
     )
+    peak = 100 * (max(peak_meas, peak_true) / STEP_N - 1)
+    above = "" if baseline is None else f"; {peak - baseline:+.2f} points over the baseline"
     print(
         f"peak tension: measured {peak_meas:.3f} N, true {peak_true:.3f} N against "
-        f"{STEP_N} N (+{100 * (max(peak_meas, peak_true) / STEP_N - 1):.2f} %, limit "
-        f"+{100 * SPIKE_LIMIT:.0f} %); fault: {ctl.loop.fault}"
+        f"{STEP_N} N (+{peak:.2f} %, limit +{100 * SPIKE_LIMIT:.0f} %{above});"
+        f" fault: {ctl.loop.fault}"
     )
+    return peak
 
 
 def normal_scheduling() -> None:
