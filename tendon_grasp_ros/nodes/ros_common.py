@@ -19,7 +19,7 @@ from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 from tendon_grasp_ros.bag.qos import INFINITE_S_NS, QosProfile
 from tendon_grasp_ros.common import realtime
 from tendon_grasp_ros.control import LoopTiming, TensionLoop
-from tendon_grasp_ros.hardware import RigConfig, load_rig_config
+from tendon_grasp_ros.hardware import ConfigError, RigConfig, load_rig_config
 from tendon_grasp_ros.nodes.params import Param
 
 #: High-rate streams (tensions, commands, controller state, wrenches): reliable, so the
@@ -176,8 +176,6 @@ def rig_config(
 def raise_process_priority(p: dict[str, Any], what: str, log: logging.Logger) -> int:
     """The node's ``process_priority`` for the threads of its process (below its
     ``thread_priority``; ConfigError naming both otherwise); returns the threads moved."""
-    from tendon_grasp_ros.hardware import ConfigError
-
     base, top = p["process_priority"], p["thread_priority"]
     if base and base >= top:
         raise ConfigError(
@@ -446,7 +444,7 @@ def startup_errors() -> tuple[type[Exception], ...]:
     from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 
     from tendon_grasp_ros.control.pi import PiConfigError
-    from tendon_grasp_ros.hardware import ConfigError, DriverError
+    from tendon_grasp_ros.hardware import DriverError
 
     # DriverError: a device that cannot be opened (no can0, no /dev/jr3) or answers wrong
     return (ConfigError, PiConfigError, ParameterException, _rclpy.RCLError, DriverError)
