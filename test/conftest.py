@@ -278,12 +278,16 @@ class DomainGuard:
             start_new_session=True,  # Ctrl-C stops the run, which then stops its guard
         )
         self.lines: queue.Queue[str] = queue.Queue()
+        self.logged: list[str] = []  # its stdout lines that are not answers
         self.answered = False
         threading.Thread(target=self._read, daemon=True).start()
 
     def _read(self) -> None:
         for line in self.proc.stdout:
-            self.lines.put(line)
+            if line.startswith("{"):
+                self.lines.put(line)
+            else:  # the middleware logs to stdout too (a stale shared-memory port, say)
+                self.logged.append(line)
 
     def answer(self, timeout_s: float) -> dict:
         """The next JSON line of the guard; RuntimeError if none comes within ``timeout_s``."""
@@ -302,7 +306,8 @@ class DomainGuard:
         if self.proc.poll() is None:
             return " (still running)"
         self.stderr.seek(0)
-        return f"; it exited with {self.proc.returncode}: {self.stderr.read()[-2000:]}"
+        out = "".join(self.logged)[-1000:]
+        return f"; it exited with {self.proc.returncode}: {out}{self.stderr.read()[-2000:]}"
 
     def _send(self, line: str) -> None:
         try:

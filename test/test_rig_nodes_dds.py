@@ -16,6 +16,7 @@ import pytest
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import WrenchStamped
 from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rosgraph_msgs.msg import Clock
 from realtime_probe import fifo_allowed
 from rig_watch import CALL_TIMEOUT_S, NAMES, RigWatcher, SimRigProcess
 from sensor_msgs.msg import JointState
@@ -36,7 +37,9 @@ WATCHED = [
     ("/tendons/controller_state", Float64MultiArray),
     ("/jr3/wrench", WrenchStamped),
     ("/diagnostics", DiagnosticArray),
+    ("/clock", Clock),
 ]
+CLOCK_TICK_NS = 5_000_000  # /clock's tick at real time: 200 a simulated second
 
 
 @pytest.fixture(scope="module")
@@ -105,6 +108,13 @@ def test_streams_have_rates_names_units_and_increasing_stamps(rig) -> None:
     assert state.layout.dim[0].label == "setpoint_n,error_n,integral_a,output_a,saturated"
     diag = [s.name for _, m in w.arrivals("/diagnostics", 0) for s in m.status]
     assert "tension_controller: loop" in diag and "jr3_node: sensor" in diag
+    # /clock: whole ticks of 5 ms on the wire, in order, about 200 a second at real time
+    clock = [m.clock.sec * 1_000_000_000 + m.clock.nanosec for _, m in w.arrivals("/clock", t0)]
+    assert clock and all(t % CLOCK_TICK_NS == 0 for t in clock)
+    assert np.all(np.diff(clock) > 0)
+    ticks = (clock[-1] - clock[0]) // CLOCK_TICK_NS
+    assert len(clock) - 1 == pytest.approx(ticks, rel=RATE_TOL)  # few ticks passed at once
+    assert ticks / RATE_WINDOW_S == pytest.approx(200.0, rel=RATE_TOL)
 
 
 def test_enable_setpoint_follow_and_emergency_stop(rig) -> None:

@@ -12,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from waits import wait_for
 
 from tendon_grasp_ros.hardware import ConfigError, load_rig_config, make_motor_array
 from tendon_grasp_ros.hardware.paths import config_dir
@@ -232,6 +233,75 @@ def test_clock_is_stepped_exactly_and_thread_safe() -> None:
     assert not clock.wait_until(5.0, 0.01)
     with pytest.raises(ValueError, match="positive"):
         clock.advance(0.0)
+
+
+def test_each_waiter_is_woken_when_its_own_time_comes() -> None:
+    """Waiters for different times: each is woken by the step that reaches its time (not
+    left to its wall timeout), the later ones after an earlier one's wake too."""
+    clock = SimClock()
+    targets = [0.030, 0.010, 0.020]  # registered in any order
+    woke = {t: threading.Event() for t in targets}
+
+    def wait(t: float) -> None:
+        if clock.wait_until(t, 60.0):
+            woke[t].set()
+
+    threads = [threading.Thread(target=wait, args=(t,)) for t in targets]
+    for th in threads:
+        th.start()
+    assert wait_for(lambda: len(clock._cond._waiters) == len(targets), WAIT_S)  # all wait
+    for step in range(1, 31):
+        clock.advance(0.001)
+        due = [t for t in targets if t <= clock.now_s() + 1e-12]
+        for t in due:  # reached now: woken within the test's bound, far below 60 s
+            assert woke[t].wait(WAIT_S), f"the waiter for {t} s was not woken at {step} ms"
+        assert not any(woke[t].is_set() for t in targets if t not in due)
+    for th in threads:
+        th.join(WAIT_S)
+
+
+class _Published:
+    """A stand-in node whose one publisher keeps what it was given."""
+
+    def __init__(self) -> None:
+        self.msgs: list = []
+
+    def create_publisher(self, _type, _topic, _depth):
+        return self
+
+    def publish(self, msg) -> None:
+        self.msgs.append(msg)
+
+
+def test_clock_ticks_are_exact_once_reached_and_the_latest_of_a_batch() -> None:
+    from tendon_grasp_ros.nodes.sim_rig import ClockTicks, clock_ticks_per_sim_s
+
+    assert [clock_ticks_per_sim_s(f) for f in (0.5, 1.0, 5.0, 6.0, 8.0)] == [200] * 3 + [100] * 2
+    cfg = replace(load_rig_config(), sim_bus_channel=f"sim_{uuid.uuid4().hex}")
+    node = _Published()
+    with SimRig(load_sim_config(), cfg, demo_fingers(), LOG, receive_thread=False) as rig:
+        ticks = ClockTicks(node, rig, 200)
+        try:
+            epoch_ns = round(ticks.sim.epoch_offset_s) * 1_000_000_000
+            assert epoch_ns % 1_000_000_000 == 0
+            expected = []
+            for step in range(1, 31):  # one physics step (1 ms) at a time
+                rig.step()
+                if step % 5 == 0:
+                    expected.append(epoch_ns + step * 1_000_000)
+                    assert wait_for(lambda: len(node.msgs) == len(expected), WAIT_S), step
+            assert len(node.msgs) == 6  # nothing between the ticks, nothing twice
+            rig.step(12)  # 30 -> 42 ms at once: the ticks 35 and 40 passed, 40 is published
+            expected.append(epoch_ns + 40_000_000)
+            assert wait_for(lambda: len(node.msgs) == 7, WAIT_S)
+            rig.step(3)  # 45 ms
+            expected.append(epoch_ns + 45_000_000)
+            assert wait_for(lambda: len(node.msgs) == 8, WAIT_S)
+            got = [m.clock.sec * 1_000_000_000 + m.clock.nanosec for m in node.msgs]
+            assert got == expected  # whole nanoseconds, whatever the summed steps' rounding
+        finally:
+            ticks.stop()
+        assert not ticks._thread.is_alive()
 
 
 def test_background_run_real_time_and_faster() -> None:

@@ -143,7 +143,7 @@ class LockstepTrial:
             sim_config=req.sim_config or None,
             telemetry_rate_hz=req.telemetry_rate_hz,
         )
-        self.rig, names = build_rig(opts, receive_thread=False)
+        self.rig, names = build_rig(opts)
         self.session = None
         self.nodes: list = []
         try:

@@ -27,17 +27,19 @@ import argparse
 import logging
 import math
 import sys
+import threading
 from collections.abc import Callable
 from dataclasses import dataclass, replace
 
 import rclpy
+from builtin_interfaces.msg import Time
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.utilities import remove_ros_args
 from rosgraph_msgs.msg import Clock
 
-from tendon_grasp_ros.control import FixedRateLoop, MonotonicClock, sim_loop_clock
+from tendon_grasp_ros.control import sim_loop_clock
 from tendon_grasp_ros.design.study import load_study
 from tendon_grasp_ros.hardware.sim import SimRig, load_sim_config
 from tendon_grasp_ros.hardware.sim.fingers import sim_fingers
@@ -48,14 +50,19 @@ from tendon_grasp_ros.nodes.sim_faults import SimFaultsNode
 from tendon_grasp_ros.nodes.tension_controller import TensionControllerNode
 
 READY = "sim_rig ready"
-#: /clock ticks per simulated second: every 100 Hz timer of a node on simulated time sees
-#: each of its periods (two clock updates per 10 ms).
-CLOCK_TICKS_PER_SIM_S = 200.0
-#: Least wall rate of /clock (slower than real time too): at real time, the rate above.
-#: Every message costs the experiment node a dispatch (about 0.1 ms), so no more than that.
-CLOCK_RATE_HZ = 200.0
+#: /clock ticks per simulated second: each 5 ms of simulated time, published once reached,
+#: exactly (in whole nanoseconds), so every 100 Hz timer of a node on simulated time sees
+#: each of its periods on time.
+CLOCK_TICKS_PER_SIM_S = 200
+#: Faster than real time the ticks thin out to one per 10 ms (still each 100 Hz period)
+#: once they would come faster than this in wall time: every message costs each process
+#: on simulated time a dispatch (0.1-0.2 ms).
 MAX_CLOCK_RATE_HZ = 1000.0
+FAST_CLOCK_TICKS_PER_SIM_S = 100
+#: Below a physics step (1 ms): a tick is reached when the summed steps are that close.
+TICK_TOLERANCE_S = 1e-7
 TELEMETRY_WAIT_S = 10.0  # wall bound on the first telemetry
+STOP_WAIT_S = 2.0  # wall bound on the /clock thread's end
 #: The JR3 stream's rate in the simulated rig (Hz), before the caller's ROS arguments.
 SIM_JR3_RATE_HZ = 250.0
 
@@ -126,8 +133,10 @@ def rig_timeout_s(ns: RigOptions) -> float:
     return rc.rig_config(ns.rig_config).motor.telemetry_timeout_s
 
 
-def build_rig(ns: RigOptions, *, receive_thread: bool = True) -> tuple[SimRig, list[str]]:
-    """The simulated rig of the study grasp and design, and its tendon names."""
+def build_rig(ns: RigOptions) -> tuple[SimRig, list[str]]:
+    """The simulated rig of the study grasp and design, and its tendon names. Its firmware
+    takes the frames sent to it at each physics step, as in the lockstep engine (a receive
+    thread would wake for every frame: 1,200 command frames a simulated second)."""
     study = load_study(ns.study, ns.design)
     fingers = sim_fingers(study, ns.grasp)
     names = [n for f in fingers for n in f.tendon_names]
@@ -147,7 +156,7 @@ def build_rig(ns: RigOptions, *, receive_thread: bool = True) -> tuple[SimRig, l
         cfg,
         fingers,
         logging.getLogger("tendon_grasp_ros.sim_rig"),
-        receive_thread=receive_thread,
+        receive_thread=False,
     )
     return rig, names
 
@@ -277,18 +286,48 @@ def rig_time_of(rig: SimRig) -> Callable[[], float]:
     return lambda: sim.epoch_offset_s + sim.now_s()
 
 
-def clock_publisher(node: Node, rig: SimRig, real_time_factor: float) -> FixedRateLoop:
-    """Publish the simulated time on ``/clock`` (:func:`rig_time_of`)."""
-    pub = node.create_publisher(Clock, "/clock", 10)
-    rig_time_s = rig_time_of(rig)
-    loop = FixedRateLoop(
-        lambda now, dt: pub.publish(Clock(clock=rc.stamp(rig_time_s()))),
-        min(MAX_CLOCK_RATE_HZ, max(CLOCK_RATE_HZ, CLOCK_TICKS_PER_SIM_S * real_time_factor)),
-        MonotonicClock(),
-        "sim-clock",
-    )
-    loop.start()
-    return loop
+def clock_ticks_per_sim_s(real_time_factor: float) -> int:
+    """How many /clock ticks a simulated second has at ``real_time_factor``."""
+    fast = CLOCK_TICKS_PER_SIM_S * real_time_factor > MAX_CLOCK_RATE_HZ
+    return FAST_CLOCK_TICKS_PER_SIM_S if fast else CLOCK_TICKS_PER_SIM_S
+
+
+class ClockTicks:
+    """Publishes the rig's simulated time on ``/clock`` at each tick of it (``k / rate``
+    simulated seconds, from an epoch of whole seconds), once the physics reaches it: the
+    values are exact, so a timer on simulated time whose period is a whole number of
+    ticks fires on each of its deadlines. Ticks the physics passed at once (a batch of
+    steps) are published as their latest. Nothing is published while the physics stands.
+    """
+
+    def __init__(self, node: Node, rig: SimRig, ticks_per_sim_s: int) -> None:
+        self.pub = node.create_publisher(Clock, "/clock", 10)
+        self.sim = sim_loop_clock(rig.clock)
+        self.period_ns = 1_000_000_000 // ticks_per_sim_s
+        self.epoch_ns = round(self.sim.epoch_offset_s) * 1_000_000_000
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, name="sim-clock", daemon=True)
+        self._thread.start()
+
+    def _run(self) -> None:
+        sim, period_s = self.sim, self.period_ns / 1e9
+        k = math.floor((sim.now_s() + TICK_TOLERANCE_S) / period_s) + 1
+        while sim.sleep_until(k * period_s - TICK_TOLERANCE_S, self._stop):
+            k = max(k, math.floor((sim.now_s() + TICK_TOLERANCE_S) / period_s))
+            sec, nanosec = divmod(self.epoch_ns + k * self.period_ns, 1_000_000_000)
+            self.pub.publish(Clock(clock=Time(sec=sec, nanosec=nanosec)))
+            k += 1
+
+    def stop(self) -> None:
+        """End the thread (bounded wait)."""
+        self._stop.set()
+        self._thread.join(STOP_WAIT_S)
+
+
+def clock_publisher(node: Node, rig: SimRig, real_time_factor: float) -> ClockTicks:
+    """Publish the simulated time on ``/clock`` (:class:`ClockTicks`, as many a simulated
+    second as :func:`clock_ticks_per_sim_s` says)."""
+    return ClockTicks(node, rig, clock_ticks_per_sim_s(real_time_factor))
 
 
 if __name__ == "__main__":
