@@ -261,15 +261,26 @@ def test_each_waiter_is_woken_when_its_own_time_comes() -> None:
 
 
 class _Published:
-    """A stand-in node whose one publisher keeps what it was given."""
+    """A stand-in node (and its context) whose one publisher keeps what it was given, or
+    raises while ``fail`` is set."""
 
     def __init__(self) -> None:
         self.msgs: list = []
+        self.context = self
+        self.running = True
+        self.fail = False
+        self.failed = 0
+
+    def ok(self) -> bool:
+        return self.running
 
     def create_publisher(self, _type, _topic, _depth):
         return self
 
     def publish(self, msg) -> None:
+        if self.fail:
+            self.failed += 1
+            raise RuntimeError("publisher's context is invalid")
         self.msgs.append(msg)
 
 
@@ -299,6 +310,17 @@ def test_clock_ticks_are_exact_once_reached_and_the_latest_of_a_batch() -> None:
             assert wait_for(lambda: len(node.msgs) == 8, WAIT_S)
             got = [m.clock.sec * 1_000_000_000 + m.clock.nanosec for m in node.msgs]
             assert got == expected  # whole nanoseconds, whatever the summed steps' rounding
+            # a failed publish is logged and the ticks go on; once the context is shut down
+            # (SIGINT before stop()) the thread ends quietly
+            node.fail = True
+            rig.step(5)
+            assert wait_for(lambda: node.failed == 1, WAIT_S)
+            node.fail = False
+            rig.step(5)
+            assert wait_for(lambda: len(node.msgs) == 9, WAIT_S)
+            node.fail, node.running = True, False
+            rig.step(5)
+            assert wait_for(lambda: not ticks._thread.is_alive(), WAIT_S)
         finally:
             ticks.stop()
         assert not ticks._thread.is_alive()

@@ -39,6 +39,7 @@ from rclpy.parameter import Parameter
 from rclpy.utilities import remove_ros_args
 from rosgraph_msgs.msg import Clock
 
+from tendon_grasp_ros.common.log_throttle import ThrottledLogger
 from tendon_grasp_ros.control import sim_loop_clock
 from tendon_grasp_ros.design.study import load_study
 from tendon_grasp_ros.hardware.sim import SimRig, load_sim_config
@@ -302,6 +303,8 @@ class ClockTicks:
 
     def __init__(self, node: Node, rig: SimRig, ticks_per_sim_s: int) -> None:
         self.pub = node.create_publisher(Clock, "/clock", 10)
+        self.context = node.context
+        self._throttled = ThrottledLogger(logging.getLogger("tendon_grasp_ros.sim_rig"))
         self.sim = sim_loop_clock(rig.clock)
         self.period_ns = 1_000_000_000 // ticks_per_sim_s
         self.epoch_ns = round(self.sim.epoch_offset_s) * 1_000_000_000
@@ -315,7 +318,12 @@ class ClockTicks:
         while sim.sleep_until(k * period_s - TICK_TOLERANCE_S, self._stop):
             k = max(k, math.floor((sim.now_s() + TICK_TOLERANCE_S) / period_s))
             sec, nanosec = divmod(self.epoch_ns + k * self.period_ns, 1_000_000_000)
-            self.pub.publish(Clock(clock=Time(sec=sec, nanosec=nanosec)))
+            try:
+                self.pub.publish(Clock(clock=Time(sec=sec, nanosec=nanosec)))
+            except Exception:
+                if not self.context.ok():  # shut down (SIGINT) before stop(): the end
+                    return
+                self._throttled.exception("publish", "/clock could not be published")
             k += 1
 
     def stop(self) -> None:
