@@ -6,7 +6,14 @@ Runs the same 24-step trial (rig, theory and experiment processes) at each
 was valid. Faster than real time the asked factor is an upper bound: the rig runs as fast
 as the machine lets it and says what it achieved.
 
+``--baseline DIR`` measures other code beside this: DIR is a tree of the package to compare
+with (``git worktree add /tmp/base HEAD~1``, or ``git archive REV | tar -x -C DIR``). Each
+trial then runs in a process of its own, ``--rounds`` times per factor, this code and DIR's
+(its processes on ``PYTHONPATH=DIR``) alternating, their order swapped each round; the
+medians are printed side by side.
+
 Usage: python bench/bench_nodes_rtf.py [--factors 2 4 8] [--steps 24]
+       [--baseline DIR --rounds 3]
 """
 
 from __future__ import annotations
@@ -15,6 +22,8 @@ import argparse
 import json
 import os
 import statistics
+import subprocess
+import sys
 import tempfile
 import time
 from pathlib import Path
@@ -55,19 +64,69 @@ def one_trial(out: Path, factor: float, steps: int) -> dict:
     }
 
 
+def _subprocess_trial(tree: Path, factor: float, steps: int) -> dict:
+    """One trial of the code in ``tree`` (this script run on ``PYTHONPATH=tree``)."""
+    env = dict(os.environ, PYTHONPATH=str(tree))
+    cmd = [sys.executable, __file__, "--one", str(factor), "--steps", str(steps)]
+    out = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=1200)
+    lines = [ln for ln in out.stdout.splitlines() if ln.startswith("{")]
+    if out.returncode != 0 or not lines:
+        raise SystemExit(f"trial of {tree} failed ({out.returncode}):\n{out.stderr[-2000:]}")
+    return json.loads(lines[-1])
+
+
+def _line(name: str, factor: float, r: dict) -> str:
+    return (
+        f"{name}: asked x{factor:g}: achieved x{r['achieved']:.2f}, plan {r['plan_s']:.1f} s"
+        f" of wall time; valid {r['valid']}"
+    )
+
+
+def _compare(args) -> None:
+    here = Path(__file__).resolve().parents[1]
+    trees = {"this code": here, "baseline": Path(args.baseline).resolve()}
+    if not (trees["baseline"] / "tendon_grasp_ros" / "__init__.py").is_file():
+        raise SystemExit(f"--baseline {args.baseline}: no tendon_grasp_ros package in it")
+    runs: dict[tuple[str, float], list[dict]] = {}
+    for k in range(args.rounds):
+        for factor in args.factors:
+            order = list(trees) if k % 2 == 0 else list(trees)[::-1]
+            for name in order:
+                r = _subprocess_trial(trees[name], factor, args.steps)
+                runs.setdefault((name, factor), []).append(r)
+                print(f"round {k + 1}: " + _line(name, factor, r), flush=True)
+    for factor in args.factors:
+        for name in trees:
+            rs = runs[(name, factor)]
+            ach = sorted(r["achieved"] for r in rs)
+            plan = sorted(r["plan_s"] for r in rs)
+            print(
+                f"{name:>9s} x{factor:g}: achieved {ach[0]:.2f} / {statistics.median(ach):.2f}"
+                f" / {ach[-1]:.2f}, plan {plan[0]:.1f} / {statistics.median(plan):.1f} /"
+                f" {plan[-1]:.1f} s (min / median / max of {len(rs)}),"
+                f" valid {sum(r['valid'] for r in rs)} of {len(rs)}",
+                flush=True,
+            )
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--factors", type=float, nargs="+", default=[2.0, 4.0, 8.0])
     ap.add_argument("--steps", type=int, default=24)
+    ap.add_argument("--baseline", help="a tree of the package to run beside this code")
+    ap.add_argument("--rounds", type=int, default=3, help="trials per factor and code")
+    ap.add_argument("--one", type=float, help=argparse.SUPPRESS)  # one trial, as JSON
     args = ap.parse_args()
+    if args.baseline:
+        return _compare(args)
     with tempfile.TemporaryDirectory() as tmp:
+        if args.one is not None:
+            print(json.dumps(one_trial(Path(tmp), args.one, args.steps)), flush=True)
+            return None
         for factor in args.factors:
             r = one_trial(Path(tmp), factor, args.steps)
-            print(
-                f"asked x{factor:g}: achieved x{r['achieved']:.2f}, plan {r['plan_s']:.1f} s of"
-                f" wall time; valid {r['valid']}",
-                flush=True,
-            )
+            print(_line("this code", factor, r), flush=True)
+    return None
 
 
 if __name__ == "__main__":

@@ -40,7 +40,7 @@ def test_lockstep_serializes_the_node_messages_readably():
     from std_msgs.msg import Float64MultiArray
 
     from tendon_grasp_ros.nodes import ros_common as rc
-    from tendon_grasp_ros.nodes.lockstep_trial import serialize
+    from tendon_grasp_ros.nodes.ros_common import serialize
 
     rows = np.arange(10.0).reshape(5, 2)
     msg = rc.state_array(rows, ("a", "b", "c", "d", "e"), ["t1", "t2"])

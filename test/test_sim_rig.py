@@ -285,6 +285,9 @@ class _Published:
 
 
 def test_clock_ticks_are_exact_once_reached_and_the_latest_of_a_batch() -> None:
+    from rclpy.serialization import deserialize_message
+    from rosgraph_msgs.msg import Clock
+
     from tendon_grasp_ros.nodes.sim_rig import ClockTicks, clock_ticks_per_sim_s
 
     assert [clock_ticks_per_sim_s(f) for f in (0.5, 1.0, 5.0, 6.0, 8.0)] == [200] * 3 + [100] * 2
@@ -308,7 +311,9 @@ def test_clock_ticks_are_exact_once_reached_and_the_latest_of_a_batch() -> None:
             rig.step(3)  # 45 ms
             expected.append(epoch_ns + 45_000_000)
             assert wait_for(lambda: len(node.msgs) == 8, WAIT_S)
-            got = [m.clock.sec * 1_000_000_000 + m.clock.nanosec for m in node.msgs]
+            # published as CDR bytes; rclpy's own decoder reads them
+            msgs = [deserialize_message(m, Clock) for m in node.msgs]
+            got = [m.clock.sec * 1_000_000_000 + m.clock.nanosec for m in msgs]
             assert got == expected  # whole nanoseconds, whatever the summed steps' rounding
             # a failed publish is logged and the ticks go on; once the context is shut down
             # (SIGINT before stop()) the thread ends quietly

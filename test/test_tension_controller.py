@@ -32,6 +32,7 @@ from rclpy.parameter import Parameter
 from std_srvs.srv import SetBool
 from waits import wait_for
 
+from tendon_grasp_ros.bag.cdr import joint_state_values
 from tendon_grasp_ros.control.pi import PiConfigError
 from tendon_grasp_ros.hardware import config_file, load_rig_config
 from tendon_grasp_ros.nodes import ros_common as rc
@@ -155,7 +156,7 @@ def test_a_driver_trip_publishes_its_zero_command_at_once(ctx: Context) -> None:
         assert wait_for(lambda: node.loop.fault is not None, 5.0)
         assert "LoadCellStale" in node.loop.fault
         at_once = [m for n, m in tap.sent if n != "tension-loop"]
-        assert len(at_once) == 1 and not any(at_once[0].effort), at_once
+        assert len(at_once) == 1 and not any(joint_state_values(at_once[0])[2]), at_once
         node.emergency_stop()  # the fault is latched already: the motors were stopped then
         assert len([m for n, m in tap.sent if n != "tension-loop"]) == 1
     finally:

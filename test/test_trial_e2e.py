@@ -125,10 +125,16 @@ def test_the_bag_holds_every_channel(lossless):
     with AnyReader([bag_dir]) as reader:
         counts = {c.topic: c.msgcount for c in reader.connections}
         assert counts == {t: bag.count(t) for t in bag.topics}
-        wrench = [c for c in reader.connections if c.topic == "/jr3/wrench"]
-        msgs = [
-            reader.deserialize(raw, c.msgtype) for c, _, raw in reader.messages(connections=wrench)
-        ]
+        # every message of every topic reads with rosbags' own deserializer (which refuses
+        # the stray bytes rclpy's serialize_message leaves after an empty float64 sequence)
+        msgs, setpoints = [], 0
+        for c, _, raw in reader.messages():
+            msg = reader.deserialize(raw, c.msgtype)
+            if c.topic == "/jr3/wrench":
+                msgs.append(msg)
+            elif c.topic == "/tendons/setpoint":
+                setpoints += len(msg.effort) == 12 and len(msg.position) == 0
+        assert setpoints == bag.count("/tendons/setpoint")
         assert all(m.header.frame_id == "jr3_sensor" for m in msgs)
         stamps = [m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec for m in msgs]
         assert np.all(np.diff(stamps) > 0)

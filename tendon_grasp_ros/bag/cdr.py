@@ -1,8 +1,9 @@
 """CDR (XCDR1, little endian) encoding of the rig's stream messages, as DDS sends them:
 ``sensor_msgs/msg/JointState``, ``geometry_msgs/msg/WrenchStamped`` and
-``std_msgs/msg/Float64MultiArray``.
+``std_msgs/msg/Float64MultiArray`` and ``rosgraph_msgs/msg/Clock``.
 
-A lockstep simulation records messages without a DDS hop, so it serializes them itself.
+The rig's nodes publish these bytes (rclpy's ``Publisher.publish`` of ``bytes``), and a
+lockstep simulation records them without a DDS hop: one encoder for both engines.
 ``rclpy.serialization.serialize_message`` of this Jazzy build appends stray bytes when a
 message holds an empty float64 sequence (a JointState carrying only ``effort``), which
 readers such as rosbags reject; these encoders write exactly the bytes of the wire format
@@ -117,6 +118,11 @@ def encode_float64_multi_array(
     buf += _U32.pack(data_offset)
     _float64_seq(buf, data)
     return bytes(buf)
+
+
+def encode_clock(sec: int, nanosec: int) -> bytes:
+    """The CDR bytes of a ``rosgraph_msgs/Clock``."""
+    return CDR_LE_HEADER + _STAMP.pack(sec, nanosec)
 
 
 def wrench_stamped_values(data: bytes) -> tuple[float, ...]:

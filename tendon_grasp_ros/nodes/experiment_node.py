@@ -26,7 +26,6 @@ from lifecycle_msgs.srv import ChangeState
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.serialization import serialize_message
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, String
 from std_srvs.srv import SetBool, Trigger
@@ -546,7 +545,7 @@ class ExperimentNode(Node):
         """Publish ``msg`` on ``pub`` and record it as ``topic``, serialized once for both.
         (Through a subscription of its own, every message would cost the executor a
         dispatch, and the last tick's would come back after the bag closed.)"""
-        data = serialize_message(msg)
+        data = rc.serialize(msg)
         pub.publish(data)
         self.session.recorder.write(topic, data, stamp_ns)
 

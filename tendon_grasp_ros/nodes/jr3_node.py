@@ -26,7 +26,7 @@ from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
 from tendon_grasp_ros.control import FixedRateLoop, loop_clock_of
-from tendon_grasp_ros.hardware import DriverError, Wrench, make_jr3
+from tendon_grasp_ros.hardware import DriverError, make_jr3
 from tendon_grasp_ros.nodes import ros_common as rc
 from tendon_grasp_ros.nodes.managed import ManagedDeviceNode
 from tendon_grasp_ros.nodes.ros_common import Param
@@ -155,16 +155,9 @@ class Jr3Node(ManagedDeviceNode):
         self.counts["near_saturation"] += w.near_saturation
         self.counts["saturated"] += w.saturated
         self.counts["published"] += not w.saturated
-        (self.pub_sat if w.saturated else self.pub).publish(self._message(w))
-
-    def _message(self, w: Wrench) -> WrenchStamped:
-        msg = WrenchStamped()
-        msg.header.stamp = rc.stamp(self.clock.epoch_offset_s + w.stamp_s)
-        msg.header.frame_id = self.p["frame_id"]
-        f, t = msg.wrench.force, msg.wrench.torque
-        f.x, f.y, f.z = (float(v) for v in w.force_n)
-        t.x, t.y, t.z = (float(v) for v in w.torque_nm)
-        return msg
+        t = self.clock.epoch_offset_s + w.stamp_s
+        data = rc.wrench_stamped_cdr(w.force_n, w.torque_nm, t, self.p["frame_id"])
+        (self.pub_sat if w.saturated else self.pub).publish(data)
 
     def on_bias(self, req: Trigger.Request, res: Trigger.Response) -> Trigger.Response:
         if self.lifecycle != "active":

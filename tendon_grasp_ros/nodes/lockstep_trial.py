@@ -32,19 +32,12 @@ from collections.abc import Callable
 from typing import Any
 
 import rclpy
-from geometry_msgs.msg import WrenchStamped
 from rclpy.parameter import Parameter
-from rclpy.serialization import serialize_message
 from rclpy.signals import SignalHandlerOptions
-from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64MultiArray, String
+from std_msgs.msg import String
 from std_srvs.srv import SetBool, Trigger
 
-from tendon_grasp_ros.bag.cdr import (
-    encode_float64_multi_array,
-    encode_joint_state,
-    encode_wrench_stamped,
-)
+from tendon_grasp_ros.bag.cdr import header_stamp_s, joint_state_values
 from tendon_grasp_ros.common.ros_env import ros_environment
 from tendon_grasp_ros.control import SteppedLoop
 from tendon_grasp_ros.design.study import evaluate_design
@@ -94,41 +87,6 @@ def _tapped(cls, topics: set[str], sink):
         return _Tap(pub, name, sink) if name in topics else pub
 
     return type(f"Lockstep{cls.__name__}", (cls,), {"create_publisher": create_publisher})
-
-
-def serialize(msg) -> bytes:
-    """CDR bytes of a ROS message as DDS sends them (the rig's streams by the exact
-    encoders of :mod:`~tendon_grasp_ros.bag.cdr`, others by rclpy)."""
-    encode = ENCODERS.get(type(msg))
-    return encode(msg) if encode is not None else serialize_message(msg)
-
-
-def _joint_state(msg) -> bytes:
-    h = msg.header
-    return encode_joint_state(
-        h.stamp.sec, h.stamp.nanosec, h.frame_id, msg.name, msg.position, msg.velocity,
-        msg.effort,
-    )  # fmt: skip
-
-
-def _wrench_stamped(msg) -> bytes:
-    h, f, t = msg.header, msg.wrench.force, msg.wrench.torque
-    return encode_wrench_stamped(
-        h.stamp.sec, h.stamp.nanosec, h.frame_id, (f.x, f.y, f.z), (t.x, t.y, t.z)
-    )
-
-
-def _multi_array(msg) -> bytes:
-    dims = [(d.label, d.size, d.stride) for d in msg.layout.dim]
-    return encode_float64_multi_array(dims, msg.layout.data_offset, msg.data)
-
-
-#: The exact encoders, by message type.
-ENCODERS: dict[type, Callable[[Any], bytes]] = {
-    JointState: _joint_state,
-    WrenchStamped: _wrench_stamped,
-    Float64MultiArray: _multi_array,
-}
 
 
 class LockstepTrial:
@@ -209,21 +167,19 @@ class LockstepTrial:
         if self.session.recorder.closed:  # the trial has ended: the experiment node records
             return  # nothing more (the rig's last messages, its zero at shutdown, go unheard)
         stamp_ns = self.stamp_ns()
-        self.session.recorder.write(topic, serialize(msg), stamp_ns)
-        # what the experiment node would learn from the same message
+        data = rc.serialize(msg)
+        self.session.recorder.write(topic, data, stamp_ns)
+        # what the experiment node would learn from the same message, read as it reads it
         now = stamp_ns * 1e-9
         if topic == "/tendons/tension":
-            st = msg.header.stamp
-            seq.on_tension(now, st.sec + st.nanosec * 1e-9, msg.effort)
+            st, _, effort = joint_state_values(data)
+            seq.on_tension(now, st, effort)
         elif topic == "/jr3/wrench":
-            st = msg.header.stamp
-            seq.on_wrench(now, st.sec + st.nanosec * 1e-9)
+            seq.on_wrench(now, header_stamp_s(data))
         elif topic == "/jr3/wrench_saturated":
-            st = msg.header.stamp
-            seq.on_saturated(now, st.sec + st.nanosec * 1e-9)
+            seq.on_saturated(now, header_stamp_s(data))
         elif topic == "/tendons/motor_command":
-            st = msg.header.stamp
-            seq.on_controller_cycle(now, st.sec + st.nanosec * 1e-9)
+            seq.on_controller_cycle(now, header_stamp_s(data))
         elif topic == "/tension_controller/state":
             seq.on_controller_state(now, json.loads(msg.data))
 

@@ -10,12 +10,19 @@ from typing import Any
 import numpy as np
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import WrenchStamped
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.serialization import serialize_message
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
+from tendon_grasp_ros.bag.cdr import (
+    encode_float64_multi_array,
+    encode_joint_state,
+    encode_wrench_stamped,
+)
 from tendon_grasp_ros.bag.qos import INFINITE_S_NS, QosProfile
 from tendon_grasp_ros.common import realtime
 from tendon_grasp_ros.control import LoopTiming, TensionLoop
@@ -103,10 +110,16 @@ def rig_params_files() -> list[str]:
     ]
 
 
+def stamp_parts(t_s: float) -> tuple[int, int]:
+    """(sec, nanosec) of a ROS time from seconds since the epoch."""
+    sec = int(t_s // 1)
+    return sec, min(round((t_s - sec) * 1e9), 999_999_999)
+
+
 def stamp(t_s: float) -> Time:
     """A ROS time from seconds since the epoch."""
-    sec = int(t_s // 1)
-    return Time(sec=sec, nanosec=min(round((t_s - sec) * 1e9), 999_999_999))
+    sec, nanosec = stamp_parts(t_s)
+    return Time(sec=sec, nanosec=nanosec)
 
 
 def joint_state(
@@ -119,6 +132,68 @@ def joint_state(
     msg.name = list(names)
     msg.effort = [float(v) for v in effort]
     return msg
+
+
+def joint_state_cdr(
+    names: Sequence[str], effort: Sequence[float], t_s: float, frame_id: str = ""
+) -> bytes:
+    """The CDR bytes of :func:`joint_state` of the same arguments, as DDS carries them.
+
+    The rig's streams publish these bytes (``Publisher.publish`` of ``bytes``): building
+    the message object and rclpy's conversion of it cost two to three times as much CPU as
+    the publication itself (``bench/bench_nodes_rtf.py``)."""
+    sec, nanosec = stamp_parts(t_s)
+    values = np.ascontiguousarray(effort, "<f8").tobytes()
+    return encode_joint_state(sec, nanosec, frame_id, names, effort=values)
+
+
+def wrench_stamped_cdr(
+    force: Sequence[float], torque: Sequence[float], t_s: float, frame_id: str
+) -> bytes:
+    """The CDR bytes of a ``geometry_msgs/WrenchStamped`` stamped ``t_s``."""
+    sec, nanosec = stamp_parts(t_s)
+    return encode_wrench_stamped(sec, nanosec, frame_id, force, torque)
+
+
+def serialize(msg) -> bytes:
+    """CDR bytes of a ROS message as DDS carries them: bytes as they are, the rig's stream
+    types by the exact encoders of :mod:`~tendon_grasp_ros.bag.cdr`, others by rclpy.
+
+    (rclpy's ``serialize_message`` of this Jazzy build leaves stray bytes after an empty
+    float64 sequence, as in a JointState carrying only ``effort``; readers such as rosbags
+    refuse such a message.)"""
+    if isinstance(msg, bytes):
+        return msg
+    encode = ENCODERS.get(type(msg))
+    return encode(msg) if encode is not None else serialize_message(msg)
+
+
+def _joint_state_bytes(msg) -> bytes:
+    h = msg.header
+    return encode_joint_state(
+        h.stamp.sec, h.stamp.nanosec, h.frame_id, msg.name, msg.position, msg.velocity,
+        msg.effort,
+    )  # fmt: skip
+
+
+def _wrench_stamped_bytes(msg) -> bytes:
+    h, f, t = msg.header, msg.wrench.force, msg.wrench.torque
+    return encode_wrench_stamped(
+        h.stamp.sec, h.stamp.nanosec, h.frame_id, (f.x, f.y, f.z), (t.x, t.y, t.z)
+    )
+
+
+def _multi_array_bytes(msg) -> bytes:
+    dims = [(d.label, d.size, d.stride) for d in msg.layout.dim]
+    return encode_float64_multi_array(dims, msg.layout.data_offset, msg.data)
+
+
+#: The exact encoders, by message type.
+ENCODERS: dict[type, Any] = {
+    JointState: _joint_state_bytes,
+    WrenchStamped: _wrench_stamped_bytes,
+    Float64MultiArray: _multi_array_bytes,
+}
 
 
 def diag_status(
@@ -204,6 +279,16 @@ def state_array(
         MultiArrayDimension(label="tendon:" + ",".join(names), size=len(names), stride=len(names)),
     ]
     return msg
+
+
+def state_array_cdr(rows: np.ndarray, fields: Sequence[str], names: Sequence[str]) -> bytes:
+    """The CDR bytes of :func:`state_array` of the same arguments."""
+    rows = np.ascontiguousarray(rows, "<f8")
+    dims = (
+        (",".join(fields), len(fields), rows.size),
+        ("tendon:" + ",".join(names), len(names), len(names)),
+    )
+    return encode_float64_multi_array(dims, 0, rows.tobytes())
 
 
 def achieved_rate_hz(t: LoopTiming) -> float | None:

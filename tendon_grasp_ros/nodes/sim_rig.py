@@ -32,13 +32,13 @@ from collections.abc import Callable
 from dataclasses import dataclass, replace
 
 import rclpy
-from builtin_interfaces.msg import Time
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.utilities import remove_ros_args
 from rosgraph_msgs.msg import Clock
 
+from tendon_grasp_ros.bag.cdr import encode_clock
 from tendon_grasp_ros.common.log_throttle import ThrottledLogger
 from tendon_grasp_ros.control import sim_loop_clock
 from tendon_grasp_ros.design.study import load_study
@@ -319,7 +319,7 @@ class ClockTicks:
             k = max(k, math.floor((sim.now_s() + TICK_TOLERANCE_S) / period_s))
             sec, nanosec = divmod(self.epoch_ns + k * self.period_ns, 1_000_000_000)
             try:
-                self.pub.publish(Clock(clock=Time(sec=sec, nanosec=nanosec)))
+                self.pub.publish(encode_clock(sec, nanosec))
             except Exception:
                 if not self.context.ok():  # shut down (SIGINT) before stop(): the end
                     return

@@ -280,12 +280,11 @@ class TensionControllerNode(ManagedDeviceNode):
         if s.stamp_s > self.last_stamp_s:  # new telemetry only: stamps strictly increase
             self.last_stamp_s = s.stamp_s
             t = self.clock.epoch_offset_s + s.stamp_s
-            self.pub_t.publish(rc.joint_state(self.names, s.tension_n, t))
+            self.pub_t.publish(rc.joint_state_cdr(self.names, s.tension_n, t))
         t = self.clock.epoch_offset_s + now_s
-        self.pub_cmd.publish(rc.joint_state(self.names, s.current_a, t))
+        self.pub_cmd.publish(rc.joint_state_cdr(self.names, s.current_a, t))
         rows = np.vstack([s.setpoint_n, s.error_n, s.integral_a, s.current_a, s.saturated])
-        msg = rc.state_array(rows, STATE_FIELDS, self.names)
-        self.pub_state.publish(msg)
+        self.pub_state.publish(rc.state_array_cdr(rows, STATE_FIELDS, self.names))
         if (s.enabled, s.fault) != self._status_key:
             self.publish_status()
 
@@ -396,7 +395,7 @@ class TensionControllerNode(ManagedDeviceNode):
     def _publish_zero(self) -> None:
         """The zero motor command, stamped now, published at once."""
         t = self.clock.epoch_offset_s + self.clock.now_s()
-        self.pub_cmd.publish(rc.joint_state(self.names, np.zeros(len(self.names)), t))
+        self.pub_cmd.publish(rc.joint_state_cdr(self.names, np.zeros(len(self.names)), t))
 
     def on_emergency_stop(self, req: Trigger.Request, res: Trigger.Response) -> Trigger.Response:
         self.emergency_stop()
