@@ -2,8 +2,11 @@
 
 Runs the same 24-step trial (rig, theory and experiment processes) at each
 ``--factors`` and prints the wall time of its plan, the factor the simulated rig achieved
-(the median ``achieved_factor`` of its ``/sim_rig/state`` in the bag) and whether the trial
-was valid. Faster than real time the asked factor is an upper bound: the rig runs as fast
+(the median ``achieved_factor`` of its ``/sim_rig/state`` in the bag), the CPU time the rig
+and the experiment node processes used per simulated second of the plan (from
+``/proc/<pid>/stat`` at the first and the last progress report, and those reports' times in
+the bag: steadier than the factor on a noisy machine) and whether the trial was valid.
+Faster than real time the asked factor is an upper bound: the rig runs as fast
 as the machine lets it and says what it achieved.
 
 ``--baseline DIR`` measures other code beside this: DIR is a tree of the package to compare
@@ -20,6 +23,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import statistics
 import subprocess
@@ -36,14 +40,52 @@ from tendon_grasp_ros.experiment.request import TrialRequest
 from tendon_grasp_ros.launch.trial import run_trial
 
 STATE_TOPIC = "/sim_rig/state"
+PROGRESS_TOPIC = "/experiment/progress"
+
+
+#: The node processes whose CPU is counted: the simulated rig and the experiment node.
+PROCESSES = {"rig": "tendon_grasp_ros.nodes.sim_rig", "experiment": "nodes.experiment_node"}
+
+
+def _children() -> dict[str, int]:
+    """pid of each of :data:`PROCESSES` among this process's children."""
+    me, found = str(os.getpid()), {}
+    for entry in Path("/proc").iterdir():
+        if not entry.name.isdigit():
+            continue
+        try:
+            stat = (entry / "stat").read_text()
+            cmd = (entry / "cmdline").read_bytes().replace(b"\0", b" ").decode()
+        except OSError:
+            continue
+        if stat[stat.rindex(")") + 2 :].split()[1] != me:
+            continue
+        for name, marker in PROCESSES.items():
+            if marker in cmd:
+                found[name] = int(entry.name)
+    return found
+
+
+def _cpu_s(pid: int) -> float:
+    """User and system CPU time (s) of process ``pid`` so far (NaN once it is gone)."""
+    try:
+        stat = Path(f"/proc/{pid}/stat").read_text()
+    except OSError:
+        return math.nan
+    fields = stat[stat.rindex(")") + 2 :].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
 def one_trial(out: Path, factor: float, steps: int) -> dict:
-    started: list[float] = []
+    marks: list[tuple[float, dict[str, float]]] = []  # (wall, CPU s per process) per progress
+    pids: dict[str, int] = {}
 
     def progress(info: dict) -> None:
-        if info.get("step", -1) >= 0 and not started:
-            started.append(time.monotonic())
+        if info.get("step", -1) < 0 or "progress" not in info:
+            return
+        if not pids:
+            pids.update(_children())
+        marks.append((time.monotonic(), {n: _cpu_s(p) for n, p in pids.items()}))
 
     req = TrialRequest(
         max_steps=steps, real_time_factor=factor, output_dir=str(out),
@@ -51,16 +93,26 @@ def one_trial(out: Path, factor: float, steps: int) -> dict:
     )  # fmt: skip
     result = run_trial(req, progress)
     end = time.monotonic()
-    bag = read_bag(result["bag"], [STATE_TOPIC])
+    bag = read_bag(result["bag"], [STATE_TOPIC, PROGRESS_TOPIC])
     achieved = [
         s["achieved_factor"]
         for s in (json.loads(m.data) for _, m in bag.decode(STATE_TOPIC))
         if s.get("achieved_factor")
     ]
+    # The same progress messages, as recorded: their simulated times
+    sim_ns = [t for t, m in bag.decode(PROGRESS_TOPIC) if json.loads(m.data).get("step", -1) >= 0]
+    k = min(len(sim_ns), len(marks)) - 1
+    cpu = {}
+    if k > 0:
+        sim_s = (sim_ns[k] - sim_ns[0]) * 1e-9
+        for name in PROCESSES:
+            used = marks[k][1].get(name, math.nan) - marks[0][1].get(name, math.nan)
+            cpu[name] = 1e3 * used / sim_s  # ms of CPU per simulated second
     return {
-        "plan_s": end - started[0] if started else float("nan"),
+        "plan_s": end - marks[0][0] if marks else float("nan"),
         "achieved": statistics.median(achieved) if achieved else float("nan"),
         "valid": bool(result.get("valid")),
+        "cpu_ms_per_sim_s": cpu,
     }
 
 
@@ -76,9 +128,11 @@ def _subprocess_trial(tree: Path, factor: float, steps: int) -> dict:
 
 
 def _line(name: str, factor: float, r: dict) -> str:
+    cpu = r.get("cpu_ms_per_sim_s", {})
     return (
         f"{name}: asked x{factor:g}: achieved x{r['achieved']:.2f}, plan {r['plan_s']:.1f} s"
-        f" of wall time; valid {r['valid']}"
+        f" of wall time; CPU per simulated second: rig {cpu.get('rig', math.nan):.0f} ms,"
+        f" experiment node {cpu.get('experiment', math.nan):.0f} ms; valid {r['valid']}"
     )
 
 
@@ -100,11 +154,16 @@ def _compare(args) -> None:
             rs = runs[(name, factor)]
             ach = sorted(r["achieved"] for r in rs)
             plan = sorted(r["plan_s"] for r in rs)
+            rig = sorted(r["cpu_ms_per_sim_s"].get("rig", math.nan) for r in rs)
+            exp = sorted(r["cpu_ms_per_sim_s"].get("experiment", math.nan) for r in rs)
             print(
                 f"{name:>9s} x{factor:g}: achieved {ach[0]:.2f} / {statistics.median(ach):.2f}"
                 f" / {ach[-1]:.2f}, plan {plan[0]:.1f} / {statistics.median(plan):.1f} /"
                 f" {plan[-1]:.1f} s (min / median / max of {len(rs)}),"
-                f" valid {sum(r['valid'] for r in rs)} of {len(rs)}",
+                f" valid {sum(r['valid'] for r in rs)} of {len(rs)}; CPU per simulated"
+                f" second: rig {rig[0]:.0f} / {statistics.median(rig):.0f} / {rig[-1]:.0f} ms,"
+                f" experiment node {exp[0]:.0f} / {statistics.median(exp):.0f} /"
+                f" {exp[-1]:.0f} ms",
                 flush=True,
             )
 
