@@ -4,6 +4,13 @@
    whole rig step (physics + firmware + CAN telemetry), in simulated seconds per wall second.
 2. CAN round trip on the virtual bus: command frame sent by MotorArray -> first telemetry
    frame whose motor current reflects it, received by MotorArray (rig in real time).
+3. Waiters on the simulated clock: the process's CPU per simulated second while a stepping
+   thread (1 ms steps, 60 us of work each, paced at x1, x2 and x8) wakes three waiters as a
+   rig process has them (the 100 Hz loop, the JR3 at 250 Hz, /clock at 200 Hz; 100 us of
+   work per wake), with :class:`SimClock` (each waiter woken alone, at its own time) and
+   beside it in the same run a clock that wakes every waiter at the earliest one's time, as
+   the rig's clock did before (one condition variable, ``notify_all``); alternating, three
+   rounds, the median printed with the spread.
 
 Run: ``PYTHONPATH=. python bench/bench_sim.py``
 """
@@ -11,6 +18,9 @@ Run: ``PYTHONPATH=. python bench/bench_sim.py``
 from __future__ import annotations
 
 import logging
+import math
+import statistics
+import threading
 import time
 import uuid
 from dataclasses import replace
@@ -19,6 +29,7 @@ import numpy as np
 
 from tendon_grasp_ros.hardware import load_rig_config, make_motor_array
 from tendon_grasp_ros.hardware.sim import SimRig, load_sim_config
+from tendon_grasp_ros.hardware.sim.clock import SimClock
 from tendon_grasp_ros.hardware.sim.demo import demo_fingers
 
 PHYSICS_STEPS = 20_000
@@ -72,6 +83,75 @@ def bench_round_trip() -> np.ndarray:
     return np.array(latencies)
 
 
+class BroadcastClock(SimClock):
+    """The baseline: every waiter woken when the earliest one's time is reached (the others
+    wait again), on one condition variable."""
+
+    def __init__(self, start_s: float = 0.0) -> None:
+        super().__init__(start_s)
+        self._cond = threading.Condition()
+
+    def advance(self, dt_s: float) -> float:
+        with self._cond:
+            now = self._now_s = self._now_s + dt_s
+            if now >= self._wake_s:
+                self._wake_s = math.inf
+                self._cond.notify_all()
+            return now
+
+    def wait_until(self, t_s: float, timeout_s: float) -> bool:
+        deadline = time.monotonic() + timeout_s
+        with self._cond:
+            while self._now_s < t_s:
+                remaining = deadline - time.monotonic()
+                if remaining <= 0:
+                    return False
+                self._wake_s = min(self._wake_s, t_s)
+                self._cond.wait(remaining)
+            return True
+
+
+#: (name, period s) of the waiters of a rig process on its simulated clock
+WAITERS = (("tension loop", 0.010), ("jr3", 0.004), ("/clock", 0.005))
+STEP_WORK_S, WAKE_WORK_S, CLOCK_SIM_S = 60e-6, 100e-6, 3.0
+
+
+def _busy(seconds: float) -> None:
+    end = time.perf_counter() + seconds
+    while time.perf_counter() < end:
+        pass
+
+
+def bench_clock_waiters(clock: SimClock, factor: float) -> float:
+    """CPU ms of this process per simulated second, :data:`WAITERS` on ``clock``."""
+    stop = threading.Event()
+
+    def waiter(period: float) -> None:
+        k = 1
+        while not stop.is_set():
+            if clock.wait_until(k * period, 0.05):
+                k += 1
+                _busy(WAKE_WORK_S)
+
+    threads = [threading.Thread(target=waiter, args=(p,), daemon=True) for _, p in WAITERS]
+    for th in threads:
+        th.start()
+    time.sleep(0.1)
+    cpu0, wall0 = time.process_time(), time.monotonic()
+    steps = round(CLOCK_SIM_S / 0.001)
+    for k in range(steps):
+        _busy(STEP_WORK_S)
+        clock.advance(0.001)
+        ahead = wall0 + (k + 1) * 0.001 / factor - time.monotonic()
+        if ahead > 0:
+            time.sleep(ahead)
+    cpu = time.process_time() - cpu0
+    stop.set()
+    for th in threads:
+        th.join(1.0)
+    return 1e3 * cpu / CLOCK_SIM_S
+
+
 def main() -> None:
     cfg = replace(load_rig_config(), sim_bus_channel=f"bench_{uuid.uuid4().hex}")
     with SimRig(load_sim_config(), cfg, demo_fingers(), LOG) as rig:
@@ -85,6 +165,21 @@ def main() -> None:
         f"{lat.size}/{ROUND_TRIPS} trips: p50 {1e3 * np.percentile(lat, 50):.2f} ms, "
         f"p99 {1e3 * np.percentile(lat, 99):.2f} ms (telemetry period 5 ms)"
     )
+    work = 1e3 * (STEP_WORK_S / 0.001 + sum(WAKE_WORK_S / p for _, p in WAITERS))
+    print(f"waiters on the simulated clock ({work:.0f} ms of work per simulated s):")
+    for factor in (1.0, 2.0, 8.0):
+        got: dict[str, list[float]] = {"SimClock": [], "broadcast": []}
+        for k in range(3):
+            kinds = (SimClock, BroadcastClock) if k % 2 == 0 else (BroadcastClock, SimClock)
+            for kind in kinds:
+                name = "SimClock" if kind is SimClock else "broadcast"
+                got[name].append(bench_clock_waiters(kind(), factor))
+        a, b = sorted(got["SimClock"]), sorted(got["broadcast"])
+        print(
+            f"  x{factor:g}: SimClock {statistics.median(a):.0f} ms CPU per simulated s"
+            f" ({a[0]:.0f}-{a[-1]:.0f}), broadcast baseline {statistics.median(b):.0f} ms"
+            f" ({b[0]:.0f}-{b[-1]:.0f})"
+        )
 
 
 if __name__ == "__main__":

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import logging
+import math
 import threading
 import time
 import uuid
@@ -237,7 +238,8 @@ def test_clock_is_stepped_exactly_and_thread_safe() -> None:
 
 def test_each_waiter_is_woken_when_its_own_time_comes() -> None:
     """Waiters for different times: each is woken by the step that reaches its time (not
-    left to its wall timeout), the later ones after an earlier one's wake too."""
+    left to its wall timeout), alone (the others keep waiting, not woken to wait again), the
+    later ones after an earlier one's wake too."""
     clock = SimClock()
     targets = [0.030, 0.010, 0.020]  # registered in any order
     woke = {t: threading.Event() for t in targets}
@@ -249,15 +251,38 @@ def test_each_waiter_is_woken_when_its_own_time_comes() -> None:
     threads = [threading.Thread(target=wait, args=(t,)) for t in targets]
     for th in threads:
         th.start()
-    assert wait_for(lambda: len(clock._cond._waiters) == len(targets), WAIT_S)  # all wait
+    assert wait_for(lambda: clock.waiting() == len(targets), WAIT_S)  # all wait
     for step in range(1, 31):
         clock.advance(0.001)
         due = [t for t in targets if t <= clock.now_s() + 1e-12]
         for t in due:  # reached now: woken within the test's bound, far below 60 s
             assert woke[t].wait(WAIT_S), f"the waiter for {t} s was not woken at {step} ms"
         assert not any(woke[t].is_set() for t in targets if t not in due)
+        # the others were not woken meanwhile: they still wait, none woke and waits again
+        assert clock.waiting() == len(targets) - len(due)
     for th in threads:
         th.join(WAIT_S)
+
+
+def test_a_waiter_that_times_out_leaves_the_queue() -> None:
+    """A wait that times out in wall time (the physics stands) returns False and is no longer
+    waited for; a time reached before the call returns at once; a waiter whose time comes
+    right as it times out still sees it reached."""
+    clock = SimClock(1.0)
+    assert clock.wait_until(1.0, 0.0) and clock.wait_until(0.5, 0.0)  # reached already
+    t0 = time.monotonic()
+    assert not clock.wait_until(1.001, 0.05)
+    assert time.monotonic() - t0 >= 0.05 and clock.waiting() == 0
+    for _ in range(50):  # many timed-out waits leave nothing behind
+        assert not clock.wait_until(1.002, 0.0)
+    assert clock.waiting() == 0 and clock._wake_s == math.inf
+    done = threading.Event()
+    threading.Thread(target=lambda: clock.wait_until(1.0015, 60.0) and done.set()).start()
+    assert wait_for(lambda: clock.waiting() == 1, WAIT_S)
+    clock.advance(0.001)  # 1.001: not yet
+    assert clock.waiting() == 1 and not done.is_set()
+    clock.advance(0.001)  # 1.002
+    assert done.wait(WAIT_S) and clock.waiting() == 0
 
 
 class _Published:

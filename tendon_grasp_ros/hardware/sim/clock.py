@@ -2,9 +2,10 @@
 
 from __future__ import annotations
 
+import heapq
+import itertools
 import math
 import threading
-import time
 
 
 class SimClock:
@@ -18,9 +19,13 @@ class SimClock:
 
     def __init__(self, start_s: float = 0.0) -> None:
         self._now_s = float(start_s)
-        self._cond = threading.Condition()
-        #: the earliest time a waiter waits for: waiters are woken when it is reached, not
-        #: at every step (a 100 Hz loop beside 1 kHz physics would wake ten times a period)
+        self._lock = threading.Lock()
+        #: (time, order, lock held until that time) of each waiter, earliest first: a waiter
+        #: is woken alone, when its own time is reached (a 100 Hz loop beside 1 kHz physics is
+        #: not woken at every step, nor at another waiter's time)
+        self._waiters: list[tuple[float, int, threading.Lock]] = []
+        self._order = itertools.count()
+        #: the earliest time a waiter waits for (inf: none); read by every step
         self._wake_s = math.inf
 
     def now_s(self) -> float:
@@ -32,15 +37,17 @@ class SimClock:
         return self._now_s
 
     def advance(self, dt_s: float) -> float:
-        """Advance by ``dt_s`` (s, > 0) and wake the waiters whose time it reaches (with
-        any others: they wait again); returns the new time."""
+        """Advance by ``dt_s`` (s, > 0) and wake the waiters whose time it reaches; returns
+        the new time."""
         if not dt_s > 0:
             raise ValueError(f"clock can only advance by a positive step, got {dt_s} s")
-        with self._cond:
+        with self._lock:
             now = self._now_s = self._now_s + dt_s
             if now >= self._wake_s:
-                self._wake_s = math.inf  # the woken that still wait say when again
-                self._cond.notify_all()
+                waiters = self._waiters
+                while waiters and waiters[0][0] <= now:
+                    heapq.heappop(waiters)[2].release()
+                self._wake_s = waiters[0][0] if waiters else math.inf
             return now
 
     def wait_until(self, t_s: float, timeout_s: float) -> bool:
@@ -51,13 +58,25 @@ class SimClock:
         bool
             True if the time was reached.
         """
-        deadline = time.monotonic() + timeout_s
-        with self._cond:
-            while self._now_s < t_s:
-                remaining = deadline - time.monotonic()
-                if remaining <= 0:
-                    return False
-                if t_s < self._wake_s:
-                    self._wake_s = t_s
-                self._cond.wait(remaining)
+        with self._lock:
+            if self._now_s >= t_s:
+                return True
+            gate = threading.Lock()
+            gate.acquire()
+            entry = (t_s, next(self._order), gate)
+            heapq.heappush(self._waiters, entry)
+            self._wake_s = self._waiters[0][0]
+        if gate.acquire(timeout=max(timeout_s, 0.0)):
             return True
+        with self._lock:  # timed out: leave the queue, unless the time came meanwhile
+            try:
+                self._waiters.remove(entry)
+            except ValueError:
+                return True
+            heapq.heapify(self._waiters)
+            self._wake_s = self._waiters[0][0] if self._waiters else math.inf
+            return self._now_s >= t_s
+
+    def waiting(self) -> int:
+        """How many threads wait for a time not reached yet."""
+        return len(self._waiters)
