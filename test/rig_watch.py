@@ -10,7 +10,9 @@ import subprocess
 import sys
 import threading
 import time
+from collections import deque
 from collections.abc import Callable
+from concurrent.futures import Future
 
 import rclpy
 from rclpy.context import Context
@@ -22,6 +24,8 @@ from waits import wait_for
 
 READY_TIMEOUT_S = 30.0  # process start + first telemetry, on a loaded 2-core VM
 CALL_TIMEOUT_S = 20.0  # discovery of a service and its answer
+#: Longest wait of the watcher's executor between the actions given to its thread (s).
+SPIN_SLICE_S = 0.02
 STOP_TIMEOUT_S = 10.0
 NAMES = [f"f{f}_t{t}" for f in (1, 2) for t in range(1, 7)]
 
@@ -93,16 +97,54 @@ class RigWatcher:
         self.clients: dict[str, object] = {}
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
-        self.thread = threading.Thread(target=self.executor.spin, daemon=True)
+        # Entities are made and destroyed in the spinning thread, between its waits: rclpy's
+        # executor is not safe against a node changing under it from another thread (a
+        # publisher's event handlers leave the wait set it is built from). Were that thread
+        # to end, every later service call would go unanswered: the calls' failures say
+        # whether it has ended, and why.
+        self._actions: deque[tuple[Callable[[], object], Future]] = deque()
+        self._stop = threading.Event()
+        self.spin_error: BaseException | None = None
+        self.thread = threading.Thread(target=self._spin, daemon=True)
         self.thread.start()
+
+    def _spin(self) -> None:
+        try:
+            while not self._stop.is_set() and self.context.ok():
+                while self._actions:
+                    action, done = self._actions.popleft()
+                    try:
+                        done.set_result(action())
+                    except BaseException as err:  # given to the caller
+                        done.set_exception(err)
+                self.executor.spin_once(timeout_sec=SPIN_SLICE_S)
+        except BaseException as err:
+            if not self._stop.is_set():
+                self.spin_error = err
+                raise
+
+    def in_spin_thread(self, action: Callable[[], object]) -> object:
+        """Run ``action`` in the spinning thread between two of its waits; its result."""
+        done: Future = Future()
+        self._actions.append((action, done))
+        return done.result(timeout=CALL_TIMEOUT_S)
+
+    def _alive(self) -> str:
+        if self.thread.is_alive():
+            return ""
+        return f"; the watcher's executor thread has ended ({self.spin_error!r})"
 
     def replace_setpoint(self, qos) -> object:
         """This node's set-point publisher replaced by one of ``qos``: the node keeps one
         set-point publisher (the controller refuses set-points while two publish, and it
         counts publishers, not nodes: a second node of the same name may be a second
         experiment)."""
-        self.node.destroy_publisher(self.setpoint)
-        self.setpoint = self.node.create_publisher(JointState, "/tendons/setpoint", qos)
+
+        def replace() -> object:
+            self.node.destroy_publisher(self.setpoint)
+            return self.node.create_publisher(JointState, "/tendons/setpoint", qos)
+
+        self.setpoint = self.in_spin_thread(replace)
         return self.setpoint
 
     def _recorder(self, topic: str) -> Callable[[object], None]:
@@ -123,14 +165,17 @@ class RigWatcher:
 
     def call(self, kind: type, name: str, request: object) -> object:
         if name not in self.clients:
-            self.clients[name] = self.node.create_client(kind, name)
+            self.clients[name] = self.in_spin_thread(lambda: self.node.create_client(kind, name))
         client = self.clients[name]
-        assert client.wait_for_service(timeout_sec=CALL_TIMEOUT_S), f"no service {name}"
+        ready = client.wait_for_service(timeout_sec=CALL_TIMEOUT_S)
+        assert ready, f"no service {name}{self._alive()}"
         future = client.call_async(request)
-        assert wait_for(future.done, CALL_TIMEOUT_S), f"{name} did not answer"
+        assert wait_for(future.done, CALL_TIMEOUT_S), f"{name} did not answer{self._alive()}"
         return future.result()
 
     def close(self) -> None:
+        self._stop.set()
+        self.thread.join(timeout=2.0)
         self.executor.shutdown(timeout_sec=2.0)
         self.node.destroy_node()
         rclpy.try_shutdown(context=self.context)
