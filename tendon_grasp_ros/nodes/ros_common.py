@@ -141,7 +141,7 @@ def joint_state_cdr(
 
     The rig's streams publish these bytes (``Publisher.publish`` of ``bytes``): building
     the message object and rclpy's conversion of it cost two to three times as much CPU as
-    the publication itself (``bench/bench_nodes_rtf.py``)."""
+    the publication itself (``bench/bench_publish.py``)."""
     sec, nanosec = stamp_parts(t_s)
     values = np.ascontiguousarray(effort, "<f8").tobytes()
     return encode_joint_state(sec, nanosec, frame_id, names, effort=values)
