@@ -7,6 +7,8 @@ import numpy as np
 import pytest
 
 from tendon_grasp_ros.analysis.hold_validation import HoldRules
+from tendon_grasp_ros.analysis.holds import hold_windows
+from tendon_grasp_ros.analysis.run_analysis import judge_holds
 from tendon_grasp_ros.experiment.plan import PlanStep, TrialPlan
 from tendon_grasp_ros.experiment.runner import TrialRunner
 from tendon_grasp_ros.experiment.sequencer import (
@@ -41,6 +43,7 @@ class ScriptedRig:
         self.enabled = False
         self.fault = None
         self.tension_error = lambda t, step: 0.0
+        self.drop_tension = lambda t: False  # a tension sample not sent (a busy machine)
         self.streams_from = {"tension": 0.0, "wrench": 0.0}
         self.silent_after = {"tension": np.inf, "wrench": np.inf, "cycles": np.inf}
         self.saturated = lambda t: False
@@ -84,7 +87,7 @@ class ScriptedRig:
             k = round((t - 1000.0) / DT)
             if t < 1000.0 + self.silent_after["cycles"] and k % self.cycle_every(t - 1000.0) == 0:
                 seq.on_controller_cycle(t, t)
-            if t < 1000.0 + self.silent_after["tension"]:
+            if t < 1000.0 + self.silent_after["tension"] and not self.drop_tension(t - 1000.0):
                 step = seq.runner.order[seq.runner.slot] if 0 <= seq.runner.slot < len(
                     seq.runner.order
                 ) else -1  # fmt: skip
@@ -353,6 +356,58 @@ def test_a_hold_that_stays_spoiled_is_excluded_after_its_retries():
     assert seq.runner.order == [0, 1, 2, 2, 2, 3]
     assert [h["attempt"] for h in seq.rejected_holds] == [1, 2, 3]
     assert seq.excluded_steps == [2] and seq.stage == "done"
+
+
+def record_streams(seq: TrialSequencer) -> dict[str, list]:
+    """What the sequencer is fed, as a recording of the run would hold it."""
+    rec: dict[str, list] = {"tension": [], "values": [], "wrench": [], "saturated": []}
+    on_tension, on_wrench, on_saturated = seq.on_tension, seq.on_wrench, seq.on_saturated
+
+    def tension(now, stamp, values):
+        rec["tension"].append(stamp)
+        rec["values"].append(np.array(values, dtype=float))
+        on_tension(now, stamp, values)
+
+    def wrench(now, stamp):
+        rec["wrench"].append(stamp)
+        on_wrench(now, stamp)
+
+    def saturated(now, stamp):
+        rec["saturated"].append(stamp)
+        return on_saturated(now, stamp)
+
+    seq.on_tension, seq.on_wrench, seq.on_saturated = tension, wrench, saturated
+    return rec
+
+
+def test_the_offline_analysis_judges_each_hold_as_the_experiment_did():
+    """A tension stream that thins and recovers (a busy machine): the holds the sequencer
+    rejects online are exactly the holds the offline analysis rejects on the same streams,
+    with the same reasons (each counted against the same rate), in runs that thin
+    differently."""
+    spoiled = 0
+    for seed in range(8):
+        seq, rig = make(steps=6)
+        rng = np.random.default_rng(seed)
+        drop_p = rng.uniform(0.0, 0.6, size=40)  # per 0.25 s of the run
+
+        rig.drop_tension = lambda t, rng=rng, p=drop_p: rng.random() < p[int(t / 0.25) % 40]
+        rec = record_streams(seq)
+        rig.run()
+        assert seq.stage == "done", seq.reasons
+        report = hold_windows([(0, json.dumps(m)) for m in rig.markers])
+        steps = [{"tensions_n": list(s.tensions_n)} for s in seq.plan.steps]
+        tension = (np.array(rec["tension"]), np.vstack(rec["values"]))
+        chosen, rejected = judge_holds(
+            report.holds(), steps, NAMES, tension, np.array(rec["wrench"]),
+            np.array(rec["saturated"]), seq.hold_rules,
+        )  # fmt: skip
+        online = [(h["step"], h["attempt"], h["reasons"]) for h in seq.rejected_holds]
+        assert [(h["step"], h["attempt"], h["reasons"]) for h in rejected] == online, seed
+        assert sorted(chosen) == sorted(seq.accepted_holds)
+        assert {s: g[0].attempt for s, g in chosen.items()} == seq.accepted_holds
+        spoiled += len(online)
+    assert spoiled > 0  # some runs thinned enough to spoil a hold
 
 
 def test_a_short_saturation_spoils_a_hold_a_long_one_aborts():

@@ -20,7 +20,7 @@ from tendon_grasp_ros.hardware import (
     DriverError,
     DriverFaultError,
 )
-from tendon_grasp_ros.hardware.motor_array import name_tendons
+from tendon_grasp_ros.hardware.motor_array import name_tendons, stale_telemetry
 
 SS_TOL = 0.02  # steady-state error: 2 %
 SETTLE_S = 0.5  # settling time (2 % band)
@@ -194,3 +194,27 @@ def test_some_tendons_are_named_plainly() -> None:
     assert name_tendons(names[::-1], names) == "every tendon (12)"
     assert name_tendons(names[:2], names) == "f1_t1, f1_t2"
     assert name_tendons(names[:1], names[:1]) == "f1_t1"  # one tendon of one: its name
+
+
+def test_a_tendon_silent_before_the_others_is_named_in_a_stale_fault() -> None:
+    """Stale telemetry of several tendons: the one that went quiet first (by more than a
+    fifth of the limit) is named, one that went quiet with the others is not."""
+    names = [f"f{f}_t{t}" for f in (1, 2) for t in range(1, 7)]
+    ages = np.full(12, 0.062)
+    ages[3] = 0.081
+    text = stale_telemetry(names, ages, 0.05)
+    assert text == (
+        "telemetry of every tendon (12) older than 0.05 s"
+        " (oldest f1_t4: 0.081 s, the others 0.062 s)"
+    )
+    assert len(text) < 128
+    ages[3] = 0.065  # within 10 ms of the others: quiet together
+    assert stale_telemetry(names, ages, 0.05) == "telemetry of every tendon (12) older than 0.05 s"
+    ages[:6] = 0.01  # finger 1 fresh
+    ages[7], ages[9] = 0.09, np.inf
+    assert stale_telemetry(names, ages, 0.05) == (
+        "telemetry of f2_t1, f2_t2, f2_t3, f2_t4, f2_t5, f2_t6 older than 0.05 s"
+        " (f2_t4 never heard)"
+    )
+    assert stale_telemetry(names, np.full(12, 0.05), 0.05) is None  # at the limit: fresh
+    assert stale_telemetry(names[:1], [np.inf], 0.05) == "telemetry of f1_t1 older than 0.05 s"

@@ -5,6 +5,7 @@ or, for a disturbance that only spoils a hold, with that hold rejected and run a
 
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -31,6 +32,8 @@ CONTROL_PERIOD_S = 0.01
 #: experiment node keeps (/clock moves in steps of 5 ms of simulated time), since both the
 #: news and the abort are timed on that clock.
 ABORT_BOUND_S = 2 * CONTROL_PERIOD_S + 0.005
+#: The reason of a hold whose stream a busy machine thinned (hold_validation.check_hold).
+THIN_STREAM = r"\d+ (tension|JR3) samples in [\d.]+ s, expected about \d+ at \d+ Hz"
 
 
 @pytest.fixture(scope="module")
@@ -297,18 +300,22 @@ def test_a_spoiled_hold_is_rejected_and_run_again(ros, tmp_path):
 
     trial = Trial(
         tmp_path, "bumped", at=(2, "hold"), hook=bump,
-        params={"saturation_abort_s": 1.0},
+        params={"saturation_abort_s": 1.0, "max_hold_retries": 3},
     )  # fmt: skip
     r = trial.run()
     assert r["valid"], r["reasons"]
     assert r["retries"] >= 1
     rejected = r["online_rejected_holds"]
-    assert [h["step"] for h in rejected] == [2], rejected
-    assert "saturated" in " ".join(rejected[0]["reasons"])
-    # the offline analysis judges the bag's holds the same way
-    assert [(h["step"], h["attempt"]) for h in r["rejected_holds"]] == [(2, 1)], r[
-        "rejected_holds"
-    ]
+    spoiled = [h for h in rejected if any("saturated" in x for x in h["reasons"])]
+    assert [(h["step"], h["attempt"]) for h in spoiled] == [(2, 1)], rejected
+    # A hold may also be rejected (and run again) because a busy machine thinned a stream
+    # during it; for nothing else.
+    for h in rejected:
+        if h not in spoiled:
+            assert all(re.fullmatch(THIN_STREAM, x) for x in h["reasons"]), rejected
+    # the offline analysis judges the bag's holds as the experiment did
+    offline = [(h["step"], h["attempt"], h["reasons"]) for h in r["rejected_holds"]]
+    assert offline == [(h["step"], h["attempt"], h["reasons"]) for h in rejected]
     assert r["holds_used"] == STEPS
     attempts = [m.get("attempt") for _, m in markers(r["bag"]) if m["step"] == 2]
     assert 2 in attempts

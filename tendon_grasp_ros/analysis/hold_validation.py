@@ -27,6 +27,9 @@ import numpy as np
 
 #: Default part of each hold dropped before it is analysed: the tensions settle (s).
 DEFAULT_SETTLE_S = 0.3
+#: Samples of a stream, the last ones stamped before a hold begins, whose rate is what the
+#: stream promises over that hold (:func:`reference_rate_hz`).
+RATE_SAMPLES = 400
 
 
 @dataclass(frozen=True)
@@ -99,6 +102,25 @@ def rate_hz(stamps_s: np.ndarray) -> float | None:
     return (stamps_s.size - 1) / span if span > 0 else None
 
 
+def reference_rate_hz(
+    stamps_s: np.ndarray, before_s: float, n: int = RATE_SAMPLES
+) -> float | None:
+    """The rate a hold beginning at ``before_s`` is counted against: the mean rate
+    (:func:`rate_hz`) of the last ``n`` samples stamped before it.
+
+    A definition on the stamps alone, so that the experiment (judging each hold as it ends)
+    and the offline analysis (judging the bag) count every hold against the same rate: a
+    rate over the run so far, or over the whole run, differs between the two whenever a
+    stream thins during the run (a busy machine), and they would judge a hold differently.
+    The samples before the hold, not those of it, so that a stream thinning during the hold
+    does not lower what it is judged against."""
+    s = np.asarray(stamps_s, dtype=float)
+    if s.size > 1 and np.any(s[1:] < s[:-1]):
+        s = np.sort(s, kind="stable")
+    k = int(np.searchsorted(s, before_s, side="left"))
+    return rate_hz(s[max(0, k - n) : k])
+
+
 def check_hold(
     segments: list[tuple[float, float]],
     setpoints_n: np.ndarray,
@@ -117,8 +139,8 @@ def check_hold(
     ``segments``: the (start_s, end_s) stamp-time spans of the hold (one, or several when
     the trial was paused during it); the first ``rules.settle_s`` of the first is not
     analysed. ``tensions_n`` is k x n (one row per tension sample at ``tension_stamps_s``),
-    ``setpoints_n`` the n set-points of the hold. The rates are the streams' rates over the
-    run (see :func:`rate_hz`); None skips that count.
+    ``setpoints_n`` the n set-points of the hold. The rates are the streams' rates before
+    the hold (see :func:`reference_rate_hz`); None skips that count.
     """
     reasons: list[str] = []
     spans = analysed_spans(segments, rules.settle_s)

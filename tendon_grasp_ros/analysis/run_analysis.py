@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
-from tendon_grasp_ros.analysis.hold_validation import HoldRules, check_hold, rate_hz
+from tendon_grasp_ros.analysis.hold_validation import HoldRules, check_hold, reference_rate_hz
 from tendon_grasp_ros.analysis.holds import (
     HoldReport,
     HoldStatistics,
@@ -223,35 +223,8 @@ def _validated_holds(
     if tension is None:
         run.notes.append("no /tendons/tension samples of the plan's tendons: holds not checked")
     sat = saturated_stamps(bag, report.stamp_time)
-    t_rate, w_rate = (
-        rate_hz(tension[0]) if tension is not None else None,
-        rate_hz(wrench_times),
-    )
-    chosen: dict[int, list[HoldWindow]] = {}
-    for (step, attempt), group in sorted(holds.items(), key=lambda kv: kv[1][0].start_s):
-        if step in chosen:
-            continue
-        if tension is not None and 0 <= step < len(steps):
-            reasons = check_hold(
-                [(w.start_s, w.end_s) for w in group],
-                np.asarray(steps[step]["tensions_n"], dtype=float),
-                tension[0],
-                tension[1],
-                wrench_times,
-                sat,
-                run.rules,
-                tension_rate_hz=t_rate,
-                wrench_rate_hz=w_rate,
-                names=list(names),
-            )
-        else:
-            reasons = []
-        if reasons:
-            run.rejected_holds.append(
-                {"step": step, "attempt": attempt, "pair": group[0].pair, "reasons": reasons}
-            )
-            continue
-        chosen[step] = group
+    chosen, rejected = judge_holds(holds, steps, names, tension, wrench_times, sat, run.rules)
+    run.rejected_holds.extend(rejected)
     run.excluded_steps = sorted({s for s, _ in holds} - set(chosen))
     if run.rejected_holds:
         run.notes.append(
@@ -259,6 +232,48 @@ def _validated_holds(
             + (f"; steps {run.excluded_steps} excluded" if run.excluded_steps else "; retried")
         )
     return [chosen[s] for s in sorted(chosen)]
+
+
+def judge_holds(
+    holds: dict[tuple[int, int], list[HoldWindow]],
+    steps: list[dict],
+    names: list[str],
+    tension: tuple[np.ndarray, np.ndarray] | None,
+    wrench_times: np.ndarray,
+    saturated_times: np.ndarray,
+    rules: HoldRules,
+) -> tuple[dict[int, list[HoldWindow]], list[dict]]:
+    """Each step's first hold that counts, and the rejected ones (step, attempt, pair,
+    reasons), in time order: the judgement the experiment makes online, on the recorded
+    streams (``tension``: stamps and k x n tensions in ``names`` order, None to judge no
+    hold), each hold counted against the streams' rates before it."""
+    chosen: dict[int, list[HoldWindow]] = {}
+    rejected: list[dict] = []
+    for (step, attempt), group in sorted(holds.items(), key=lambda kv: kv[1][0].start_s):
+        if step in chosen:
+            continue
+        reasons = []
+        if tension is not None and 0 <= step < len(steps):
+            start = group[0].start_s
+            reasons = check_hold(
+                [(w.start_s, w.end_s) for w in group],
+                np.asarray(steps[step]["tensions_n"], dtype=float),
+                tension[0],
+                tension[1],
+                wrench_times,
+                saturated_times,
+                rules,
+                tension_rate_hz=reference_rate_hz(tension[0], start),
+                wrench_rate_hz=reference_rate_hz(wrench_times, start),
+                names=list(names),
+            )
+        if reasons:
+            rejected.append(
+                {"step": step, "attempt": attempt, "pair": group[0].pair, "reasons": reasons}
+            )
+            continue
+        chosen[step] = group
+    return chosen, rejected
 
 
 def wrench_samples(bag: BagData, stamp_time: bool = True) -> tuple[np.ndarray, np.ndarray]:

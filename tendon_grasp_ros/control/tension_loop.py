@@ -24,7 +24,7 @@ import numpy as np
 
 from tendon_grasp_ros.control.pi import PiConfig, PiController
 from tendon_grasp_ros.hardware.errors import DriverError, DriverFaultError
-from tendon_grasp_ros.hardware.motor_array import MotorArray, name_tendons
+from tendon_grasp_ros.hardware.motor_array import MotorArray, name_tendons, stale_telemetry
 
 
 @dataclass(frozen=True)
@@ -209,11 +209,7 @@ class TensionLoop:
                 and self.array.fault is None
                 and np.any(ages > self.stale_telemetry_s)
             ):
-                stale = [n for n, a in zip(self.tendon_names, ages) if a > self.stale_telemetry_s]
-                self.array.trip(
-                    f"telemetry of {name_tendons(stale, self.tendon_names)} older than"
-                    f" {self.stale_telemetry_s} s"
-                )
+                self.array.trip(stale_telemetry(self.tendon_names, ages, self.stale_telemetry_s))
             if self._enabled and self.array.fault is not None:
                 self._enabled = False
                 self.log.error("tension loop stopped, motors at zero: %s", self.array.fault)

@@ -40,7 +40,13 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from tendon_grasp_ros.analysis.hold_validation import HoldRules, check_hold, check_ranges, rate_hz
+from tendon_grasp_ros.analysis.hold_validation import (
+    RATE_SAMPLES,
+    HoldRules,
+    check_hold,
+    check_ranges,
+    reference_rate_hz,
+)
 from tendon_grasp_ros.bag.run_info import phase_marker
 from tendon_grasp_ros.experiment.runner import Tick, TrialRunner
 
@@ -70,8 +76,8 @@ GRAPH_ABORTS = ("rig graph:", "start refused", "the clock went back")
 LATE_TICK_S = 0.05
 #: A simulated rig's clock behind its limit for longer than this (s) spoils the trial.
 LAG_GRACE_S = 1.0
-#: Stamps kept for the stream rates.
-RATE_SAMPLES = 400
+#: Stamps kept beyond the RATE_SAMPLES of a hold's reference rate.
+RATE_MARGIN = 100
 
 
 @dataclass(frozen=True)
@@ -142,6 +148,9 @@ class _Hold:
     setpoints_n: np.ndarray
     segments: list[list[float]] = field(default_factory=list)
     ended_s: float | None = None
+    #: the streams' reference rates ("tension", "wrench"), taken once a sample stamped at or
+    #: after the hold's start has come (the samples before it have come by then)
+    rates: dict[str, float | None] = field(default_factory=dict)
 
 
 class TrialSequencer:
@@ -212,8 +221,10 @@ class TrialSequencer:
         self._t_values: list[np.ndarray] = []
         self._w_stamps: list[float] = []
         self._sat_stamps: list[float] = []
-        self._t_rate: deque[float] = deque(maxlen=RATE_SAMPLES)
-        self._w_rate: deque[float] = deque(maxlen=RATE_SAMPLES)
+        # the streams' latest stamps: the RATE_SAMPLES before a hold's start, and room for
+        # those stamped after it that come before its rate is taken
+        self._t_rate: deque[float] = deque(maxlen=RATE_SAMPLES + RATE_MARGIN)
+        self._w_rate: deque[float] = deque(maxlen=RATE_SAMPLES + RATE_MARGIN)
         self._hold: _Hold | None = None
         self._checks: list[_Hold] = []
 
@@ -303,6 +314,8 @@ class TrialSequencer:
     def on_tension(self, now_s: float, stamp_s: float, tensions_n) -> None:
         self._last_tension = max(now_s, stamp_s)
         self._t_rate.append(stamp_s)
+        if self._hold is not None:
+            _take_rate(self._hold, "tension", self._t_rate)
         if self._collecting():
             self._t_stamps.append(stamp_s)
             self._t_values.append(np.asarray(tensions_n, dtype=float))
@@ -311,6 +324,8 @@ class TrialSequencer:
         self._last_wrench = max(now_s, stamp_s)
         self._saturated_since = None
         self._w_rate.append(stamp_s)
+        if self._hold is not None:
+            _take_rate(self._hold, "wrench", self._w_rate)
         if self._collecting():
             self._w_stamps.append(stamp_s)
 
@@ -611,6 +626,8 @@ class TrialSequencer:
                 h = self._hold
             if h.segments == [] or h.segments[-1][1] >= 0:
                 h.segments.append([now_s, -1.0])
+            _take_rate(h, "tension", self._t_rate)
+            _take_rate(h, "wrench", self._w_rate)
 
     def _prune(self, now_s: float) -> None:
         self._t_stamps, self._t_values = [], []
@@ -635,6 +652,8 @@ class TrialSequencer:
         self._checks = remaining
 
     def _decide(self, now_s: float, h: _Hold) -> None:
+        _take_rate(h, "tension", self._t_rate, now=True)
+        _take_rate(h, "wrench", self._w_rate, now=True)
         values = np.vstack(self._t_values) if self._t_values else np.zeros((0, len(h.setpoints_n)))
         reasons = check_hold(
             [(s, e) for s, e in h.segments],
@@ -644,8 +663,8 @@ class TrialSequencer:
             np.asarray(self._w_stamps),
             np.asarray(self._sat_stamps),
             self.hold_rules,
-            tension_rate_hz=rate_hz(np.asarray(self._t_rate)),
-            wrench_rate_hz=rate_hz(np.asarray(self._w_rate)),
+            tension_rate_hz=h.rates["tension"],
+            wrench_rate_hz=h.rates["wrench"],
             names=list(self.plan.tendon_names),
         )
         if not reasons:
@@ -679,6 +698,17 @@ class TrialSequencer:
                 h.attempt,
                 "; ".join(reasons),
             )
+
+
+def _take_rate(h: _Hold, stream: str, stamps: deque[float], now: bool = False) -> None:
+    """Fix ``h``'s reference rate of ``stream`` (see
+    :func:`~tendon_grasp_ros.analysis.hold_validation.reference_rate_hz`) from the recent
+    ``stamps`` once one is at or after the hold's start (or ``now``, when it is judged)."""
+    if stream in h.rates or not h.segments or not stamps:
+        return
+    start = h.segments[0][0]
+    if now or stamps[-1] >= start:
+        h.rates[stream] = reference_rate_hz(np.asarray(stamps), start)
 
 
 def _with_reasons(marker: str, reasons) -> str:

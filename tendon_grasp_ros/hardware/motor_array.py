@@ -13,6 +13,7 @@ disable, and latches the reason until
 from __future__ import annotations
 
 import logging
+import math
 import threading
 import time
 from collections.abc import Callable, Mapping, Sequence
@@ -43,6 +44,32 @@ def name_tendons(names: Sequence[str], of: Sequence[str]) -> str:
     if len(names) > 1 and set(names) == set(of):
         return f"every tendon ({len(names)})"
     return ", ".join(names)
+
+
+def stale_telemetry(names: Sequence[str], ages_s, limit_s: float) -> str | None:
+    """What is stale of the telemetry of ``names`` whose latest samples are ``ages_s`` old
+    (s; inf: never heard), against ``limit_s``; None when nothing is.
+
+    With several stale, one older than all the others by more than a fifth of the limit is
+    named with its age beside theirs: a whole bus gone quiet for a moment (a busy host)
+    after one channel fell silent reads otherwise as the bus alone, and an operator looks
+    for the channel that went quiet first. Ages closer than that (channels that went quiet
+    together, a frame apart) name none."""
+    stale = [(n, float(a)) for n, a in zip(names, ages_s) if not a <= limit_s]
+    if not stale:
+        return None
+    text = f"telemetry of {name_tendons([n for n, _ in stale], names)} older than {limit_s} s"
+    if len(stale) == 1:
+        return text
+    stale.sort(key=lambda na: na[1])
+    (oldest, age), others = stale[-1], [a for _, a in stale[:-1]]
+    if not age > others[-1] + limit_s / 5:
+        return text
+    if not math.isfinite(age):
+        return f"{text} ({oldest} never heard)"
+    lo, hi = others[0], others[-1]
+    span = f"{lo:.3f} s" if hi - lo < 5e-4 else f"{lo:.3f}-{hi:.3f} s"
+    return f"{text} (oldest {oldest}: {age:.3f} s, the others {span})"
 
 
 #: Poll period (s) of :meth:`MotorArray.wait_for_telemetry`.
@@ -402,11 +429,9 @@ class MotorArray:
         max_age_s = self.config.motor.telemetry_timeout_s if max_age_s is None else max_age_s
         samples = list(self.samples().values())
         ages = self.ages_s()
-        if np.any(ages > max_age_s):
-            stale = [n for n, a in zip(self.tendon_names, ages) if a > max_age_s]
-            raise DriverTimeoutError(
-                f"telemetry of {name_tendons(stale, self.tendon_names)} older than {max_age_s} s"
-            )
+        stale = stale_telemetry(self.tendon_names, ages, max_age_s)
+        if stale:
+            raise DriverTimeoutError(stale)
         return np.array([s.tension_n for s in samples])
 
     def stats(self) -> dict[str, ChannelStats]:
