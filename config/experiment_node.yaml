@@ -24,7 +24,7 @@ experiment_node:
     settle_s: 0.3                  # [0, 60] s; start of each hold not analysed
     tension_tolerance_n: 0.3       # [0, 10] N; each tendon's RMS error <= this ...
     tension_tolerance_fraction: 0.03  # [0, 1]; ... plus this fraction of its set-point
-    min_sample_fraction: 0.8       # [0, 1]; of the tension and JR3 samples due
+    min_sample_fraction: 0.5       # [0, 1]; of the tension and JR3 samples due
     min_valid_hold_fraction: 0.9   # [0, 1]; a run needs valid holds for this share of steps
     max_hold_retries: 1            # [0, 10]; a step with a rejected hold is run again
     # what aborts a trial

@@ -5,7 +5,7 @@ import json
 import numpy as np
 import pytest
 
-from tendon_grasp_ros.analysis.hold_validation import HoldRules
+from tendon_grasp_ros.analysis.hold_validation import HoldRules, check_hold, reference_rate_hz
 from tendon_grasp_ros.analysis.holds import hold_statistics, hold_windows
 from tendon_grasp_ros.analysis.run_analysis import analyze_run, zero_intercept_fit
 from tendon_grasp_ros.analysis.slices import force_slice
@@ -62,6 +62,45 @@ def test_a_saturated_sample_rejects_its_hold(bags):
     run = analyze_run(bags["saturated"])
     assert [h["step"] for h in run.rejected_holds] == [7]
     assert "saturated" in run.rejected_holds[0]["reasons"][0]
+
+
+def test_a_hold_is_counted_against_the_rate_before_it():
+    """The reference rate is the mean rate of the last samples stamped before the hold:
+    neither the samples of the hold nor the order they came in change it."""
+    slow = np.arange(0.0, 10.0, 0.02)  # 50 Hz for 10 s
+    fast = np.arange(10.0, 20.0, 0.01)  # then 100 Hz
+    thin = np.arange(20.0, 22.0, 0.05)  # then 20 Hz
+    stamps = np.concatenate([slow, fast, thin])
+    assert reference_rate_hz(stamps, 20.0) == pytest.approx(100.0)  # the 400 before it
+    assert reference_rate_hz(stamps, 20.0, n=2000) == pytest.approx(1499 / 19.99)
+    assert reference_rate_hz(stamps, 10.0) == pytest.approx(50.0)
+    shuffled = np.random.default_rng(3).permutation(stamps)
+    assert reference_rate_hz(shuffled, 20.0) == reference_rate_hz(stamps, 20.0)
+    assert reference_rate_hz(stamps, 0.03) is None  # 2 samples before it: no rate
+
+
+@pytest.mark.parametrize(("keep_every", "counts"), [(1, True), (2, True), (3, False)])
+def test_a_hold_needs_half_the_samples_its_stream_promises(keep_every, counts):
+    """A tension stream of 100 Hz that beats (every other sample missing) over a hold still
+    measures it; one that keeps only every third sample has lost samples."""
+    rules = HoldRules(settle_s=0.3)
+    t = np.round(np.arange(0.0, 1.0, 0.01), 6)  # the hold: 0.3-1.0 s analysed
+    kept = t[(np.arange(t.size) % keep_every == 0) | (t < 0.3)]
+    tensions = np.full((kept.size, 2), 2.0)
+    reasons = check_hold(
+        [(0.0, 1.0)], [2.0, 2.0], kept, tensions, t, np.array([]), rules,
+        tension_rate_hz=100.0, wrench_rate_hz=100.0,
+    )  # fmt: skip
+    if counts:
+        assert reasons == []
+    else:
+        assert reasons == ["24 tension samples in 0.70 s, expected about 70 at 100 Hz"]
+    # the JR3 likewise, by the same rule
+    reasons = check_hold(
+        [(0.0, 1.0)], [2.0, 2.0], t, np.full((t.size, 2), 2.0), kept, np.array([]), rules,
+        tension_rate_hz=100.0, wrench_rate_hz=100.0,
+    )  # fmt: skip
+    assert (reasons == []) == counts, reasons
 
 
 def test_holds_are_placed_on_stamps_not_on_receive_times(bags):

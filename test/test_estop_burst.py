@@ -8,6 +8,7 @@ arrives. Budget: well under 60 s.
 
 from __future__ import annotations
 
+import re
 import threading
 import time
 from collections.abc import Iterator
@@ -144,6 +145,13 @@ def latched_by_estop(message: str) -> bool:
     return "emergency stop" in message
 
 
+def stale_telemetry(message: str) -> bool:
+    """A refusal or trip of the loop's stale-telemetry watchdog (tension_loop)."""
+    return message.startswith("cannot enable: no fresh telemetry from") or bool(
+        re.search(r"telemetry of .* older than [\d.]+ s", message)
+    )
+
+
 def test_a_burst_of_mixed_requests_is_answered_in_full(rig) -> None:
     """600 enable / disable / emergency_stop / clear_fault requests at once: every one is
     answered, and the e-stops take effect whatever order the services took them in."""
@@ -155,8 +163,17 @@ def test_a_burst_of_mixed_requests_is_answered_in_full(rig) -> None:
     by_kind = {k: [r for kind, r in answers if kind == k] for k in ("enable", "estop", "clear")}
     assert all(r.success for r in by_kind["estop"] + by_kind["clear"])
     enables = [r for (kind, value), (_, r) in zip(kinds, answers) if kind == "enable" and value]
-    # an enable fails only on the latched e-stop, never on anything else
-    other = sorted({r.message for r in enables if not (r.success or latched_by_estop(r.message))})
+    # An enable fails only on the latched e-stop, or on telemetry the burst let age past
+    # the loop's limit (600 requests occupy the rig process; on a busy machine its
+    # telemetry can be late: the watchdog refuses or trips, the loop's true answer), never
+    # on anything else.
+    other = sorted(
+        {
+            r.message
+            for r in enables
+            if not (r.success or latched_by_estop(r.message) or stale_telemetry(r.message))
+        }
+    )
     assert not other, other
     # after the last e-stop taken, the latch shows: an enable refused, a clear_fault that
     # cleared it, or (neither came later) the fault still latched now

@@ -389,7 +389,7 @@ def test_the_offline_analysis_judges_each_hold_as_the_experiment_did():
     for seed in range(8):
         seq, rig = make(steps=6)
         rng = np.random.default_rng(seed)
-        drop_p = rng.uniform(0.0, 0.6, size=40)  # per 0.25 s of the run
+        drop_p = rng.uniform(0.0, 0.75, size=40)  # per 0.25 s of the run
 
         rig.drop_tension = lambda t, rng=rng, p=drop_p: rng.random() < p[int(t / 0.25) % 40]
         rec = record_streams(seq)

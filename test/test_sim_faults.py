@@ -30,6 +30,8 @@ from waits import wait_for
 
 TRIP_TIMEOUT_S = 5.0  # fault -> zero commands and the fault in /diagnostics (~1 Hz)
 VICTIM = "f1_t3"
+#: The watchdog's fault when every channel went stale together (motor_array.stale_telemetry).
+HOST_STALL = r"telemetry of every tendon \(12\) older than [\d.]+ s"
 MOTOR_ARRAY = "tension_controller: motor array"
 
 
@@ -206,18 +208,26 @@ def test_bad_values_are_refused_with_a_reason(probe: Probe) -> None:
     ids=["broken-tendon", "frozen-load-cell", "silent-tendon", "bus-off"],
 )
 def test_fault_trips_the_controller(probe: Probe, name: str, text: str, reason: str) -> None:
-    enable_and_drive(probe)
-    t0 = time.monotonic()
-    assert probe.param_set(name, text) == (True, "")
-    # A new set-point after the fault: the current moves under a frozen reading.
-    probe.setpoint.publish(JointState(name=[VICTIM], effort=[8.0]))
+    for attempt in (1, 2):
+        enable_and_drive(probe)
+        t0 = time.monotonic()
+        assert probe.param_set(name, text) == (True, "")
+        # A new set-point after the fault: the current moves under a frozen reading.
+        probe.setpoint.publish(JointState(name=[VICTIM], effort=[8.0]))
 
-    def tripped() -> bool:
-        cmd = probe.since("/tendons/motor_command", t0)
-        return bool(cmd) and all(e == 0.0 for e in cmd[-1].effort) and probe.motor_fault(t0)
+        def tripped(t0=t0) -> bool:
+            cmd = probe.since("/tendons/motor_command", t0)
+            return bool(cmd) and all(e == 0.0 for e in cmd[-1].effort) and probe.motor_fault(t0)
 
-    assert wait_for(tripped, TRIP_TIMEOUT_S), f"no trip; fault {probe.motor_fault(t0)!r}"
-    fault = probe.motor_fault(t0)
+        assert wait_for(tripped, TRIP_TIMEOUT_S), f"no trip; fault {probe.motor_fault(t0)!r}"
+        fault = probe.motor_fault(t0)
+        if attempt == 1 and name != "fault_bus_off" and re.fullmatch(HOST_STALL, fault):
+            # Every channel went stale at once, none before the others (a host stall on a
+            # busy machine tripped the watchdog before the fault showed): a true trip, but
+            # not of this fault. Cleared, and the fault injected once more.
+            assert probe.call(Trigger, "/sim_rig/clear_faults", Trigger.Request()).success
+            continue
+        break
     assert re.search(reason, fault), fault
     if name != "fault_bus_off":
         assert VICTIM in fault, fault

@@ -10,6 +10,15 @@ A hold measures one vertex pair of the grasp wrench set only if, over its analys
 * no JR3 sample of the whole hold was saturated (a saturated sample is not a measurement,
   and the mean of the others would hide the load that saturated it).
 
+Default sample fraction, one half: the controller publishes a new tension only at the
+ticks that found new telemetry, and its 100 Hz loop beats against the drivers' 100 Hz
+frames, so over a 0.3 s window the tension stream of a healthy run on a busy 2-core machine
+carries from about two thirds to more than all of the samples its rate before the hold
+promises (a nodes-engine run of 12 steps: 19 to 30 samples where 26-28 were due, never a
+gap over 21 ms). Every other sample missing is still a beat; fewer than half is a stream
+that lost samples. A stream silent for longer than the experiment's liveness limit
+aborts the trial (``SupervisionRules``) whatever this fraction.
+
 Default tolerance: the simulated rig tracks a hold with an RMS error of about 0.01 N
 (``bench/bench_loop_timing.py``) over 0.01 N of load-cell noise, and the paper's 100 Hz loop
 settles in well under its 2 s holds; 0.3 N (+3 % of the set-point) is ten times the noise
@@ -44,7 +53,7 @@ class HoldRules:
     settle_s: float = DEFAULT_SETTLE_S
     tension_tolerance_n: float = 0.3
     tension_tolerance_fraction: float = 0.03
-    min_sample_fraction: float = 0.8
+    min_sample_fraction: float = 0.5
     min_valid_fraction: float = 0.9
     max_retries: int = 1
 
