@@ -25,10 +25,14 @@ from tendon_grasp_ros.hardware.sim import (
     joint_efficiencies,
     load_sim_config,
 )
+from tendon_grasp_ros.hardware.sim.bus import SimBus
 from tendon_grasp_ros.hardware.sim.demo import demo_fingers
 from tendon_grasp_ros.hardware.sim.rig import (
+    BACKLOG_ROUNDS,
     CATCH_UP_RATE,
     CATCH_UP_ROUND_S,
+    MAX_BACKLOG_WAIT_S,
+    MAX_BATCH_STEPS,
     MAX_LAG_WALL_S,
     Pace,
 )
@@ -414,6 +418,39 @@ def test_a_rig_catches_up_on_a_hiccup_at_its_rate_and_gives_up_beyond_its_lag() 
         assert pace["given_up_s"] > MAX_LAG_WALL_S and pace["behind_s"] < MAX_LAG_WALL_S
         assert pace["max_behind_s"] > MAX_LAG_WALL_S
         assert pace["achieved_factor"] < 1.0
+
+
+def test_the_physics_waits_for_a_host_behind_on_its_frames() -> None:
+    """A host's driver that reads none of its frames: the physics holds once it has sent it
+    BACKLOG_ROUNDS rounds of telemetry (so the host never finds its telemetry older than
+    that on the simulated clock), runs on after MAX_BACKLOG_WAIT_S (a bus never read must
+    not stop the rig), and holds again for the host once it has read what waited."""
+    cfg = replace(load_rig_config(), sim_bus_channel=f"sim_{uuid.uuid4().hex}")
+    with SimRig(load_sim_config(), cfg, demo_fingers(), LOG) as rig:
+        host = SimBus(channel=rig.bus_channel)
+        try:
+            period = 1.0 / rig.config.firmware.telemetry_rate_hz
+            held_at_most = (BACKLOG_ROUNDS + 1) * period + MAX_BATCH_STEPS * rig.dt_s
+            rig.start(real_time_factor=1.0)
+            t0 = rig.clock.now_s()
+            assert wait_for(rig.host_behind, WAIT_S)
+            time.sleep(MAX_BACKLOG_WAIT_S / 2)  # held: the clock stays where it stopped
+            assert rig.host_behind()
+            assert rig.clock.now_s() - t0 <= held_at_most, (rig.clock.now_s() - t0, held_at_most)
+            # no longer held: the reader is left behind, and the rig runs on
+            assert rig.clock.wait_until(t0 + 0.3, WAIT_S)
+            assert not rig.host_behind()
+            assert rig.host_wait_s >= 0.9 * MAX_BACKLOG_WAIT_S
+            assert rig.clock_pace()["host_wait_s"] == rig.host_wait_s
+            while host.recv(0.0) is not None:  # the host reads what waited for it
+                pass
+            t1 = rig.clock.now_s()
+            assert wait_for(rig.host_behind, WAIT_S)  # and is waited for again
+            time.sleep(MAX_BACKLOG_WAIT_S / 2)
+            assert rig.clock.now_s() - t1 <= held_at_most + 2 * rig.dt_s
+        finally:
+            rig.stop()
+            host.shutdown()
 
 
 def test_sim_config_errors_name_file_and_key(tmp_path: Path) -> None:

@@ -384,7 +384,8 @@ class SimFaultsNode(Node):
             text = (
                 f"{st['behind_s'] * 1e3:.0f} ms behind the wall clock (limit"
                 f" {st['clock_lag_limit_s'] * 1e3:.0f} ms); {st['given_up_s']:.3f} s given up"
-                " since ready"
+                f" since ready; the physics waited {st.get('host_wait_s', 0.0):.3f} s for the"
+                " host's driver to read its frames"
             )
         values = {k: v for k, v in st.items() if k not in ("rig_id", "faults")}
         msg = DiagnosticArray()

@@ -48,6 +48,14 @@ CATCH_UP_ROUND_S = 0.005
 #: Behind by more than this (wall s), the machine does not keep up: the time is given up
 #: (counted in :attr:`Pace.given_up_s`) instead of caught up.
 MAX_LAG_WALL_S = 0.5
+#: A reader of the bus (the host's driver) this many telemetry rounds of every channel
+#: behind holds the physics until it has read them (see :meth:`SimRig.host_behind`).
+BACKLOG_ROUNDS = 2
+#: A reader behind for longer than this (wall s) no longer holds the physics, until it has
+#: caught up: a bus opened and never read must not stop the rig.
+MAX_BACKLOG_WAIT_S = 0.2
+#: Poll period (wall s) while the physics waits for a reader.
+BACKLOG_POLL_S = 0.0005
 
 
 class Pace:
@@ -183,6 +191,9 @@ class SimRig:
         self.wrench_n_nm = np.zeros(6)
         self._broken: frozenset[int] = frozenset()
         self._frozen: frozenset[int] = frozenset()
+        self._backlog_since: dict[int, float] = {}  # id of a reader's queue -> wall time
+        #: wall time (s) the background thread held the physics for a reader behind
+        self.host_wait_s = 0.0
         register_rig(self.bus_channel, self)
 
     # -- stepping ---------------------------------------------------------------------------
@@ -255,6 +266,11 @@ class SimRig:
         self.pace = None if math.isinf(factor) else Pace(factor, clock.now_s(), last)
         allowed_s = clock.now_s()  # how far the catch-up may run the physics by now
         while not self._stop.is_set():
+            if self.host_behind():
+                t = time.monotonic()
+                self._stop.wait(BACKLOG_POLL_S)
+                self.host_wait_s += time.monotonic() - t
+                continue
             if math.isinf(factor):
                 self.step(MAX_BATCH_STEPS)
                 time.sleep(0)  # let the bus threads run
@@ -275,6 +291,31 @@ class SimRig:
             else:
                 self._stop.wait(self.dt_s / factor)
 
+    def host_behind(self) -> bool:
+        """Whether a reader of the bus other than the rig (the host's driver) has more than
+        :data:`BACKLOG_ROUNDS` rounds of every channel's frames waiting, for less than
+        :data:`MAX_BACKLOG_WAIT_S` so far.
+
+        The real drivers run on their own hardware whatever the host does; the simulated
+        ones share the host's cores and interpreter with the host's driver. A host thread
+        held up (a busy machine) while the physics ran on would find telemetry older than
+        its watchdog allows, which on the rig it would not: the simulated time waits for
+        it instead, and a wait that makes the clock lag is told as a lag (:class:`Pace`)."""
+        limit = BACKLOG_ROUNDS * len(self.channels)
+        since = self._backlog_since
+        behind, now = False, None
+        for q in list(self.bus.channel):
+            if q is self.bus.queue:
+                continue
+            if q.qsize() <= limit:
+                if since:
+                    since.pop(id(q), None)
+                continue
+            now = now or time.monotonic()
+            if now - since.setdefault(id(q), now) < MAX_BACKLOG_WAIT_S:
+                behind = True
+        return behind
+
     def clock_pace(self) -> dict | None:
         """The simulated clock against the wall clock (:class:`Pace`), or None when the rig
         is stepped by hand or runs as fast as possible."""
@@ -288,6 +329,7 @@ class SimRig:
             "max_behind_s": pace.max_behind_s,
             "given_up_s": pace.given_up_s,
             "achieved_factor": pace.achieved_factor(sim, wall),
+            "host_wait_s": self.host_wait_s,
         }
 
     def reset_pace(self) -> None:
