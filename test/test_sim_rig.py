@@ -28,7 +28,6 @@ from tendon_grasp_ros.hardware.sim import (
 from tendon_grasp_ros.hardware.sim.bus import SimBus
 from tendon_grasp_ros.hardware.sim.demo import demo_fingers
 from tendon_grasp_ros.hardware.sim.rig import (
-    BACKLOG_ROUNDS,
     CATCH_UP_RATE,
     CATCH_UP_ROUND_S,
     MAX_BACKLOG_WAIT_S,
@@ -422,7 +421,7 @@ def test_a_rig_catches_up_on_a_hiccup_at_its_rate_and_gives_up_beyond_its_lag() 
 
 def test_the_physics_waits_for_a_host_behind_on_its_frames() -> None:
     """A host's driver that reads none of its frames: the physics holds once it has sent it
-    BACKLOG_ROUNDS rounds of telemetry (so the host never finds its telemetry older than
+    BACKLOG_S of telemetry (so the host never finds its telemetry older than
     that on the simulated clock), runs on after MAX_BACKLOG_WAIT_S (a bus never read must
     not stop the rig), and holds again for the host once it has read what waited."""
     cfg = replace(load_rig_config(), sim_bus_channel=f"sim_{uuid.uuid4().hex}")
@@ -430,7 +429,9 @@ def test_the_physics_waits_for_a_host_behind_on_its_frames() -> None:
         host = SimBus(channel=rig.bus_channel)
         try:
             period = 1.0 / rig.config.firmware.telemetry_rate_hz
-            held_at_most = (BACKLOG_ROUNDS + 1) * period + MAX_BATCH_STEPS * rig.dt_s
+            rounds = rig.backlog_limit_frames // len(rig.channels)
+            assert rounds * period == pytest.approx(0.025)  # BACKLOG_S of 200 Hz telemetry
+            held_at_most = (rounds + 1) * period + MAX_BATCH_STEPS * rig.dt_s
             rig.start(real_time_factor=1.0)
             t0 = rig.clock.now_s()
             assert wait_for(rig.host_behind, WAIT_S)

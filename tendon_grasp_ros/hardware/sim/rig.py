@@ -48,9 +48,13 @@ CATCH_UP_ROUND_S = 0.005
 #: Behind by more than this (wall s), the machine does not keep up: the time is given up
 #: (counted in :attr:`Pace.given_up_s`) instead of caught up.
 MAX_LAG_WALL_S = 0.5
-#: A reader of the bus (the host's driver) this many telemetry rounds of every channel
-#: behind holds the physics until it has read them (see :meth:`SimRig.host_behind`).
-BACKLOG_ROUNDS = 2
+#: A reader of the bus (the host's driver) more than this much of telemetry (simulated s of
+#: every channel's frames) behind holds the physics until it has read them (see
+#: :meth:`SimRig.host_behind`): half the drivers' 50 ms stale-telemetry limit, so the wait
+#: comes only where a trip is near. (Two rounds of 200 Hz telemetry held the physics on every
+#: short hold-up of the host's receive thread, which a busy machine does every second: the
+#: waits added up to a lag of the simulated clock that invalidated real-time trials.)
+BACKLOG_S = 0.025
 #: A reader behind for longer than this (wall s) no longer holds the physics, until it has
 #: caught up: a bus opened and never read must not stop the rig.
 MAX_BACKLOG_WAIT_S = 0.2
@@ -192,6 +196,10 @@ class SimRig:
         self._broken: frozenset[int] = frozenset()
         self._frozen: frozenset[int] = frozenset()
         self._backlog_since: dict[int, float] = {}  # id of a reader's queue -> wall time
+        #: frames waiting for a reader beyond which the physics waits for it (BACKLOG_S)
+        self.backlog_limit_frames = len(self.channels) * max(
+            1, math.ceil(BACKLOG_S * sim_config.firmware.telemetry_rate_hz - 1e-9)
+        )
         #: wall time (s) the background thread held the physics for a reader behind
         self.host_wait_s = 0.0
         register_rig(self.bus_channel, self)
@@ -293,15 +301,15 @@ class SimRig:
 
     def host_behind(self) -> bool:
         """Whether a reader of the bus other than the rig (the host's driver) has more than
-        :data:`BACKLOG_ROUNDS` rounds of every channel's frames waiting, for less than
-        :data:`MAX_BACKLOG_WAIT_S` so far.
+        :data:`BACKLOG_S` of every channel's telemetry waiting
+        (:attr:`backlog_limit_frames`), for less than :data:`MAX_BACKLOG_WAIT_S` so far.
 
         The real drivers run on their own hardware whatever the host does; the simulated
         ones share the host's cores and interpreter with the host's driver. A host thread
         held up (a busy machine) while the physics ran on would find telemetry older than
         its watchdog allows, which on the rig it would not: the simulated time waits for
         it instead, and a wait that makes the clock lag is told as a lag (:class:`Pace`)."""
-        limit = BACKLOG_ROUNDS * len(self.channels)
+        limit = self.backlog_limit_frames
         since = self._backlog_since
         behind, now = False, None
         for q in list(self.bus.channel):
