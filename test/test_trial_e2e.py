@@ -153,7 +153,16 @@ def test_interrupted_recording_stays_readable(tmp_path):
     out = tmp_path / "runs"
     rig = NodeProcess(
         "sim_rig",
-        ["tendon_grasp_ros.nodes.sim_rig", "--real-time-factor", str(REAL_TIME_FACTOR)],
+        # The subject is the interruption, not real time: a slow machine's lag of the
+        # simulated clock up to 0.45 s does not abort these trials (time given up still does).
+        [
+            "tendon_grasp_ros.nodes.sim_rig",
+            "--real-time-factor",
+            str(REAL_TIME_FACTOR),
+            "--ros-args",
+            "-p",
+            "sim_rig:clock_lag_limit_s:=0.45",
+        ],
         env,
         tmp_path / "sim_rig.log",
     )
