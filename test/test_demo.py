@@ -54,6 +54,7 @@ def test_the_demo_runs_a_trial_and_prints_what_its_bag_says(tmp_path):
         (["--real-time-factor", "0", "--engine", "lockstep"], "real_time_factor = 0.0"),
         (["--study", "no_such_study.yaml"], "no_such_study.yaml"),
         (["--process-priority", "10"], "process_priority = 10: expected below thread_priority"),
+        (["--clock-lag-limit-s", "0.6"], "clock_lag_limit_s = 0.6: expected a finite value in"),
     ],
 )
 def test_a_demo_it_cannot_run_is_one_line_and_status_2(tmp_path, capsys, args, said):
@@ -83,12 +84,25 @@ def test_a_request_is_checked_before_either_engine_starts():
         {"thread_priority": 5.0},
         {"process_priority": 10},  # not below thread_priority 0
         {"process_priority": 50, "thread_priority": 50},
+        {"clock_lag_limit_s": 0.0},
+        {"clock_lag_limit_s": 0.6},  # beyond 0.5 s the rig gives the time up: no limit
     ):
         with pytest.raises(ValueError, match=next(iter(bad))):
             TrialRequest(**bad).check()
     TrialRequest().check()
     TrialRequest(telemetry_rate_hz=0.0, real_time_factor=8.0, engine="lockstep").check()
     TrialRequest(thread_priority=50, process_priority=10).check()
+
+
+def test_a_trial_is_held_to_the_rigs_own_lag_limit_unless_asked():
+    """An operator's trial is judged by the simulated rig's default lag limit (50 ms), and
+    a request cannot ask past the lag at which the rig gives its time up."""
+    from tendon_grasp_ros.hardware.sim.rig import MAX_LAG_WALL_S
+    from tendon_grasp_ros.nodes.sim_faults import SETTINGS
+
+    rig_default = next(p.default for p in SETTINGS if p.name == "clock_lag_limit_s")
+    assert TrialRequest().clock_lag_limit_s == rig_default == 0.05
+    assert TrialRequest.REQUEST_RANGES["clock_lag_limit_s"][1] == MAX_LAG_WALL_S
 
 
 def test_the_rigs_priorities_go_to_its_nodes_as_ros_arguments():

@@ -3,7 +3,14 @@ request on both engines gives the same topics, the same phase markers, the same 
 rates over the plan, and the same measured quality."""
 
 import pytest
-from trial_config import PHASES, SETTLE_S, UNIFORM_EFFICIENCY, uniform_loss_config
+from trial_config import (
+    CLOCK_LAG_LIMIT_S,
+    PHASES,
+    REAL_TIME_FACTOR,
+    SETTLE_S,
+    UNIFORM_EFFICIENCY,
+    uniform_loss_config,
+)
 
 from tendon_grasp_ros.bag.reader import read_bag
 from tendon_grasp_ros.bag.run_info import PHASE_TOPIC, parse_phase_marker
@@ -39,7 +46,8 @@ def both(tmp_path_factory):
         out[engine] = run_trial(
             TrialRequest(
                 max_steps=STEPS,
-                real_time_factor=1.0,
+                real_time_factor=REAL_TIME_FACTOR,
+                clock_lag_limit_s=CLOCK_LAG_LIMIT_S,
                 output_dir=str(tmp / "runs"),
                 bag_name=engine,
                 sim_config=sim,

@@ -288,6 +288,39 @@ def test_a_second_rig_refuses_the_start_and_aborts_a_running_trial():
     assert seq.stage == "aborted" and "rig ids a, b" in seq.reasons[0]
 
 
+def test_a_second_clock_ahead_of_the_rigs_is_caught_after_the_plan_it_skipped():
+    """A second rig started later at half real time: its /clock is seconds ahead of the
+    trial's rig. One tick on it runs the plan to its end at once; the next, on the trial's
+    rig, goes back: the trial is aborted in its tail, and the second rig named there."""
+
+    def ahead(r, t):
+        r.seq.tick(t + 30.0)
+
+    def named(r, t):
+        r.graph = ["more than one publisher of /clock (2)"]
+
+    seq, rig = make()
+    rig.run(events=[(1.5, ahead), (1.6, named)])
+    assert seq.stage == "aborted"
+    assert seq.reasons[0].startswith("the clock went back by 30.0"), seq.reasons
+    assert "rig graph: more than one publisher of /clock (2)" in seq.reasons, seq.reasons
+
+
+def test_a_graph_problem_in_the_tail_of_a_finished_plan_is_a_reason():
+    seq, rig = make()
+    done_at = []
+
+    def watch(r, t):  # the plan done, the trial still recording its tail
+        if seq.stage == "tail" and not done_at:
+            done_at.append(t)
+            r.graph = ["more than one rig on the graph: rig ids other, scripted"]
+
+    rig.run(events=[(0.01 * k, watch) for k in range(6000)])
+    assert done_at, "the trial never reached its tail"
+    assert seq.stage == "aborted"
+    assert seq.reasons == ["rig graph: more than one rig on the graph: rig ids other, scripted"]
+
+
 def test_a_clock_that_goes_back_aborts_and_waits_to_name_the_second_rig():
     """A second rig's /clock makes the time go back: the trial aborts at once, then stays
     GRAPH_TAIL_S in its tail so that the graph check can name the other rig."""

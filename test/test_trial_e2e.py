@@ -1,5 +1,6 @@
 """Whole grasp trials, every node in its own process, over DDS on this host."""
 
+import json
 import os
 import signal
 import subprocess
@@ -11,7 +12,9 @@ import numpy as np
 import pytest
 from ros_probe import call, probe_node
 from trial_config import (
+    CLOCK_LAG_LIMIT_S,
     PHASES,
+    REAL_TIME_FACTOR,
     SETTLE_S,
     assert_uniform_loss_measured,
     sim_config,
@@ -25,9 +28,6 @@ from tendon_grasp_ros.common.ros_env import ros_environment
 from tendon_grasp_ros.experiment.request import TrialRequest
 from tendon_grasp_ros.launch.trial import NodeProcess, run_trial
 
-#: Real time: on a busy two-core machine the simulated rig's loops keep their rates (at
-#: twice real time they fall below half of it, and the trial is rightly aborted).
-REAL_TIME_FACTOR = 1.0
 #: Vertex pairs per trial: 12 span each grasp's set (a smaller plan is refused at the start),
 #: and every expectation here holds for any such subset (a loss scales its quality; the
 #: per-pulley volume ratio lies between the routings' efficiencies).
@@ -38,6 +38,7 @@ def trial(tmp_path, name, sim, **kw):
     req = TrialRequest(
         max_steps=STEPS,
         real_time_factor=REAL_TIME_FACTOR,
+        clock_lag_limit_s=CLOCK_LAG_LIMIT_S,
         output_dir=str(tmp_path / "runs"),
         bag_name=name,
         sim_config=sim,
@@ -116,6 +117,9 @@ def test_the_bag_holds_every_channel(lossless):
     assert theory == sorted(theory_topics("grasp_1"))  # every prediction, latched: once each
     assert all(bag.count(t) == 1 for t in theory), {t: bag.count(t) for t in theory}
     assert bag.count("/diagnostics") > 0
+    # The request's lag limit reached the rig, and the bag says which limit judged the run.
+    states = [json.loads(m.data) for _, m in bag.decode("/sim_rig/state")]
+    assert states and all(s["clock_lag_limit_s"] == CLOCK_LAG_LIMIT_S for s in states)
     assert {
         "tendon_grasp_ros",
         "tendon_grasp_ros.prediction",
@@ -153,15 +157,13 @@ def test_interrupted_recording_stays_readable(tmp_path):
     out = tmp_path / "runs"
     rig = NodeProcess(
         "sim_rig",
-        # The subject is the interruption, not real time: a slow machine's lag of the
-        # simulated clock up to 0.45 s does not abort these trials (time given up still does).
         [
             "tendon_grasp_ros.nodes.sim_rig",
             "--real-time-factor",
             str(REAL_TIME_FACTOR),
             "--ros-args",
             "-p",
-            "sim_rig:clock_lag_limit_s:=0.45",
+            f"sim_rig:clock_lag_limit_s:={CLOCK_LAG_LIMIT_S}",
         ],
         env,
         tmp_path / "sim_rig.log",
@@ -198,6 +200,8 @@ def test_interrupted_recording_stays_readable(tmp_path):
 
             clear = call(node, Trigger, "/tension_controller/clear_fault", Trigger.Request())
             assert clear.success, clear.message
+            exp_log = tmp_path / f"{name}_experiment.log"
+            log = exp_log.open("w")
             exp = subprocess.Popen(
                 [
                     sys.executable,
@@ -214,19 +218,31 @@ def test_interrupted_recording_stays_readable(tmp_path):
                     f"bag_name:={name}",
                 ],
                 env=env,
-                stdout=subprocess.DEVNULL,
-                stderr=subprocess.DEVNULL,
+                stdout=log,
+                stderr=subprocess.STDOUT,
                 start_new_session=True,
             )
+            log.close()  # the child has its own
             procs.append(exp)
+
+            def why(exp=exp, exp_log=exp_log) -> str:  # what the nodes said, for a failure
+                tail = exp_log.read_text(errors="replace")[-3000:]
+                return f"experiment node ({exp.poll()=}):\n{tail}\nrig:\n" + "\n".join(
+                    list(rig.lines)[-30:]
+                )
+
             mcap = out / name / f"{name}_0.mcap"
             deadline = time.monotonic() + 60
             while time.monotonic() < deadline:  # until the first flushed chunk of messages
+                if exp.poll() is not None:
+                    break  # ended before it recorded: the assertion below says why
                 if mcap.exists() and read_bag(mcap).count("/tendons/setpoint") > 50:
                     break
                 time.sleep(0.5)
             driving = lambda: setpoints() is not None and not at_pretension(setpoints(), 1e-6)  # noqa: E731
-            assert wait_for(driving, 60.0), "the trial never drove the tendons"
+            # a trial that ended (refused, aborted) before it drove anything fails at once
+            wait_for(lambda d=driving, e=exp: d() or e.poll() is not None, 60.0)
+            assert driving(), "the trial never drove the tendons; " + why()
             exp.send_signal(sig)
             exp.wait(timeout=30)
             assert wait_for(lambda: at_pretension(setpoints(), 1e-6), 10.0), setpoints()
@@ -257,13 +273,12 @@ def test_interrupted_recording_stays_readable(tmp_path):
 
 
 def test_campaign_on_the_nodes_engine(tmp_path):
-    import json
-
     out = tmp_path / "campaign"
     cmd = [
         sys.executable, "-m", "tendon_grasp_ros.cli", "campaign", "--out", str(out),
         "--engine", "nodes", "--designs", "naive_2n", "--grasps", "grasp_1",
         "--steps", str(STEPS), "--real-time-factor", str(REAL_TIME_FACTOR),
+        "--clock-lag-limit-s", str(CLOCK_LAG_LIMIT_S),
         "--phases", *map(str, PHASES), "--sim-config", uniform_loss_config(tmp_path),
     ]  # fmt: skip
     proc = subprocess.run(cmd, env=ros_environment(), capture_output=True, text=True, timeout=300)

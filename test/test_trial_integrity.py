@@ -15,8 +15,8 @@ from pathlib import Path
 
 import pytest
 from ros_probe import call, probe_node
-from trial_config import PHASES, SETTLE_S, sim_config
-from trial_nodes import REAL_TIME_FACTOR, STEPS, markers, start_extra_rig
+from trial_config import CLOCK_LAG_LIMIT_S, PHASES, REAL_TIME_FACTOR, SETTLE_S, sim_config
+from trial_nodes import STEPS, markers, start_extra_rig
 
 from tendon_grasp_ros.bag.reader import read_bag
 from tendon_grasp_ros.bag.run_info import PHASE_TOPIC
@@ -61,6 +61,7 @@ class Trial:
         self.req = TrialRequest(
             max_steps=STEPS,
             real_time_factor=REAL_TIME_FACTOR,
+            clock_lag_limit_s=CLOCK_LAG_LIMIT_S,
             output_dir=str(tmp_path / "runs"),
             bag_name=name,
             sim_config=kw.pop("sim", "") or sim_config(tmp_path, name, noise=False),
@@ -138,7 +139,8 @@ def test_emergency_stop_mid_trial_fails_the_demo(ros, tmp_path):
     env = ros_environment()
     demo = subprocess.Popen(
         [sys.executable, "-m", "tendon_grasp_ros.cli", "demo", "--steps", str(STEPS),
-         "--out", str(out), "--no-progress", "--real-time-factor", str(REAL_TIME_FACTOR)],
+         "--out", str(out), "--no-progress", "--real-time-factor", str(REAL_TIME_FACTOR),
+         "--clock-lag-limit-s", str(CLOCK_LAG_LIMIT_S)],
         env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
         start_new_session=True,
     )  # fmt: skip

@@ -11,6 +11,22 @@ from tendon_grasp_ros.common.paths import config_dir
 STEPS = 24
 PHASES = (0.3, 0.6, 0.3)  # ramp up, hold, ramp down (s)
 SETTLE_S = 0.3
+#: The simulated rig's pace in the nodes-engine trials of the tests: half real time. At
+#: twice real time a busy two-core machine starves the rig's loops below half their rate
+#: (the trial is rightly aborted); at real time, on a slow phase of such a machine, the rig
+#: process (physics, drivers, controller and JR3 on one interpreter) managed only 0.8-0.95
+#: of it beside the experiment node for seconds at a time (its clock 0.1-0.5 s behind, then
+#: time given up: the trial rightly invalid). Every rule of a trial is on the simulated
+#: clock, so half real time leaves the machine twice the time for the same trial.
+REAL_TIME_FACTOR = 0.5
+#: The lag of the simulated rig's clock (wall s) the nodes-engine trials of the tests
+#: tolerate: their subject is what the pipeline measures and records, not whether this
+#: machine keeps the pace. A slow phase of a shared two-core machine held a rig at real time
+#: 0.1-0.35 s behind for seconds (clean-clone runs of the suite), which the rig's default
+#: 0.05 s rightly invalidates; time given up (beyond 0.5 s) still invalidates them here. The
+#: lag rule itself is tested at its default (test_sequencer) and over DDS by the held-up rig
+#: of test_trial_integrity.
+CLOCK_LAG_LIMIT_S = 0.45
 
 
 def sim_config(

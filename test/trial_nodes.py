@@ -7,7 +7,7 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
-from trial_config import PHASES, SETTLE_S
+from trial_config import PHASES, REAL_TIME_FACTOR, SETTLE_S
 
 from tendon_grasp_ros.bag.reader import read_bag
 from tendon_grasp_ros.bag.run_info import PHASE_TOPIC, parse_phase_marker
@@ -16,9 +16,6 @@ from tendon_grasp_ros.experiment.request import TrialRequest
 from tendon_grasp_ros.launch.trial import NodeProcess
 
 STEPS = 12  # the smallest informative plan of grasp 1 whose predicted quality is > 0
-#: Real time: the rig's loops then keep their rates on a busy two-core machine too (faster
-#: than real time they fall short, and the trial says so).
-REAL_TIME_FACTOR = 1.0
 
 
 def start_extra_rig(tmp_path: Path, name: str) -> NodeProcess:

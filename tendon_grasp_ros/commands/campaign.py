@@ -61,6 +61,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="simulated s per wall s of the nodes engine",
     )
     p.add_argument(
+        "--clock-lag-limit-s",
+        type=float,
+        default=TrialRequest.clock_lag_limit_s,
+        help="nodes engine at a real-time factor <= 1: the lag (wall s) of the simulated"
+        " rig's clock behind the wall clock, for over 1 s, that invalidates a trial (default"
+        " %(default)s; at most 0.5, beyond which the rig gives the time up: invalid anyway)",
+    )
+    p.add_argument(
         "--phases",
         type=float,
         nargs=3,
@@ -256,6 +264,7 @@ def run(args: argparse.Namespace) -> int:
                     design=design,
                     max_steps=args.steps,
                     real_time_factor=args.real_time_factor,
+                    clock_lag_limit_s=args.clock_lag_limit_s,
                     output_dir=str(out),
                     bag_name=name,
                     ramp_up_s=args.phases[0],

@@ -36,6 +36,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         " faster, a busy machine starves the simulated rig and the trial is aborted)",
     )
     p.add_argument(
+        "--clock-lag-limit-s",
+        type=float,
+        default=TrialRequest.clock_lag_limit_s,
+        help="nodes engine at a real-time factor <= 1: the lag (wall s) of the simulated"
+        " rig's clock behind the wall clock, for over 1 s, that invalidates a trial (default"
+        " %(default)s; at most 0.5, beyond which the rig gives the time up: invalid anyway)",
+    )
+    p.add_argument(
         "--engine",
         choices=ENGINES,
         default="nodes",
@@ -68,6 +76,7 @@ def run(args: argparse.Namespace) -> int:
         study=args.study,
         max_steps=0 if args.full else args.steps,
         real_time_factor=args.real_time_factor,
+        clock_lag_limit_s=args.clock_lag_limit_s,
         output_dir=args.out,
         engine=args.engine,
         thread_priority=args.thread_priority,

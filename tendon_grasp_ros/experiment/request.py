@@ -152,6 +152,12 @@ class TrialRequest(TrialSettings):
     jr3_rate_hz: float = 100.0
     telemetry_rate_hz: float = 100.0
     timeout_s: float = 3600.0
+    #: Nodes engine at a real-time factor <= 1: how far (wall s) the simulated rig's clock
+    #: may stay behind the wall clock before the trial is invalid for the machine not keeping
+    #: up (``sim_rig:clock_lag_limit_s``; the rig's default, 0.05 s, unless asked). At most
+    #: 0.5 s: beyond it the rig gives the time up, and a trial through that is invalid at
+    #: any limit. The lockstep engine has no wall clock to lag.
+    clock_lag_limit_s: float = 0.05
     #: The simulated rig process's real-time scheduling (nodes engine; Linux SCHED_FIFO
     #: where the system allows it, 0: normal): the control loop's ``thread_priority`` (the
     #: JR3 stream's one below it) and the ``process_priority`` of its other threads, below
@@ -169,6 +175,7 @@ class TrialRequest(TrialSettings):
         "jr3_rate_hz": (1.0, 1000.0),
         "telemetry_rate_hz": (0.0, 10_000.0),
         "timeout_s": (1.0, 86_400.0),
+        "clock_lag_limit_s": (0.001, 0.5),
     }
 
     REQUEST_DESCRIPTIONS: ClassVar[dict[str, str]] = {
@@ -176,6 +183,8 @@ class TrialRequest(TrialSettings):
         "jr3_rate_hz": "the JR3 stream's rate during the trial (Hz)",
         "telemetry_rate_hz": "load-cell telemetry rate of the simulated drivers (Hz)",
         "timeout_s": "wall-clock limit of the whole trial (s)",
+        "clock_lag_limit_s": "lag of the simulated rig's clock that invalidates a trial"
+        " (wall s; beyond 0.5 s the rig gives the time up, invalid at any limit)",
     }
 
     def check(self) -> None:

@@ -375,7 +375,9 @@ class TrialSequencer:
         # missed meanwhile are still waiting to be read; judge the rig at the next tick.
         late = self._last_tick is not None and now_s - self._last_tick > LATE_TICK_S
         went_back = self._last_tick is not None and now_s < self._last_tick - 1e-6
-        if went_back and self.stage in SUPERVISED:  # (before: the graph check refuses)
+        # (before: the graph check refuses). In the tail too: a second rig's clock ahead of
+        # this rig's jumps the plan to its end in one tick, and the next goes back.
+        if went_back and self.stage in (*SUPERVISED, "tail"):
             back = self._last_tick - now_s
             self.abort(now_s, f"the clock went back by {back:.3f} s (more than one /clock?)")
         self._last_tick = now_s
@@ -383,9 +385,10 @@ class TrialSequencer:
             self._wait_for_rig(now_s)
         if self.stage in SUPERVISED and not late:
             self._supervise(now_s)
-        elif self.stage == "tail" and self._graph and self.reasons:
-            # aborted for another reason meanwhile: a second rig is still named (its clock
-            # or its load may be what tripped the first check)
+        elif self.stage == "tail" and self._graph:
+            # still recording: a second rig (or a rig gone) is a reason, whether the plan
+            # ended or another check aborted it first (its clock or its load may be what
+            # tripped that check: it is named anyway)
             graph = "; ".join(self._graph)
             if not any(graph in r for r in self.reasons):
                 self.reasons.append("rig graph: " + graph)
@@ -663,8 +666,8 @@ class TrialSequencer:
             np.asarray(self._w_stamps),
             np.asarray(self._sat_stamps),
             self.hold_rules,
-            tension_rate_hz=h.rates["tension"],
-            wrench_rate_hz=h.rates["wrench"],
+            tension_rate_hz=h.rates.get("tension"),  # None (no stamps yet): not counted
+            wrench_rate_hz=h.rates.get("wrench"),
             names=list(self.plan.tendon_names),
         )
         if not reasons:

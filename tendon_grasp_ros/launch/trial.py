@@ -174,6 +174,8 @@ def _run_trial(
         "--ros-args",
         "-p",
         f"jr3_node:publish_rate_hz:={req.jr3_rate_hz}",
+        "-p",
+        f"sim_rig:clock_lag_limit_s:={req.clock_lag_limit_s}",
     ]
     if req.rig_id:
         rig_args += ["-p", f"sim_rig:rig_id:={req.rig_id}"]
