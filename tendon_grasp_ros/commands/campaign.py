@@ -15,6 +15,7 @@ from tendon_grasp_ros.analysis.paper import comparison_table
 from tendon_grasp_ros.analysis.plots import parity_rows_plot
 from tendon_grasp_ros.analysis.run_analysis import analyze_run
 from tendon_grasp_ros.commands.analyze import summarize
+from tendon_grasp_ros.commands.demo import add_clock_lag_argument
 from tendon_grasp_ros.common.config_loader import Section, load_yaml_mapping
 from tendon_grasp_ros.common.paths import config_dir
 from tendon_grasp_ros.design.study import Study, load_study
@@ -60,14 +61,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         default=4.0,
         help="simulated s per wall s of the nodes engine",
     )
-    p.add_argument(
-        "--clock-lag-limit-s",
-        type=float,
-        default=TrialRequest.clock_lag_limit_s,
-        help="nodes engine at a real-time factor <= 1: the lag (wall s) of the simulated"
-        " rig's clock behind the wall clock, for over 1 s, that invalidates a trial (default"
-        " %(default)s; at most 0.5, beyond which the rig gives the time up: invalid anyway)",
-    )
+    add_clock_lag_argument(p)
     p.add_argument(
         "--phases",
         type=float,

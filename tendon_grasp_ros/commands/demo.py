@@ -35,14 +35,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="simulated seconds per wall second (default %(default)s: the rig's own pace;"
         " faster, a busy machine starves the simulated rig and the trial is aborted)",
     )
-    p.add_argument(
-        "--clock-lag-limit-s",
-        type=float,
-        default=TrialRequest.clock_lag_limit_s,
-        help="nodes engine at a real-time factor <= 1: the lag (wall s) of the simulated"
-        " rig's clock behind the wall clock, for over 1 s, that invalidates a trial (default"
-        " %(default)s; at most 0.5, beyond which the rig gives the time up: invalid anyway)",
-    )
+    add_clock_lag_argument(p)
     p.add_argument(
         "--engine",
         choices=ENGINES,
@@ -65,6 +58,19 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--no-progress", action="store_true")
     p.set_defaults(func=run)
+
+
+def add_clock_lag_argument(p: argparse.ArgumentParser) -> None:
+    """``--clock-lag-limit-s`` (a trial's ``clock_lag_limit_s``) of the commands that run
+    trials."""
+    p.add_argument(
+        "--clock-lag-limit-s",
+        type=float,
+        default=TrialRequest.clock_lag_limit_s,
+        help="nodes engine at a real-time factor <= 1: the lag (wall s) of the simulated"
+        " rig's clock behind the wall clock, for over 1 s, that invalidates a trial (default"
+        " %(default)s; at most 0.5, beyond which the rig gives the time up: invalid anyway)",
+    )
 
 
 def run(args: argparse.Namespace) -> int:
