@@ -28,6 +28,7 @@ STEPS = 12  # 12 vertex pairs span the set (the quality of a subset still scales
 #: faster; 78 % once in a full suite, the two threads near in phase), while in lockstep
 #: they are in phase; every other stream is one message a period, and the motor commands
 #: and controller states (one per tick, within 5 %) show that no tick went unrecorded.
+#: (The nodes engine now runs here at half real time, trial_config.REAL_TIME_FACTOR.)
 RATE_TOLERANCE = {
     "/tendons/setpoint": 0.10,
     "/tendons/motor_command": 0.05,
