@@ -346,22 +346,41 @@ class DomainGuard:
 ROS_MODULE_WORDS = ("rclpy", "ros_environment", "run_trial", "sim_rig", "tendon_grasp_ros.nodes")
 
 
-def ghost(instance: str) -> bool:
+def ghost(instance: str, seen_since_s: float | None = None) -> bool:
     """Whether a node instance (``name#gid``, its /rosout publisher's endpoint gid) is what
     the graph still shows of a process that has ended: its leave announcement lost, its lease
     checked late (seen for minutes on a machine loaded beyond its two cores). Fast DDS
     (vendor 01.0f) writes the low 16 bits of the participant's pid into bytes 4-5 of every
-    GUID; no process of this host with those bits means none of ours runs it. Other vendors,
-    or a pid that may be alive: not a ghost."""
+    GUID; no process of this host with those bits means none of ours runs it. With
+    ``seen_since_s`` (``time.monotonic()`` when the instance was first seen), a process with
+    those bits that started after that cannot have made it either: a pid reused (this host
+    wraps its pids at 32768, and a suite starts hundreds of processes). Other vendors, or a
+    pid that may be alive: not a ghost."""
     gid = instance.split("#", 1)[1] if "#" in instance else ""
     if len(gid) < 12 or not gid.startswith("010f"):
         return False
     pid16 = int.from_bytes(bytes.fromhex(gid[8:12]), "little")
     try:
-        alive = {int(p) & 0xFFFF for p in os.listdir("/proc") if p.isdigit()}
+        alive = [int(p) for p in os.listdir("/proc") if p.isdigit() and int(p) & 0xFFFF == pid16]
     except OSError:
         return False
-    return pid16 not in alive
+    if seen_since_s is None:
+        return not alive
+    boot_offset = time.clock_gettime(time.CLOCK_BOOTTIME) - time.monotonic()
+    return not any(
+        (start := process_start_s(pid)) is None or start - boot_offset <= seen_since_s + 0.5
+        for pid in alive
+    )
+
+
+def process_start_s(pid: int) -> float | None:
+    """When process ``pid`` started (s since boot; None: it is gone or unreadable)."""
+    try:
+        stat = Path(f"/proc/{pid}/stat").read_text()
+    except OSError:
+        return None
+    ticks = int(stat[stat.rindex(")") + 2 :].split()[19])  # field 22, starttime
+    return ticks / os.sysconf("SC_CLK_TCK")
 
 
 def is_ros_module(path: Path) -> bool:
@@ -474,7 +493,7 @@ class DomainWatch:
                     found.setdefault(key, f"{c} nodes of this name left at the end of the module")
                 first = g["since"][n]  # continuously present since (the guard's clock)
                 stayed = any(first < t < now - LINGER_S for t in times)
-                if stayed and not ghost(g.get("oldest", {}).get(n, "")):
+                if stayed and not ghost(g.get("oldest", {}).get(n, ""), first):
                     found.setdefault(key, f"there for {now - first:.0f} s, across module ends")
             times.append(now)
         out = [f"{n} ({why})" for n, why in found.items() if n not in self.reported]

@@ -96,22 +96,36 @@ def test_a_lingering_node_whose_process_has_ended_is_a_ghost_not_an_intruder():
     lost on a loaded machine): with no process of that pid on this host it is not reported;
     with the pid of a running process (this one's) it is."""
     import os
+    import time
 
-    from conftest import ghost
+    from conftest import ghost, process_start_s
 
     alive = {int(p) & 0xFFFF for p in os.listdir("/proc") if p.isdigit()}
     dead = next(k for k in range(1, 0xFFFF) if k not in alive)
     assert ghost(f"/sim_rig#{fast_dds_gid(dead)}")
     assert not ghost(f"/sim_rig#{fast_dds_gid(os.getpid())}")
     assert not ghost("/sim_rig#") and not ghost("/sim_rig#" + "01aa" + "00" * 14)  # not told
-    for pid, reported in ((dead, False), (os.getpid(), True)):
+    # A pid reused: the node was seen before the process of that pid (this one) started.
+    boot_offset = time.clock_gettime(time.CLOCK_BOOTTIME) - time.monotonic()
+    started = process_start_s(os.getpid()) - boot_offset
+    now = time.monotonic()
+    assert ghost(f"/sim_rig#{fast_dds_gid(os.getpid())}", started - 60.0)
+    assert not ghost(f"/sim_rig#{fast_dds_gid(os.getpid())}", now)
+    for pid, since, reported in (
+        (dead, now, False),
+        (os.getpid(), now, True),
+        (os.getpid(), started - 60.0, False),
+    ):
         key = f"/sim_rig#{fast_dds_gid(pid)}"
-        at = {"nodes": ["/sim_rig"], "since": {"/sim_rig": 1.0}, "oldest": {"/sim_rig": key}}
+        at = {"nodes": ["/sim_rig"], "since": {"/sim_rig": since}, "oldest": {"/sim_rig": key}}
         w = watch_with(
-            [{"now": t, "domains": {"8": {**at, "seen": ["/sim_rig"]}}} for t in (2.0, 100.0)]
+            [
+                {"now": since + t, "domains": {"8": {**at, "seen": ["/sim_rig"]}}}
+                for t in (1.0, 99.0)
+            ]
         )
         assert w.foreign() == []
-        assert bool(w.foreign()) is reported, pid
+        assert bool(w.foreign()) is reported, (pid, since)
 
 
 def test_ros_modules_are_told_by_their_text(tmp_path):
