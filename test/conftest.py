@@ -373,6 +373,28 @@ def ghost(instance: str, seen_since_s: float | None = None) -> bool:
     )
 
 
+def owners(instance: str) -> str:
+    """The live processes whose pid matches a Fast DDS node instance's (see :func:`ghost`),
+    each with its age and command line: what to look at when a node stays."""
+    gid = instance.split("#", 1)[1] if "#" in instance else ""
+    if len(gid) < 12 or not gid.startswith("010f"):
+        return "not a Fast DDS participant"
+    pid16 = int.from_bytes(bytes.fromhex(gid[8:12]), "little")
+    boot_now = time.clock_gettime(time.CLOCK_BOOTTIME)
+    out = []
+    for p in os.listdir("/proc"):
+        if not (p.isdigit() and int(p) & 0xFFFF == pid16):
+            continue
+        try:
+            cmd = Path(f"/proc/{p}/cmdline").read_bytes().replace(b"\0", b" ").decode()
+        except OSError:
+            continue
+        start = process_start_s(int(p))
+        age = "" if start is None else f", started {boot_now - start:.0f} s ago"
+        out.append(f"pid {p}{age}: {cmd.strip()[:160]}")
+    return "; ".join(out) or f"no process of pid {pid16}"
+
+
 def process_start_s(pid: int) -> float | None:
     """When process ``pid`` started (s since boot; None: it is gone or unreadable)."""
     try:
@@ -493,8 +515,12 @@ class DomainWatch:
                     found.setdefault(key, f"{c} nodes of this name left at the end of the module")
                 first = g["since"][n]  # continuously present since (the guard's clock)
                 stayed = any(first < t < now - LINGER_S for t in times)
-                if stayed and not ghost(g.get("oldest", {}).get(n, ""), first):
-                    found.setdefault(key, f"there for {now - first:.0f} s, across module ends")
+                oldest = g.get("oldest", {}).get(n, "")
+                if stayed and not ghost(oldest, first):
+                    found.setdefault(
+                        key,
+                        f"there for {now - first:.0f} s, across module ends; {owners(oldest)}",
+                    )
             times.append(now)
         out = [f"{n} ({why})" for n, why in found.items() if n not in self.reported]
         self.reported.update(found)

@@ -125,7 +125,10 @@ def test_a_lingering_node_whose_process_has_ended_is_a_ghost_not_an_intruder():
             ]
         )
         assert w.foreign() == []
-        assert bool(w.foreign()) is reported, (pid, since)
+        found = w.foreign()
+        assert bool(found) is reported, (pid, since)
+        if found:  # the process holding the pid is named, to look at
+            assert f"pid {os.getpid()}, started" in found[0] and "python" in found[0], found
 
 
 def test_ros_modules_are_told_by_their_text(tmp_path):
