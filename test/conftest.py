@@ -346,6 +346,15 @@ class DomainGuard:
 ROS_MODULE_WORDS = ("rclpy", "ros_environment", "run_trial", "sim_rig", "tendon_grasp_ros.nodes")
 
 
+def fast_dds_pid16(instance: str) -> int | None:
+    """The low 16 bits of the pid in a node instance's gid (``name#gid``; Fast DDS, vendor
+    01.0f, writes them into bytes 4-5 of every GUID); None for another vendor or no gid."""
+    gid = instance.split("#", 1)[1] if "#" in instance else ""
+    if len(gid) < 12 or not gid.startswith("010f"):
+        return None
+    return int.from_bytes(bytes.fromhex(gid[8:12]), "little")
+
+
 def ghost(instance: str, seen_since_s: float | None = None) -> bool:
     """Whether a node instance (``name#gid``, its /rosout publisher's endpoint gid) is what
     the graph still shows of a process that has ended: its leave announcement lost, its lease
@@ -356,10 +365,9 @@ def ghost(instance: str, seen_since_s: float | None = None) -> bool:
     those bits that started after that cannot have made it either: a pid reused (this host
     wraps its pids at 32768, and a suite starts hundreds of processes). Other vendors, or a
     pid that may be alive: not a ghost."""
-    gid = instance.split("#", 1)[1] if "#" in instance else ""
-    if len(gid) < 12 or not gid.startswith("010f"):
+    pid16 = fast_dds_pid16(instance)
+    if pid16 is None:
         return False
-    pid16 = int.from_bytes(bytes.fromhex(gid[8:12]), "little")
     try:
         alive = [int(p) for p in os.listdir("/proc") if p.isdigit() and int(p) & 0xFFFF == pid16]
     except OSError:
@@ -376,10 +384,9 @@ def ghost(instance: str, seen_since_s: float | None = None) -> bool:
 def owners(instance: str) -> str:
     """The live processes whose pid matches a Fast DDS node instance's (see :func:`ghost`),
     each with its age and command line: what to look at when a node stays."""
-    gid = instance.split("#", 1)[1] if "#" in instance else ""
-    if len(gid) < 12 or not gid.startswith("010f"):
+    pid16 = fast_dds_pid16(instance)
+    if pid16 is None:
         return "not a Fast DDS participant"
-    pid16 = int.from_bytes(bytes.fromhex(gid[8:12]), "little")
     boot_now = time.clock_gettime(time.CLOCK_BOOTTIME)
     out = []
     for p in os.listdir("/proc"):
