@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from tendon_grasp_ros.hardware.errors import ConfigError
@@ -177,3 +178,55 @@ def test_error_frames_read_as_socketcan_defines_them() -> None:
     assert not read_error_frame(error_frame(0x200)).fatal  # a class this driver does not know
     frame = error_frame(0x40)
     assert frame.is_error_frame and frame.dlc == 8
+
+
+def _telemetry_of_all(proto: RigProtocol, tensions, currents, enabled, overspeed, counters):
+    """One frame per channel, frame by frame (the reference)."""
+    return [
+        proto.encode_telemetry(
+            ch,
+            proto.clip_tension_n(ch, float(tensions[ch])),
+            proto.clip_current_a(ch, float(currents[ch])),
+            {"Enabled": enabled[ch], "Overspeed": overspeed[ch], "EStopActive": False},
+            int(counters[ch]),
+        )
+        for ch in range(proto.channel_count)
+    ]
+
+
+@pytest.mark.parametrize("layout", ["intel", "one big-endian signal"])
+def test_telemetry_of_every_channel_at_once_equals_frame_by_frame(
+    proto: RigProtocol, layout: str, tmp_path: Path
+) -> None:
+    """Same frames (ids and bytes) as encode_telemetry with the values clipped to the
+    signals' ranges and the counters wrapped; also for a DBC the batch codec cannot take (a
+    big-endian tension on channel 0: encoded by cantools, frame by frame)."""
+    if layout != "intel":
+        text = DBC.read_text().replace(
+            ' SG_ Tension : 0|16@1- (0.002,0) [-65.536|65.534] "N" HOST',
+            ' SG_ Tension : 7|16@0- (0.002,0) [-65.536|65.534] "N" HOST',
+            1,
+        )
+        (tmp_path / "mixed.dbc").write_text(text)
+        proto = RigProtocol(tmp_path / "mixed.dbc")
+    rng = np.random.default_rng(11)
+    n = proto.channel_count
+    for _ in range(30):
+        tensions = rng.uniform(-80.0, 80.0, n)  # beyond the 65.5 N range on some channels
+        currents = rng.uniform(-40.0, 40.0, n)
+        enabled = rng.integers(0, 2, n).astype(bool)
+        overspeed = rng.integers(0, 2, n).astype(bool)
+        counters = rng.integers(0, 1000, n)
+        frames = proto.encode_telemetry_frames(
+            range(n),
+            tensions,
+            currents,
+            {"Enabled": enabled, "Overspeed": overspeed, "EStopActive": False},
+            counters,
+        )
+        expected = _telemetry_of_all(proto, tensions, currents, enabled, overspeed, counters)
+        assert [(f.arbitration_id, bytes(f.data)) for f in frames] == [
+            (f.arbitration_id, bytes(f.data)) for f in expected
+        ]
+    decoded = proto.decode(frames[0]).signals
+    assert decoded["Tension"] == pytest.approx(np.clip(tensions[0], -65.536, 65.534), abs=1e-3)

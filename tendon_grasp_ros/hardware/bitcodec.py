@@ -9,11 +9,18 @@ signals are all little-endian (Intel) integers is one little-endian integer of t
 length, and each signal a bit field of it: :class:`IntelCodec` packs and unpacks those
 fields with Python integers, using the DBC's start bits, lengths, signedness, scales and
 offsets. Messages with big-endian, float or multiplexed signals stay with cantools.
+
+:class:`IntelBatchCodec` encodes several such messages of the same signal names at once
+(the simulated drivers' telemetry: one frame per channel, every telemetry period) with numpy,
+each frame's bytes equal to :meth:`IntelCodec.encode`'s.
 """
 
 from __future__ import annotations
 
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+
+import numpy as np
 
 
 @dataclass(frozen=True)
@@ -53,6 +60,10 @@ class IntelCodec:
             )
             for s in message.signals
         ]
+        # the decoder's layout as plain tuples (a frame's fields read in one loop)
+        self._unpack = tuple(
+            (f.name, f.start, f.mask, f.sign_bit, f.scale, f.offset) for f in self.fields
+        )
 
     @staticmethod
     def supports(message) -> bool:
@@ -81,11 +92,98 @@ class IntelCodec:
 
     def decode(self, data: bytes) -> dict[str, float]:
         """Signal values (scaled, SI) of the frame data."""
-        frame = int.from_bytes(bytes(data[: self.length]), "little")
+        # (bytes past the message's length, if any, land above every field)
+        frame = int.from_bytes(data, "little")
         out = {}
-        for f in self.fields:
-            raw = (frame >> f.start) & f.mask
-            if raw & f.sign_bit:
-                raw -= f.mask + 1
-            out[f.name] = raw * f.scale + f.offset
+        for name, start, mask, sign_bit, scale, offset in self._unpack:
+            raw = (frame >> start) & mask
+            if raw & sign_bit:
+                raw -= mask + 1
+            out[name] = raw * scale + offset
         return out
+
+
+class IntelBatchCodec:
+    """Encoder of several plain messages with the same signal names at once (one frame each).
+
+    Each signal's start bit, length, scale and offset may differ from message to message.
+    Frames of up to 8 bytes whose fields stay below bit 63 (a classic CAN frame) are
+    supported (:meth:`supports`)."""
+
+    def __init__(self, messages: Sequence) -> None:
+        if not self.supports(messages):
+            raise ValueError(
+                "messages need the one-by-one codec (IntelCodec): not all plain, of one"
+                " set of signal names and of up to 8 bytes"
+            )
+        codecs = [IntelCodec(m) for m in messages]
+        self.names = tuple(f.name for f in codecs[0].fields)
+        self.lengths = [c.length for c in codecs]
+        self._fields = []
+        for name in self.names:
+            fields = [next(f for f in c.fields if f.name == name) for c in codecs]
+            first = fields[0]
+            # one layout in every message: a value the same in every frame is packed once
+            same = all(
+                (f.start, f.mask, f.scale, f.offset)
+                == (first.start, first.mask, first.scale, first.offset)
+                for f in fields
+            )
+            layout = [(f.start, f.mask, f.scale, f.offset) for f in fields]
+            self._fields.append((name, first if same else None, layout))
+
+    @staticmethod
+    def supports(messages: Sequence) -> bool:
+        """True for plain messages (:meth:`IntelCodec.supports`) of one set of signal names,
+        each at most 8 bytes long with every field below bit 63."""
+        if not messages or not all(IntelCodec.supports(m) for m in messages):
+            return False
+        names = {s.name for s in messages[0].signals}
+        return all(
+            {s.name for s in m.signals} == names
+            and m.length <= 8
+            and all(s.start + s.length <= 63 for s in m.signals)
+            for m in messages
+        )
+
+    def encode(self, values: Mapping[str, object]) -> list[bytes]:
+        """The frames' data, one per message, each equal to ``IntelCodec.encode(values,
+        strict=False)`` of its message; ``values`` maps each signal name to one value per
+        message (a sequence or array) or to one value for all. Values are not range-checked:
+        the caller keeps them in range (an out-of-range value wraps in its field)."""
+        n = len(self.lengths)
+        common = 0  # the fields given one value, packed once
+        columns = []
+        for name, same, layout in self._fields:
+            value = values[name]
+            if np.ndim(value) == 0:
+                column = [float(value)] * n
+            else:
+                column = value.tolist() if isinstance(value, np.ndarray) else list(value)
+                if len(column) != n:
+                    raise ValueError(f"{name}: {len(column)} values for {n} messages")
+            if same is not None and column.count(column[0]) == n:
+                # one layout and one value (a status bit, the counter): packed once
+                raw = _raw(name, float(column[0]), same.scale, same.offset)
+                common |= (raw & same.mask) << same.start
+            else:
+                columns.append((name, column, layout))
+        out = []
+        for i, length in enumerate(self.lengths):
+            frame = common
+            for name, column, layout in columns:
+                start, mask, scale, offset = layout[i]
+                try:
+                    frame |= (round((column[i] - offset) / scale) & mask) << start
+                except (ValueError, OverflowError):  # round() of a NaN or an infinity
+                    raise ValueError(f"{name} = {column[i]}: not a finite number") from None
+            out.append(frame.to_bytes(length, "little"))
+        return out
+
+
+def _raw(name: str, value: float, scale: float, offset: float) -> int:
+    """The raw integer of a signal value; a clear error for a NaN or an infinity."""
+    try:
+        return round((value - offset) / scale)
+    except (ValueError, OverflowError):
+        raise ValueError(f"{name} = {value}: not a finite number") from None

@@ -17,13 +17,15 @@ DBC, and this module finds the frames by name. Values are SI after decoding.
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
 import can
 import cantools
+import numpy as np
 
-from tendon_grasp_ros.hardware.bitcodec import IntelCodec
+from tendon_grasp_ros.hardware.bitcodec import IntelBatchCodec, IntelCodec
 from tendon_grasp_ros.hardware.errors import ConfigError
 
 COMMAND_PATTERN = "MotorCommand_{channel:02d}"
@@ -124,6 +126,8 @@ class RigProtocol:
             for sig in msg.signals
             if sig.minimum is not None and sig.maximum is not None
         }
+        #: per tuple of channels, what encode_telemetry_frames needs (built at its first call)
+        self._batches: dict[tuple[int, ...], tuple] = {}
         self._modulus = {
             m.frame_id: 1 << m.get_signal_by_name("Counter").length
             for m in self.db.messages
@@ -226,6 +230,62 @@ class RigProtocol:
         # Range checks cost most of the encoding time; callers clip with clip_tension_n /
         # clip_current_a, which keeps the frame valid.
         return self._frame(msg, values, strict=False)
+
+    def encode_telemetry_frames(
+        self,
+        channels: Sequence[int],
+        tension_n: np.ndarray,
+        current_a: np.ndarray,
+        status: Mapping[str, object],
+        counters: np.ndarray,
+    ) -> list[can.Message]:
+        """The telemetry frames of ``channels`` at once (a driver array's telemetry period),
+        each equal to :meth:`encode_telemetry`'s of the same channel and values.
+
+        ``tension_n``, ``current_a`` and ``counters`` hold one value per channel; ``status``
+        maps status-bit names to one boolean per channel or one for all. Tension and current
+        are limited to the ranges their signals encode (:meth:`clip_tension_n`)."""
+        channels = tuple(channels)
+        batch = self._batches.get(channels)
+        if batch is None:
+            for ch in channels:
+                self._check_channel(ch)
+            batch = self._batches[channels] = self._telemetry_batch(channels)
+        codec, lo_t, hi_t, lo_i, hi_i, modulus, ids = batch
+        tension = np.minimum(np.maximum(tension_n, lo_t), hi_t)
+        current = np.minimum(np.maximum(current_a, lo_i), hi_i)
+        counter = np.asarray(counters) % modulus
+        if codec is None:  # a DBC layout for the general codec: frame by frame
+            flags = {k: np.broadcast_to(status.get(k, False), len(channels)) for k in status}
+            return [
+                self.encode_telemetry(
+                    ch,
+                    float(tension[i]),
+                    float(current[i]),
+                    {k: bool(v[i]) for k, v in flags.items()},
+                    int(counter[i]),
+                )
+                for i, ch in enumerate(channels)
+            ]
+        values = {"Tension": tension, "MotorCurrent": current, "Counter": counter}
+        for name in ("Enabled", *self.status_faults):
+            values[name] = status.get(name, False)
+        return [
+            can.Message(arbitration_id=frame_id, data=data, is_extended_id=extended)
+            for (frame_id, extended), data in zip(ids, codec.encode(values), strict=True)
+        ]
+
+    def _telemetry_batch(self, channels: tuple[int, ...]) -> tuple:
+        msgs = [self.telemetry[ch] for ch in channels]
+
+        def bounds(signal: str) -> tuple[np.ndarray, np.ndarray]:
+            lo, hi = zip(*(self._range.get((m.frame_id, signal), UNBOUNDED) for m in msgs))
+            return np.array(lo), np.array(hi)
+
+        codec = IntelBatchCodec(msgs) if IntelBatchCodec.supports(msgs) else None
+        ids = [(m.frame_id, m.is_extended_frame) for m in msgs]
+        modulus = np.array([self.counter_modulus(m) for m in msgs])
+        return (codec, *bounds("Tension"), *bounds("MotorCurrent"), modulus, ids)
 
     def encode_bus_control(self, enable_all: bool, estop: bool, counter: int) -> can.Message:
         """Bus-wide enable / emergency-stop frame."""

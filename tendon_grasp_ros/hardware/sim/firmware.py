@@ -172,16 +172,22 @@ class SimFirmware(can.Listener):
     def _telemetry(
         self, now_s: float, tension_n: np.ndarray, current_a: np.ndarray, fs: object
     ) -> list[can.Message]:
-        driven = self.driven().tolist()
-        overspeed = self.overspeed.tolist()
         self._counters += 1  # every channel's counter runs, sent or not
-        counters = self._counters.tolist()
-        tensions, currents = tension_n.tolist(), current_a.tolist()  # Python floats, once
-        protocol = self.protocol
-        stale_flag = self.params.flag_stale_load_cell
+        with self.lock:
+            status = {
+                "Enabled": self._driven_locked(),
+                "WatchdogTripped": self.watchdog_tripped,
+                "EStopActive": self.estop,
+                "Overspeed": self.overspeed.copy(),
+            }
         out = []
         with self.faults.lock:
-            for i, ch in enumerate(self.channels):
+            if self.params.flag_stale_load_cell and fs.frozen:
+                status["LoadCellStale"] = np.isin(np.arange(len(self.channels)), list(fs.frozen))
+            frames = self.protocol.encode_telemetry_frames(
+                self.channels, tension_n, current_a, status, self._counters
+            )
+            for i, frame in enumerate(frames):
                 if i in fs.silent:
                     continue
                 if fs.drop_next.get(i, 0) > 0:
@@ -189,20 +195,6 @@ class SimFirmware(can.Listener):
                     continue
                 if fs.drop_probability and self.rng.random() < fs.drop_probability:
                     continue
-                status = {
-                    "Enabled": driven[i],
-                    "WatchdogTripped": self.watchdog_tripped,
-                    "EStopActive": self.estop,
-                    "Overspeed": overspeed[i],
-                    "LoadCellStale": stale_flag and i in fs.frozen,
-                }
-                frame = protocol.encode_telemetry(
-                    ch,
-                    protocol.clip_tension_n(ch, tensions[i]),
-                    protocol.clip_current_a(ch, currents[i]),
-                    status,
-                    counters[i],
-                )
                 frame.timestamp = now_s
                 delay = fs.delay_s.get(i, 0.0)
                 if delay > 0:
