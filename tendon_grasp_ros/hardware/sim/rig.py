@@ -60,6 +60,9 @@ BACKLOG_S = 0.025
 MAX_BACKLOG_WAIT_S = 0.2
 #: Poll period (wall s) while the physics waits for a reader.
 BACKLOG_POLL_S = 0.0005
+#: Longest sleep (wall s) of the pacing loop between steps (a slow real-time factor's step
+#: is slept in such slices, so a stop is seen within one).
+MAX_PACE_SLEEP_S = 0.02
 
 
 class Pace:
@@ -273,6 +276,7 @@ class SimRig:
         last = time.monotonic()
         self.pace = None if math.isinf(factor) else Pace(factor, clock.now_s(), last)
         allowed_s = clock.now_s()  # how far the catch-up may run the physics by now
+        stepped = False  # the last round ran a batch (the next one yields first)
         while not self._stop.is_set():
             if self.host_behind():
                 t = time.monotonic()
@@ -294,10 +298,16 @@ class SimRig:
             allowed_s = min(target_s, max(allowed_s, sim) + CATCH_UP_RATE * factor * round_s)
             due = int((allowed_s - sim) / self.dt_s + 1e-9)
             if due > 0:
+                if stepped:  # let the bus and control threads run between two batches
+                    time.sleep(0)
                 self.step(min(due, MAX_BATCH_STEPS))
-                time.sleep(0)  # let the bus and control threads run between batches
+                stepped = True
             else:
-                self._stop.wait(self.dt_s / factor)
+                # A plain sleep (the stop is seen within a step): on a virtual machine a
+                # timed wait on an event costs about twice its CPU, and this is the loop's
+                # wait at every step of real time.
+                stepped = False
+                time.sleep(min(self.dt_s / factor, MAX_PACE_SLEEP_S))
 
     def host_behind(self) -> bool:
         """Whether a reader of the bus other than the rig (the host's driver) has more than
