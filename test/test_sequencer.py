@@ -2,6 +2,7 @@
 aborted with its reason, and a spoiled hold is run again."""
 
 import json
+import math
 
 import numpy as np
 import pytest
@@ -12,6 +13,7 @@ from tendon_grasp_ros.analysis.run_analysis import judge_holds
 from tendon_grasp_ros.experiment.plan import PlanStep, TrialPlan
 from tendon_grasp_ros.experiment.runner import TrialRunner
 from tendon_grasp_ros.experiment.sequencer import (
+    CLOCK_FAULT_TAIL_WALL_S,
     GRAPH_TAIL_S,
     LAG_GRACE_S,
     SupervisionRules,
@@ -56,6 +58,9 @@ class ScriptedRig:
         self.stall = (np.inf, np.inf)
         self.backlog: list[float] = []
         self.requests: list[tuple[float, str]] = []
+        #: the engine's wall clock at simulated time t (None: not given, as the lockstep
+        #: engine gives none); by default the rig runs in real time
+        self.wall = lambda t: t
 
     def state(self, t: float) -> None:
         self.seq.on_controller_state(
@@ -78,7 +83,7 @@ class ScriptedRig:
                 t = round(t + DT, 6)
                 continue
             if self.backlog:  # the timer fires first, then what came meanwhile is read
-                assert not seq.tick(t).finished
+                assert not seq.tick(t, self.wall(t)).finished
                 for tb in self.backlog:
                     seq.on_tension(t, tb, self.setpoints)
                     seq.on_wrench(t, tb)
@@ -98,7 +103,7 @@ class ScriptedRig:
                     self.at_once.append(seq.on_saturated(t, t))
                 else:
                     seq.on_wrench(t, t)
-            out = seq.tick(t)
+            out = seq.tick(t, self.wall(t))
             self.setpoints = out.tick.setpoints_n
             self.markers += [json.loads(m) for m in out.markers]
             for what in out.requests:
@@ -289,9 +294,10 @@ def test_a_second_rig_refuses_the_start_and_aborts_a_running_trial():
 
 
 def test_a_second_clock_ahead_of_the_rigs_is_caught_after_the_plan_it_skipped():
-    """A second rig started later at half real time: its /clock is seconds ahead of the
-    trial's rig. One tick on it runs the plan to its end at once; the next, on the trial's
-    rig, goes back: the trial is aborted in its tail, and the second rig named there."""
+    """Without a wall clock (as the lockstep engine ticks): a second rig started later at
+    half real time has its /clock seconds ahead of the trial's rig. One tick on it runs the
+    plan to its end at once; the next, on the trial's rig, goes back: the trial is aborted
+    in its tail, and the second rig named there."""
 
     def ahead(r, t):
         r.seq.tick(t + 30.0)
@@ -304,6 +310,116 @@ def test_a_second_clock_ahead_of_the_rigs_is_caught_after_the_plan_it_skipped():
     assert seq.stage == "aborted"
     assert seq.reasons[0].startswith("the clock went back by 30.0"), seq.reasons
     assert "rig graph: more than one publisher of /clock (2)" in seq.reasons, seq.reasons
+
+
+def test_a_clock_that_jumps_ahead_of_the_wall_clock_aborts_before_the_plan_steps_there():
+    """With the wall clock (the nodes engine, here in real time): a tick 30 s ahead of the
+    last one within the same 10 ms of wall time aborts at that tick, and its set-points are
+    the abort's ramp from where the plan was, not the plan's 30 s on (the steps it would
+    have skipped are never commanded)."""
+    seen = {}
+
+    def ahead(r, t):
+        before = np.array(r.setpoints)
+        out = r.seq.tick(t + 30.0, r.wall(t))
+        seen["before"], seen["at_jump"], seen["aborted"] = (
+            before,
+            out.tick.setpoints_n,
+            out.aborted,
+        )
+
+    seq, rig = make()
+    rig.run(events=[(1.5, ahead)])
+    assert seq.stage == "aborted"
+    first = seq.reasons[0]
+    assert first.startswith("the clock jumped ahead by 30.01"), seq.reasons
+    assert first.endswith(" s in 0.010 s of wall time (more than one /clock?)"), first
+    assert seen["aborted"] == (first,)
+    assert np.all(np.asarray(seen["at_jump"]) <= seen["before"] + 1e-9), seen
+    held = [m.get("step") for m in rig.markers if m.get("phase") == "hold"]
+    assert max(held, default=-1) <= 0, held  # no later step was reached
+
+
+def catching_up(t: float) -> float:
+    """The wall clock of a rig at x1 that catches up on a hiccup: twice real time for 2 s of
+    its time (from 1.5 s of the scripted rig's run on)."""
+    if t < 1001.5:
+        return t
+    return 1001.5 + min(t - 1001.5, 2.0) / 2 + max(t - 1003.5, 0.0)
+
+
+@pytest.mark.parametrize(
+    ("factor", "wall"),
+    [
+        (1.0, lambda t: t),  # real time
+        (8.0, lambda t: t / 8.0),  # a rig at x8
+        # catching up after a hiccup: twice real time for a second
+        (
+            1.0,
+            lambda t: t if t < 1001.5 else 1001.5 + min(t - 1001.5, 2.0) / 2 + max(t - 1003.5, 0),
+        ),
+        (math.inf, lambda t: t * 1e-3),  # a rig as fast as possible: no bound
+    ],
+    ids=["x1", "x8", "catching-up", "as-fast-as-possible"],
+)
+def test_a_clock_running_ahead_as_a_rig_does_is_no_jump(factor, wall):
+    """The process held up for 2 s of the rig's time (its ticks missed, the clock went on):
+    the tick after it is far ahead of the last one, but not of the wall clock."""
+    seq, rig = make()
+    rig.wall = wall
+    rig.stall = (1.5, 3.5)
+    seq.on_rig_clock(1000.0, {"rig_id": "scripted", "real_time_factor": factor})
+    rig.run()
+    assert not any("jumped" in r or "went back" in r for r in seq.reasons), seq.reasons
+
+
+@pytest.mark.parametrize(("ahead_s", "caught"), [(30.0, True), (6.0, False)])
+def test_the_jump_bound_scales_with_the_rigs_factor(ahead_s, caught):
+    """At x8 a rig may run 8 s ahead of a stalled wall clock's second (and twice its factor
+    after a hiccup): 30 s in no wall time is a jump, 6 s is not (its went-back is caught by
+    the next tick instead)."""
+
+    def ahead(r, t):
+        r.seq.tick(t + ahead_s, r.wall(t))
+
+    seq, rig = make()
+    rig.wall = lambda t: t / 8.0
+    seq.on_rig_clock(1000.0, {"rig_id": "scripted", "real_time_factor": 8.0})
+    rig.run(events=[(1.5, ahead)])
+    assert seq.reasons[0].startswith("the clock jumped ahead" if caught else "the clock went back")
+
+
+def test_two_clocks_alternating_give_one_reason_and_the_tail_runs_on_the_rigs_time():
+    """A second rig's /clock 30 s ahead interleaved with the trial rig's for half a second:
+    every other tick jumps ahead. The trial is aborted at the first, with one reason (not one
+    per tick); the jumped ticks count at the rig's time, so the rig's own ticks do not go
+    back and the trial ends on the rig's time (not 30 s later, when the rig's clock would
+    reach the jumped one)."""
+
+    def second(r, t):
+        r.seq.tick(t + 30.0, r.wall(t))
+
+    seq, rig = make()
+    end = rig.run(events=[(1.5 + 0.01 * k, second) for k in range(50)])
+    assert seq.stage == "aborted"
+    assert [r for r in seq.reasons if "clock" in r] == [seq.reasons[0]], seq.reasons
+    assert seq.reasons[0].startswith("the clock jumped ahead by 30.01"), seq.reasons
+    assert end < 1.5 + GRAPH_TAIL_S + 5.0, end
+
+
+def test_a_second_clock_behind_that_stops_does_not_hold_the_trial():
+    """A second /clock 10 s behind the rig's ticks for half a second, then stops: its ticks
+    go back, the rig's jump ahead of them; which clock is the rig's is not known, and the
+    trial ends within CLOCK_FAULT_TAIL_WALL_S of wall time of the first fault, on either."""
+
+    def behind(r, t):
+        r.seq.tick(t - 10.0, r.wall(t))
+
+    seq, rig = make()
+    end = rig.run(events=[(1.5 + 0.01 * k, behind) for k in range(50)])
+    assert seq.stage == "aborted"
+    assert seq.reasons[0].startswith("the clock went back by 9.99"), seq.reasons
+    assert 1.5 + CLOCK_FAULT_TAIL_WALL_S - 0.05 <= end <= 1.5 + CLOCK_FAULT_TAIL_WALL_S + 0.05
 
 
 def test_a_graph_problem_in_the_tail_of_a_finished_plan_is_a_reason():
@@ -526,3 +642,13 @@ def test_a_plan_too_small_to_compare_is_refused(tmp_path):
     session = TrialSession(TrialSettings(max_steps=12, output_dir=str(tmp_path)))
     session.recorder.close()
     assert session.planned_quality > 0
+
+
+def test_the_jump_bound_covers_the_simulated_rigs_catch_up():
+    """The sequencer's copy of how fast a rig's time may run ahead of the wall clock is at
+    least the simulated rig's catch-up rate (experiment/ does not import hardware/sim): a
+    rig catching up is never taken for a second clock."""
+    from tendon_grasp_ros.experiment.sequencer import CLOCK_AHEAD_RATE
+    from tendon_grasp_ros.hardware.sim.rig import CATCH_UP_RATE
+
+    assert CLOCK_AHEAD_RATE >= CATCH_UP_RATE

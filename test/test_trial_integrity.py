@@ -22,6 +22,7 @@ from tendon_grasp_ros.bag.reader import read_bag
 from tendon_grasp_ros.bag.run_info import PHASE_TOPIC
 from tendon_grasp_ros.common.ros_env import ros_environment
 from tendon_grasp_ros.experiment.request import TrialRequest
+from tendon_grasp_ros.experiment.sequencer import GRAPH_TAIL_S
 from tendon_grasp_ros.hardware.sim.rig import MAX_LAG_WALL_S
 from tendon_grasp_ros.launch.trial import run_trial
 
@@ -289,6 +290,51 @@ def test_a_second_rig_on_the_domain_is_refused(tmp_path, when):
     assert extra_id in text and trial.rig_id in text, r["reasons"]
     if when == "before":
         assert r["holds_used"] == 0  # never enabled
+
+
+def test_a_stray_clock_ahead_mid_trial_aborts_at_the_jump(ros, tmp_path):
+    """Another node publishes /clock 30 s ahead of the rig's during a hold (a second rig's
+    clock, as one started later at a slower factor has it): the experiment node aborts at
+    its first tick on the jumped time, naming the jump (before, the tick ran the plan to its
+    end and the next one went back)."""
+    from rosgraph_msgs.msg import Clock
+
+    latest, made = {}, []
+    sub = ros.create_subscription(Clock, "/clock", lambda m: latest.update(t=m.clock), 10)
+
+    def stray(trial: Trial) -> None:
+        # (made now: a second /clock publisher before the start would refuse it)
+        made.append(pub := ros.create_publisher(Clock, "/clock", 10))
+        deadline = time.monotonic() + 10.0
+        while ("t" not in latest or pub.get_subscription_count() < 2) and (
+            time.monotonic() < deadline
+        ):
+            time.sleep(0.01)  # the rig's clock seen, the experiment node matched
+        for _ in range(50):  # half a second of a second clock, 30 s ahead
+            msg = Clock()
+            msg.clock.sec, msg.clock.nanosec = latest["t"].sec + 30, latest["t"].nanosec
+            pub.publish(msg)
+            time.sleep(0.01)
+
+    try:
+        trial = Trial(tmp_path, "stray_clock", at=(1, "hold"), hook=stray)
+        r = trial.run()
+        ended_at = time.monotonic()
+    finally:
+        for pub in made:
+            ros.destroy_publisher(pub)
+        ros.destroy_subscription(sub)
+    assert trial.hook_at is not None and made
+    assert_invalid_with_readable_bag(r, "the clock jumped ahead by")
+    jump = next(x for x in r["reasons"] if x.startswith("the clock jumped ahead by"))
+    assert 29.5 < float(jump.split()[5]) < 30.5, jump
+    # the plan never stepped to the jumped time: no hold of a later step was begun
+    holds = [m["step"] for _, m in markers(r["bag"]) if m["phase"] == "hold"]
+    assert max(holds) <= 1, holds
+    # and the trial ended on the rig's time: its tail, not the 30 s to the jumped time
+    tail_wall_s = (GRAPH_TAIL_S + 2.0) / REAL_TIME_FACTOR
+    assert ended_at - trial.abort_at < tail_wall_s + 10.0, ended_at - trial.abort_at
+    print("reasons:", r["reasons"], f"ended {ended_at - trial.abort_at:.1f} s after the abort")
 
 
 def test_a_spoiled_hold_is_rejected_and_run_again(ros, tmp_path):

@@ -71,9 +71,20 @@ FATAL_GRAPH_PROBLEMS = ("more than one", "rig id")
 #: rig's nodes and for its state (its rig id) to arrive, so the reasons name it.
 GRAPH_TAIL_S = 3.0
 #: First reasons of an abort that a second rig causes, which get that tail.
-GRAPH_ABORTS = ("rig graph:", "start refused", "the clock went back")
+GRAPH_ABORTS = ("rig graph:", "start refused", "the clock went back", "the clock jumped ahead")
 #: A tick this long (s) after the one before is late: its process was held up.
 LATE_TICK_S = 0.05
+#: Given the wall clock, the rig's time may run ahead of it between two ticks by at most
+#: this factor (a simulated rig catches up on a hiccup at twice its real-time factor)...
+CLOCK_AHEAD_RATE = 2.0
+#: ... plus this much (s of wall time at the rig's factor): /clock delivered late to one
+#: tick and on time to the next. More is a clock that jumped: a second rig's /clock ahead of
+#: the trial's (one started later at a factor below 1), or a system clock set forward.
+CLOCK_JUMP_SLACK_S = 1.0
+#: After a clock fault (it went back or jumped), the trial ends at the latest this long
+#: (wall s) after it, whatever its tail on the rig's time: twice GRAPH_TAIL_S, so that
+#: discovery can name the second rig at half real time too.
+CLOCK_FAULT_TAIL_WALL_S = 2 * GRAPH_TAIL_S
 #: A simulated rig's clock behind its limit for longer than this (s) spoils the trial.
 LAG_GRACE_S = 1.0
 #: Stamps kept beyond the RATE_SAMPLES of a hold's reference rate.
@@ -216,6 +227,8 @@ class TrialSequencer:
         self._cycles: deque[float] = deque()  # controller period stamps, last rate window
         self._running_since: float | None = None
         self._last_tick: float | None = None
+        self._last_wall: float | None = None  # the wall clock at that tick (None: not given)
+        self._clock_fault_wall: float | None = None  # the wall clock at the first clock fault
         # samples for the hold checks, on the samples' stamps
         self._t_stamps: list[float] = []
         self._t_values: list[np.ndarray] = []
@@ -369,8 +382,12 @@ class TrialSequencer:
         self._enter("running", now_s)
 
     # -- the tick ---------------------------------------------------------------------------
-    def tick(self, now_s: float) -> SequencerTick:
-        """Advance to ``now_s``: supervise, check holds, step the plan."""
+    def tick(self, now_s: float, wall_s: float | None = None) -> SequencerTick:
+        """Advance to ``now_s``: supervise, check holds, step the plan.
+
+        ``wall_s``: the engine's wall clock (monotonic s) where the rig's time follows it
+        (the nodes over DDS): a clock that jumps ahead of it is caught before the plan
+        steps to the jumped time (see :data:`CLOCK_JUMP_SLACK_S`)."""
         # A tick long after the last one: this process was held up, and the samples it
         # missed meanwhile are still waiting to be read; judge the rig at the next tick.
         late = self._last_tick is not None and now_s - self._last_tick > LATE_TICK_S
@@ -379,8 +396,16 @@ class TrialSequencer:
         # this rig's jumps the plan to its end in one tick, and the next goes back.
         if went_back and self.stage in (*SUPERVISED, "tail"):
             back = self._last_tick - now_s
-            self.abort(now_s, f"the clock went back by {back:.3f} s (more than one /clock?)")
-        self._last_tick = now_s
+            reason = f"the clock went back by {back:.3f} s (more than one /clock?)"
+            self._clock_abort(now_s, wall_s, reason)
+        jumped = self._jumped_ahead(now_s, wall_s)
+        if jumped and self.stage in (*SUPERVISED, "tail"):
+            # Not the rig's time: the abort and this tick are at the last one's, so the plan
+            # does not step there, the abort's ramp and the tail run on the rig's time, and
+            # the rig's next tick is no "went back".
+            now_s = self._last_tick
+            self._clock_abort(now_s, wall_s, jumped)
+        self._last_tick, self._last_wall = now_s, wall_s
         if self.stage == "waiting" and not late:
             self._wait_for_rig(now_s)
         if self.stage in SUPERVISED and not late:
@@ -414,8 +439,16 @@ class TrialSequencer:
         tail_s = self.rules.tail_s
         if self.reasons and self.reasons[0].startswith(GRAPH_ABORTS):
             tail_s = max(tail_s, GRAPH_TAIL_S)
+        # Which clock is the rig's is not known once two disagree: the tail is bounded in
+        # wall time too (a second clock behind the rig's that stops would hold it forever).
+        clock_fault_over = (
+            wall_s is not None
+            and self._clock_fault_wall is not None
+            and wall_s - self._clock_fault_wall >= CLOCK_FAULT_TAIL_WALL_S
+        )
         if self.stage == "tail" and (
             self._finish_now
+            or clock_fault_over
             or (self._terminal_at is not None and now_s - self._terminal_at >= tail_s - 1e-9)
         ):
             self._run_checks(now_s, final=True)
@@ -570,6 +603,36 @@ class TrialSequencer:
                     f" {r.control_rate_hz:.0f} Hz over its last {r.rate_window_s:.1f} s",
                 )
                 return
+
+    def _clock_abort(self, now_s: float, wall_s: float | None, reason: str) -> None:
+        """Abort for the clock: once per kind (went back, jumped ahead), with its first
+        figures (two clocks alternating would give each tick a reason of its own); the
+        first one's wall time starts :data:`CLOCK_FAULT_TAIL_WALL_S`."""
+        kind = reason.split(" by ", 1)[0]
+        if not any(r.startswith(kind) for r in self.reasons):
+            self.abort(now_s, reason)
+        if self._clock_fault_wall is None:
+            self._clock_fault_wall = wall_s
+
+    def _jumped_ahead(self, now_s: float, wall_s: float | None) -> str | None:
+        """The rig's time ran further ahead of the wall clock since the last tick than a rig
+        does (at most :data:`CLOCK_AHEAD_RATE` times its real-time factor, and
+        :data:`CLOCK_JUMP_SLACK_S` of delivery); None when it did not, or without a wall
+        clock or a bound (a rig as fast as possible)."""
+        if wall_s is None or self._last_wall is None or self._last_tick is None:
+            return None
+        factor = (self._rig_clock or {}).get("real_time_factor", 1.0)
+        if not isinstance(factor, (int, float)) or not math.isfinite(factor):
+            return None
+        wall_dt = wall_s - self._last_wall
+        ahead = now_s - self._last_tick
+        allowed = max(1.0, factor) * (CLOCK_AHEAD_RATE * max(wall_dt, 0.0) + CLOCK_JUMP_SLACK_S)
+        if ahead <= allowed:
+            return None
+        return (
+            f"the clock jumped ahead by {ahead:.3f} s in {wall_dt:.3f} s of wall time"
+            " (more than one /clock?)"
+        )
 
     def _clock_lag(self, now_s: float) -> str | None:
         """Why the simulated rig's clock spoils the trial (None: it does not): time it gave

@@ -515,7 +515,7 @@ class ExperimentNode(Node):
         if self._autostart:
             self._autostart = False
             self.seq.start(now)
-        out = self.seq.tick(now)
+        out = self.seq.tick(now, time.monotonic())
         for what in out.requests:
             self._request(what)
         self.ticks += 1
