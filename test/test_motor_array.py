@@ -331,8 +331,12 @@ def test_send_error_is_chained_and_latched(
 
 
 def test_watchdog_thread_trips_on_stale_telemetry() -> None:
+    """The driver's own watchdog thread (not the receive thread's skew check, which trips
+    first when the silenced channel was heard since the enable: a race on a slow machine,
+    so it is off here; its case is the "silent-channel" one above)."""
     channel = f"test_ma_{uuid.uuid4().hex}"
     rig_cfg = replace(load_rig_config(), sim_bus_channel=channel)
+    rig_cfg = replace(rig_cfg, motor=replace(rig_cfg.motor, **NO_SKEW))
     with (
         SimRig(calibrated_cells(load_sim_config()), rig_cfg, demo_fingers(), LOG) as rig,
         make_motor_array("sim", rig_cfg, LOG) as array,
