@@ -134,6 +134,35 @@ def test_saturation_flags_use_the_unbiased_reading() -> None:
     assert not w.saturated and not w.near_saturation
 
 
+def test_readings_and_flags_are_the_documented_formula_on_every_axis() -> None:
+    """value = counts x full scale / 16384 minus the bias, to the last bit; saturated at full
+    scale, near saturation beyond the configured fraction, on whichever axis: random counts,
+    with each axis in turn put exactly at full scale and exactly at the near fraction."""
+    rng = np.random.default_rng(7)
+    fs = np.array(FULL_SCALE_UNITS[:6], float) * [1, 1, 1, 0.1, 0.1, 0.1]
+    dev = FakeJr3Device()
+    jr3 = make(dev, filter_stage=0, near_saturation_fraction=0.75)
+    jr3.set_bias([0.5, -1.25, 2.0], [0.01, 0.0, -0.02])
+    cases = [rng.integers(-16384, 16385, 6) for _ in range(200)]
+    for axis in range(6):
+        for count in (16384, -16384, 12288, -12288, 12287, 16383):  # 12288 = 0.75 x 16384
+            c = rng.integers(-12000, 12000, 6)
+            c[axis] = count
+            cases.append(c)
+    flagged = {"saturated": 0, "near": 0}
+    for c in cases:
+        dev.counts[0] = [int(x) for x in c]
+        w = jr3.read()
+        value = c.astype(float) * fs / 16384
+        assert np.array_equal(w.as_array(), value - jr3.bias())
+        ratio = np.abs(value) / fs
+        assert w.saturated == bool(np.any(ratio >= 1.0 - 1e-9))
+        assert w.near_saturation == bool(np.any(ratio >= 0.75))
+        flagged["saturated"] += w.saturated
+        flagged["near"] += w.near_saturation
+    assert flagged["saturated"] >= 12 and flagged["near"] > flagged["saturated"]
+
+
 def test_device_errors_are_driver_errors_chained() -> None:
     dev = FakeJr3Device()
     jr3 = make(dev)

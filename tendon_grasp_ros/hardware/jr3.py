@@ -77,6 +77,7 @@ class Jr3(abc.ABC):
         self._recent_stamp: float | None = None
         #: readings averaged by the last :meth:`tare`
         self.tare_samples_used = 0
+        self._full_scale_6: np.ndarray | None = None  # [force, torque] full scales, cached
 
     @abc.abstractmethod
     def _read_biased(self, stage: int) -> tuple[float, np.ndarray]:
@@ -104,13 +105,18 @@ class Jr3(abc.ABC):
         The flags are read on the unfiltered stage 0, as the sensor's DSP flags saturation on
         its raw data: a low-pass of a reading clipped at full scale only creeps towards it
         (tens of milliseconds at 125 Hz), and an overload must be seen at its first sample.
+        An axis's ratio to its full scale is ``|reading| / full scale`` and the flags compare
+        the highest of the six (the same as comparing each); the full scales are the
+        sensor's, read once per driver (they do not change while it is open).
         """
         if self._closed:
             raise DriverError("JR3 is closed")
         stamp_s, raw = self._read_biased(self._stage)
         unfiltered = raw if self._stage == 0 else self._read_biased(0)[1]
-        force_fs, torque_fs = self.full_scales()
-        ratio = np.abs(unfiltered) / np.concatenate([force_fs, torque_fs])
+        fs = self._full_scale_6
+        if fs is None:
+            fs = self._full_scale_6 = np.concatenate(self.full_scales())
+        peak = float((np.abs(unfiltered) / fs).max())
         if stamp_s != self._recent_stamp:
             self._recent.append(raw)
             self._recent_stamp = stamp_s
@@ -119,8 +125,8 @@ class Jr3(abc.ABC):
             stamp_s=stamp_s,
             force_n=w[:3],
             torque_nm=w[3:],
-            saturated=bool(np.any(ratio >= 1.0 - SATURATION_MARGIN)),
-            near_saturation=bool(np.any(ratio >= self._near)),
+            saturated=peak >= 1.0 - SATURATION_MARGIN,
+            near_saturation=peak >= self._near,
         )
 
     def tare(self, samples: int = 1) -> np.ndarray:

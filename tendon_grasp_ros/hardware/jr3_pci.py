@@ -129,6 +129,9 @@ class Jr3Pci(Jr3):
                 "a positive value per axis is expected (is a sensor connected?)"
             )
         self._full_scale = raw_fs * units
+        # SI per count: dividing by a power of two is exact, so count * scale equals
+        # count * full_scale / COUNTS_AT_FULL_SCALE to the last bit
+        self._per_count = self._full_scale / COUNTS_AT_FULL_SCALE
         self.log.info(
             "JR3 %s sensor %d full scales %s N / N*m",
             config.device,
@@ -149,7 +152,7 @@ class Jr3Pci(Jr3):
 
     def _read_biased(self, stage: int) -> tuple[float, np.ndarray]:
         counts = np.array(SIX_AXIS.unpack(self._call(f"FILTER{stage}", SIX_AXIS)), dtype=float)
-        return self.clock(), counts * self._full_scale / COUNTS_AT_FULL_SCALE
+        return self.clock(), counts * self._per_count
 
     def reset(self) -> None:
         """Reset the sensor's DSP."""
