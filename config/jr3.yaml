@@ -7,7 +7,8 @@ jr3_node:
     driver: pci                # pci: jr3pci receiver card | sim: the simulated rig (sim_rig)
     rig_config: ""             # rig.yaml (jr3 section: device, units); "": package default
     frame_id: jr3_sensor       # sensor frame = object frame; not empty
-    publish_rate_hz: 1000.0    # [1, 1000] Hz; /jr3/wrench rate
+    publish_rate_hz: 250.0     # [1, 1000] Hz; /jr3/wrench rate (1000.0 holds 99 % only with
+                               # thread_priority 49 and process_priority 10)
     thread_priority: 0         # [0, 99]; SCHED_FIFO priority of the stream's thread (below the
                                # control loop's); 0: normal scheduling; refused: normal, warned
     process_priority: 0        # [0, 98]; SCHED_FIFO priority of the process's other threads,

@@ -48,11 +48,25 @@ class ManualClock:
         return True
 
 
+class LateClock(ManualClock):
+    """A ManualClock whose wake for the deadline ``late_at`` comes ``late_s`` after it."""
+
+    def __init__(self, late_at: float, late_s: float) -> None:
+        super().__init__()
+        self.late_at, self.late_s = late_at, late_s
+
+    def sleep_until(self, t_s: float, stop: threading.Event) -> bool:
+        ok = super().sleep_until(t_s, stop)
+        if abs(t_s - self.late_at) < 1e-9:
+            self.t += self.late_s
+        return ok
+
+
 def run_manual(
-    work_s: dict[int, float], calls: int
+    work_s: dict[int, float], calls: int, clock: ManualClock | None = None, **loop_kw
 ) -> tuple[list[tuple[float, float]], FixedRateLoop]:
     """Run ``calls`` iterations on a ManualClock; call ``i`` takes ``work_s.get(i, 0)``."""
-    clock = ManualClock()
+    clock = clock or ManualClock()
     seen: list[tuple[float, float]] = []
     done = threading.Event()
 
@@ -63,7 +77,7 @@ def run_manual(
             loop._stop.set()
             done.set()
 
-    loop = FixedRateLoop(callback, 1.0 / PERIOD_S, clock, name="manual")
+    loop = FixedRateLoop(callback, 1.0 / PERIOD_S, clock, name="manual", **loop_kw)
     loop.start()
     assert done.wait(WAIT_S)
     loop.stop()
@@ -89,6 +103,33 @@ def test_overrun_skips_missed_periods_and_reports_measured_dt() -> None:
     assert (timing.overruns, timing.missed_periods) == (1, 2)
     assert timing.period_max_s == pytest.approx(0.03)
     assert timing.max_period_error_s == pytest.approx(0.02)
+
+
+def test_a_stream_loop_runs_a_deadline_passed_during_its_callback_at_once() -> None:
+    # deadlines from the wake: call 3 (at 30 ms) works 25 ms; the 40 ms deadline passed
+    # during it, so it runs when the call ends (55 ms); the 50 ms one had passed before that
+    # wake and is skipped; the grid goes on at 60
+    seen, loop = run_manual({3: 0.025}, 8, deadline_from="wake")
+    times = [t for t, _ in seen]
+    assert times == pytest.approx([0.0, 0.01, 0.02, 0.03, 0.055, 0.06, 0.07, 0.08], abs=EPS_S)
+    assert seen[4][1] == pytest.approx(0.025) and seen[5][1] == pytest.approx(0.005)
+    timing = loop.timing.snapshot()
+    assert (timing.overruns, timing.missed_periods) == (1, 1)
+
+
+@pytest.mark.parametrize("rule", ["end", "wake"])
+def test_deadlines_passed_before_a_late_wake_are_skipped_by_either_rule(rule: str) -> None:
+    # the wake for the 30 ms deadline comes 15 ms late (45 ms): the 40 ms one is gone
+    seen, loop = run_manual({}, 6, LateClock(0.03, 0.015), deadline_from=rule)
+    times = [t for t, _ in seen]
+    assert times == pytest.approx([0.0, 0.01, 0.02, 0.045, 0.05, 0.06], abs=EPS_S)
+    timing = loop.timing.snapshot()
+    assert (timing.overruns, timing.missed_periods) == (1, 1)
+
+
+def test_an_unknown_deadline_rule_is_refused_with_the_choices() -> None:
+    with pytest.raises(ValueError, match="deadline_from must be one of"):
+        FixedRateLoop(lambda now, dt: None, 100.0, ManualClock(), deadline_from="start")
 
 
 def test_callback_errors_are_counted_and_the_loop_goes_on() -> None:

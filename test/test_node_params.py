@@ -166,7 +166,7 @@ def test_the_simulated_rigs_jr3_rate_is_its_own_unless_the_caller_gives_one(
     from tendon_grasp_ros.nodes.sim_rig import SIM_JR3_RATE_HZ, ros_arguments
 
     assert SIM_JR3_RATE_HZ == 250.0
-    assert yaml_params("jr3.yaml", "jr3_node")["publish_rate_hz"] == 1000.0  # the real node's
+    assert yaml_params("jr3.yaml", "jr3_node")["publish_rate_hz"] == 250.0  # the real node's
     context = Context()
     rclpy.init(context=context, args=ros_arguments(["sim_rig", *user_args]))
     try:

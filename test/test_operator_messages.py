@@ -74,7 +74,11 @@ def test_sensor_status_levels() -> None:
 def test_a_jr3_below_its_rate_warns_in_its_diagnostics(ctx: Context) -> None:
     """Configured at 1 kHz and read at most 500 times a second: the sensor's diagnostics
     WARN with the rate it delivers, where they said OK."""
-    node = Jr3Node(context=ctx, loop_class=SteppedLoop, parameter_overrides=SIM)
+    node = Jr3Node(
+        context=ctx,
+        loop_class=SteppedLoop,
+        parameter_overrides=[*SIM, Parameter("publish_rate_hz", value=1000.0)],
+    )
     node.pub_diag = Published()
     try:
         node.publish_diagnostics()  # the first: no rate yet

@@ -2,8 +2,10 @@
 
 Iteration ``k`` is due at :math:`t_0 + k\\,T`. After each callback the next deadline is the
 first one still in the future: periods missed while the callback (or the thread) was late
-are skipped, not caught up in a burst, and counted as overruns. The callback receives the
-measured time and the measured step since its previous call, which is what a dt-aware
+are skipped, not caught up in a burst, and counted as overruns. A stream's loop may instead
+skip only the deadlines that passed before it woke (``deadline_from="wake"``, an rclpy
+timer's rule): a deadline that passes during the callback is run at once. The callback
+receives the measured time and the measured step since its previous call, which is what a dt-aware
 controller integrates over. On the wall clock the loop can wake early and poll up to the deadline
 (:class:`~tendon_grasp_ros.control.clocks.MonotonicClock` ``spin_margin_s``).
 """
@@ -28,14 +30,17 @@ from tendon_grasp_ros.control.clocks import LoopClock, MonotonicClock
 TIMING_WINDOW = 2000
 #: Wall seconds to wait for the loop thread to end on stop().
 JOIN_TIMEOUT_S = 2.0
+#: What a late iteration's next deadline is counted from (see FixedRateLoop).
+DEADLINE_RULES = ("end", "wake")
 
 
 @dataclass(frozen=True)
 class LoopTiming:
     """Timing of a fixed-rate loop: periods (s) over the last window, totals since start.
 
-    ``overruns``: iterations that ended after the next deadline; ``missed_periods``: the
-    deadlines skipped because of them; ``max_period_error_s``: worst |period - nominal|;
+    ``overruns``: iterations that ended after the next deadline (woke after it, for a loop
+    whose deadlines count from the wake); ``missed_periods``: the deadlines skipped because
+    of them; ``max_period_error_s``: worst |period - nominal|;
     ``exec_p99_s``: the wall time the callback takes (its 99th percentile), whatever the
     loop's clock (a simulated clock stands still while the callback runs).
     """
@@ -125,6 +130,15 @@ class FixedRateLoop:
         the injected stalls in all five) and 0.03-0.22 ms (five runs) with the rest of the
         process on 10. Where the system refuses the priority (no ``rtprio`` allowance) the
         loop runs at normal priority and says so once; :attr:`realtime` tells which.
+    deadline_from : str
+        Which deadlines a late iteration skips. ``"end"`` (the controller's): every one
+        before the callback ended, so no two steps run back to back. ``"wake"`` (a sensor
+        stream's, and an rclpy timer's): only those before the loop woke; one that passed
+        during the callback runs at once. On a 2-core VM beside two processes spinning a
+        core each, the thread woke one scheduler tick (4 ms) late often enough that a 250 Hz
+        JR3 stream kept 88-91 % of its periods with ``"end"`` and 99.9-100 % with
+        ``"wake"``, as an rclpy timer doing the same work did (99.0-99.8 %;
+        ``bench/bench_jr3_node.py --busy 2``).
     """
 
     def __init__(
@@ -135,9 +149,15 @@ class FixedRateLoop:
         name: str = "fixed-rate-loop",
         logger: logging.Logger | None = None,
         priority: int = 0,
+        deadline_from: str = "end",
     ) -> None:
         if not rate_hz > 0 or not math.isfinite(rate_hz):
             raise ValueError(f"loop rate must be a finite number > 0 Hz, got {rate_hz}")
+        if deadline_from not in DEADLINE_RULES:
+            raise ValueError(
+                f"deadline_from must be one of {DEADLINE_RULES}, got {deadline_from!r}"
+            )
+        self._from_wake = deadline_from == "wake"
         self.priority = check_priority(priority)
         #: True while the loop thread runs at its real-time ``priority``.
         self.realtime = False
@@ -194,9 +214,9 @@ class FixedRateLoop:
                 self.timing.errors += 1
                 self._throttled.exception("callback", "loop '%s' callback failed", self.name)
             exec_s = time.perf_counter() - wall
-            done = clock.now_s()
-            # next deadline: the first one after the callback finished
-            next_k = max(k + 1, math.floor((done - start) / period) + 1)
+            # next deadline: the first one after the callback finished (or after the wake)
+            ref = now if self._from_wake else clock.now_s()
+            next_k = max(k + 1, math.floor((ref - start) / period) + 1)
             self.timing.record(None if last is None else now - last, exec_s, next_k - k - 1)
             last, k = now, next_k
 

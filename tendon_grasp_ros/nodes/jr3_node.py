@@ -35,7 +35,15 @@ PARAMS = (
     Param("driver", "pci", "JR3 driver: pci (receiver card) | sim (simulated rig)"),
     Param("rig_config", "", "rig.yaml path (jr3 section); empty: the package's config/rig.yaml"),
     Param("frame_id", "jr3_sensor", "frame of the wrenches (sensor = object frame)"),
-    Param("publish_rate_hz", 1000.0, "publish rate of /jr3/wrench (Hz)", 1.0, 1000.0),
+    Param(
+        "publish_rate_hz",
+        250.0,
+        "publish rate of /jr3/wrench (Hz); the default is one the node holds at normal"
+        " priority, also beside busy processes; 1 kHz needs thread_priority and"
+        " process_priority (e.g. 49 and 10)",
+        1.0,
+        1000.0,
+    ),
     Param(
         "thread_priority",
         0,
@@ -123,6 +131,7 @@ class Jr3Node(ManagedDeviceNode):
             "jr3-loop",
             rc.std_logger(self),
             priority=p["thread_priority"],
+            deadline_from="wake",  # a sample for every period it woke in time for
         )
 
     def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:

@@ -6,12 +6,13 @@ Usage: ``sim_rig [--study F] [--grasp grasp_1] [--design NAME] [--sim-config F]
 parameter of the ``sim_rig`` node (``-p sim_rig:grasp:=grasp_2``, or a params file); an
 option given on the command line wins. The nodes read
 ``config/tension_controller.yaml`` and ``config/jr3.yaml``, but the JR3 streams at
-:data:`SIM_JR3_RATE_HZ` (250 Hz) rather than the real node's 1 kHz: beside the simulator in
-one process it holds that rate through a whole trial (99.7 % and more, also beside two busy
-processes; about 70 % of 1 kHz: ``bench/bench_jr3_rate.py``). ``--ros-args`` after them
-override (``-p jr3_node:publish_rate_hz:=1000.0``). The loops run on the simulated clock,
-and ``/clock`` is published for the other processes (``use_sim_time``), at real time too. Prints
-``sim_rig ready`` (flushed, with the rig id) once telemetry flows and the loops run.
+:data:`SIM_JR3_RATE_HZ` (250 Hz, the real node's default too) whatever ``config/jr3.yaml``
+says: beside the simulator in one process it holds that rate through a whole trial (99.7 %
+and more, also beside two busy processes; about 70 % of 1 kHz: ``bench/bench_jr3_rate.py``).
+``--ros-args`` after them override (``-p jr3_node:publish_rate_hz:=1000.0``). The loops run
+on the simulated clock, and ``/clock`` is published for the other processes
+(``use_sim_time``), at real time too. Prints ``sim_rig ready`` (flushed, with the rig id)
+once telemetry flows and the loops run.
 
 The node ``sim_rig`` (:mod:`tendon_grasp_ros.nodes.sim_faults`) offers the rig's fault
 injector as parameters (``ros2 param set /sim_rig fault_broken_tendons "[f1_t3]"``) and
