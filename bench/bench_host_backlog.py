@@ -26,9 +26,10 @@ import time
 
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 
+from busy import busy_processes
+
 from tendon_grasp_ros.common.ros_env import use_free_domain
 
-BUSY = "while True: pass"
 STALE_S = 0.05
 
 #: Run in the sim_rig process: records the loop's oldest-telemetry age at each tick and the
@@ -70,8 +71,7 @@ sim_rig.main(["--real-time-factor", "1.0"])
 
 
 def run(mode: str, seconds: float, busy: int) -> dict:
-    loops = [subprocess.Popen([sys.executable, "-c", BUSY]) for _ in range(busy)]
-    try:
+    with busy_processes(busy):
         proc = subprocess.Popen(
             [sys.executable, "-c", PROBE, mode],
             stdout=subprocess.DEVNULL,
@@ -81,10 +81,6 @@ def run(mode: str, seconds: float, busy: int) -> dict:
         time.sleep(seconds)
         proc.send_signal(signal.SIGINT)
         _, err = proc.communicate(timeout=30)
-    finally:
-        for p in loops:
-            p.kill()
-            p.wait()
     line = next((x for x in err.splitlines() if x.startswith("BACKLOG ")), None)
     if line is None:
         raise RuntimeError(f"the sim_rig probe printed no figures:\n{err[-2000:]}")

@@ -33,6 +33,7 @@ import time
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 
 import numpy as np
+from busy import busy_processes
 
 #: Seconds of each run left out at its start (discovery, the loop's first periods).
 WARM_S = 1.0
@@ -244,9 +245,8 @@ def main() -> None:
             + (f" (the baseline's {costs[1]} µs)" if args.baseline else ""),
             flush=True,
         )
-    busy = [subprocess.Popen([sys.executable, "-c", "while True: pass"]) for _ in range(args.busy)]
     rows: dict[tuple, list[dict]] = {}
-    try:
+    with busy_processes(args.busy):
         for k in range(args.rounds):
             for rate in args.rates:
                 for prio in args.priorities:
@@ -262,10 +262,6 @@ def main() -> None:
                             f" (real-time {r['realtime']})",
                             flush=True,
                         )
-    finally:
-        for p in busy:  # started here, stopped by their pids
-            p.kill()
-            p.wait()
     print(f"beside {args.busy} busy processes, {args.rounds} rounds of {args.seconds:g} s:")
     for rate in args.rates:
         for prio in args.priorities:

@@ -18,14 +18,13 @@ from __future__ import annotations
 
 import argparse
 import os
-import subprocess
-import sys
 import tempfile
 from pathlib import Path
 
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 
 import numpy as np
+from busy import busy_processes
 
 from tendon_grasp_ros.bag.reader import read_bag
 from tendon_grasp_ros.common.ros_env import use_free_domain
@@ -98,11 +97,10 @@ def main() -> None:
         " SCHED_FIFO 50 and the rig process's other threads on 10",
     )
     args = ap.parse_args()
-    busy = [subprocess.Popen([sys.executable, "-c", "while True: pass"]) for _ in range(args.busy)]
     rows: dict[tuple[float, str], list[dict]] = {
         (r, p): [] for r in args.rates for p in args.priorities
     }
-    try:
+    with busy_processes(args.busy):
         with tempfile.TemporaryDirectory() as tmp:
             for k in range(args.repeats):
                 for rate, prio in rows:
@@ -117,10 +115,6 @@ def main() -> None:
                         + ("" if r["valid"] else f" ({'; '.join(map(str, r['reasons']))})"),
                         flush=True,
                     )
-    finally:
-        for p in busy:  # started here, stopped by their pids
-            p.kill()
-            p.wait()
     print(f"beside {args.busy} busy processes:")
     for (rate, prio), rs in rows.items():
         f = [100 * r["fraction"] for r in rs]

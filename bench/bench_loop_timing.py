@@ -266,19 +266,13 @@ def normal_scheduling() -> None:
 def with_busy(count: int, priorities: list[str | None], jr3_rate_hz: float) -> None:
     """Run :func:`main` once per thread priority beside ``count`` processes spinning a core
     each (started here, stopped by their pids)."""
-    import subprocess
-    import sys
+    from busy import busy_processes
 
-    busy = [subprocess.Popen([sys.executable, "-c", "while True: pass"]) for _ in range(count)]
-    try:
+    with busy_processes(count):
         for priority in priorities:
             how = "the nodes' default" if priority is None else priority
             print(f"== beside {count} busy processes, loop thread priority {how} ==")
             main(priority, jr3_rate_hz)
-    finally:
-        for p in busy:
-            p.kill()
-            p.wait()
 
 
 if __name__ == "__main__":

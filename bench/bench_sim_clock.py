@@ -16,19 +16,17 @@ import argparse
 import json
 import os
 import statistics
-import subprocess
-import sys
 import tempfile
 from pathlib import Path
 
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 
+from busy import busy_processes
+
 from tendon_grasp_ros.bag.reader import read_bag
 from tendon_grasp_ros.common.ros_env import use_free_domain
 from tendon_grasp_ros.experiment.request import TrialRequest
 from tendon_grasp_ros.launch.trial import run_trial
-
-BUSY = "while True: pass"
 
 
 def trial_lag(out: Path, tag: str, steps: int) -> dict:
@@ -64,17 +62,8 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         for k in range(args.repeats):
             for case in runs:
-                busy = []
-                if case == "loaded":
-                    busy = [
-                        subprocess.Popen([sys.executable, "-c", BUSY]) for _ in range(args.busy)
-                    ]
-                try:
+                with busy_processes(args.busy if case == "loaded" else 0):
                     r = trial_lag(Path(tmp), f"clock_{case}_{k}", args.steps)
-                finally:
-                    for p in busy:
-                        p.kill()
-                        p.wait()
                 runs[case].append(r)
                 if r["given_up_s"] > 0 and r["valid"]:
                     silent += 1
