@@ -189,9 +189,18 @@ def test_the_jr3_bias_service_removes_the_sensor_offset(rig) -> None:
 
     def mean_fz(t0: float) -> float:
         assert wait_for(lambda: len(w.arrivals("/jr3/wrench", t0)) >= 50, 5.0), "no wrench"
-        return float(np.mean([m.wrench.force.z for _, m in w.arrivals("/jr3/wrench", t0)]))
+        return float(np.mean([m.wrench.force.z for _, m in w.arrivals("/jr3/wrench", t0)][:50]))
 
-    before = mean_fz(time.monotonic())
+    # The first samples to arrive after the tendons read slack can still carry some load (a
+    # suite run beside two busy processes read 1.71 N in them, and the tare's 50 samples
+    # taken later 1.50 N: late deliveries or the object still unloading): the offset is what
+    # the stream reads once two consecutive means of 50 samples agree.
+    means = [mean_fz(time.monotonic())]
+    deadline = time.monotonic() + 5.0
+    while len(means) < 2 or abs(means[-1] - means[-2]) > 0.03:
+        assert time.monotonic() < deadline, f"the wrench did not settle: fz means {means}"
+        means.append(mean_fz(time.monotonic()))
+    before = means[-1]
     assert before == pytest.approx(1.5, abs=0.3)  # the offset, untared
     res = w.call(Trigger, "/jr3_node/bias", Trigger.Request())
     assert res.success, res.message
