@@ -138,6 +138,12 @@ def test_lockstep_bag_reads_like_a_recorded_one(lossless):
         # 100 Hz over the plan, the pretension settling and the tail, and no more
         assert 100 * duration <= bag.count(topic) <= 100 * (duration + 2.0), topic
     assert bag.count("/experiment/phase") == 3 * STEPS + 1
+    # every message the rig published between its first and last recorded state is in it
+    losses = lossless[0]["recording_losses"]
+    for topic in ("/tendons/tension", "/tendons/motor_command", "/jr3/wrench"):
+        published, recorded = losses[topic]
+        assert published == recorded > 50 * duration, (topic, losses)
+    assert losses["/jr3/wrench_saturated"] == [0, 0]
     assert all(bag.count(t) == 1 for t in bag.topics if t.startswith("/theory/"))
     assert len([t for t in bag.topics if t.startswith("/theory/")]) == 8
     assert bag.count("/diagnostics") >= 2 * int(duration)  # both nodes, once a second

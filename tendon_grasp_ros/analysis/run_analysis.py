@@ -17,6 +17,7 @@ from tendon_grasp_ros.analysis.holds import (
     hold_statistics,
     hold_windows,
 )
+from tendon_grasp_ros.analysis.losses import STREAM_STATES, recording_losses
 from tendon_grasp_ros.analysis.measured import experimental_quality
 from tendon_grasp_ros.bag.cdr import (
     header_stamp_s,
@@ -60,6 +61,8 @@ class RunAnalysis:
     excluded_steps: list[int] = field(default_factory=list)
     notes: list[str] = field(default_factory=list)
     message_counts: dict[str, int] = field(default_factory=dict)
+    #: {stream: [published, recorded]} between two of the rig's states (see ``losses``)
+    recording_losses: dict[str, list[int]] = field(default_factory=dict)
 
     @property
     def ok(self) -> bool:
@@ -125,6 +128,7 @@ class RunAnalysis:
             "hold_rules": self.rules.as_dict(),
             "notes": self.notes,
             "message_counts": self.message_counts,
+            "recording_losses": self.recording_losses,
         }
 
 
@@ -153,6 +157,16 @@ def analyze_bag(
     if settle_s is not None:
         run.rules = replace(run.rules, settle_s=settle_s)
     run.message_counts = {t: bag.count(t) for t in sorted(bag.topics)}
+    for topic, loss in recording_losses(bag).items():
+        if loss is None:
+            continue
+        run.recording_losses[topic] = [loss.published, loss.recorded]
+        if loss.lost:
+            run.notes.append(
+                f"{topic}: the rig published {loss.published} messages between its first and"
+                f" last recorded state, the bag holds {loss.recorded} of that span"
+                + (" (messages lost in recording)" if loss.lost > 0 else "")
+            )
     damage = list(getattr(bag, "damage", []) or [])
     if damage:
         run.reasons.extend(f"damaged bag: {d}" for d in damage)
@@ -379,7 +393,11 @@ def _subset_prediction(run: RunAnalysis, plan: dict, measured_steps: list[int]) 
 
 
 #: Topics the analysis reads (the others are only counted).
-ANALYSED_TOPICS = [PHASE_TOPIC, WRENCH_TOPIC, TENSION_TOPIC, SATURATED_TOPIC]
+ANALYSED_TOPICS = sorted(
+    {PHASE_TOPIC, WRENCH_TOPIC, TENSION_TOPIC, SATURATED_TOPIC}
+    | set(STREAM_STATES)
+    | set(STREAM_STATES.values())
+)
 
 
 def analyze_run(

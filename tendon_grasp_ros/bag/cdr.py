@@ -145,6 +145,18 @@ def header_stamp_s(data: bytes) -> float:
     return sec + nanosec * 1e-9
 
 
+def header_stamp_ns(data: bytes) -> int:
+    """The header stamp (whole ns) of a CDR message that begins with a ``std_msgs/Header``."""
+    sec, nanosec = _STAMP.unpack_from(data, 4)
+    return sec * 1_000_000_000 + nanosec
+
+
+def string_value(data: bytes) -> str:
+    """The text of a CDR ``std_msgs/String``."""
+    (n,) = _U32.unpack_from(data, 4)
+    return data[8 : 8 + n].rstrip(b"\0").decode()
+
+
 def _skip_string(data: bytes, pos: int) -> int:
     pos += -(pos - 4) % 4
     (n,) = _U32.unpack_from(data, pos)

@@ -104,6 +104,7 @@ class Jr3Node(ManagedDeviceNode):
         self._rate_mark: tuple[float, int] | None = None  # (loop time, samples) of the last
         self.last_stamp_s = float("-inf")
         self.pub = self.create_publisher(WrenchStamped, "/jr3/wrench", rc.STREAM_QOS)
+        self.published = rc.PublishedCounts(("/jr3/wrench", "/jr3/wrench_saturated"))
         self.pub_sat = self.create_publisher(WrenchStamped, "/jr3/wrench_saturated", rc.STREAM_QOS)
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", rc.DIAGNOSTICS_QOS)
         self.pub_status = self.create_publisher(String, "~/state", rc.LATCHED_QOS)
@@ -167,6 +168,7 @@ class Jr3Node(ManagedDeviceNode):
         t = self.clock.epoch_offset_s + w.stamp_s
         data = rc.wrench_stamped_cdr(w.force_n, w.torque_nm, t, self.p["frame_id"])
         (self.pub_sat if w.saturated else self.pub).publish(data)
+        self.published.add("/jr3/wrench_saturated" if w.saturated else "/jr3/wrench", t)
 
     def on_bias(self, req: Trigger.Request, res: Trigger.Response) -> Trigger.Response:
         if self.lifecycle != "active":
@@ -227,6 +229,7 @@ class Jr3Node(ManagedDeviceNode):
             "achieved_rate_hz": rc.achieved_rate_hz(t),
             "saturated": c["saturated"],
             "lifecycle": self.lifecycle,
+            "published": self.published.snapshot(),
         }
         self.pub_status.publish(String(data=json.dumps(status)))
         self.counts.update(saturated=0, near_saturation=0)  # levels describe the last period

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import logging
+import threading
 from collections.abc import Sequence
 from dataclasses import replace
 from typing import Any
@@ -114,6 +115,30 @@ def stamp_parts(t_s: float) -> tuple[int, int]:
     """(sec, nanosec) of a ROS time from seconds since the epoch."""
     sec = int(t_s // 1)
     return sec, min(round((t_s - sec) * 1e9), 999_999_999)
+
+
+class PublishedCounts:
+    """How many messages a node has published on each of its streams, and the header stamp
+    (ns) of the last, as its ``~/state`` reports them (``"published"``): between two of its
+    states a recorder holds the difference of their counts, stamped after the first state's
+    last stamp and up to the second's, or it lost messages (``bench/bench_experiment_cpu.py``
+    counts them). Counted from every thread that publishes (the loop, a trip's zero)."""
+
+    def __init__(self, topics: Sequence[str]) -> None:
+        self._lock = threading.Lock()
+        self._counts = {t: [0, None] for t in topics}
+
+    def add(self, topic: str, t_s: float) -> None:
+        sec, nanosec = stamp_parts(t_s)
+        with self._lock:
+            entry = self._counts[topic]
+            entry[0] += 1
+            entry[1] = sec * 1_000_000_000 + nanosec
+
+    def snapshot(self) -> dict[str, list]:
+        """{topic: [count, last stamp in ns or None]}."""
+        with self._lock:
+            return {t: list(e) for t, e in self._counts.items()}
 
 
 def stamp(t_s: float) -> Time:

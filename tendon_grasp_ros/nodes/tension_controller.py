@@ -149,6 +149,7 @@ class TensionControllerNode(ManagedDeviceNode):
         self.configure_error: Exception | None = None
         self.last_stamp_s = -np.inf
         self.pub_t = self.create_publisher(JointState, "/tendons/tension", rc.STREAM_QOS)
+        self.published = rc.PublishedCounts(("/tendons/tension", "/tendons/motor_command"))
         self.pub_cmd = self.create_publisher(JointState, "/tendons/motor_command", rc.STREAM_QOS)
         self.pub_state = self.create_publisher(
             Float64MultiArray, "/tendons/controller_state", rc.STREAM_QOS
@@ -281,8 +282,10 @@ class TensionControllerNode(ManagedDeviceNode):
             self.last_stamp_s = s.stamp_s
             t = self.clock.epoch_offset_s + s.stamp_s
             self.pub_t.publish(rc.joint_state_cdr(self.names, s.tension_n, t))
+            self.published.add("/tendons/tension", t)
         t = self.clock.epoch_offset_s + now_s
         self.pub_cmd.publish(rc.joint_state_cdr(self.names, s.current_a, t))
+        self.published.add("/tendons/motor_command", t)
         rows = np.vstack([s.setpoint_n, s.error_n, s.integral_a, s.current_a, s.saturated])
         self.pub_state.publish(rc.state_array_cdr(rows, STATE_FIELDS, self.names))
         if (s.enabled, s.fault) != self._status_key:
@@ -303,6 +306,7 @@ class TensionControllerNode(ManagedDeviceNode):
             ),
             "setpoint_publishers": list(self.setpoint_publishers),
             "realtime": runner is not None and runner.realtime,
+            "published": self.published.snapshot(),
         }
 
     def publish_status(self) -> None:
@@ -396,6 +400,7 @@ class TensionControllerNode(ManagedDeviceNode):
         """The zero motor command, stamped now, published at once."""
         t = self.clock.epoch_offset_s + self.clock.now_s()
         self.pub_cmd.publish(rc.joint_state_cdr(self.names, np.zeros(len(self.names)), t))
+        self.published.add("/tendons/motor_command", t)
 
     def on_emergency_stop(self, req: Trigger.Request, res: Trigger.Response) -> Trigger.Response:
         self.emergency_stop()
