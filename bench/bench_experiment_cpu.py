@@ -7,10 +7,10 @@ real time) once per executor and repeat, alternating, with ``TENDON_GRASP_EXECUT
 (``/proc/<pid>/stat``) while its plan runs and for ``AFTER_S`` after its result, while it
 idles (its first ``SETTLE_S`` apart). Prints the shares of one core per run and the
 medians per executor, with whether each trial's result was valid (a faster executor that
-loses the trial's validity is no gain) and how many samples of the rig's stamped streams
-are missing from the bag: gaps in their header stamps between the first and the last
-recorded one, each longer than 1.5 of the stream's period (its median stamp step) counted
-as the periods it spans less one (a message lost, or one the rig did not publish).
+loses the trial's validity is no gain) and, for each of the rig's stamped streams, how many
+messages the rig published between its first and last recorded state and how many of them
+the bag holds (the result's ``recording_losses``): a faster recorder that loses messages is
+no gain either.
 
 Usage: python bench/bench_experiment_cpu.py [--repeats K] [--steps N] [--executors events]
 """
@@ -27,8 +27,6 @@ from pathlib import Path
 
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 
-from tendon_grasp_ros.bag.cdr import header_stamp_s
-from tendon_grasp_ros.bag.reader import read_bag
 from tendon_grasp_ros.common.ros_env import use_free_domain
 from tendon_grasp_ros.experiment.request import TrialRequest
 from tendon_grasp_ros.launch.trial import run_trial
@@ -40,23 +38,6 @@ TICKS_S = os.sysconf("SC_CLK_TCK")
 AFTER_S = 8.0
 SETTLE_S = 2.0
 WINDOWS = ("during", "settling", "after")
-#: The rig's streams whose messages begin with a header, one per period.
-STAMPED = ("/tendons/tension", "/tendons/motor_command", "/jr3/wrench")
-
-
-def missing_samples(bag_dir: str) -> dict[str, tuple[int, int]]:
-    """(recorded, missing) of each of :data:`STAMPED` in the bag (see the module's text)."""
-    bag = read_bag(bag_dir, list(STAMPED))
-    out = {}
-    for topic in STAMPED:
-        stamps = sorted({header_stamp_s(data) for _, data in bag.messages.get(topic, [])})
-        steps = [b - a for a, b in zip(stamps, stamps[1:])]
-        missing = 0
-        if steps:
-            period = statistics.median(steps)
-            missing = sum(round(d / period) - 1 for d in steps if d > 1.5 * period)
-        out[topic] = (len(bag.messages.get(topic, [])), missing)
-    return out
 
 
 def find_pid(tag: str) -> int | None:
@@ -83,7 +64,7 @@ def cpu_s(pid: int) -> float | None:
 def one_trial(out: Path, tag: str, executor: str, steps: int) -> tuple:
     """The experiment node's share of a core while its plan runs, in the first
     ``SETTLE_S`` after its result and in the rest of ``AFTER_S`` (it idles, as an
-    operator's node stays up); whether the result was valid; :func:`missing_samples`."""
+    operator's node stays up); whether the result was valid; its ``recording_losses``."""
     os.environ["TENDON_GRASP_EXECUTOR"] = executor
     running = threading.Event()
     idle_at: list[float] = []
@@ -131,7 +112,7 @@ def one_trial(out: Path, tag: str, executor: str, steps: int) -> tuple:
             raise RuntimeError(f"{tag}: too few CPU samples of the experiment node ({what})")
         (t0, c0), (t1, c1) = s[0], s[-1]
         shares.append((c1 - c0) / (t1 - t0))
-    return (*shares, bool(result.get("valid")), missing_samples(result["bag"]))
+    return (*shares, bool(result.get("valid")), result.get("recording_losses") or {})
 
 
 def main() -> None:
@@ -147,13 +128,13 @@ def main() -> None:
         for k in range(args.repeats):
             for executor in shares:
                 tag = f"cpu_{executor}_{k}"
-                *share, valid, missing = one_trial(Path(tmp), tag, executor, args.steps)
+                *share, valid, losses = one_trial(Path(tmp), tag, executor, args.steps)
                 shares[executor].append(tuple(share))
-                gaps = ", ".join(f"{t} {m} of {n + m}" for t, (n, m) in missing.items())
+                gaps = ", ".join(f"{t} {p - r} of {p}" for t, (p, r) in losses.items()) or "-"
                 print(
                     f"{tag}: experiment node {100 * share[0]:.1f} % of a core during the trial,"
                     f" {100 * share[1]:.1f} % in the {SETTLE_S:.0f} s after it,"
-                    f" {100 * share[2]:.1f} % from then on; valid {valid}; missing: {gaps}",
+                    f" {100 * share[2]:.1f} % from then on; valid {valid}; not recorded: {gaps}",
                     flush=True,
                 )
     for executor, s in shares.items():

@@ -110,6 +110,12 @@ def test_the_bag_holds_every_channel(lossless):
     }
     for topic, hz in rate.items():
         assert bag.count(topic) >= 0.8 * hz * duration, topic
+    # Nothing the rig published between its first and last recorded state was lost on the
+    # way into the bag (counted against the counts its nodes publish in their states).
+    losses = lossless["recording_losses"]
+    for topic in ("/tendons/tension", "/tendons/motor_command", "/jr3/wrench"):
+        published, recorded = losses[topic]
+        assert published == recorded > 50 * duration, (topic, losses)
     assert bag.count("/experiment/phase") == 3 * STEPS + 1
     from tendon_grasp_ros.nodes.experiment_node import theory_topics
 
