@@ -12,7 +12,10 @@ messages the rig published between its first and last recorded state and how man
 the bag holds (the result's ``recording_losses``): a faster recorder that loses messages is
 no gain either.
 
+``--busy B``: every trial beside B processes spinning a core each.
+
 Usage: python bench/bench_experiment_cpu.py [--repeats K] [--steps N] [--executors events]
+       [--busy B]
 """
 
 from __future__ import annotations
@@ -26,6 +29,8 @@ import time
 from pathlib import Path
 
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+
+from busy import busy_processes
 
 from tendon_grasp_ros.common.ros_env import use_free_domain
 from tendon_grasp_ros.experiment.request import TrialRequest
@@ -122,9 +127,10 @@ def main() -> None:
     ap.add_argument(
         "--executors", nargs="+", choices=("events", "single"), default=["events", "single"]
     )
+    ap.add_argument("--busy", type=int, default=0, help="processes spinning a core each")
     args = ap.parse_args()
     shares: dict[str, list[tuple[float, ...]]] = {e: [] for e in args.executors}
-    with tempfile.TemporaryDirectory() as tmp:
+    with tempfile.TemporaryDirectory() as tmp, busy_processes(args.busy):
         for k in range(args.repeats):
             for executor in shares:
                 tag = f"cpu_{executor}_{k}"
