@@ -78,6 +78,16 @@ def test_a_rig_without_counts_or_a_stream_never_received_says_nothing():
     assert (loss.published, loss.recorded, loss.lost) == (50, 0, 50)
 
 
+def test_states_that_are_not_of_the_form_are_skipped():
+    odd = [string_cdr(t) for t in ("[1, 2]", '{"published": 3}', "not json", '{"published":')]
+    odd.append(string_cdr(json.dumps({"rig_id": "rig-a", "published": {TENSION: [1]}})))
+    odd.append(b"\x00\x01")  # shorter than a string
+    loss = recording_losses(trial(extra_states=[(T0_NS, d) for d in odd]))[TENSION]
+    assert (loss.published, loss.lost) == (230, 0)
+    short = bag_of({TENSION: [(T0_NS, b"\x00\x01\x00\x00")], STATE: []})
+    assert recording_losses(short)[TENSION] is None
+
+
 def test_the_analysis_reports_losses_in_the_result_and_its_notes():
     run = analyze_bag(trial(drop=(100,)))
     assert run.as_dict()["recording_losses"] == {TENSION: [230, 229]}

@@ -13,6 +13,7 @@ recorder was receiving the stream when the count was taken); the second, the las
 from __future__ import annotations
 
 import json
+import struct
 from bisect import bisect_right
 from collections import Counter
 from dataclasses import dataclass
@@ -44,20 +45,19 @@ def _marks(bag: BagData, state_topic: str, stream: str) -> list[tuple[int, int]]
     """(count, last stamp ns; -1 before the first) of ``stream`` in each recorded state of
     the rig that reported most often in the bag (a second rig on the graph is another
     publisher with counts of its own)."""
-    states = []
+    states = []  # (rig id, mark): a state that is not of this form is skipped
     for _, data in bag.messages.get(state_topic, []):
         try:
-            states.append(json.loads(string_value(data)))
-        except (ValueError, UnicodeDecodeError):
+            s = json.loads(string_value(data))
+            mark = s.get("published", {}).get(stream)
+            if mark is not None:
+                mark = (int(mark[0]), -1 if mark[1] is None else int(mark[1]))
+            states.append((s.get("rig_id"), mark))
+        except (ValueError, TypeError, AttributeError, IndexError, struct.error):
             continue
-    rigs = Counter(s.get("rig_id") for s in states)
+    rigs = Counter(rig for rig, _ in states)
     rig = rigs.most_common(1)[0][0] if rigs else None
-    out = []
-    for s in states:
-        mark = s.get("published", {}).get(stream) if s.get("rig_id") == rig else None
-        if mark is not None:
-            out.append((int(mark[0]), -1 if mark[1] is None else int(mark[1])))
-    return out
+    return [mark for r, mark in states if r == rig and mark is not None]
 
 
 def recording_losses(bag: BagData) -> dict[str, StreamLoss | None]:
@@ -68,7 +68,11 @@ def recording_losses(bag: BagData) -> dict[str, StreamLoss | None]:
     for stream, state_topic in STREAM_STATES.items():
         if stream not in bag.topics:
             continue
-        stamps = sorted(header_stamp_ns(d) for _, d in bag.messages.get(stream, []))
+        try:
+            stamps = sorted(header_stamp_ns(d) for _, d in bag.messages.get(stream, []))
+        except struct.error:  # a message too short for a header: not a stream to count
+            out[stream] = None
+            continue
         marks = [m for m in _marks(bag, state_topic, stream) if not stamps or m[1] >= stamps[0]]
         if len(marks) < 2:
             out[stream] = None
