@@ -268,6 +268,49 @@ def test_a_machine_that_does_not_keep_up_with_real_time_invalidates_the_trial(tm
     assert any(lvl == 2 and float(v["given_up_s"]) > given_up0 for lvl, v in clock), clock
 
 
+def experiment_node_pid(bag_name: str) -> int:
+    for entry in Path("/proc").iterdir():
+        if entry.name.isdigit():
+            try:
+                cmd = (entry / "cmdline").read_bytes().split(b"\0")
+            except OSError:
+                continue
+            if (
+                b"tendon_grasp_ros.nodes.experiment_node" in cmd
+                and f"bag_name:={bag_name}".encode() in cmd
+            ):
+                return int(entry.name)
+    raise AssertionError(f"no experiment node process recording {bag_name}")
+
+
+def test_a_recorder_held_up_mid_trial_invalidates_it(tmp_path):
+    """The experiment node (the sequencer and the recorder) stopped for 2 s of wall time
+    during a hold (SIGSTOP, then SIGCONT), the rig running on without it: the trial is
+    aborted and invalid, the node naming itself as what stood still, the bag readable, and its
+    counts against the rig's hold nothing the rig did not publish. (The rig's messages of
+    the stop reach the bag once the node runs again, up to its readers' depth; it aborts at
+    once and stops recording, so no loss shows in the span its states cover.)"""
+
+    def hold_up(trial: Trial) -> None:
+        pid = experiment_node_pid(trial.req.bag_name)
+        os.kill(pid, signal.SIGSTOP)
+        try:
+            time.sleep(2.0)
+        finally:
+            os.kill(pid, signal.SIGCONT)
+
+    trial = Trial(tmp_path, "recorder_held_up", at=(1, "hold"), hook=hold_up)
+    r = trial.run()
+    assert trial.hook_at is not None
+    # the silence is the node's own, and said to be
+    assert_invalid_with_readable_bag(r, "this node stood still")
+    print("REASONS", r["reasons"][0])
+    losses = r["recording_losses"]
+    for topic in ("/tendons/tension", "/tendons/motor_command", "/jr3/wrench"):
+        published, recorded = losses[topic]
+        assert published >= recorded, (topic, losses)
+
+
 @pytest.mark.parametrize("when", ["before", "during"])
 def test_a_second_rig_on_the_domain_is_refused(tmp_path, when):
     extra_id = f"extra-{when}-{os.getpid()}"

@@ -40,6 +40,7 @@ from tendon_grasp_ros.nodes.params import Param
 
 RATE_HZ = 100.0
 TAIL_S = 0.3  # recording goes on this long after the last phase
+WATCHDOG_PERIOD_S = 0.1  # the wall-clock liveness check's period (steady clock)
 #: Latched topics of the rig: the last state reaches a late subscriber.
 STATE_TOPICS = ("/tension_controller/state", "/jr3_node/state")
 #: The rig's managed (lifecycle) nodes.
@@ -253,7 +254,10 @@ class ExperimentNode(Node):
         # simulated clock stopped must still be noticed.
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._loop_timers.append(self.create_timer(0.5, self._check_graph, clock=steady))
-        self._loop_timers.append(self.create_timer(0.1, self._watchdog, clock=steady))
+        self._watchdog_at: float | None = None  # (monotonic s) its last run
+        self._loop_timers.append(
+            self.create_timer(WATCHDOG_PERIOD_S, self._watchdog, clock=steady)
+        )
         # (on simulated time the clock reads 0 until /clock arrives: start on the first tick)
         self._autostart = p["autostart"]
         self.get_logger().info(
@@ -435,21 +439,31 @@ class ExperimentNode(Node):
             problems.append(f"rig id {found.pop()} is not the configured rig_id {want}")
         return next(iter(found), None) if len(found) == 1 else None
 
-    def _watchdog(self) -> None:
+    def _watchdog(self) -> bool:
         """Wall-clock liveness: with the rig gone the simulated clock stops too, and so would
-        every check on it; end the trial at once."""
-        if self.finished is not None or self.seq.stage not in SUPERVISED:
-            return
+        every check on it; end the trial at once (True when it did). A watchdog run that
+        comes later than the liveness limit after the one before says this node stood still
+        (held up, stopped): the trial went unsupervised that long, and that is the reason
+        given, before any check on streams and a clock the node has not caught up with."""
         now = time.monotonic()
+        last, self._watchdog_at = self._watchdog_at, now
+        if self.finished is not None or self.seq.stage not in SUPERVISED:
+            return False
+        limit = self.opts["liveness_wall_s"]
+        reason = None
+        if last is not None and now - last > limit:
+            reason = (
+                f"this node stood still for {now - last:.2f} s of wall time (its"
+                f" {WATCHDOG_PERIOD_S:g} s watchdog ran that late): the trial went unsupervised"
+            )
         for what, seen in self.wall_seen.items():
-            if seen > 0 and now - seen > self.opts["liveness_wall_s"]:
-                self.seq.abort(
-                    self.now_s(),
-                    f"no {what} sample for {now - seen:.2f} s of wall time (the rig stopped)",
-                    at_once=True,
-                )
-                self._tick()
-                return
+            if reason is None and seen > 0 and now - seen > limit:
+                reason = f"no {what} sample for {now - seen:.2f} s of wall time (the rig stopped)"
+        if reason is None:
+            return False
+        self.seq.abort(self.now_s(), reason, at_once=True)
+        self._tick()
+        return True
 
     # -- services ---------------------------------------------------------------------------
     def _on_start(self, _req, res):
@@ -510,6 +524,10 @@ class ExperimentNode(Node):
     # -- the tick ---------------------------------------------------------------------------
     def _tick(self) -> None:
         if self.finished is not None:
+            return
+        wd = self._watchdog_at
+        overdue = wd is not None and time.monotonic() - wd > self.opts["liveness_wall_s"]
+        if overdue and self._watchdog():  # this node stood still: its verdict comes first
             return
         now = self.now_s()
         if self._autostart:
