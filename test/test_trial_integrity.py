@@ -304,7 +304,6 @@ def test_a_recorder_held_up_mid_trial_invalidates_it(tmp_path):
     assert trial.hook_at is not None
     # the silence is the node's own, and said to be
     assert_invalid_with_readable_bag(r, "this node stood still")
-    print("REASONS", r["reasons"][0])
     losses = r["recording_losses"]
     for topic in ("/tendons/tension", "/tendons/motor_command", "/jr3/wrench"):
         published, recorded = losses[topic]
