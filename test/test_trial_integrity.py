@@ -197,19 +197,22 @@ def test_a_rig_fault_mid_trial_aborts_it(ros, tmp_path, fault, value, words):
     assert -1e-3 <= fault_to_abort_s(r["bag"]) <= ABORT_BOUND_S
 
 
-def sim_rig_pid(rig_id: str) -> int:
+def node_pid(module: str, argument: str) -> int:
+    """The pid of the process running ``tendon_grasp_ros.nodes.<module>`` with ``argument``
+    among its command-line arguments (one the trial gave it alone)."""
     for entry in Path("/proc").iterdir():
         if entry.name.isdigit():
             try:
                 cmd = (entry / "cmdline").read_bytes().split(b"\0")
             except OSError:
                 continue
-            if (
-                b"tendon_grasp_ros.nodes.sim_rig" in cmd
-                and f"sim_rig:rig_id:={rig_id}".encode() in cmd
-            ):
+            if f"tendon_grasp_ros.nodes.{module}".encode() in cmd and argument.encode() in cmd:
                 return int(entry.name)
-    raise AssertionError(f"no sim_rig process of rig {rig_id}")
+    raise AssertionError(f"no {module} process with {argument}")
+
+
+def sim_rig_pid(rig_id: str) -> int:
+    return node_pid("sim_rig", f"sim_rig:rig_id:={rig_id}")
 
 
 def test_killing_the_rig_mid_trial_aborts_within_a_second(tmp_path):
@@ -268,21 +271,6 @@ def test_a_machine_that_does_not_keep_up_with_real_time_invalidates_the_trial(tm
     assert any(lvl == 2 and float(v["given_up_s"]) > given_up0 for lvl, v in clock), clock
 
 
-def experiment_node_pid(bag_name: str) -> int:
-    for entry in Path("/proc").iterdir():
-        if entry.name.isdigit():
-            try:
-                cmd = (entry / "cmdline").read_bytes().split(b"\0")
-            except OSError:
-                continue
-            if (
-                b"tendon_grasp_ros.nodes.experiment_node" in cmd
-                and f"bag_name:={bag_name}".encode() in cmd
-            ):
-                return int(entry.name)
-    raise AssertionError(f"no experiment node process recording {bag_name}")
-
-
 def test_a_recorder_held_up_mid_trial_invalidates_it(tmp_path):
     """The experiment node (the sequencer and the recorder) stopped for 2 s of wall time
     during a hold (SIGSTOP, then SIGCONT), the rig running on without it: the trial is
@@ -292,7 +280,7 @@ def test_a_recorder_held_up_mid_trial_invalidates_it(tmp_path):
     once and stops recording, so no loss shows in the span its states cover.)"""
 
     def hold_up(trial: Trial) -> None:
-        pid = experiment_node_pid(trial.req.bag_name)
+        pid = node_pid("experiment_node", f"bag_name:={trial.req.bag_name}")
         os.kill(pid, signal.SIGSTOP)
         try:
             time.sleep(2.0)
