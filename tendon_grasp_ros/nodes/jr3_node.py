@@ -99,7 +99,7 @@ class Jr3Node(ManagedDeviceNode):
         self.lifecycle = "unconfigured"
         self.configure_error: Exception | None = None
         self.lock = threading.Lock()
-        self.counts = dict(published=0, saturated=0, near_saturation=0, repeated=0)
+        self.counts = dict(saturated=0, near_saturation=0, repeated=0)
         self.samples = 0  # new samples since the start, valid or saturated
         self._rate_mark: tuple[float, int] | None = None  # (loop time, samples) of the last
         self.last_stamp_s = float("-inf")
@@ -164,7 +164,6 @@ class Jr3Node(ManagedDeviceNode):
         self.samples += 1
         self.counts["near_saturation"] += w.near_saturation
         self.counts["saturated"] += w.saturated
-        self.counts["published"] += not w.saturated
         t = self.clock.epoch_offset_s + w.stamp_s
         data = rc.wrench_stamped_cdr(w.force_n, w.torque_nm, t, self.p["frame_id"])
         (self.pub_sat if w.saturated else self.pub).publish(data)
@@ -204,7 +203,9 @@ class Jr3Node(ManagedDeviceNode):
             status["lifecycle"] = self.lifecycle
             self.pub_status.publish(String(data=json.dumps(status)))
             return
-        c, t = dict(self.counts), self.runner.timing.snapshot()
+        published = self.published.snapshot()
+        c = dict(self.counts, published=published["/jr3/wrench"][0])
+        t = self.runner.timing.snapshot()
         now = self.clock.now_s()
         rate = self.sample_rate_hz(now)
         level, text = sensor_status(c, rate, self.p["publish_rate_hz"])
@@ -229,7 +230,7 @@ class Jr3Node(ManagedDeviceNode):
             "achieved_rate_hz": rc.achieved_rate_hz(t),
             "saturated": c["saturated"],
             "lifecycle": self.lifecycle,
-            "published": self.published.snapshot(),
+            "published": published,
         }
         self.pub_status.publish(String(data=json.dumps(status)))
         self.counts.update(saturated=0, near_saturation=0)  # levels describe the last period

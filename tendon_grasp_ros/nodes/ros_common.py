@@ -117,28 +117,35 @@ def stamp_parts(t_s: float) -> tuple[int, int]:
     return sec, min(round((t_s - sec) * 1e9), 999_999_999)
 
 
+def stamp_ns(t_s: float) -> int:
+    """The whole ns of the header stamp :func:`stamp_parts` gives ``t_s``."""
+    sec, nanosec = stamp_parts(t_s)
+    return sec * 1_000_000_000 + nanosec
+
+
 class PublishedCounts:
     """How many messages a node has published on each of its streams, and the header stamp
     (ns) of the last, as its ``~/state`` reports them (``"published"``): between two of its
     states a recorder holds the difference of their counts, stamped after the first state's
     last stamp and up to the second's, or it lost messages (``bench/bench_experiment_cpu.py``
-    counts them). Counted from every thread that publishes (the loop, a trip's zero)."""
+    counts them). Counted from every thread that publishes (the loop, a trip's zero); the
+    stamp is kept as given and turned into the header's ns only for a state."""
 
     def __init__(self, topics: Sequence[str]) -> None:
         self._lock = threading.Lock()
         self._counts = {t: [0, None] for t in topics}
 
     def add(self, topic: str, t_s: float) -> None:
-        sec, nanosec = stamp_parts(t_s)
         with self._lock:
             entry = self._counts[topic]
             entry[0] += 1
-            entry[1] = sec * 1_000_000_000 + nanosec
+            entry[1] = t_s
 
     def snapshot(self) -> dict[str, list]:
-        """{topic: [count, last stamp in ns or None]}."""
+        """{topic: [count, last stamp in ns as its header carries it, or None]}."""
         with self._lock:
-            return {t: list(e) for t, e in self._counts.items()}
+            counts = [(t, n, s) for t, (n, s) in self._counts.items()]
+        return {t: [n, None if s is None else stamp_ns(s)] for t, n, s in counts}
 
 
 def stamp(t_s: float) -> Time:
