@@ -35,7 +35,13 @@ setup(
     install_requires=install_requires,
     extras_require={
         # colcon test (setuptools >= 72 drops tests_require) reads the 'test' extra.
-        "test": ["pytest", "pytest-timeout", "pytest-random-order", "dask[distributed]"],
+        "test": [
+            "pytest",
+            "pytest-timeout",
+            "pytest-random-order",
+            "hypothesis",
+            "dask[distributed]",
+        ],
         "pypi": pypi_requires,
         "ros": ros_wheels,
         "distributed": ["dask[distributed]"],
