@@ -154,13 +154,13 @@ def main(priority: str | None = None, jr3_rate_hz: float = SIM_JR3_RATE_HZ) -> N
     spin.start()
     try:
         ctl.array.wait_for_telemetry(5.0)
-        ctl.loop.enable()
+        ctl.session = ctl.loop.enable()
         setpoints = dict.fromkeys(names, HOLD_N)
         feeder_stop = threading.Event()
 
         def feed() -> None:  # a set-point publisher at 50 Hz
             while not feeder_stop.wait(0.02):
-                ctl.loop.set_setpoints(setpoints, ctl.clock.now_s())
+                ctl.loop.set_setpoints(setpoints, ctl.clock.now_s(), ctl.session)
 
         threading.Thread(target=feed, daemon=True).start()
         time.sleep(1.0)
@@ -199,7 +199,7 @@ def main(priority: str | None = None, jr3_rate_hz: float = SIM_JR3_RATE_HZ) -> N
             ("the step's first output held through it", stall_after),
         ):
             setpoints.update(dict.fromkeys(names, HOLD_N))
-            ctl.loop.set_setpoints(setpoints, ctl.clock.now_s())
+            ctl.loop.set_setpoints(setpoints, ctl.clock.now_s(), ctl.session)
             time.sleep(1.0)  # back at the hold
             peak = stall_at_step(ctl, rig, samples, setpoints, names, event, where, baseline)
             baseline = peak if baseline is None else baseline
@@ -223,7 +223,7 @@ def stall_at_step(
     clamped0 = ctl.loop.controller.dt_clamped
     over0 = ctl.runner.timing.snapshot()
     setpoints.update(dict.fromkeys(names, STEP_N))
-    ctl.loop.set_setpoints(setpoints, ctl.clock.now_s())
+    ctl.loop.set_setpoints(setpoints, ctl.clock.now_s(), ctl.session)
     n1 = len(samples)
     event.set()
     time.sleep(1.0)

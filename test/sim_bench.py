@@ -99,6 +99,7 @@ class LoopBench:
             len(names),
             PiConfig(pretension_n=PRETENSION_N, tension_ceiling_n=15.0, output_max_a=2.0),
         )
+        self.session: str | None = None
         self.loop = TensionLoop(
             self.array,
             ctrl,
@@ -134,7 +135,7 @@ class LoopBench:
 
     def start(self) -> None:
         self.run(0.05)
-        self.loop.enable()
+        self.session = self.loop.enable()
 
     def motors_at_zero(self) -> bool:
         return bool(np.all(self.rig.firmware.drive_currents_a() == ZERO_A))

@@ -26,6 +26,7 @@ from std_msgs.msg import Empty
 from std_srvs.srv import SetBool, Trigger
 from waits import wait_for
 
+from tendon_grasp_ros.control import session_of
 from tendon_grasp_ros.nodes import ros_common as rc
 
 BURST = 600
@@ -100,8 +101,10 @@ class Operator:
 
     def drive(self) -> None:
         """Enable and pull every tendon to SETPOINT_N; wait until the motors are driven."""
-        assert self.call("enable", True).success
+        enabled = self.call("enable", True)
+        assert enabled.success, enabled.message
         msg = JointState(name=NAMES, effort=[SETPOINT_N] * len(NAMES))
+        msg.header.frame_id = session_of(enabled.message)  # the session the enable opened
 
         def driven() -> bool:
             self.setpoint.publish(msg)
@@ -145,6 +148,10 @@ def latched_by_estop(message: str) -> bool:
     return "emergency stop" in message
 
 
+#: How an enable refused for the set-point session of an enable before it begins.
+SESSION_OPEN = "enable refused: a set-point session is open"
+
+
 def stale_telemetry(message: str) -> bool:
     """A refusal or trip of the loop's stale-telemetry watchdog (tension_loop)."""
     return message.startswith("cannot enable: no fresh telemetry from") or bool(
@@ -165,13 +172,19 @@ def test_a_burst_of_mixed_requests_is_answered_in_full(rig) -> None:
     enables = [r for (kind, value), (_, r) in zip(kinds, answers) if kind == "enable" and value]
     # An enable fails only on the latched e-stop, or on telemetry the burst let age past
     # the loop's limit (600 requests occupy the rig process; on a busy machine its
-    # telemetry can be late: the watchdog refuses or trips, the loop's true answer), never
-    # on anything else.
+    # telemetry can be late: the watchdog refuses or trips, the loop's true answer), or on
+    # the session an enable just before it opened (two enables taken in a row), never on
+    # anything else.
     other = sorted(
         {
             r.message
             for r in enables
-            if not (r.success or latched_by_estop(r.message) or stale_telemetry(r.message))
+            if not (
+                r.success
+                or latched_by_estop(r.message)
+                or stale_telemetry(r.message)
+                or r.message.startswith(SESSION_OPEN)
+            )
         }
     )
     assert not other, other

@@ -86,8 +86,22 @@ def test_the_controller_walks_every_transition(bench: Bench) -> None:
         assert node.trigger_activate() == OK
         assert node.lifecycle == "active" and node.runner.running
         assert not node.loop.enabled and np.all(fw.drive_currents_a() == 0.0)
-        assert enable(node).success and node.loop.enabled
+        # the e-stop given while unconfigured is latched across configure and activate
+        res = enable(node)
+        assert not res.success and "emergency stop" in res.message and "clear_fault" in res.message
+        assert status(node)["fault"] == "emergency stop requested"
+        cleared = node.on_clear_fault(Trigger.Request(), Trigger.Response())
+        assert "cleared: emergency stop" in cleared.message
+        res = enable(node)
+        assert res.success and node.loop.enabled
         msg = JointState(name=list(node.names), effort=[5.0] * len(node.names))
+        node.on_setpoint(msg)  # no session token: refused, the tendons at the pretension
+        time.sleep(0.1)
+        pretension = node.loop.controller.config.pretension_n
+        assert np.allclose(node.loop.last.setpoint_n, pretension)
+        assert node.loop.refused_setpoints == 1 and status(node)["session_open"]
+        msg.header.frame_id = node.loop.session
+        assert node.loop.session in res.message
         node.on_setpoint(msg)
         require(lambda: np.all(fw.drive_currents_a() > 0.1), "the motors driven")
         # deactivate: every motor at zero and disabled, and no command after it
@@ -113,7 +127,13 @@ def test_the_controller_walks_every_transition(bench: Bench) -> None:
         # and it can be configured anew
         assert node.trigger_configure() == OK and node.trigger_activate() == OK
         node.array.wait_for_telemetry(2.0)  # a new bus: enable needs fresh telemetry first
-        assert enable(node).success
+        res = enable(node)
+        assert res.success
+        node.on_setpoint(msg)  # the set-points of the last session: refused
+        time.sleep(0.1)
+        assert node.loop.refused_setpoints == 1
+        assert np.allclose(node.loop.last.setpoint_n, pretension)
+        msg.header.frame_id = node.loop.session
         node.on_setpoint(msg)
         require(lambda: np.all(fw.drive_currents_a() > 0.1), "the motors driven again")
         # shutdown from active: zero first

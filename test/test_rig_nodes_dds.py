@@ -24,6 +24,8 @@ from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import SetBool, Trigger
 from waits import wait_for
 
+from tendon_grasp_ros.control import session_of
+
 DISCOVERY_TIMEOUT_S = CALL_TIMEOUT_S
 RATE_WINDOW_S = 3.0
 RATE_TOL = 0.2  # +-20 %
@@ -120,9 +122,11 @@ def test_streams_have_rates_names_units_and_increasing_stamps(rig) -> None:
 def test_enable_setpoint_follow_and_emergency_stop(rig) -> None:
     proc, w = rig
     assert proc.proc.poll() is None, "".join(proc.log[-30:])
-    assert w.call(SetBool, "/tension_controller/enable", SetBool.Request(data=True)).success
+    enabled = w.call(SetBool, "/tension_controller/enable", SetBool.Request(data=True))
+    assert enabled.success, enabled.message
     target = {NAMES[0]: 5.0, NAMES[7]: 3.0}
     msg = JointState(name=list(target), effort=list(target.values()))
+    msg.header.frame_id = session_of(enabled.message)  # the session the enable opened
 
     def tracked() -> bool:
         w.setpoint.publish(msg)
@@ -162,6 +166,7 @@ def test_a_best_effort_setpoint_publisher_drives_the_tendons(rig) -> None:
         assert enabled.success, enabled.message
         name, target = NAMES[2], 4.0
         msg = JointState(name=[name], effort=[target])
+        msg.header.frame_id = session_of(enabled.message)
 
         def tracked() -> bool:
             pub.publish(msg)
@@ -233,8 +238,10 @@ def test_the_controller_is_a_managed_node_over_dds(rig) -> None:
         return w.call(ChangeState, "/tension_controller/change_state", req).success
 
     assert state() == State.PRIMARY_STATE_ACTIVE  # sim_rig configured and activated it
-    assert w.call(SetBool, "/tension_controller/enable", SetBool.Request(data=True)).success
+    enabled = w.call(SetBool, "/tension_controller/enable", SetBool.Request(data=True))
+    assert enabled.success, enabled.message
     msg = JointState(name=[NAMES[0]], effort=[4.0])
+    msg.header.frame_id = session_of(enabled.message)
 
     def driven() -> bool:
         w.setpoint.publish(msg)

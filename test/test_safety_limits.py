@@ -232,7 +232,7 @@ def test_the_loop_refuses_non_finite_values(bench: LoopBench) -> None:
     loop, now = bench.loop, bench.rig.clock.now_s()
     for bad in (NAN, INF, -INF):
         with pytest.raises(ValueError, match="finite"):
-            loop.set_setpoints({bench.names[0]: 4.0, bench.names[1]: bad}, now)
+            loop.set_setpoints({bench.names[0]: 4.0, bench.names[1]: bad}, now, bench.session)
     assert loop.setpoint_messages == 0  # nothing applied
     for bad in (NAN, INF, -1.0):
         with pytest.raises(ValueError, match="setpoint_timeout_s"):
@@ -281,7 +281,7 @@ def test_a_setpoint_of_a_million_newtons_stays_below_the_ceiling(bench: LoopBenc
         if k == 5:  # at run time, as ros2 param set would
             with pytest.raises(PiConfigError, match=r"above the rig's absolute limit 30\.0 N"):
                 loop.configure(replace(loop.controller.config, tension_ceiling_n=1e6))
-        loop.set_setpoints({n: 1e6 for n in bench.names}, bench.rig.clock.now_s())
+        loop.set_setpoints({n: 1e6 for n in bench.names}, bench.rig.clock.now_s(), bench.session)
         for s in bench.run(0.1):
             measured.append(s.tension_n)
             true.append(bench.rig.tensions_n())

@@ -16,12 +16,15 @@ from tendon_grasp_ros.experiment.sequencer import (
     CLOCK_FAULT_TAIL_WALL_S,
     GRAPH_TAIL_S,
     LAG_GRACE_S,
+    SESSION_STATE_GRACE_S,
     SupervisionRules,
     TrialSequencer,
 )
 
 DT = 0.01
 NAMES = ["a", "b"]
+#: the set-point session a scripted controller's enable answer opens
+SESSION = "session-0123456789abcdef"
 
 
 def plan(steps: int = 4) -> TrialPlan:
@@ -58,13 +61,21 @@ class ScriptedRig:
         self.stall = (np.inf, np.inf)
         self.backlog: list[float] = []
         self.requests: list[tuple[float, str]] = []
+        self.session_open = False
+        self.enable_answer: str | None = None  # None: a controller's answer, with SESSION
         #: the engine's wall clock at simulated time t (None: not given, as the lockstep
         #: engine gives none); by default the rig runs in real time
         self.wall = lambda t: t
 
     def state(self, t: float) -> None:
         self.seq.on_controller_state(
-            t, {"enabled": self.enabled, "fault": self.fault, "rig_id": "scripted"}
+            t,
+            {
+                "enabled": self.enabled,
+                "fault": self.fault,
+                "rig_id": "scripted",
+                "session_open": self.enabled and self.session_open,
+            },
         )
 
     def run(self, t_end: float = 60.0, events=()) -> float:
@@ -115,8 +126,13 @@ class ScriptedRig:
                 if what == "enable" and self.enable_ok is None:
                     continue  # never answered
                 if what == "enable":
-                    self.enabled = self.enable_ok
-                    seq.on_enable_result(t, self.enable_ok, "ok" if self.enable_ok else "no")
+                    self.enabled = self.session_open = self.enable_ok
+                    answer = f"enabled: session {SESSION}" if self.enable_ok else "no"
+                    seq.on_enable_result(t, self.enable_ok, self.enable_answer or answer)
+                    self.state(t)
+                elif what == "release":
+                    self.session_open = False
+                    seq.on_release_result(t, True, f"released {SESSION}")
                     self.state(t)
                 elif what == "tare":
                     seq.on_tare_result(t, True, "tared")
@@ -148,6 +164,58 @@ def test_an_undisturbed_trial_runs_every_hold_once_and_is_done():
     holds = [m for m in rig.markers if m["phase"] == "hold"]
     assert [m["step"] for m in holds] == [0, 1, 2, 3]
     assert all("t" in m for m in rig.markers)
+
+
+def test_the_trial_carries_its_session_and_releases_it_at_the_end():
+    """Set-points follow the session the enable answer opened; a trial that ends done
+    releases it (the tendons stay at the pretension, no later set-point is followed)."""
+    seq, rig = make()
+    rig.run()
+    assert seq.stage == "done" and seq.setpoint_session == SESSION
+    assert [w for _, w in rig.requests] == ["enable", "tare", "release"]
+    assert not rig.session_open
+
+
+def test_an_enable_answer_without_a_session_aborts_before_anything_is_driven():
+    """A controller that answers enabled but names no session would refuse every set-point
+    of the trial: the trial is aborted at once (and disables what it enabled)."""
+    seq, rig = make()
+    rig.enable_answer = "enabled"
+    rig.run()
+    assert seq.stage == "aborted" and "carries no set-point session" in seq.reasons[0]
+    assert "disable" in [w for _, w in rig.requests] and seq.setpoint_session is None
+    assert seq.accepted_holds == {}
+
+
+def end_session(rig: ScriptedRig, t: float) -> None:
+    rig.session_open = False  # the controller stopped following the trial (it lapsed)
+    rig.state(t)
+
+
+def test_a_session_the_controller_ended_mid_trial_aborts():
+    seq, rig = make()
+    rig.run(events=[(2.5, end_session)])
+    assert seq.stage == "aborted"
+    assert "ended this trial's set-point session" in seq.reasons[0], seq.reasons
+
+
+def test_a_state_from_before_the_enable_is_not_taken_for_an_ended_session():
+    """A controller state published just before the enable (no session yet) may arrive
+    after its answer: within SESSION_STATE_GRACE_S it is not judged."""
+    seq, rig = make()
+    enabled_at = []
+
+    def stale_state(rig: ScriptedRig, t: float) -> None:
+        if not enabled_at and rig.enabled:
+            enabled_at.append(t)
+            seq.on_controller_state(
+                t, {"enabled": True, "fault": None, "rig_id": "scripted", "session_open": False}
+            )
+            seq.tick(t)
+            rig.state(t + SESSION_STATE_GRACE_S / 2)
+
+    rig.run(events=[(k * DT, stale_state) for k in range(1, 150)])
+    assert enabled_at and seq.stage == "done", seq.reasons
 
 
 def fault(rig: ScriptedRig, t: float) -> None:

@@ -105,6 +105,7 @@ def test_a_rig_driving_its_motors_zeroes_them_then_stops(tmp_path, probe) -> Non
     from sensor_msgs.msg import JointState
     from std_srvs.srv import SetBool
 
+    from tendon_grasp_ros.control import session_of
     from tendon_grasp_ros.nodes import ros_common as rc
 
     rig = Proc(tmp_path, "sim_rig", "--real-time-factor", "1.0", "--ros-args",
@@ -123,8 +124,12 @@ def test_a_rig_driving_its_motors_zeroes_them_then_stops(tmp_path, probe) -> Non
         require(future.done, "the enable answer", 20.0)
         assert future.result().success, future.result().message
 
+        session = session_of(future.result().message)  # the set-points carry it
+
         def driving() -> bool:
-            setpoint.publish(JointState(name=["f1_t1"], effort=[5.0]))
+            msg = JointState(name=["f1_t1"], effort=[5.0])
+            msg.header.frame_id = session
+            setpoint.publish(msg)
             return bool(commands) and commands[-1][0] > 0.1
 
         require(driving, "the motor of f1_t1 driven", 20.0)

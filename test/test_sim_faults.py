@@ -28,6 +28,8 @@ from std_msgs.msg import String
 from std_srvs.srv import SetBool, Trigger
 from waits import wait_for
 
+from tendon_grasp_ros.control import session_of
+
 TRIP_TIMEOUT_S = 5.0  # fault -> zero commands and the fault in /diagnostics (~1 Hz)
 VICTIM = "f1_t3"
 #: The watchdog's fault when every channel went stale together (motor_array.stale_telemetry).
@@ -59,6 +61,9 @@ def cli_value(text: str) -> ParameterValue:
 
 class Probe(RigWatcher):
     """The rig's topics recorded with arrival times, and parameter and service calls."""
+
+    #: the set-point session of the last enable (set-points carry it as their frame_id)
+    session = ""
 
     def param_set(self, name: str, text: str) -> tuple[bool, str]:
         """``ros2 param set /sim_rig NAME TEXT``: (successful, reason)."""
@@ -155,9 +160,13 @@ def enable_and_drive(p: Probe, target_n: float = 5.0) -> None:
 
     for _ in range(3):
         p.call(Trigger, "/tension_controller/clear_fault", Trigger.Request())
-        if not p.call(SetBool, "/tension_controller/enable", SetBool.Request(data=True)).success:
+        # (a session an earlier test left open refuses a new enable: ended first)
+        p.call(SetBool, "/tension_controller/enable", SetBool.Request(data=False))
+        enabled = p.call(SetBool, "/tension_controller/enable", SetBool.Request(data=True))
+        if not enabled.success:
             time.sleep(0.2)
             continue
+        msg.header.frame_id = p.session = session_of(enabled.message)
         if wait_for(driving, 5.0, poll_s=0.05):
             return
     tension = [m.effort[i] for m in p.since("/tendons/tension", time.monotonic() - 1.0)]
@@ -213,7 +222,9 @@ def test_fault_trips_the_controller(probe: Probe, name: str, text: str, reason: 
         t0 = time.monotonic()
         assert probe.param_set(name, text) == (True, "")
         # A new set-point after the fault: the current moves under a frozen reading.
-        probe.setpoint.publish(JointState(name=[VICTIM], effort=[8.0]))
+        moved = JointState(name=[VICTIM], effort=[8.0])
+        moved.header.frame_id = probe.session
+        probe.setpoint.publish(moved)
 
         def tripped(t0=t0) -> bool:
             cmd = probe.since("/tendons/motor_command", t0)

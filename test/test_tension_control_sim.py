@@ -45,11 +45,11 @@ def test_holds_setpoints_within_2_percent_and_settles_in_half_a_second(bench: Lo
     bench.start()
     target = np.linspace(2.0, 10.0, len(bench.names))
     t_step = bench.rig.clock.now_s()
-    bench.loop.set_setpoints(dict(zip(bench.names, target)), t_step)
+    bench.loop.set_setpoints(dict(zip(bench.names, target)), t_step, bench.session)
     samples = bench.run(0.3)
     true_t = []
     for _ in range(10):  # 0.1 s chunks; re-send set-points as a publisher would
-        bench.loop.set_setpoints(dict(zip(bench.names, target)), bench.rig.clock.now_s())
+        bench.loop.set_setpoints(dict(zip(bench.names, target)), bench.rig.clock.now_s(), bench.session)
         for s in bench.run(0.1):
             samples.append(s)
             true_t.append(bench.rig.tensions_n())
@@ -66,7 +66,7 @@ def test_holds_setpoints_within_2_percent_and_settles_in_half_a_second(bench: Lo
 
 def test_emergency_stop_zeroes_and_latches(bench: LoopBench) -> None:
     bench.start()
-    bench.loop.set_setpoints({n: 6.0 for n in bench.names}, bench.rig.clock.now_s())
+    bench.loop.set_setpoints({n: 6.0 for n in bench.names}, bench.rig.clock.now_s(), bench.session)
     bench.run(0.3)
     assert not bench.motors_at_zero()
     bench.loop.emergency_stop()
@@ -79,8 +79,8 @@ def test_emergency_stop_zeroes_and_latches(bench: LoopBench) -> None:
         bench.loop.enable()
     assert "emergency stop" in bench.loop.clear_fault()
     assert not bench.run(0.05)[-1].enabled  # cleared, still disabled
-    bench.loop.enable()
-    bench.loop.set_setpoints({n: 3.0 for n in bench.names}, bench.rig.clock.now_s())
+    bench.session = bench.loop.enable()
+    bench.loop.set_setpoints({n: 3.0 for n in bench.names}, bench.rig.clock.now_s(), bench.session)
     held = bench.run(0.4)[-1]  # within the set-point timeout
     assert np.allclose(held.tension_n, 3.0, rtol=0.05)
 
@@ -88,7 +88,7 @@ def test_emergency_stop_zeroes_and_latches(bench: LoopBench) -> None:
 @pytest.mark.parametrize("fault", ["silence", "break_tendon"])
 def test_channel_faults_zero_every_motor_and_latch(bench: LoopBench, fault: str) -> None:
     bench.start()
-    bench.loop.set_setpoints({n: 5.0 for n in bench.names}, bench.rig.clock.now_s())
+    bench.loop.set_setpoints({n: 5.0 for n in bench.names}, bench.rig.clock.now_s(), bench.session)
     bench.run(0.3)
     victim = bench.names[2]
     getattr(bench.rig.faults, fault)(victim)
@@ -110,7 +110,7 @@ def test_channel_faults_zero_every_motor_and_latch(bench: LoopBench, fault: str)
 
 def test_bus_off_trips_host_and_the_drivers_stop(bench: LoopBench) -> None:
     bench.start()
-    bench.loop.set_setpoints({n: 5.0 for n in bench.names}, bench.rig.clock.now_s())
+    bench.loop.set_setpoints({n: 5.0 for n in bench.names}, bench.rig.clock.now_s(), bench.session)
     bench.run(0.3)
     bench.rig.faults.bus_off()
     samples = bench.run(0.1, quiet=True)
@@ -127,7 +127,7 @@ def test_lost_heartbeat_stops_the_drivers(bench: LoopBench) -> None:
     """The drivers' own watchdog: a host that stops sending heartbeats (hung, unplugged)
     leaves no motor driven after ``heartbeat_timeout_s``."""
     bench.start()
-    bench.loop.set_setpoints({n: 5.0 for n in bench.names}, bench.rig.clock.now_s())
+    bench.loop.set_setpoints({n: 5.0 for n in bench.names}, bench.rig.clock.now_s(), bench.session)
     bench.run(0.3)
     assert bench.rig.firmware.driven().all()
     timeout = bench.rig.config.firmware.heartbeat_timeout_s
@@ -139,7 +139,7 @@ def test_lost_heartbeat_stops_the_drivers(bench: LoopBench) -> None:
 
 def test_stale_setpoints_fall_back_to_pretension(bench: LoopBench) -> None:
     bench.start()
-    bench.loop.set_setpoints({n: 6.0 for n in bench.names}, bench.rig.clock.now_s())
+    bench.loop.set_setpoints({n: 6.0 for n in bench.names}, bench.rig.clock.now_s(), bench.session)
     before = bench.run(0.4)[-1]
     assert np.allclose(before.setpoint_n, 6.0) and not before.setpoint_stale.any()
     after = bench.run(0.6)[-1]
@@ -150,15 +150,15 @@ def test_stale_setpoints_fall_back_to_pretension(bench: LoopBench) -> None:
 def test_partial_setpoints_and_floor(bench: LoopBench) -> None:
     bench.start()
     now = bench.rig.clock.now_s()
-    bench.loop.set_setpoints({bench.names[0]: 4.0, bench.names[1]: -2.0}, now)
+    bench.loop.set_setpoints({bench.names[0]: 4.0, bench.names[1]: -2.0}, now, bench.session)
     s = bench.run(0.3)[-1]
     assert s.setpoint_n[0] == 4.0 and s.setpoint_n[1] == PRETENSION_N
     assert np.allclose(s.setpoint_n[2:], PRETENSION_N) and s.setpoint_stale[2:].all()
     assert s.tension_n[0] == pytest.approx(4.0, rel=0.05)
     with pytest.raises(ValueError, match="unknown tendon"):
-        bench.loop.set_setpoints({"f9_t9": 1.0}, now)
+        bench.loop.set_setpoints({"f9_t9": 1.0}, now, bench.session)
     with pytest.raises(ValueError, match="finite"):
-        bench.loop.set_setpoints({bench.names[0]: float("nan")}, now)
+        bench.loop.set_setpoints({bench.names[0]: float("nan")}, now, bench.session)
 
 
 def test_enable_refused_without_telemetry() -> None:

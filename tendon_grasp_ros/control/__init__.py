@@ -10,7 +10,8 @@
 * Loop clocks: :class:`MonotonicClock`, :class:`SimLoopClock` and :func:`loop_clock_of`,
   so the simulated clock drives the same loop in simulation.
 * :class:`TensionLoop` (with :class:`TensionSample`): the controller on a motor array, with
-  enable, emergency stop, fault latch and the set-point timeout.
+  enable, emergency stop, fault latch, the set-point timeout and the set-point session
+  (:class:`SetpointRefused`, :func:`session_of`).
 
 No module here imports rclpy or ROS message types.
 """
@@ -30,6 +31,7 @@ from tendon_grasp_ros.control.pi import (
     PiController,
     PiOutput,
 )
+from tendon_grasp_ros.control.session import SESSION_TIMEOUT_S, SetpointRefused, session_of
 from tendon_grasp_ros.control.tension_loop import TensionLoop, TensionSample
 
 __all__ = [
@@ -39,6 +41,8 @@ __all__ = [
     "LoopTiming",
     "MonotonicClock",
     "MotorModel",
+    "SESSION_TIMEOUT_S",
+    "SetpointRefused",
     "PiConfig",
     "PiController",
     "PiOutput",
@@ -48,5 +52,6 @@ __all__ = [
     "TensionSample",
     "TimingStats",
     "loop_clock_of",
+    "session_of",
     "sim_loop_clock",
 ]

@@ -9,7 +9,13 @@ One :meth:`TensionLoop.tick` per control period reads the latest load-cell tensi
 * any fault of the array (its own checks, a failed command, an emergency stop) sets every
   motor to zero at once (the array's trip) and latches until :meth:`clear_fault`; after
   clearing, the loop stays disabled until enabled again;
-* a tendon without a new set-point for ``setpoint_timeout_s`` falls back to the pretension.
+* a tendon without a new set-point for ``setpoint_timeout_s`` falls back to the pretension;
+* set-points are followed only from the *session* that enabled the loop: :meth:`enable`
+  opens one and returns its token, and a set-point that does not carry it (a replayed bag,
+  a tool, a second experiment) is refused. The session ends at :meth:`release`, at
+  :meth:`disable`, at any fault, and when no set-point of it arrived for
+  ``session_timeout_s``; the tendons then hold the pretension (the loop stays enabled, so
+  they stay taut), and only a new :meth:`enable` opens another.
 """
 
 from __future__ import annotations
@@ -23,6 +29,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from tendon_grasp_ros.control.pi import PiConfig, PiController
+from tendon_grasp_ros.control.session import (
+    SESSION_TIMEOUT_S,
+    SetpointRefused,
+    new_session_token,
+)
 from tendon_grasp_ros.hardware.errors import DriverError, DriverFaultError
 from tendon_grasp_ros.hardware.motor_array import MotorArray, name_tendons, stale_telemetry
 
@@ -67,9 +78,12 @@ class TensionLoop:
     stale_telemetry_s : float
         Oldest telemetry (s) the loop controls on; older trips the array.
     setpoint_timeout_s : float
-        A tendon with no set-point for this long (s) falls back to the pretension (0: never).
+        A tendon with no set-point for this long (s) falls back to the pretension (0: never,
+        while the session lasts).
     logger : logging.Logger
         Where the loop reports.
+    session_timeout_s : float
+        A session with no set-point of it for this long (s) ends (finite, > 0).
     """
 
     def __init__(
@@ -80,6 +94,7 @@ class TensionLoop:
         stale_telemetry_s: float,
         setpoint_timeout_s: float,
         logger: logging.Logger,
+        session_timeout_s: float = SESSION_TIMEOUT_S,
     ) -> None:
         if controller.n != len(array.tendon_names):
             raise ValueError(
@@ -88,7 +103,10 @@ class TensionLoop:
         if not (math.isfinite(stale_telemetry_s) and stale_telemetry_s > 0):
             raise ValueError(f"need a finite stale_telemetry_s > 0, got {stale_telemetry_s}")
         _check_setpoint_timeout(setpoint_timeout_s)
+        if not (math.isfinite(session_timeout_s) and session_timeout_s > 0):
+            raise ValueError(f"need a finite session_timeout_s > 0, got {session_timeout_s}")
         self.array = array
+        self.session_timeout_s = session_timeout_s
         self.controller = controller
         self.stale_telemetry_s = stale_telemetry_s
         self.setpoint_timeout_s = setpoint_timeout_s
@@ -101,14 +119,25 @@ class TensionLoop:
         self._enabled = False
         self._lock = threading.Lock()
         self.setpoint_messages = 0
+        #: set-points refused for not carrying the open session's token
+        self.refused_setpoints = 0
+        self._session: str | None = None
+        self._session_seen_s = -math.inf  # the session's opening or its latest set-point
+        #: why the last session ended (None while one is open or before the first)
+        self.session_end: str | None = None
         self.last: TensionSample | None = None
 
     # -- commands ---------------------------------------------------------------------------
-    def set_setpoints(self, setpoints_n: Mapping[str, float], now_s: float) -> None:
-        """Take new set-points (N) for some or all tendons, received at ``now_s``.
+    def set_setpoints(
+        self, setpoints_n: Mapping[str, float], now_s: float, session: str | None
+    ) -> None:
+        """Take new set-points (N) for some or all tendons, received at ``now_s``, of the
+        ``session`` the sender was given by :meth:`enable`.
 
         Raises
         ------
+        SetpointRefused
+            No session is open, or ``session`` is not the open one (nothing is applied).
         ValueError
             Unknown tendon name or non-finite value (nothing is applied then).
         """
@@ -121,22 +150,74 @@ class TensionLoop:
         if bad:
             raise ValueError(f"set-points must be finite numbers (N), got {bad}")
         with self._lock:
+            self._lapse(now_s)
+            if self._session is None or session != self._session:
+                if self._enabled:  # (a disabled loop drives nothing: nothing to count)
+                    self.refused_setpoints += 1
+                if self._session is None:
+                    why = "no set-point session is open" + (
+                        f" (the last one ended: {self.session_end})" if self.session_end else ""
+                    )
+                else:
+                    why = f"it is not of the open session (it carries {session!r})"
+                raise SetpointRefused(
+                    f"set-point refused: {why}; set-points are followed only from the session"
+                    " that ~/enable opened, carried as header.frame_id"
+                )
             for name, value in setpoints_n.items():
                 self._setpoint_n[self._index[name]] = float(value)
                 self._setpoint_stamp_s[self._index[name]] = now_s
+            self._session_seen_s = now_s
             self.setpoint_messages += 1
 
-    def enable(self) -> None:
-        """Enable the motors and start controlling from a fresh integral.
+    @property
+    def session(self) -> str | None:
+        """The open session's token, or None."""
+        return self._session
+
+    def release(self, reason: str = "released by its owner") -> str | None:
+        """End the open session: the tendons hold the pretension (the loop stays enabled)
+        and further set-points are refused until the next :meth:`enable`. Returns the
+        token it ended, or None."""
+        with self._lock:
+            token = self._session
+            self._end_session(reason)
+            return token
+
+    def _end_session(self, reason: str) -> None:
+        if self._session is not None:
+            self._session = None
+            self.session_end = reason
+            self.log.info("set-point session ended: %s", reason)
+        self._setpoint_stamp_s[:] = -math.inf  # every tendon back to the pretension
+
+    def _lapse(self, now_s: float) -> None:
+        if (
+            self._session is not None
+            and now_s - self._session_seen_s > self.session_timeout_s
+        ):
+            self._end_session(f"no set-point of it for {self.session_timeout_s} s")
+
+    def enable(self, now_s: float | None = None) -> str:
+        """Enable the motors, start controlling from a fresh integral, and open a new
+        set-point session (at ``now_s``, default the array's clock); returns its token.
 
         Raises
         ------
         DriverFaultError
             While a fault is latched (clear it first).
         DriverError
-            If telemetry is missing or stale.
+            If telemetry is missing or stale, or another session is open (its set-points
+            still arriving: a trial is running).
         """
+        now_s = self.array.clock() if now_s is None else now_s
         with self._lock:
+            self._lapse(now_s)
+            if self._session is not None and self._enabled:
+                raise DriverError(
+                    "enable refused: a set-point session is open (a trial is commanding this"
+                    " controller); wait for its end, or stop it (emergency stop or disable)"
+                )
             stale = [
                 n
                 for n, a in zip(self.tendon_names, self.array.ages_s())
@@ -149,12 +230,19 @@ class TensionLoop:
                 )
             self.controller.reset()
             self.array.enable()
+            self._end_session("a new session opened")
+            # the session before the enabled flag: whoever reads enabled sees its session
+            self._session = new_session_token()
+            self._session_seen_s = now_s
+            self.session_end = None
             self._enabled = True
+            return self._session
 
     def disable(self) -> None:
         """Command zero current and disable every channel."""
         with self._lock:
             self._enabled = False
+            self._end_session("the controller was disabled")
             self.controller.reset()
             self.array.disable()
 
@@ -162,6 +250,7 @@ class TensionLoop:
         """Bus-wide emergency stop: motors to zero, fault latched until :meth:`clear_fault`."""
         with self._lock:
             self._enabled = False
+            self._end_session("emergency stop")
             self.array.emergency_stop()
 
     def clear_fault(self) -> str | None:
@@ -213,6 +302,11 @@ class TensionLoop:
             if self._enabled and self.array.fault is not None:
                 self._enabled = False
                 self.log.error("tension loop stopped, motors at zero: %s", self.array.fault)
+            if not self._enabled:
+                if self._session is not None:
+                    self._end_session(f"the motors stopped ({self.array.fault or 'disabled'})")
+            else:
+                self._lapse(now_s)
             stale_sp = self._stale_setpoints(now_s)
             setpoint = np.where(stale_sp, 0.0, self._setpoint_n)  # clipped up to pretension
             n = len(self.tendon_names)
@@ -225,6 +319,7 @@ class TensionLoop:
                     if not isinstance(err, DriverFaultError):
                         self.array.trip(f"current command failed ({err})")
                     self._enabled = False
+                    self._end_session(f"the current command failed ({err})")
                     current = np.zeros(n)
                 error, integral, saturated = out.error_n, out.integral_a, out.saturated
                 setpoint = out.setpoint_n

@@ -48,6 +48,7 @@ from tendon_grasp_ros.analysis.hold_validation import (
     reference_rate_hz,
 )
 from tendon_grasp_ros.bag.run_info import phase_marker
+from tendon_grasp_ros.control.session import session_of
 from tendon_grasp_ros.experiment.runner import Tick, TrialRunner
 
 STAGES = (
@@ -63,6 +64,9 @@ STAGES = (
 )
 #: Stages in which the rig is supervised.
 SUPERVISED = ("enabling", "settling", "taring", "running")
+#: After the enable answer, how long (s) a controller state not showing the trial's
+#: set-point session may still be one published before the enable (then it aborts).
+SESSION_STATE_GRACE_S = 1.0
 #: Enable and tare requests unanswered for this long (s) abort the trial.
 REQUEST_TIMEOUT_S = 10.0
 #: Graph problems that refuse a start at once (others may resolve as nodes come up).
@@ -218,6 +222,11 @@ class TrialSequencer:
         self._controller: dict[str, Any] | None = None
         self._seen_enabled = False
         self._enable_confirmed = False
+        self._enable_confirmed_at = math.inf
+        #: the set-point session the controller's enable answer opened: every set-point of
+        #: the trial carries it (as header.frame_id); None before the enable
+        self.setpoint_session: str | None = None
+        self._release_requested = False
         self._last_tension = -math.inf
         self._last_wrench = -math.inf
         self._saturated_since: float | None = None
@@ -360,10 +369,25 @@ class TrialSequencer:
         if not ok:
             self.abort(now_s, f"the tension controller refused to enable: {message}")
             return
+        token = session_of(message)
+        if token is None:  # its set-points would be refused: the trial could not drive
+            self.abort(
+                now_s,
+                "the tension controller's enable answer carries no set-point session"
+                f" ({message!r}); it would refuse this trial's set-points",
+            )
+            return
+        self.setpoint_session = token
         self._enable_confirmed = True
+        self._enable_confirmed_at = now_s
         if self._controller and self._controller.get("enabled"):
             self._seen_enabled = True
         self._enter("settling", now_s)
+
+    def on_release_result(self, now_s: float, ok: bool, message: str) -> None:
+        """The answer to the release at the trial's end (the session would lapse anyway)."""
+        if not ok:
+            self.log.error("the tension controller did not release the session: %s", message)
 
     def on_disable_result(self, now_s: float, ok: bool, message: str) -> None:
         """The answer to the disable request of an abort (the trial is aborted already)."""
@@ -454,6 +478,10 @@ class TrialSequencer:
             self._run_checks(now_s, final=True)
             ok = self.runner.state == "done" and not self.reasons
             self._enter("done" if ok else "aborted", now_s)
+            if ok and self.setpoint_session is not None and not self._release_requested:
+                # the tendons stay at the pretension, and no later set-point is followed
+                self._release_requested = True
+                self._requests.append("release")
         if self.stage in ("done", "aborted"):
             finished = True
         markers, aborted = [], ()
@@ -563,6 +591,17 @@ class TrialSequencer:
             return
         if self._seen_enabled and not c.get("enabled"):
             self.abort(now_s, "the tension controller was disabled during the trial")
+            return
+        if (
+            self._seen_enabled
+            and c.get("session_open") is False
+            and now_s - self._enable_confirmed_at > SESSION_STATE_GRACE_S
+        ):
+            self.abort(
+                now_s,
+                "the tension controller ended this trial's set-point session (no longer"
+                " following its set-points)",
+            )
             return
         age = now_s - self._last_tension
         if age > r.liveness_s:

@@ -133,11 +133,13 @@ def tick_messages(
     steps: int,
     state: str | None = None,
     final: bool = False,
+    session: str | None = None,
 ):
-    """The messages of one tick: the set-point JointState and, on a marker, every tenth tick
-    and the ``final`` one (the trial's end: its state last), the progress (String of JSON,
-    or None)."""
-    sp = rc.joint_state(names, tick.setpoints_n, now_s)
+    """The messages of one tick: the set-point JointState (carrying the controller's
+    set-point ``session`` as its frame_id: the controller follows no other) and, on a
+    marker, every tenth tick and the ``final`` one (the trial's end: its state last), the
+    progress (String of JSON, or None)."""
+    sp = rc.joint_state(names, tick.setpoints_n, now_s, frame_id=session or "")
     progress = None
     if tick.marker or ticks % 10 == 0 or final:
         info = {
@@ -243,6 +245,7 @@ class ExperimentNode(Node):
         self.create_service(SetBool, "~/pause", self._on_pause)
         self.create_service(Trigger, "~/abort", self._on_abort)
         self.enable = self.create_client(SetBool, "/tension_controller/enable")
+        self.release = self.create_client(Trigger, "/tension_controller/release")
         self.tare = self.create_client(Trigger, "/jr3_node/bias")
         # the rig's managed nodes: brought to active while the trial waits for its rig
         self.lifecycle = {
@@ -512,6 +515,7 @@ class ExperimentNode(Node):
             "enable": (self.enable, SetBool.Request(data=True), self.seq.on_enable_result),
             "tare": (self.tare, Trigger.Request(), self.seq.on_tare_result),
             "disable": (self.enable, SetBool.Request(data=False), self.seq.on_disable_result),
+            "release": (self.release, Trigger.Request(), self.seq.on_release_result),
         }[what]
 
         def done(future) -> None:
@@ -545,6 +549,7 @@ class ExperimentNode(Node):
             len(self.session.plan.steps),
             self.seq.state,
             final=out.finished,
+            session=self.seq.setpoint_session,
         )
         stamp_ns = self.now_ns()
         self._publish(self.pub_sp, "/tendons/setpoint", sp, stamp_ns)

@@ -238,7 +238,14 @@ class LockstepTrial:
                     self._carry_out(t, what)
                 self.ticks += 1
                 sp, prog = tick_messages(
-                    out.tick, self.names, t, self.ticks, steps_total, seq.state, out.finished
+                    out.tick,
+                    self.names,
+                    t,
+                    self.ticks,
+                    steps_total,
+                    seq.state,
+                    out.finished,
+                    seq.setpoint_session,
                 )
                 self._record("/tendons/setpoint", sp)
                 ctrl.on_setpoint(sp)
@@ -278,6 +285,9 @@ class LockstepTrial:
         elif what == "disable":
             res = self.ctrl.on_enable(SetBool.Request(data=False), SetBool.Response())
             self.seq.on_disable_result(t, res.success, res.message)
+        elif what == "release":
+            res = self.ctrl.on_release(Trigger.Request(), Trigger.Response())
+            self.seq.on_release_result(t, res.success, res.message)
         elif what == "tare":
             res = self.jr3.on_bias(Trigger.Request(), Trigger.Response())
             self.seq.on_tare_result(t, res.success, res.message)

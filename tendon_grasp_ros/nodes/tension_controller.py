@@ -5,7 +5,22 @@ Topics: sub ``/tendons/setpoint`` (JointState, effort = N); pub ``/tendons/tensi
 effort = A), ``/tendons/controller_state`` (Float64MultiArray, rows STATE_FIELDS x tendons),
 ``/diagnostics``, ``/tension_controller/state`` (String, JSON, latched: rig id, enabled, fault,
 achieved loop rate, lifecycle state; sent at once on every change and each diagnostics
-period). Services: ``~/enable`` (SetBool), ``~/emergency_stop``, ``~/clear_fault``.
+period). Services: ``~/enable`` (SetBool), ``~/release``, ``~/emergency_stop``,
+``~/clear_fault``.
+
+Only an authorised source commands the motors: ``~/enable`` opens a set-point *session* and
+answers with its token (``enabled: session session-<16 hex digits> ...``); the controller
+follows only set-points whose ``header.frame_id`` is that token. A replayed bag (its
+set-points carry an ended session's token), ``ros2 topic pub`` without the token, or a
+second experiment are refused and counted (``refused_setpoints`` in ``~/state``). The
+session ends at ``~/release`` (the trial's end), at a disable, at any fault, and after
+``session_timeout_s`` with no set-point of it; the tendons then hold the pretension, the
+motors still enabled (taut), until a new ``~/enable``. An operator commands by hand the
+same way: call ``~/enable``, then publish with its token as the frame_id.
+
+A latched fault (an e-stop, a driver trip) is sticky: it is kept by the node across every
+lifecycle transition (cleanup, configure, activate) and an e-stop while unconfigured latches
+too; only ``~/clear_fault`` releases it.
 
 A managed (lifecycle) node, as ROS 2 hardware drivers are: *configure* checks the parameters
 against the rig's limits and opens the CAN bus, *activate* starts the 100 Hz loop and its
@@ -34,9 +49,11 @@ from std_msgs.msg import Empty, Float64MultiArray, String
 from std_srvs.srv import SetBool, Trigger
 
 from tendon_grasp_ros.control import (
+    SESSION_TIMEOUT_S,
     FixedRateLoop,
     PiConfig,
     PiController,
+    SetpointRefused,
     TensionLoop,
     loop_clock_of,
 )
@@ -106,6 +123,9 @@ PARAMS = (
           "feed-forward spool radius (m)", 1e-4, 0.1, **LIVE),
     Param("setpoint_timeout_s", 0.5, "no set-point for this long: pretension (s; 0: never)",
           0.0, 60.0, **LIVE),
+    Param("session_timeout_s", SESSION_TIMEOUT_S, "a set-point session with no set-point of it"
+          " for this long ends; the tendons hold the pretension until a new ~/enable (s)",
+          0.05, 60.0),
     Param("stale_telemetry_s", 0.05, "older telemetry trips the motors (s)", 0.005, 1.0),
     Param("telemetry_timeout_s", 0.0, "motor-array watchdog: telemetry older than this trips"
           " (s; 0: rig.yaml motor.telemetry_timeout_s)", 0.0, 10.0),
@@ -135,6 +155,8 @@ class TensionControllerNode(ManagedDeviceNode):
         lockstep engine runs it without receive and watchdog threads, and polls it)."""
         super().__init__("tension_controller", **kwargs)
         self.array = self.loop = self.runner = self.clock = None
+        #: the latched fault, held by the node across lifecycle transitions (None: none)
+        self.latched: str | None = None
         try:
             self._setup(loop_class, driver_options)
         except BaseException:
@@ -166,6 +188,7 @@ class TensionControllerNode(ManagedDeviceNode):
         # KEEP_ALL: a burst of requests is answered, none dropped
         qos = dict(qos_profile=rc.SERVICE_QOS)
         self.create_service(SetBool, "~/enable", self.on_enable, **qos)
+        self.create_service(Trigger, "~/release", self.on_release, **qos)
         self.create_service(Trigger, "~/emergency_stop", self.on_emergency_stop, **qos)
         self.create_service(Trigger, "~/clear_fault", self.on_clear_fault, **qos)
         # any node or button: motors to zero and the fault latched within this callback
@@ -208,11 +231,14 @@ class TensionControllerNode(ManagedDeviceNode):
         self.array = make_motor_array(p["driver"], cfg, rc.std_logger(self), **options)
         self.names = self.array.tendon_names
         self.array.on_trip = self._publish_trip
+        if self.latched is not None:  # a fault latched before: it stays until clear_fault
+            self.array.trip(self.latched)
         self.loop = TensionLoop(
             self.array,
             PiController(len(self.names), pi_config),
             stale_telemetry_s=p["stale_telemetry_s"],
             setpoint_timeout_s=p["setpoint_timeout_s"],
+            session_timeout_s=p["session_timeout_s"],
             logger=rc.std_logger(self),
         )
         self.clock = loop_clock_of(self.array.clock, p["spin_margin_s"])
@@ -263,6 +289,7 @@ class TensionControllerNode(ManagedDeviceNode):
         if self.runner is not None:
             self.runner.stop()
         if self.array is not None:
+            self.latched = self.array.fault or self.latched  # kept across the cleanup
             self.array.close()  # zero current, disable, close the bus
         self.array = self.loop = self.runner = None
 
@@ -288,7 +315,7 @@ class TensionControllerNode(ManagedDeviceNode):
         self.published.add("/tendons/motor_command", t)
         rows = np.vstack([s.setpoint_n, s.error_n, s.integral_a, s.current_a, s.saturated])
         self.pub_state.publish(rc.state_array_cdr(rows, STATE_FIELDS, self.names))
-        if (s.enabled, s.fault) != self._status_key:
+        if (s.enabled, s.fault, self.loop.session is not None) != self._status_key:
             self.publish_status()
 
     def status(self) -> dict:
@@ -299,7 +326,9 @@ class TensionControllerNode(ManagedDeviceNode):
             "rig_id": self.p["rig_id"],
             "lifecycle": self.lifecycle,
             "enabled": loop.enabled if loop is not None else False,
-            "fault": loop.fault if loop is not None else None,
+            "fault": loop.fault if loop is not None else self.latched,
+            "session_open": loop is not None and loop.session is not None,
+            "refused_setpoints": loop.refused_setpoints if loop is not None else 0,
             "rate_hz": self.p["rate_hz"],
             "achieved_rate_hz": (
                 rc.achieved_rate_hz(runner.timing.snapshot()) if runner is not None else None
@@ -314,7 +343,7 @@ class TensionControllerNode(ManagedDeviceNode):
         fault, and every diagnostics period."""
         with self._status_lock:
             st = self.status()
-            self._status_key = (st["enabled"], st["fault"])
+            self._status_key = (st["enabled"], st["fault"], st["session_open"])
             self.pub_status.publish(String(data=json.dumps(st)))
 
     def _check_setpoint_publishers(self) -> None:
@@ -347,7 +376,12 @@ class TensionControllerNode(ManagedDeviceNode):
             )
             return
         try:
-            self.loop.set_setpoints(dict(zip(msg.name, msg.effort)), self.clock.now_s())
+            self.loop.set_setpoints(
+                dict(zip(msg.name, msg.effort)), self.clock.now_s(), msg.header.frame_id
+            )
+        except SetpointRefused as err:
+            if self.loop.enabled:  # (a disabled controller drives nothing: nothing to say)
+                self.get_logger().warning(str(err), throttle_duration_sec=5.0)
         except ValueError as err:
             self.get_logger().warning(f"set-point ignored: {err}", throttle_duration_sec=1.0)
 
@@ -365,8 +399,17 @@ class TensionControllerNode(ManagedDeviceNode):
             )
             return res
         try:
-            self.loop.enable() if req.data else self.loop.disable()
-            res.success, res.message = True, "enabled" if req.data else "disabled"
+            if req.data:
+                token = self.loop.enable(self.clock.now_s())
+                res.message = (
+                    f"enabled: session {token}; set-points are followed only with"
+                    f" header.frame_id '{token}', until ~/release, a disable, a fault or"
+                    f" {self.loop.session_timeout_s} s without one"
+                )
+            else:
+                self.loop.disable()
+                res.message = "disabled"
+            res.success = True
         except DriverFaultError:
             res.success, res.message = False, self.enable_refused()
         except DriverError as err:
@@ -384,15 +427,21 @@ class TensionControllerNode(ManagedDeviceNode):
 
     def emergency_stop(self) -> None:
         """Motors to zero and the fault latched (its zero command published at once, see
-        :meth:`_publish_trip`). In every lifecycle state (unconfigured: no motor is driven)."""
+        :meth:`_publish_trip`). In every lifecycle state: unconfigured, no motor is driven
+        and the node latches it, so the next configure comes up tripped."""
         if self.loop is None:
+            if self.latched is None:
+                self.latched = "emergency stop requested"
+                self.publish_status()
             return
         self.loop.emergency_stop()
 
     def _publish_trip(self, reason: str) -> None:
         """A fault just latched (an e-stop, or a fault the driver found in any of its
         threads): the zero command it sent is published at once, not at the next control
-        period, so the record shows when the motors were stopped."""
+        period, so the record shows when the motors were stopped. The node keeps the fault
+        too, across lifecycle transitions, until ``~/clear_fault``."""
+        self.latched = self.latched or reason
         if self.clock is not None:  # (tripped while being configured: no record yet)
             self._publish_zero()
 
@@ -402,20 +451,31 @@ class TensionControllerNode(ManagedDeviceNode):
         self.pub_cmd.publish(rc.joint_state_cdr(self.names, np.zeros(len(self.names)), t))
         self.published.add("/tendons/motor_command", t)
 
+    def on_release(self, req: Trigger.Request, res: Trigger.Response) -> Trigger.Response:
+        """End the set-point session: the tendons hold the pretension, still enabled."""
+        token = self.loop.release() if self.loop is not None else None
+        res.success = True
+        res.message = (
+            f"released {token}: the tendons hold the pretension; a new ~/enable opens a session"
+            if token
+            else "no set-point session was open"
+        )
+        return res
+
     def on_emergency_stop(self, req: Trigger.Request, res: Trigger.Response) -> Trigger.Response:
         self.emergency_stop()
         if self.loop is None:
-            res.success, res.message = True, f"emergency stop: {self.lifecycle}, no motor driven"
+            res.success = True
+            res.message = f"emergency stop: {self.lifecycle}, no motor driven, fault latched"
         else:
             res.success, res.message = True, "emergency stop: motors at zero, fault latched"
         return res
 
     def on_clear_fault(self, req: Trigger.Request, res: Trigger.Response) -> Trigger.Response:
-        if self.loop is None:
-            res.success, res.message = True, "no fault latched"
-            return res
-        fault = self.loop.clear_fault()
+        fault = self.loop.clear_fault() if self.loop is not None else None
+        fault, self.latched = fault or self.latched, None
         res.success, res.message = True, f"cleared: {fault}" if fault else "no fault latched"
+        self.publish_status()
         return res
 
     def _on_params(self, params: list) -> SetParametersResult:
