@@ -149,7 +149,9 @@ def check_hold(
     the trial was paused during it); the first ``rules.settle_s`` of the first is not
     analysed. ``tensions_n`` is k x n (one row per tension sample at ``tension_stamps_s``),
     ``setpoints_n`` the n set-points of the hold. The rates are the streams' rates before
-    the hold (see :func:`reference_rate_hz`); None skips that count.
+    the hold (see :func:`reference_rate_hz`); None skips that count. A hold without a
+    single sample of either stream in its analysed window never counts, whatever the
+    rates: nothing of it was checked.
     """
     reasons: list[str] = []
     spans = analysed_spans(segments, rules.settle_s)
@@ -170,6 +172,8 @@ def check_hold(
                 f"{count} {what} samples in {window:.2f} s, expected about"
                 f" {window * rate:.0f} at {rate:.0f} Hz"
             )
+        elif count == 0:  # no rate to count against, or a rule that asks for no sample
+            reasons.append(f"no {what} sample in the {window:.2f} s analysed: nothing to check")
     if len(T):
         sp = np.asarray(setpoints_n, dtype=float)
         with np.errstate(invalid="ignore"):
