@@ -2,21 +2,28 @@
 bags (``test_bag_damage``, ``test_repair``, ``test_replay``; the ``intact`` fixture of
 ``conftest.py`` records them): the expected counts come from
 the intact file, read with the mcap library itself; a message is readable from a damaged
-file if its chunk is whole (before a cut) and intact (not the one flipped)."""
+file if its chunk is whole (before a cut) and intact (not the one flipped).
 
+:func:`rewrite_bag` copies a bag with its metadata records or messages changed (a record
+dropped, repeated or corrupted, messages dropped, repeated or altered), for the tests of
+what a judgement makes of such a bag (``test_analysis``, ``test_hazard_judgement``)."""
+
+import json
 import shutil
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
 import yaml
 from mcap.reader import make_reader
-from mcap.records import Message
+from mcap.records import Message, Metadata
 from mcap.stream_reader import StreamReader, breakup_chunk
 
-from tendon_grasp_ros.bag.reader import read_bag
+from tendon_grasp_ros.analysis.hold_validation import HoldRules
+from tendon_grasp_ros.bag.reader import bag_files, read_bag
 from tendon_grasp_ros.bag.recorder import BagRecorder
 from tendon_grasp_ros.bag.repair import REPAIR_RECORD, repair_bag
-from tendon_grasp_ros.bag.run_info import PHASE_TOPIC, WRENCH_TOPIC, phase_marker
+from tendon_grasp_ros.bag.run_info import PHASE_TOPIC, RULES_RECORD, WRENCH_TOPIC, phase_marker
 from tendon_grasp_ros.experiment.synthetic import string_msg, wrench_msg
 
 SEED = 12
@@ -157,3 +164,52 @@ def intact_bags(root: Path) -> dict[str, tuple[Path, Path, Layout, object]]:
         assert layout.total == n and len(layout.offsets) > 20
         out[compression] = (bag, file, layout, read_bag(bag))
     return out
+
+
+#: One metadata record: its name and its key/value strings.
+Record = tuple[str, dict[str, str]]
+#: One message: its topic, log time (ns) and CDR bytes.
+Msg = tuple[str, int, bytes]
+
+
+def rewrite_bag(
+    bag: Path,
+    dest: Path,
+    records: Callable[[list[Record]], list[Record]] | None = None,
+    messages: Callable[[list[Msg]], list[Msg]] | None = None,
+) -> Path:
+    """A copy of the one-file bag ``bag`` in the new directory ``dest``, a complete file of
+    its records and messages, ``records`` applied to its metadata records (all but the
+    ``rosbag2`` one, in file order) and ``messages`` to its messages (in file order; a
+    message of a topic the bag does not have is refused). No repair record is written:
+    the copy reads as an intact bag."""
+    from tendon_grasp_ros.bag.repair import _bag_info, _write_mcap, _write_metadata, scan_mcap
+
+    (file,) = bag_files(bag)
+    scan = scan_mcap(file)
+    assert scan.intact, scan.damage
+    if records is not None:
+        kept = [(m.name, dict(m.metadata)) for m in scan.metadata if m.name != "rosbag2"]
+        scan.metadata = [Metadata(name=n, metadata=dict(v)) for n, v in records(kept)]
+    if messages is not None:
+        topic_of = {cid: c.topic for cid, c in scan.channels.items()}
+        channel_of = {c.topic: cid for cid, c in scan.channels.items()}
+        given = [(topic_of[m.channel_id], m.log_time, m.data) for m in scan.messages]
+        scan.messages = [
+            Message(channel_id=channel_of[t], sequence=k, log_time=lt, publish_time=lt, data=d)
+            for k, (t, lt, d) in enumerate(messages(given))
+        ]
+    dest.mkdir(parents=True)
+    target = dest / f"{dest.name}_0.mcap"
+    info = _bag_info(scan, target.name)
+    _write_mcap(scan, info, target, file)
+    _write_metadata(dest, [info])
+    return dest
+
+
+def with_hold_rules(bag: Path, dest: Path, rules: HoldRules | None = None) -> Path:
+    """A copy of ``bag`` with the hold rules record a trial writes (default rules): the
+    synthetic trials of ``experiment.synthetic`` carry none, and a bag without it is judged
+    invalid (the rules its holds had to meet are unknown)."""
+    text = json.dumps((rules or HoldRules()).as_dict())
+    return rewrite_bag(bag, dest, records=lambda r: [*r, (RULES_RECORD, {"json": text})])

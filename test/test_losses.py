@@ -88,12 +88,15 @@ def test_states_that_are_not_of_the_form_are_skipped():
     assert recording_losses(short)[TENSION] is None
 
 
-def test_the_analysis_reports_losses_in_the_result_and_its_notes():
+def test_the_analysis_reports_losses_in_the_result_and_its_reasons():
+    """A bag that lost a message of a stream the rig published is not the run's whole
+    record: the loss is counted in the result and makes the run invalid."""
     run = analyze_bag(trial(drop=(100,)))
     assert run.as_dict()["recording_losses"] == {TENSION: [230, 229]}
     assert any(
         n.startswith(f"{TENSION}: the rig published 230 messages") and "lost" in n
-        for n in run.notes
-    ), run.notes
+        for n in run.reasons
+    ), run.reasons
+    assert not run.valid
     complete = analyze_bag(trial())
-    assert not any("lost" in n for n in complete.notes)
+    assert not any("lost" in n for n in complete.reasons + complete.notes)

@@ -19,9 +19,17 @@ from tendon_grasp_ros.analysis.holds import (
 )
 from tendon_grasp_ros.analysis.losses import STREAM_STATES, recording_losses
 from tendon_grasp_ros.analysis.measured import experimental_quality
+from tendon_grasp_ros.analysis.records import (
+    PlanRecord,
+    read_plan,
+    read_rules,
+    repair_notes,
+    repeated_records,
+)
 from tendon_grasp_ros.bag.cdr import (
     header_stamp_s,
     joint_state_values,
+    string_value,
     wrench_stamped_values,
 )
 from tendon_grasp_ros.bag.reader import BagData, read_bag
@@ -29,7 +37,6 @@ from tendon_grasp_ros.bag.run_info import (
     PHASE_TOPIC,
     PLAN_RECORD,
     PREDICTION_RECORD,
-    RULES_RECORD,
     SATURATED_TOPIC,
     TENSION_TOPIC,
     WRENCH_TOPIC,
@@ -133,40 +140,62 @@ class RunAnalysis:
 
 
 def bag_rules(bag: BagData) -> HoldRules:
-    """The hold rules the trial of ``bag`` ran with (defaults for bags without them)."""
-    record = bag.metadata.get(RULES_RECORD)
-    if record is None:
-        return HoldRules()
-    return HoldRules.from_dict(json.loads(record["json"]))
+    """The hold rules the trial of ``bag`` ran with; ``ValueError`` when the bag holds none
+    or they are unreadable (see :func:`~tendon_grasp_ros.analysis.records.read_rules`)."""
+    return read_rules(bag)
+
+
+#: Reasons of one kind quoted in a run's reason; the rest are counted.
+_QUOTED = 3
+
+
+def _quote(items: list[str]) -> str:
+    more = len(items) - _QUOTED
+    return "; ".join(items[:_QUOTED]) + (f"; and {more} more" if more > 0 else "")
 
 
 def analyze_bag(
     bag: BagData, settle_s: float | None = None, rules: HoldRules | None = None
 ) -> RunAnalysis:
-    """Analyse a bag already read; never raises for bad data: it makes the run invalid and
-    says why in ``reasons``.
+    """Analyse a bag already read; never raises: whatever it cannot check makes the run
+    invalid and says why in ``reasons``.
 
-    ``rules``: the hold rules (default: those recorded in the bag, as the trial ran);
-    ``settle_s`` overrides their settle time.
+    ``rules``: the hold rules (default: those recorded in the bag, as the trial ran; a bag
+    without them is invalid); ``settle_s`` overrides their settle time.
+
+    Fail closed: every record and topic the judgement rests on is checked before it is
+    used (:mod:`~tendon_grasp_ros.analysis.records`), and a check that cannot be made (no
+    plan to check the holds against, no tension samples of the plan's tendons, markers
+    that do not follow the plan) is a reason, never a note; an error inside the analysis
+    itself is a reason too, naming it.
     """
     run = RunAnalysis(bag.path, None, None)
     try:
-        run.rules = rules if rules is not None else bag_rules(bag)
-    except ValueError as err:
-        run.reasons.append(f"the bag's hold rules are unreadable ({err}); defaults used")
+        _analyze(bag, run, settle_s, rules)
+    except Exception as err:  # an analysis that failed judges nothing
+        run.reasons.append(
+            f"the analysis failed ({type(err).__name__}: {err}): the run cannot be judged"
+        )
+    return run
+
+
+def _analyze(
+    bag: BagData, run: RunAnalysis, settle_s: float | None, rules: HoldRules | None
+) -> None:
+    if rules is not None:
+        run.rules = rules
+    else:
+        try:
+            run.rules = bag_rules(bag)
+        except ValueError as err:
+            run.reasons.append(f"{err}; the default hold rules used")
     if settle_s is not None:
-        run.rules = replace(run.rules, settle_s=settle_s)
+        try:
+            run.rules = replace(run.rules, settle_s=settle_s)
+        except ValueError as err:
+            run.reasons.append(f"settle time refused ({err}); the rules' own used")
     run.message_counts = {t: bag.count(t) for t in sorted(bag.topics)}
-    for topic, loss in recording_losses(bag).items():
-        if loss is None:
-            continue
-        run.recording_losses[topic] = [loss.published, loss.recorded]
-        if loss.lost:
-            run.notes.append(
-                f"{topic}: the rig published {loss.published} messages between its first and"
-                f" last recorded state, the bag holds {loss.recorded} of that span"
-                + (" (messages lost in recording)" if loss.lost > 0 else "")
-            )
+    _losses(bag, run)
     damage = list(getattr(bag, "damage", []) or [])
     if damage:
         run.reasons.extend(f"damaged bag: {d}" for d in damage)
@@ -174,28 +203,60 @@ def analyze_bag(
         run.reasons.append(
             "the bag is truncated (its writer stopped early): the run is incomplete"
         )
+    run.reasons.extend(repair_notes(bag))
+    repeated, unread = repeated_records(bag)
+    for name, n in repeated.items():
+        run.reasons.append(
+            f"the bag holds {n} {name} records, not one: which one the run had is unknown"
+        )
+    if unread and not damage:
+        run.reasons.append(f"metadata index unreadable, records not counted: {_quote(unread)}")
     if PREDICTION_RECORD in bag.metadata:
-        run.prediction = Prediction.from_record(bag.metadata[PREDICTION_RECORD])
+        try:
+            run.prediction = Prediction.from_record(bag.metadata[PREDICTION_RECORD])
+        except ValueError as err:
+            run.reasons.append(f"unreadable prediction: {err}")
     else:
         run.reasons.append(f"no prediction record ({PREDICTION_RECORD}) in the bag")
+    plan = None
+    try:
+        plan = read_plan(bag)
+    except ValueError as err:
+        run.reasons.append(
+            str(err) if PLAN_RECORD not in bag.metadata else f"unreadable plan: {err}"
+        )
+    if plan is not None:
+        run.planned_steps = len(plan.steps)
+        if run.prediction is not None:
+            _plan_and_prediction(run, plan, run.prediction)
     missing = [t for t in (PHASE_TOPIC, WRENCH_TOPIC) if bag.count(t) == 0]
     for topic in missing:
         run.reasons.append(f"topic {topic} is missing or empty: no measured set")
+    if SATURATED_TOPIC not in bag.topics:
+        run.reasons.append(
+            f"topic {SATURATED_TOPIC} is not in the bag: whether the JR3 saturated during a"
+            " hold cannot be checked"
+        )
+    if TENSION_TOPIC not in bag.topics or bag.count(TENSION_TOPIC) == 0:
+        run.reasons.append(
+            f"topic {TENSION_TOPIC} is missing or empty: no hold can be checked against its"
+            " set-points"
+        )
     if missing:
-        return run
-    markers = [(t, m.data) for t, m in bag.decode(PHASE_TOPIC)]
+        return
+    markers, unreadable = phase_markers(bag)
     report = hold_windows(markers)
-    run.notes.extend(n for n in report.notes if n != "the run was aborted")
-    if report.aborted:
-        run.reasons.append("the run was aborted")
-    elif not report.done:
-        run.reasons.append("the run has no 'done' marker: it stopped before its plan ended")
-    if not report.stamp_time:
-        run.notes.append("phase markers without stamp times: holds placed on receive times")
-    plan = json.loads(bag.metadata[PLAN_RECORD]["json"]) if PLAN_RECORD in bag.metadata else {}
-    steps = plan.get("steps", [])
-    run.planned_steps = len(steps) if steps else None
-    times, W = wrench_samples(bag, report.stamp_time)
+    run.notes.extend(
+        n for n in report.notes if n != "the run was aborted" and "unreadable" not in n
+    )
+    _marker_reasons(run, report, unreadable, plan)
+    times, W, bad_wrenches = _wrench_samples(bag, report.stamp_time)
+    if bad_wrenches:
+        run.reasons.append(f"{bad_wrenches} {WRENCH_TOPIC} message(s) unreadable: not measured")
+    _repeated_stamps(run, WRENCH_TOPIC, times, report.stamp_time)
+    if plan is None:
+        run.reasons.append("no hold is judged without the plan: no measured set")
+        return
     holds = _validated_holds(bag, run, report, plan, times)
     run.holds = hold_statistics(times, W, holds, run.rules.settle_s)
     if run.holds.empty_steps:
@@ -204,40 +265,227 @@ def analyze_bag(
             f" settling: steps {run.holds.empty_steps}"
         )
     used = len(run.holds.windows)
-    if steps and used < run.rules.min_valid_fraction * len(steps):
+    steps = plan.steps
+    if used < run.rules.min_valid_fraction * len(steps):
         run.reasons.append(
             f"{used} of {len(steps)} planned steps have a valid hold, fewer than"
             f" {run.rules.min_valid_fraction:.0%}"
         )
     if run.prediction is None:
-        return run
+        return
     measured_steps = [w.step for w in run.holds.windows]
-    if steps:
-        _subset_prediction(run, plan, measured_steps)
+    _subset_prediction(run, plan, measured_steps)
     try:
         mq = experimental_quality(
             run.holds.mean, run.prediction.basis, run.prediction.torque_scale_m
         )
     except ValueError as err:
         run.reasons.append(f"no measured set: {err}")
-        return run
+        return
+    if not (np.isfinite(mq.quality) and np.isfinite(mq.volume)):
+        run.reasons.append(
+            f"the measured quality {mq.quality} or volume {mq.volume} is not finite"
+        )
+        return
     run.measured_quality, run.measured_volume = mq.quality, mq.volume
-    return run
+
+
+def _losses(bag: BagData, run: RunAnalysis) -> None:
+    """The recording losses of the rig's streams (a bag that holds fewer, or more, of a
+    stream's messages than the rig published over the same span is not the run's whole
+    record: invalid), and the rigs that published states (more than one: their streams may
+    be mixed in the bag)."""
+    for topic, loss in recording_losses(bag).items():
+        if loss is None:
+            continue
+        run.recording_losses[topic] = [loss.published, loss.recorded]
+        if loss.lost:
+            run.reasons.append(
+                f"{topic}: the rig published {loss.published} messages between its first and"
+                f" last recorded state, the bag holds {loss.recorded} of that span"
+                + (
+                    " (messages lost in recording)"
+                    if loss.lost > 0
+                    else " (messages repeated, or another publisher's)"
+                )
+            )
+    for topic, rigs in sorted(state_rigs(bag).items()):
+        if len(rigs) > 1:
+            ids = ", ".join(sorted(rigs))
+            run.reasons.append(
+                f"{topic}: states of {len(rigs)} rigs ({ids}): the streams in the bag may mix them"
+            )
+
+
+def state_rigs(bag: BagData) -> dict[str, set]:
+    """The rig ids in the readable states of each of the rig's state topics in ``bag``."""
+    out: dict[str, set] = {}
+    for topic in sorted(set(STREAM_STATES.values())):
+        ids = set()
+        for _, data in bag.messages.get(topic, []):
+            try:
+                state = json.loads(string_value(data))
+            except (ValueError, struct.error, UnicodeDecodeError):
+                continue
+            if isinstance(state, dict) and "rig_id" in state:
+                ids.add(
+                    state["rig_id"] if isinstance(state["rig_id"], str) else repr(state["rig_id"])
+                )
+        if ids:
+            out[topic] = ids
+    return out
+
+
+_STORE = None
+
+
+def _deserialize(data: bytes, type_name: str):
+    """One message decoded by rosbags (big-endian CDR, or a layout the plain decoders of
+    :mod:`~tendon_grasp_ros.bag.cdr` do not read); raises on bytes that are not one."""
+    global _STORE
+    if _STORE is None:
+        from rosbags.typesys import Stores, get_typestore
+
+        _STORE = get_typestore(Stores.ROS2_JAZZY)
+    return _STORE.deserialize_cdr(data, type_name)
+
+
+def phase_markers(bag: BagData) -> tuple[list[tuple[int, str]], int]:
+    """``(log_time_ns, text)`` of each phase marker in log-time order, and how many marker
+    messages could not be decoded at all (neither as plain CDR nor by rosbags)."""
+    out, bad = [], 0
+    type_name = bag.topics.get(PHASE_TOPIC, "std_msgs/msg/String")
+    for t, data in bag.messages.get(PHASE_TOPIC, []):
+        try:
+            out.append((t, string_value(data)))
+            continue
+        except (ValueError, struct.error, IndexError, UnicodeDecodeError):
+            pass
+        try:
+            out.append((t, str(_deserialize(data, type_name).data)))
+        except Exception:  # rosbags raises its own types on bad bytes
+            bad += 1
+    return out, bad
+
+
+def _marker_reasons(
+    run: RunAnalysis, report: HoldReport, unreadable: int, plan: PlanRecord | None
+) -> None:
+    """What the phase markers say against the run: aborted, unfinished, unreadable,
+    repeated, out of sequence, or not of the plan."""
+    if report.aborted:
+        run.reasons.append("the run was aborted")
+    elif not report.done:
+        run.reasons.append("the run has no 'done' marker: it stopped before its plan ended")
+    bad = unreadable + report.bad_markers
+    if bad:
+        run.reasons.append(
+            f"{bad} unreadable phase marker(s): the holds they begin or end are unknown"
+        )
+    if report.repeated_markers:
+        run.reasons.append(
+            f"{report.repeated_markers} phase marker(s) repeat another exactly: the markers"
+            " were recorded twice, or are of two runs"
+        )
+    if report.unstamped_markers:
+        run.reasons.append(
+            f"{report.unstamped_markers} phase marker(s) without a stamp time among stamped"
+            " ones: the holds cannot all be placed on one time base"
+        )
+    elif not report.stamp_time and report.windows:
+        run.notes.append("phase markers without stamp times: holds placed on receive times")
+    if report.sequence_errors:
+        run.reasons.append(
+            f"phase markers out of sequence (a marker lost?): {_quote(report.sequence_errors)}"
+        )
+    if plan is None:
+        return
+    foreign = []
+    held = set()
+    for w in report.windows:
+        held.add(w.step)
+        if not 0 <= w.step < len(plan.steps):
+            foreign.append(f"a hold of step {w.step}, which the plan of {len(plan.steps)} lacks")
+        elif w.pair is not None and tuple(w.pair) != plan.steps[w.step].pair:
+            foreign.append(
+                f"the hold of step {w.step} is of pair {list(w.pair)}, the plan's"
+                f" {list(plan.steps[w.step].pair)}"
+            )
+    if foreign:
+        run.reasons.append(
+            f"the phase markers are not of the plan: {_quote(sorted(set(foreign)))}"
+        )
+    if report.done and not report.aborted:
+        never = sorted(set(range(len(plan.steps))) - held - set(report.incomplete_steps))
+        if never:
+            run.reasons.append(
+                f"{len(never)} planned step(s) without a hold marker in a finished run: steps"
+                f" {never[:10]}{' ...' if len(never) > 10 else ''}"
+            )
+
+
+def _repeated_stamps(run: RunAnalysis, topic: str, times: np.ndarray, stamped: bool) -> None:
+    """A stamped stream's samples each carry a stamp of their own: a stamp twice is a
+    message recorded twice, or two publishers on the topic (a hold's mean or RMS over them
+    is not the rig's)."""
+    if not stamped or len(times) < 2:
+        return
+    repeats = int(len(times) - len(np.unique(times)))
+    if repeats:
+        run.reasons.append(
+            f"{repeats} {topic} message(s) repeat the stamp of another: recorded twice, or"
+            " from two publishers"
+        )
+
+
+def _plan_and_prediction(run: RunAnalysis, plan: PlanRecord, p: Prediction) -> None:
+    """The plan and the prediction must be of one grasp and design, on one torque scale
+    (the plan's predicted wrenches are compared in the prediction's coordinates)."""
+    for what, planned, predicted in (
+        ("grasp", plan.grasp, p.grasp),
+        ("design", plan.design, p.design),
+    ):
+        if planned is not None and planned != predicted:
+            run.reasons.append(
+                f"the plan is of {what} '{planned}', the prediction of '{predicted}'"
+            )
+    if not np.isclose(plan.torque_scale_m, p.torque_scale_m, rtol=1e-9, atol=0.0):
+        run.reasons.append(
+            f"the plan's torque scale {plan.torque_scale_m} m is not the prediction's"
+            f" {p.torque_scale_m} m"
+        )
 
 
 def _validated_holds(
-    bag: BagData, run: RunAnalysis, report: HoldReport, plan: dict, wrench_times: np.ndarray
+    bag: BagData, run: RunAnalysis, report: HoldReport, plan: PlanRecord, wrench_times: np.ndarray
 ) -> list[list[HoldWindow]]:
     """The holds that count, one per step (its first valid attempt), checked by the rules
     of :mod:`~tendon_grasp_ros.analysis.hold_validation`; the rejected ones are listed."""
     holds = report.holds()
-    steps = plan.get("steps", [])
-    names = plan.get("tendon_names", [])
-    tension = tension_samples(bag, names, report.stamp_time) if names else None
+    names = plan.tendon_names
+    tension, unreadable, foreign = _tension_samples(bag, names, report.stamp_time)
+    if unreadable:
+        run.reasons.append(f"{unreadable} {TENSION_TOPIC} message(s) unreadable")
+    if foreign:
+        run.reasons.append(
+            f"{foreign} {TENSION_TOPIC} message(s) do not carry every tendon of the plan"
+            f" ({', '.join(names[:4])}{', ...' if len(names) > 4 else ''}): their tensions"
+            " are not checked"
+        )
     if tension is None:
-        run.notes.append("no /tendons/tension samples of the plan's tendons: holds not checked")
-    sat = saturated_stamps(bag, report.stamp_time)
-    chosen, rejected = judge_holds(holds, steps, names, tension, wrench_times, sat, run.rules)
+        run.reasons.append(
+            f"no {TENSION_TOPIC} sample of the plan's tendons: no hold can be checked"
+        )
+    else:
+        _repeated_stamps(run, TENSION_TOPIC, tension[0], report.stamp_time)
+    sat, bad_sat = _saturated_stamps(bag, report.stamp_time)
+    if bad_sat:
+        run.reasons.append(
+            f"{bad_sat} {SATURATED_TOPIC} message(s) unreadable: when the JR3 saturated is unknown"
+        )
+    chosen, rejected = judge_holds(
+        holds, plan.step_dicts(), names, tension, wrench_times, sat, run.rules
+    )
     run.rejected_holds.extend(rejected)
     run.excluded_steps = sorted({s for s, _ in holds} - set(chosen))
     if run.rejected_holds:
@@ -259,15 +507,26 @@ def judge_holds(
 ) -> tuple[dict[int, list[HoldWindow]], list[dict]]:
     """Each step's first hold that counts, and the rejected ones (step, attempt, pair,
     reasons), in time order: the judgement the experiment makes online, on the recorded
-    streams (``tension``: stamps and k x n tensions in ``names`` order, None to judge no
-    hold), each hold counted against the streams' rates before it."""
+    streams (``tension``: stamps and k x n tensions in ``names`` order), each hold counted
+    against the streams' rates before it.
+
+    A hold that cannot be checked does not count: one of a step the plan does not have, of
+    another pair than the plan's, or with no tension samples (``tension`` None)."""
     chosen: dict[int, list[HoldWindow]] = {}
     rejected: list[dict] = []
     for (step, attempt), group in sorted(holds.items(), key=lambda kv: kv[1][0].start_s):
         if step in chosen:
             continue
-        reasons = []
-        if tension is not None and 0 <= step < len(steps):
+        pair = group[0].pair
+        if not 0 <= step < len(steps):
+            reasons = [f"step {step} is not in the plan ({len(steps)} steps)"]
+        elif (
+            pair is not None and "pair" in steps[step] and list(pair) != list(steps[step]["pair"])
+        ):
+            reasons = [f"pair {list(pair)} is not the plan's {list(steps[step]['pair'])}"]
+        elif tension is None:
+            reasons = [f"no {TENSION_TOPIC} samples of the plan's tendons: not checked"]
+        else:
             start = group[0].start_s
             reasons = check_hold(
                 [(w.start_s, w.end_s) for w in group],
@@ -292,92 +551,108 @@ def judge_holds(
 
 def wrench_samples(bag: BagData, stamp_time: bool = True) -> tuple[np.ndarray, np.ndarray]:
     """Times (s: header stamps, or log times) and wrenches (k x 6, N and N·m) of the JR3
-    topic, in time order."""
+    topic, in time order (a message that does not decode is left out: see
+    :func:`_wrench_samples`)."""
+    times, W, _ = _wrench_samples(bag, stamp_time)
+    return times, W
+
+
+def _wrench_samples(bag: BagData, stamp_time: bool = True) -> tuple[np.ndarray, np.ndarray, int]:
+    """:func:`wrench_samples` and the number of messages that decode neither as plain
+    little-endian CDR nor by rosbags."""
     msgs = bag.messages.get(WRENCH_TOPIC, [])
-    try:
-        W = np.array([wrench_stamped_values(d) for _, d in msgs], dtype=float)
-        times = (
-            np.array([header_stamp_s(d) for _, d in msgs], dtype=float)
-            if stamp_time
-            else np.array([t for t, _ in msgs], dtype=float) * 1e-9
-        )
-    except (ValueError, struct.error, IndexError):  # not the plain little-endian layout
-        decoded = bag.decode(WRENCH_TOPIC)
-        W = np.array(
-            [
-                [
-                    m.wrench.force.x,
-                    m.wrench.force.y,
-                    m.wrench.force.z,
-                    m.wrench.torque.x,
-                    m.wrench.torque.y,
-                    m.wrench.torque.z,
-                ]
-                for _, m in decoded
-            ],
-            dtype=float,
-        )
-        times = np.array(
-            [
-                m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec if stamp_time else t * 1e-9
-                for t, m in decoded
-            ],
-            dtype=float,
-        )
-    order = np.argsort(times, kind="stable")
-    return times[order], W.reshape(-1, 6)[order]
+    times, rows, bad = [], [], 0
+    type_name = bag.topics.get(WRENCH_TOPIC, "geometry_msgs/msg/WrenchStamped")
+    for t, data in msgs:
+        try:
+            w = wrench_stamped_values(data)
+            stamp = header_stamp_s(data)
+        except (ValueError, struct.error, IndexError):  # not the plain little-endian layout
+            try:
+                m = _deserialize(data, type_name)
+                f, q = m.wrench.force, m.wrench.torque
+                w = (f.x, f.y, f.z, q.x, q.y, q.z)
+                stamp = m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec
+            except Exception:  # rosbags raises its own types on bad bytes
+                bad += 1
+                continue
+        rows.append(w)
+        times.append(stamp if stamp_time else t * 1e-9)
+    times_a = np.asarray(times, dtype=float)
+    W = np.asarray(rows, dtype=float).reshape(-1, 6)
+    order = np.argsort(times_a, kind="stable")
+    return times_a[order], W[order], bad
 
 
 def tension_samples(
     bag: BagData, names: list[str], stamp_time: bool = True
 ) -> tuple[np.ndarray, np.ndarray] | None:
     """Times (s) and tensions (k x n, N, in ``names`` order) of ``/tendons/tension``; None
-    when the bag has none of those tendons."""
+    when the bag has none of those tendons (messages that do not decode, or lack a tendon
+    of ``names``, are left out: see :func:`_tension_samples`)."""
+    return _tension_samples(bag, names, stamp_time)[0]
+
+
+def _tension_samples(
+    bag: BagData, names: list[str], stamp_time: bool = True
+) -> tuple[tuple[np.ndarray, np.ndarray] | None, int, int]:
+    """:func:`tension_samples`, the number of messages that do not decode, and the number
+    that do not carry every tendon of ``names`` with one effort each."""
     msgs = bag.messages.get(TENSION_TOPIC, [])
     times, rows, index = [], [], None
+    unreadable = foreign = 0
     for t, data in msgs:
         try:
             stamp, msg_names, effort = joint_state_values(data)
         except (ValueError, struct.error, IndexError, UnicodeDecodeError):
+            unreadable += 1
+            continue
+        if len(effort) != len(msg_names):
+            foreign += 1
             continue
         if index is None or index[0] != msg_names:
             pos = {n: k for k, n in enumerate(msg_names)}
-            if not all(n in pos for n in names) or len(effort) != len(msg_names):
+            if not all(n in pos for n in names):
+                foreign += 1
                 continue
             index = (msg_names, [pos[n] for n in names])
-        if len(effort) != len(msg_names):
-            continue
         times.append(stamp if stamp_time else t * 1e-9)
         rows.append([effort[k] for k in index[1]])
     if not rows:
-        return None
+        return None, unreadable, foreign
     times_a = np.asarray(times, dtype=float)
     order = np.argsort(times_a, kind="stable")
-    return times_a[order], np.asarray(rows, dtype=float)[order]
+    return (times_a[order], np.asarray(rows, dtype=float)[order]), unreadable, foreign
 
 
 def saturated_stamps(bag: BagData, stamp_time: bool = True) -> np.ndarray:
     """Times (s) of the saturated JR3 samples."""
-    out = []
+    return _saturated_stamps(bag, stamp_time)[0]
+
+
+def _saturated_stamps(bag: BagData, stamp_time: bool = True) -> tuple[np.ndarray, int]:
+    """:func:`saturated_stamps` and the number of messages too short for a stamp (a
+    saturated sample whose time is unknown could lie in any hold)."""
+    out, bad = [], 0
     for t, data in bag.messages.get(SATURATED_TOPIC, []):
         try:
             out.append(header_stamp_s(data) if stamp_time else t * 1e-9)
         except struct.error:
-            continue
-    return np.asarray(out, dtype=float)
+            bad += 1
+    return np.asarray(out, dtype=float), bad
 
 
-def _subset_prediction(run: RunAnalysis, plan: dict, measured_steps: list[int]) -> None:
+def _subset_prediction(run: RunAnalysis, plan: PlanRecord, measured_steps: list[int]) -> None:
     """When the measured steps are a subset of the vertex pairs (a quick plan, or steps
     excluded), the prediction of that subset is what the measurement compares with."""
-    steps = plan.get("steps", [])
-    counts = plan.get("info", {}).get("vertex_counts")
-    total = int(np.prod(counts)) if counts else len(steps)
+    steps = plan.steps
+    counts = plan.vertex_counts
+    total = counts[0] * counts[1] if counts else len(steps)
     chosen = [steps[k] for k in measured_steps if 0 <= k < len(steps)]
     if not chosen or len(chosen) >= total:
         return
     p = run.prediction
-    W = np.array([s["predicted_wrench"] for s in chosen], dtype=float)
+    W = np.array([s.predicted_wrench for s in chosen], dtype=float)
     W[:, 3:] *= p.torque_scale_m  # plan wrenches are in the theory's scaled coordinates
     try:
         q = experimental_quality(W, p.basis, p.torque_scale_m)
@@ -412,6 +687,10 @@ def analyze_run(
     except (OSError, ValueError) as err:
         run = RunAnalysis(Path(path), None, None)
         run.reasons.append(f"unreadable bag: {err}")
+        return run
+    except Exception as err:  # a bag the reader fails on is judged invalid
+        run = RunAnalysis(Path(path), None, None)
+        run.reasons.append(f"unreadable bag: the reader failed ({type(err).__name__}: {err})")
         return run
     return analyze_bag(bag, settle_s, rules)
 
