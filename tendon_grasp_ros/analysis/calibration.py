@@ -28,7 +28,6 @@ the Gauss-Newton covariance ``s^2 (J^T J)^{-1}`` with ``s^2`` the residual varia
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -37,6 +36,7 @@ from scipy.optimize import least_squares
 from scipy.spatial.transform import Rotation
 
 from tendon_grasp_ros.analysis.measured import experimental_quality
+from tendon_grasp_ros.analysis.records import read_plan
 from tendon_grasp_ros.analysis.run_analysis import (
     ANALYSED_TOPICS,
     RunAnalysis,
@@ -44,9 +44,9 @@ from tendon_grasp_ros.analysis.run_analysis import (
     tension_samples,
 )
 from tendon_grasp_ros.bag.reader import read_bag
-from tendon_grasp_ros.bag.run_info import PLAN_RECORD
 from tendon_grasp_ros.design.losses import RigLosses
 from tendon_grasp_ros.design.study import Study, grasp_geometry
+from tendon_grasp_ros.hardware.sim.fingers import finger_tendon_names
 
 #: Two-sided 95 % normal quantile.
 Z95 = 1.959963984540054
@@ -76,7 +76,12 @@ class CalibrationError(ValueError):
 
 
 def run_data(path: str | Path, study: Study) -> RunData:
-    """Read one run for calibration: its valid holds, their tensions and wrenches."""
+    """Read one run for calibration: its valid holds, their tensions and wrenches.
+
+    Only a valid run is calibrated from (an invalid one would teach the model its faults),
+    and only one whose plan names the design's tendons in the channel map's order (the
+    model's columns are the design's tendons: another order would swap their
+    efficiencies); anything else is a :class:`CalibrationError` saying why."""
     try:
         bag = read_bag(path, ANALYSED_TOPICS)
     except (OSError, ValueError) as err:
@@ -85,13 +90,16 @@ def run_data(path: str | Path, study: Study) -> RunData:
     if run.prediction is None or run.holds is None or not len(run.holds.windows):
         why = "; ".join(run.reasons) or "no valid hold"
         raise CalibrationError(f"{path}: no holds to calibrate from ({why})")
-    if run.reasons:
+    if not run.valid:
         raise CalibrationError(
             f"{path}: the run is invalid ({'; '.join(run.reasons)}); a calibration from it"
             " would learn its faults: calibrate from valid runs only"
         )
-    plan = json.loads(bag.metadata[PLAN_RECORD]["json"])
-    names = list(plan["tendon_names"])
+    try:
+        plan = read_plan(bag)
+    except ValueError as err:  # a valid run has a readable plan: this is the analysis' word
+        raise CalibrationError(f"{path}: {err}") from None
+    names = list(plan.tendon_names)
     grasp, design = run.prediction.grasp, run.prediction.design
     if design not in study.designs:
         raise CalibrationError(
@@ -104,6 +112,14 @@ def run_data(path: str | Path, study: Study) -> RunData:
             f"{path}: grasp '{grasp}' is not in the study {study.path}; give the study the"
             " run used (--study)"
         )
+    d = study.designs[design]
+    expected = [n for k in range(2) for n in finger_tendon_names(k, d.tendon_count)]
+    if names != expected:
+        raise CalibrationError(
+            f"{path}: the plan's tendons {names} are not the design '{design}''s"
+            f" {expected} in the channel map's order: the efficiencies would be"
+            " assigned to the wrong tendons"
+        )
     samples = tension_samples(bag, names, True)
     if samples is None:
         raise CalibrationError(f"{path}: no /tendons/tension samples of the plan's tendons")
@@ -115,17 +131,18 @@ def run_data(path: str | Path, study: Study) -> RunData:
         if not np.any(sel):
             raise CalibrationError(f"{path}: hold of step {w.step} has no tension samples")
         rows.append(T[sel].mean(axis=0))
-    pretension = float(plan["pretension_n"])
+    tensions = np.asarray(rows) - plan.pretension_n
+    if not np.all(np.isfinite(tensions)):
+        raise CalibrationError(f"{path}: hold-mean tensions that are not finite")
     geometry = grasp_geometry(study, grasps[grasp])
-    d = study.designs[design]
     return RunData(
         Path(path),
         grasp,
         design,
         names,
-        np.asarray(rows) - pretension,
+        tensions,
         np.asarray(run.holds.mean, dtype=float),
-        np.array([s["tensions_n"] for s in plan["steps"]], dtype=float) - pretension,
+        np.array([s.tensions_n for s in plan.steps], dtype=float) - plan.pretension_n,
         [g.jacobian for g in geometry],
         [d.moment_arms for _ in geometry],
         [np.asarray(g.point_m, dtype=float) for g in geometry],
@@ -235,7 +252,22 @@ def _scaled(W: np.ndarray, L: float) -> np.ndarray:
 
 
 def calibrate_run(data: RunData) -> RunCalibration:
-    """Fit the model of one run by least squares over its holds; predictions beside it."""
+    """Fit the model of one run by least squares over its holds; predictions beside it.
+
+    A fit that does not converge, or gives a value or a prediction that is not a finite
+    number, is a :class:`CalibrationError` saying so, not numbers to print: the same for
+    any error of the fit itself."""
+    try:
+        return _calibrate_run(data)
+    except CalibrationError:
+        raise
+    except Exception as err:  # the fit's libraries raise their own types
+        raise CalibrationError(
+            f"{data.path}: the calibration failed ({type(err).__name__}: {err})"
+        ) from err
+
+
+def _calibrate_run(data: RunData) -> RunCalibration:
     model = RigModel(data)
     k = len(data.tensions_n)
     if k * 6 < MIN_HOLDS_PER_UNKNOWN * model.unknowns:
@@ -250,6 +282,11 @@ def calibrate_run(data: RunData) -> RunCalibration:
         return (_scaled(model.wrenches(x, data.tensions_n), model.L) - target).ravel()
 
     fit = least_squares(residual, model.start(), x_scale="jac", method="lm")
+    if not fit.success or not np.all(np.isfinite(fit.x)) or not np.all(np.isfinite(fit.fun)):
+        raise CalibrationError(
+            f"{data.path}: the fit of {model.unknowns} unknowns over {k} holds did not"
+            f" converge ({fit.message}): no calibration from this run"
+        )
     dof = max(1, fit.fun.size - fit.x.size)
     s2 = float(fit.fun @ fit.fun) / dof
     JTJ = fit.jac.T @ fit.jac
@@ -265,6 +302,11 @@ def calibrate_run(data: RunData) -> RunCalibration:
         model.wrenches(fit.x, data.plan_tensions_n, zero=False), pred.basis, pred.torque_scale_m
     )
     run = data.analysis
+    if not (np.isfinite(cal.quality) and np.isfinite(cal.volume) and cal.volume >= 0):
+        raise CalibrationError(
+            f"{data.path}: the calibrated model predicts quality {cal.quality}, volume"
+            f" {cal.volume}: not a prediction"
+        )
     return RunCalibration(
         data,
         Estimate(e, he),
@@ -294,9 +336,24 @@ def _weighted_mean(values: list[np.ndarray], halves: list[np.ndarray]) -> np.nda
     return np.where(total > 0, mean, plain)
 
 
+#: What a transmission efficiency can be (the losses file's range: ``design.losses``).
+EFFICIENCY_RANGE = (0.0, 1.5)
+
+
+def determined(est: Estimate) -> np.ndarray:
+    """Which efficiencies of ``est`` a run measured: the whole 95 % interval inside
+    :data:`EFFICIENCY_RANGE` (a tendon the holds barely pull has an interval of tens, and
+    an estimate that says nothing of it)."""
+    low, high = EFFICIENCY_RANGE
+    v, h = np.asarray(est.value, dtype=float), np.asarray(est.ci95, dtype=float)
+    with np.errstate(invalid="ignore"):
+        return np.isfinite(h) & (v - h > low) & (v + h <= high)
+
+
 def combine(calibrations: list[RunCalibration]) -> RigLosses:
     """The rig's losses from calibrated runs: per design and tendon, per grasp and finger,
-    weighted means; the wraps model :math:`e = e_0 e_j^{w-1}` fitted to every tendon."""
+    weighted means; the wraps model :math:`e = e_0 e_j^{w-1}` fitted to every tendon. Only
+    the efficiencies a run determined (:func:`determined`) are kept per tendon."""
     if not calibrations:
         raise CalibrationError("no calibrated run to combine")
     by_design: dict[str, list[RunCalibration]] = {}
@@ -310,8 +367,8 @@ def combine(calibrations: list[RunCalibration]) -> RigLosses:
         mean = _weighted_mean(
             [c.efficiencies.value for c in cs], [c.efficiencies.ci95 for c in cs]
         )
-        seen = np.any([np.isfinite(c.efficiencies.ci95) for c in cs], axis=0)
-        # a tendon no run pulled is left to the wraps model
+        seen = np.any([determined(c.efficiencies) for c in cs], axis=0)
+        # a tendon no run pulled, or pulled too little to tell, is left to the wraps model
         tendons[design] = {n: float(e) for n, e, s in zip(names, mean, seen) if s}
     offsets = {
         grasp: [
@@ -343,7 +400,7 @@ def _wraps_fit(calibrations: list[RunCalibration]) -> tuple[float, float]:
     for c in calibrations:
         wraps = np.concatenate([np.count_nonzero(R, axis=0) for R in c.data.moment_arms])
         e, h = c.efficiencies.value, c.efficiencies.ci95
-        ok = np.isfinite(h) & (h > 0) & (e > 0)
+        ok = determined(c.efficiencies) & (h > 0)
         w.extend(wraps[ok] - 1)
         y.extend(np.log(e[ok]))
         weight.extend((e[ok] / h[ok]) ** 2)  # 1 / var(log e)

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -14,8 +15,10 @@ from tendon_grasp_ros.analysis.calibration import (
     RunCalibration,
     calibrate_run,
     combine,
+    determined,
     run_data,
 )
+from tendon_grasp_ros.design.losses import load_losses
 from tendon_grasp_ros.design.study import evaluate_design, load_study
 
 
@@ -48,8 +51,11 @@ def _fmt(est, scale: float = 1.0, digits: int = 3) -> str:
 def _print_run(c: RunCalibration, calibrated_theory: float | None) -> None:
     d = c.data
     print(f"{d.path}  ({d.design} in {d.grasp}, {c.holds} holds, rms {c.rms_residual_n:.4f} N)")
-    for name, v, h in zip(d.tendon_names, c.efficiencies.value, c.efficiencies.ci95):
+    known = determined(c.efficiencies)
+    for name, v, h, k in zip(d.tendon_names, c.efficiencies.value, c.efficiencies.ci95, known):
         ci = f"± {h:.3f}" if np.isfinite(h) else "(not seen)"
+        if np.isfinite(h) and not k:
+            ci += " (not determined: left to the wraps model)"
         print(f"  efficiency {name:<8} {v:.3f} {ci}")
     for k in range(len(c.contact_offsets_m.value)):
         row = type(c.contact_offsets_m)(c.contact_offsets_m.value[k], c.contact_offsets_m.ci95[k])
@@ -68,7 +74,31 @@ def _print_run(c: RunCalibration, calibrated_theory: float | None) -> None:
         print(f"  the design on this rig (calibrated theory, full set): {calibrated_theory:.4f} N")
 
 
+def _combined(done: list[RunCalibration], study) -> tuple:
+    """The losses of the calibrated runs, and the calibrated theory's quality of each run's
+    design and grasp (finite numbers, or ValueError). The losses must be ones the losses
+    file's reader takes (efficiencies, offsets and rotation in range), or they are no
+    losses of a rig, and nothing is predicted or written from them."""
+    losses = combine(done)
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "losses.yaml"
+        path.write_text(losses.to_yaml())
+        load_losses(path)  # ConfigError naming the value out of range
+    theory = {}
+    for c in done:
+        key = (c.data.design, c.data.grasp)
+        if key not in theory:
+            evs = evaluate_design(study, study.designs[c.data.design], losses)
+            theory[key] = float(evs[c.data.grasp].quality)
+            if not np.isfinite(theory[key]):
+                raise ValueError(f"the calibrated theory's quality of {key} is {theory[key]}")
+    return losses, theory
+
+
 def run(args: argparse.Namespace) -> int:
+    """Calibrate every run given; each run that cannot be used is named with its reason
+    (and the exit status is 1); no number is printed for it, and no losses are written
+    from nothing or from numbers that are not a calibration."""
     study = load_study(args.study)
     done, failed = [], []
     for path in args.runs:
@@ -79,18 +109,24 @@ def run(args: argparse.Namespace) -> int:
             done.append(calibrate_run(run_data(path, study)))
         except CalibrationError as err:
             failed.append(str(err))
+        except Exception as err:  # a run the calibration fails on is named, not a traceback
+            failed.append(f"{path}: the calibration failed ({type(err).__name__}: {err})")
     for msg in failed:
         print(f"tendon-grasp calibrate: {msg}", file=sys.stderr)
     if not done:
         print("tendon-grasp calibrate: no run could be calibrated", file=sys.stderr)
+        if args.json:
+            print(json.dumps({"runs": [], "failed": failed, "losses": None, "out": None}))
         return 1
-    losses = combine(done)
-    theory = {}
-    for c in done:
-        key = (c.data.design, c.data.grasp)
-        if key not in theory:
-            evs = evaluate_design(study, study.designs[c.data.design], losses)
-            theory[key] = evs[c.data.grasp].quality
+    try:
+        losses, theory = _combined(done, study)
+    except Exception as err:  # the combined losses are not a model the theory takes
+        print(
+            f"tendon-grasp calibrate: the runs' losses are not a rig's ({type(err).__name__}:"
+            f" {err}); nothing predicted or written",
+            file=sys.stderr,
+        )
+        return 1
     if args.out:
         Path(args.out).write_text(losses.to_yaml())
     if args.json:
