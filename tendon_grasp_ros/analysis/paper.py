@@ -30,12 +30,13 @@ LABELS = {
 
 def quality_comparison(rows: list[dict]) -> float | None:
     """Measured quality of the best 2N optimized design over the naive 2N's in grasp 1
-    (valid runs only; None when either is missing)."""
+    (valid runs only: a row that does not say ``valid: true`` is not one; None when either
+    is missing)."""
     (d1, g1), (d2, g2) = QUALITY_COMPARISON
 
     def measured(design: str, grasp: str) -> float | None:
         for r in rows:
-            if r.get("design") == design and r.get("grasp") == grasp and r.get("valid", True):
+            if r.get("design") == design and r.get("grasp") == grasp and r.get("valid") is True:
                 return r.get("measured_quality")
         return None
 

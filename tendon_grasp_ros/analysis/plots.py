@@ -27,7 +27,8 @@ def parity_plot(runs: list[RunAnalysis], path: Path, volume: bool = False) -> Pa
 
 
 def parity_rows_plot(rows: list[dict], path: Path, volume: bool = False) -> Path | None:
-    """The parity plot of analysis rows (``RunAnalysis.as_dict()``; valid ones are drawn):
+    """The parity plot of analysis rows (``RunAnalysis.as_dict()``; those that say
+    ``valid: true`` and hold finite numbers are drawn):
     measured on predicted quality (Fig. 9) or volume^(1/d) (Fig. 10), the zero-intercept
     fit and the paper's slope as a reference line. None when fewer than 2 runs are valid."""
     if volume:
@@ -36,7 +37,7 @@ def parity_rows_plot(rows: list[dict], path: Path, volume: bool = False) -> Path
     else:
         keys = ("predicted_quality", "measured_quality")
         label, paper = "grasp quality (N)", PAPER["quality_slope"]
-    ok = [r for r in rows if r.get("valid", True) and all(r.get(k) is not None for k in keys)]
+    ok = [r for r in rows if r.get("valid") is True and all(_finite(r.get(k)) for k in keys)]
     return parity_points_plot(
         [r[keys[0]] for r in ok],
         [r[keys[1]] for r in ok],
@@ -45,6 +46,10 @@ def parity_rows_plot(rows: list[dict], path: Path, volume: bool = False) -> Path
         label,
         paper,
     )
+
+
+def _finite(value) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool) and np.isfinite(value)
 
 
 def parity_points_plot(

@@ -5,9 +5,11 @@ from __future__ import annotations
 import argparse
 import csv
 import json
+import math
 import sys
 from pathlib import Path
 
+from tendon_grasp_ros.analysis.hold_validation import HoldRules
 from tendon_grasp_ros.analysis.holds import DEFAULT_SETTLE_S
 from tendon_grasp_ros.analysis.paper import PAPER, quality_comparison
 from tendon_grasp_ros.analysis.plots import force_slice_plot, parity_plot, parity_points_plot
@@ -26,7 +28,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("runs", nargs="+", help="bag directories or .mcap files")
     p.add_argument(
         "--settle",
-        type=float,
+        type=settle_seconds,
         default=None,
         help="seconds dropped at the start of every hold (default: the bag's rule, else"
         f" {DEFAULT_SETTLE_S})",
@@ -37,26 +39,65 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
+def settle_seconds(text: str) -> float:
+    """``--settle``: a finite number of seconds within the hold rules' range."""
+    low, high = HoldRules.RANGES["settle_s"]
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number of seconds: {text!r}") from None
+    if not (math.isfinite(value) and low <= value <= high):
+        raise argparse.ArgumentTypeError(f"{text} s: expected a finite value in [{low}, {high}]")
+    return value
+
+
+def counted(row: dict) -> bool:
+    """A row of a run the fits count: it says ``valid: true`` (a row without the key is
+    not valid) and holds a finite measured and predicted quality."""
+    return row.get("valid") is True and all(
+        isinstance(row.get(k), (int, float))
+        and not isinstance(row.get(k), bool)
+        and math.isfinite(row[k])
+        for k in ("measured_quality", "predicted_quality")
+    )
+
+
 def summarize(rows: list[dict]) -> dict:
     """Zero-intercept fits over the valid runs given as ``RunAnalysis.as_dict()`` rows;
-    invalid runs are counted and left out."""
-    ok = [
-        r
-        for r in rows
-        if r.get("valid", True)
-        and r["measured_quality"] is not None
-        and r["predicted_quality"] is not None
-    ]
-    invalid = [r["run"] for r in rows if not r.get("valid", True)]
+    every other run is counted and left out, and named with its reasons.
+
+    ``valid`` says whether the summary is over every run given: False when any run is
+    left out (invalid, unreadable, or a row without the numbers), its ``reasons`` saying
+    which and why, so that fits over a part of the runs are never taken for fits over all.
+    """
+    ok = [r for r in rows if counted(r)]
+    left_out = [r for r in rows if not counted(r)]
+    invalid = [r.get("run") for r in left_out]
+    reasons = []
+    for r in left_out:
+        why = r.get("reasons") or (
+            ["the row says valid but lacks a finite measured or predicted quality"]
+            if r.get("valid") is True
+            else ["the row does not say valid: true"]
+        )
+        reasons.append(f"{r.get('run')}: {'; '.join(map(str, why))}")
     out = {
         "runs_analysed": len(ok),
         "runs_given": len(rows),
         "runs_invalid": invalid,
+        "valid": bool(rows) and not left_out,
+        "reasons": reasons,
         "paper": PAPER,
     }
     # A run whose predicted set leaves the origin outside (quality 0, a small subset) says
     # nothing about the slope: it is not fitted.
-    fit = [r for r in ok if r["predicted_quality"] and r["predicted_volume_root"]]
+    fit = [
+        r
+        for r in ok
+        if r["predicted_quality"]
+        and r.get("predicted_volume_root")
+        and r.get("measured_volume_root") is not None
+    ]
     if len(fit) >= 2:
         qs = zero_intercept_fit(
             [r["predicted_quality"] for r in fit], [r["measured_quality"] for r in fit]
@@ -101,6 +142,31 @@ def calibrated_parity_plot(runs, path: Path) -> Path | None:
     )
 
 
+def _plots(args: argparse.Namespace, runs) -> list[Path]:
+    """The PNG plots of ``--plots`` (none without it)."""
+    plots: list[Path] = []
+    if not args.plots:
+        return plots
+    out = Path(args.plots)
+    out.mkdir(parents=True, exist_ok=True)
+    plots += [
+        p
+        for p in (
+            parity_plot(runs, out / "fig9_quality_parity.png"),
+            parity_plot(runs, out / "fig10_volume_parity.png", volume=True),
+        )
+        if p
+    ]
+    calibrated = calibrated_parity_plot(runs, out / "calibrated_quality_parity.png")
+    if calibrated:
+        plots.append(calibrated)
+    for k, r in enumerate(runs):
+        p = force_slice_plot(r, out / f"force_portion_{k:02d}_{Path(r.path).name}.png")
+        if p:
+            plots.append(p)
+    return plots
+
+
 def run(args: argparse.Namespace) -> int:
     runs = []
     missing = 0
@@ -117,30 +183,24 @@ def run(args: argparse.Namespace) -> int:
     summary = summarize(rows)
     if args.csv:
         keys = [k for k in rows[0] if k not in ("notes", "message_counts")]
-        with open(args.csv, "w", newline="") as f:
-            w = csv.DictWriter(f, fieldnames=[*keys, "notes"])
-            w.writeheader()
-            for row in rows:
-                w.writerow({**{k: row[k] for k in keys}, "notes": "; ".join(row["notes"])})
+        try:
+            with open(args.csv, "w", newline="") as f:
+                w = csv.DictWriter(f, fieldnames=[*keys, "notes"])
+                w.writeheader()
+                for row in rows:
+                    w.writerow({**{k: row[k] for k in keys}, "notes": "; ".join(row["notes"])})
+        except OSError as err:
+            print(f"tendon-grasp analyze: the CSV is not written: {err}", file=sys.stderr)
+            status = 1
     plots = []
-    if args.plots:
-        out = Path(args.plots)
-        out.mkdir(parents=True, exist_ok=True)
-        plots += [
-            p
-            for p in (
-                parity_plot(runs, out / "fig9_quality_parity.png"),
-                parity_plot(runs, out / "fig10_volume_parity.png", volume=True),
-            )
-            if p
-        ]
-        calibrated = calibrated_parity_plot(runs, out / "calibrated_quality_parity.png")
-        if calibrated:
-            plots.append(calibrated)
-        for k, r in enumerate(runs):
-            p = force_slice_plot(r, out / f"force_portion_{k:02d}_{Path(r.path).name}.png")
-            if p:
-                plots.append(p)
+    try:
+        plots = _plots(args, runs)
+    except Exception as err:  # a plot that fails is said, and the status says so
+        print(
+            f"tendon-grasp analyze: plots not drawn ({type(err).__name__}: {err})",
+            file=sys.stderr,
+        )
+        status = 1
     if args.json:
         print(
             json.dumps(
