@@ -7,6 +7,15 @@ with every dependency), channels with ``cdr`` encoding and ``offered_qos_profile
 section and the ``rosbag2`` metadata record. Messages are stored exactly as given: pass the
 bytes a raw subscription delivers.
 
+Messages of log time 0 before any other: a recorder on simulated time reads 0 until its first
+``/clock``, and a message it received meanwhile (a latched state or prediction, delivered at
+once, a stream faster than the clock reached it) would put the rest of the recording its
+clock's whole count (decades since the epoch) after it. They are held back until the first
+message of another log time: when that is more than :data:`CLOCK_START_S` from 0 (a clock
+that started, not one that counts from 0), they are written with its log time, ahead of it
+(rosbag2 records none of them, ros2/rosbag2#1378; kept, a latched message received once is
+not lost), and counted in the ``custom_data`` ``clock_start_restamped``; else as given.
+
 The run configuration and the package version go into the file too: a metadata record
 ``tendon_grasp_ros`` (keys ``version``, ``config_yaml``, ``created_ns``, ...) and an attachment
 ``config.yaml``, both written when the bag opens.
@@ -42,6 +51,12 @@ COMPRESSION = {"lz4": CompressionType.LZ4, "none": CompressionType.NONE}
 RUN_RECORD = "tendon_grasp_ros"
 
 QosSpec = str | dict | QosProfile | list[QosProfile] | None
+#: A first log time other than 0 this far from 0 (s) is a clock that started (a recorder on
+#: simulated time reads 0 before it), not one that counts from 0: the messages of log time
+#: 0 before it are written at it. (The replay's ``MAX_GAP_S``: a longer gap is a jump.)
+CLOCK_START_S = 600.0
+#: At most this many messages of log time 0 are held back; beyond, they are written as given.
+MAX_HELD = 100_000
 
 
 def _qos_list(qos: QosSpec) -> list[QosProfile]:
@@ -102,6 +117,8 @@ class BagRecorder:
         self._schemas: dict[str, int] = {}
         self._channels: dict[str, tuple[int, TopicRecord]] = {}
         self._sequence: dict[int, int] = {}
+        #: messages of log time 0 held back until another log time comes (None: no more)
+        self._held: list[tuple[tuple[int, TopicRecord], bytes, int | None]] | None = []
         info = dict(custom_data or {}, tendon_grasp_ros_version=__version__)
         self.info = BagInfo(self.mcap_path.name, custom_data=info)
         self._closed = False
@@ -160,30 +177,53 @@ class BagRecorder:
     def write(
         self, topic: str, data: bytes, log_time_ns: int, publish_time_ns: int | None = None
     ) -> None:
-        """Append one serialized (CDR) message of a registered topic."""
+        """Append one serialized (CDR) message of a registered topic (one of log time 0
+        before any other is held back: see the module's notes)."""
         with self._lock:
             entry = self._channels.get(topic)
             if entry is None:
                 self._check_open()
                 raise KeyError(f"topic {topic} is not registered; call add_topic() first")
-            cid, rec = entry
             if self._closed:
                 self._check_open()
-            seq = self._sequence[cid] = self._sequence[cid] + 1
-            self._writer.add_message(
-                cid,
-                log_time_ns,
-                data,
-                log_time_ns if publish_time_ns is None else publish_time_ns,
-                seq,
-            )
-            rec.message_count += 1
-            info = self.info
-            if info.start_ns is None or log_time_ns < info.start_ns:
-                info.start_ns = log_time_ns
-            if info.end_ns is None or log_time_ns > info.end_ns:
-                info.end_ns = log_time_ns
-            self._dirty = True
+            held = self._held
+            if held is not None:
+                if log_time_ns == 0 and len(held) < MAX_HELD:
+                    held.append((entry, data, publish_time_ns))
+                    return
+                self._release_held(log_time_ns)
+            self._add(entry, data, log_time_ns, publish_time_ns)
+
+    def _add(self, entry, data: bytes, log_time_ns: int, publish_time_ns: int | None) -> None:
+        cid, rec = entry
+        seq = self._sequence[cid] = self._sequence[cid] + 1
+        self._writer.add_message(
+            cid,
+            log_time_ns,
+            data,
+            log_time_ns if publish_time_ns is None else publish_time_ns,
+            seq,
+        )
+        rec.message_count += 1
+        info = self.info
+        if info.start_ns is None or log_time_ns < info.start_ns:
+            info.start_ns = log_time_ns
+        if info.end_ns is None or log_time_ns > info.end_ns:
+            info.end_ns = log_time_ns
+        self._dirty = True
+
+    def _release_held(self, log_time_ns: int) -> None:
+        """Write the messages held back: at ``log_time_ns`` if that is a clock that started
+        (more than :data:`CLOCK_START_S` from 0), else as given; hold no more."""
+        held, self._held = self._held or [], None
+        started = log_time_ns > CLOCK_START_S * 1e9
+        for entry, data, publish_time_ns in held:
+            if started:
+                self._add(entry, data, log_time_ns, None)
+            else:
+                self._add(entry, data, 0, publish_time_ns)
+        if started and held:
+            self.info.custom_data["clock_start_restamped"] = str(len(held))
 
     def add_metadata(self, name: str, values: dict[str, str]) -> None:
         """Store a named metadata record (string keys and values) in the file."""
@@ -230,6 +270,7 @@ class BagRecorder:
         with self._lock:
             if self._closed:
                 return
+            self._release_held(0)  # (no other log time came: as given)
             self._writer.add_metadata("rosbag2", {"serialized_metadata": self.info.serialized()})
             self._writer.finish()
             self._stream.close()
