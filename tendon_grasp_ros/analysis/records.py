@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import json
 from collections import Counter
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from typing import Any
 
 from tendon_grasp_ros.analysis.hold_validation import HoldRules
@@ -58,9 +58,9 @@ class PlanRecord:
     steps: list[PlanStep]
     pretension_n: float
     torque_scale_m: float
-    vertex_counts: tuple[int, int] | None
-    grasp: str | None
-    design: str | None
+    vertex_counts: tuple[int, int]
+    grasp: str
+    design: str
 
     def step_dicts(self) -> list[dict]:
         """The steps as :func:`~.run_analysis.judge_holds` takes them."""
@@ -102,14 +102,11 @@ def read_plan(bag: BagData) -> PlanRecord:
     if not isinstance(info, dict):
         raise ValueError(f"{what}'s info is not an object")
     counts = info.get("vertex_counts")
-    if counts is not None:
-        if not (
-            isinstance(counts, list)
-            and len(counts) == 2
-            and all(_is_int(c) and c > 0 for c in counts)
-        ):
-            raise ValueError(f"{what}'s vertex_counts are not two counts: {counts!r}")
-        counts = (counts[0], counts[1])
+    if not (
+        isinstance(counts, list) and len(counts) == 2 and all(_is_int(c) and c > 0 for c in counts)
+    ):  # without them a subset of the pairs would be compared with the whole set
+        raise ValueError(f"{what}'s info.vertex_counts are not two counts: {counts!r}")
+    counts = (counts[0], counts[1])
     raw_steps = d.get("steps")
     if not isinstance(raw_steps, list) or not raw_steps:
         raise ValueError(f"{what} has no steps")
@@ -122,7 +119,7 @@ def read_plan(bag: BagData) -> PlanRecord:
             isinstance(pair, list) and len(pair) == 2 and all(_is_int(v) and v >= 0 for v in pair)
         ):
             raise ValueError(f"{what}'s step {k} has no vertex pair: {pair!r}")
-        if counts is not None and not (pair[0] < counts[0] and pair[1] < counts[1]):
+        if not (pair[0] < counts[0] and pair[1] < counts[1]):
             raise ValueError(
                 f"{what}'s step {k}: pair {pair} is outside the vertex counts {list(counts)}"
             )
@@ -133,21 +130,49 @@ def read_plan(bag: BagData) -> PlanRecord:
             s.get("predicted_wrench"), f"{what}'s step {k} predicted_wrench", (6,)
         )
         steps.append(PlanStep((pair[0], pair[1]), tensions.tolist(), wrench.tolist()))
-    if counts is not None and len({s.pair for s in steps}) > counts[0] * counts[1]:
+    if len({s.pair for s in steps}) > counts[0] * counts[1]:
         raise ValueError(f"{what} has more distinct pairs than its vertex counts {list(counts)}")
     pretension = finite_number(d.get("pretension_n"), f"{what}'s pretension_n", low=0.0)
     scale = finite_number(d.get("torque_scale_m"), f"{what}'s torque_scale_m")
     if not scale > 0:
         raise ValueError(f"{what}'s torque_scale_m is {scale}, not > 0")
+    _check_plan_rest(d, info, raw_steps, len(names), what)
     labels = {}
-    for key in ("grasp", "design"):
+    for key in ("grasp", "design"):  # what the prediction is checked against
         value = info.get(key)
-        if value is not None and not isinstance(value, str):
+        if not isinstance(value, str) or not value:
             raise ValueError(f"{what}'s info.{key} is not a name: {value!r}")
         labels[key] = value
     return PlanRecord(
         list(names), steps, pretension, scale, counts, labels["grasp"], labels["design"]
     )
+
+
+def _check_plan_rest(d: dict, info: dict, steps: list, n: int, what: str) -> None:
+    """The plan's fields the analysis does not use are checked too: a record with any part
+    missing or of the wrong type was damaged or altered, and none of it is trusted."""
+    for key, low in (("ramp_up_s", 0.0), ("hold_s", 0.0), ("ramp_down_s", 0.0)):
+        if not finite_number(d.get(key), f"{what}'s {key}") > low:
+            raise ValueError(f"{what}'s {key} is {d.get(key)}, not > 0 s")
+    finite_number(d.get("rest_s"), f"{what}'s rest_s", low=0.0)
+    if not finite_number(d.get("rate_hz"), f"{what}'s rate_hz") > 0:
+        raise ValueError(f"{what}'s rate_hz is {d.get('rate_hz')}, not > 0")
+    finite_array(d.get("ceilings_n"), f"{what}'s ceilings_n", (n,))
+    for k, s in enumerate(steps):
+        if not isinstance(s.get("clipped"), bool):
+            raise ValueError(f"{what}'s step {k} has no clipped flag: {s.get('clipped')!r}")
+    selection = info.get("selection")
+    if selection is not None:
+        ok = (
+            isinstance(selection, dict)
+            and isinstance(selection.get("pairs"), bool)
+            and all(
+                k in selection and (selection[k] is None or _is_int(selection[k]))
+                for k in ("max_steps", "seed")
+            )
+        )
+        if not ok:
+            raise ValueError(f"{what}'s info.selection is not a selection: {selection!r}")
 
 
 def read_rules(bag: BagData) -> HoldRules:
@@ -160,6 +185,9 @@ def read_rules(bag: BagData) -> HoldRules:
             " are unknown"
         )
     data = record_object(bag.metadata[RULES_RECORD], RULES_RECORD)
+    missing = sorted(f.name for f in fields(HoldRules) if f.name not in data)
+    if missing:  # a rule left out would be judged by its default, unseen
+        raise ValueError(f"the {RULES_RECORD} record lacks the rule(s) {missing}")
     try:
         return HoldRules.from_dict(data)
     except TypeError as err:

@@ -181,11 +181,17 @@ def _is_number(value: Any) -> bool:
 
 def record_object(record: Any, name: str) -> dict[str, Any]:
     """The JSON object under key ``json`` of a metadata record named ``name``; ``ValueError``
-    saying that the record has no such key, is not JSON, or is not an object."""
+    saying that the record has no such key, is not JSON (``NaN`` and ``Infinity``, which
+    Python's encoder writes for numbers that are not finite, are not JSON either), or is
+    not an object."""
     if not isinstance(record, dict) or not isinstance(record.get("json"), str):
         raise ValueError(f"the {name} record has no 'json' text")
+
+    def not_finite(literal: str) -> None:
+        raise ValueError(f"the {name} record holds {literal}, not a finite number")
+
     try:
-        data = json.loads(record["json"])
+        data = json.loads(record["json"], parse_constant=not_finite)
     except json.JSONDecodeError as err:
         raise ValueError(f"the {name} record is not JSON ({err})") from None
     if not isinstance(data, dict):
