@@ -216,6 +216,8 @@ def _analyze(
             run.prediction = Prediction.from_record(bag.metadata[PREDICTION_RECORD])
         except ValueError as err:
             run.reasons.append(f"unreadable prediction: {err}")
+        else:
+            _prediction_reasons(run, run.prediction)
     else:
         run.reasons.append(f"no prediction record ({PREDICTION_RECORD}) in the bag")
     plan = None
@@ -445,7 +447,7 @@ def _plan_and_prediction(run: RunAnalysis, plan: PlanRecord, p: Prediction) -> N
         ("grasp", plan.grasp, p.grasp),
         ("design", plan.design, p.design),
     ):
-        if planned is not None and planned != predicted:
+        if planned != predicted:
             run.reasons.append(
                 f"the plan is of {what} '{planned}', the prediction of '{predicted}'"
             )
@@ -453,6 +455,45 @@ def _plan_and_prediction(run: RunAnalysis, plan: PlanRecord, p: Prediction) -> N
         run.reasons.append(
             f"the plan's torque scale {plan.torque_scale_m} m is not the prediction's"
             f" {p.torque_scale_m} m"
+        )
+        return
+    # The plan's pairs span a part of the predicted set (all of it, for a full plan): a
+    # plan whose pairs reach beyond it is not of this prediction.
+    W = np.array([s.predicted_wrench for s in plan.steps], dtype=float)
+    W[:, 3:] *= p.torque_scale_m
+    try:
+        q = experimental_quality(W, p.basis, p.torque_scale_m).quality
+    except ValueError:
+        return  # too few pairs to span the set: the subset's own check says so
+    counts = plan.vertex_counts
+    full = len({s.pair for s in plan.steps}) == counts[0] * counts[1]
+    if (full and not np.isclose(q, p.quality, rtol=1e-6, atol=1e-9)) or q > p.quality * (
+        1 + 1e-6
+    ) + 1e-9:
+        run.reasons.append(
+            f"the plan's pairs give quality {q:.6g} N against the prediction's"
+            f" {p.quality:.6g} N{' (the plan has every pair)' if full else ''}: the plan and"
+            " the prediction are not of one set"
+        )
+
+
+def _prediction_reasons(run: RunAnalysis, p: Prediction) -> None:
+    """A prediction's quality and volume are those of its own vertices in its own basis:
+    a record whose numbers disagree with its vertices was altered, or is of two sets."""
+    V = np.array(p.vertices, dtype=float)
+    V[:, 3:] *= p.torque_scale_m
+    try:
+        q = experimental_quality(V, p.basis, p.torque_scale_m)
+    except ValueError as err:
+        run.reasons.append(f"the prediction's vertices span no set ({err})")
+        return
+    if not (
+        np.isclose(q.quality, p.quality, rtol=1e-6, atol=1e-9)
+        and np.isclose(q.volume, p.volume, rtol=1e-6, atol=1e-12)
+    ):
+        run.reasons.append(
+            f"the prediction says quality {p.quality:.6g} N and volume {p.volume:.6g}, its"
+            f" vertices {q.quality:.6g} N and {q.volume:.6g}: the record does not hold together"
         )
 
 
@@ -647,7 +688,7 @@ def _subset_prediction(run: RunAnalysis, plan: PlanRecord, measured_steps: list[
     excluded), the prediction of that subset is what the measurement compares with."""
     steps = plan.steps
     counts = plan.vertex_counts
-    total = counts[0] * counts[1] if counts else len(steps)
+    total = counts[0] * counts[1]
     chosen = [steps[k] for k in measured_steps if 0 <= k < len(steps)]
     if not chosen or len(chosen) >= total:
         return
