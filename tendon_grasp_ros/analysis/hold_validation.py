@@ -161,7 +161,8 @@ def check_hold(
         return [f"hold of {length:.3f} s is not longer than the settle time"]
     ts = np.asarray(tension_stamps_s, dtype=float)
     sel = _within_spans(ts, spans)
-    T = np.asarray(tensions_n, dtype=float).reshape(len(ts), -1)[sel]
+    sp = np.atleast_1d(np.asarray(setpoints_n, dtype=float))
+    T = np.asarray(tensions_n, dtype=float).reshape(len(ts), sp.size)[sel]  # (0, n) for none
     wrench_count = int(np.count_nonzero(_within_spans(wrench_stamps_s, spans)))
     for what, count, rate in (
         ("tension", int(sel.sum()), tension_rate_hz),
@@ -175,7 +176,6 @@ def check_hold(
         elif count == 0:  # no rate to count against, or a rule that asks for no sample
             reasons.append(f"no {what} sample in the {window:.2f} s analysed: nothing to check")
     if len(T):
-        sp = np.asarray(setpoints_n, dtype=float)
         with np.errstate(invalid="ignore"):
             rms = np.sqrt(np.mean((T - sp) ** 2, axis=0))
         tol = rules.tension_tolerance_n + rules.tension_tolerance_fraction * np.abs(sp)
