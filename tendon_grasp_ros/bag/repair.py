@@ -164,7 +164,8 @@ class FileRepair:
     Attributes
     ----------
     source : the file as found.
-    path : the file of the repaired bag (None if nothing in the source was readable).
+    path : the file of the repaired bag (of a source with nothing readable: the file of no
+        message that carries the repair record in its place).
     was_complete : the source was complete and undamaged; it was not rewritten.
     message_count : messages in ``path``.
     backup_path : where the original bytes are kept (None if not moved).
@@ -295,15 +296,28 @@ def _repair_file(
         n = len(scan.messages)
         return FileRepair(file, target, True, n, None), _bag_info(scan, target.name)
     backup_suffix = ".truncated" if not scan.corrupt_chunks else ".damaged"
-    if not _salvageable(scan):  # nothing readable: keep the bytes aside, write nothing
+    if not _salvageable(scan):
+        # Nothing readable: the bytes are kept aside, and in the file's place goes a file
+        # of no message that carries the repair record, so that the bag still says a part
+        # of it was lost (its other files may be intact, and would read as a whole bag).
         backup = None
         if in_place:
             backup = _free_name(file.with_name(file.name + backup_suffix))
             file.replace(backup)
+        scan.damage = damage = [*damage, f"{file.name}: nothing in it was readable"]
+        empty = McapScan(header=scan.header, damage=damage)
+        info = _bag_info(empty, target.name)
+        tmp = target.with_name(target.name + ".tmp")
+        try:
+            _write_mcap(empty, info, tmp, file)
+        except BaseException:
+            tmp.unlink(missing_ok=True)
+            raise
+        tmp.replace(target)
         repair = FileRepair(
-            file, None, False, 0, backup, tuple(scan.corrupt_chunks), tuple(damage)
+            file, target, False, 0, backup, tuple(scan.corrupt_chunks), tuple(damage)
         )
-        return repair, None
+        return repair, info
     info = _bag_info(scan, target.name)
     tmp = target.with_name(target.name + ".tmp")
     try:
@@ -385,7 +399,9 @@ def repair_bag(
     that is cut short or damaged is rewritten into a new complete file holding every
     message that can be read: all complete chunks before a cut, all chunks around a corrupt
     one. What was skipped is listed in the report and stored in the new file (a metadata
-    record ``tendon_grasp_ros_repair``). The original bytes are never modified.
+    record ``tendon_grasp_ros_repair``). A file of a split bag with nothing readable in
+    it is replaced by a file of no message carrying that record, so that the repaired bag
+    never reads as a whole one. The original bytes are never modified.
 
     Parameters
     ----------
