@@ -144,7 +144,11 @@ def _run_parallel(todo, jobs: int, report, show_progress: bool) -> None:
                 while pending:
                     done, pending = wait(pending, return_when=FIRST_COMPLETED)
                     for f in done:
-                        finished(*started[f], *f.result())
+                        try:
+                            outcome = f.result()
+                        except Exception as err:  # its worker died (BrokenProcessPool, ...)
+                            outcome = ({"failed": f"{type(err).__name__}: {err}"}, 0.0)
+                        finished(*started[f], *outcome)
             except BaseException:
                 stopping.set()
                 for f in pending:
@@ -186,11 +190,54 @@ def load_campaign(path: str | None, study: Study | None = None) -> tuple[list[st
 
 def _result_row(bag: Path) -> dict:
     """The analysis of a test's bag: its ``result.json`` when the trial finished (the same
-    analysis, done when it ended), else an analysis of what the bag holds."""
+    analysis, done when it ended), else an analysis of what the bag holds.
+
+    A ``result.json`` that does not read as a result (not JSON, not an object, no boolean
+    ``valid`` and list of ``reasons``) is an invalid row saying so: the test's record is
+    damaged, and it counts as neither valid nor missing."""
     done = bag / "result.json"
     if done.exists():
-        return json.loads(done.read_text())
+        row, problem = _read_result(done)
+        if problem is None:
+            return row
+        return _invalid_row(
+            bag, f"{done.name} is unreadable ({problem}): the test's record is damaged"
+        )
     return analyze_run(bag).as_dict()
+
+
+def _read_result(path: Path) -> tuple[dict, str | None]:
+    """A test's ``result.json`` and None, or ``{}`` and what is wrong with it."""
+    try:
+        row = json.loads(path.read_text())
+    except (OSError, UnicodeDecodeError, ValueError) as err:
+        return {}, str(err)
+    if not isinstance(row, dict):
+        return {}, "not a JSON object"
+    if not isinstance(row.get("valid"), bool) or not isinstance(row.get("reasons"), list):
+        return {}, "no 'valid' true or false and no list of 'reasons'"
+    if row["valid"] and row["reasons"]:
+        return {}, "'valid' true beside reasons"
+    return row, None
+
+
+def _invalid_row(bag: Path, reason: str, design: str | None = None, grasp: str | None = None):
+    """The row of a test that has no analysis to show: invalid, with ``reason``."""
+    if design is None and "__" in bag.name:
+        design, grasp = bag.name.split("__", 1)
+    return {
+        "run": str(bag),
+        "valid": False,
+        "reasons": [reason],
+        "grasp": grasp,
+        "design": design,
+        "predicted_quality": None,
+        "measured_quality": None,
+        "quality_ratio": None,
+        "predicted_volume_root": None,
+        "measured_volume_root": None,
+        "holds_used": 0,
+    }
 
 
 _progress_queue = None  # a worker's queue of (test, step, steps) for the parent's bar
@@ -225,6 +272,8 @@ def _run_one(req: TrialRequest, name: str = "") -> tuple[dict, float]:
         result = run_trial(req, progress)
     except (TrialFailed, ValueError) as err:
         result = {"failed": str(err)}
+    except Exception as err:  # one test's error is that test's failure, not the campaign's
+        result = {"failed": f"{type(err).__name__}: {err}"}
     return result, time.perf_counter() - t0
 
 
@@ -240,12 +289,14 @@ def run(args: argparse.Namespace) -> int:
         name = f"{design}__{grasp}"
         done = out / name / "result.json"
         if done.exists():
-            if json.loads(done.read_text()).get("valid"):
+            recorded, problem = _read_result(done)
+            if problem is None and recorded["valid"]:
                 print(f"[{k + 1}/{len(tests)}] {name}: already recorded", file=sys.stderr)
                 continue
             kept = _set_aside(out / name)
+            why = "invalid" if problem is None else f"unreadable ({problem})"
             print(
-                f"[{k + 1}/{len(tests)}] {name}: the recorded run is invalid (kept as"
+                f"[{k + 1}/{len(tests)}] {name}: the recorded run is {why} (kept as"
                 f" {kept.name}); running it again",
                 file=sys.stderr,
             )
@@ -270,18 +321,24 @@ def run(args: argparse.Namespace) -> int:
             )
         )
     sim_s = 0.0
+    failures: dict[str, str] = {}
 
     def report(k: int, name: str, result: dict, seconds: float) -> None:
         nonlocal sim_s
         if "failed" in result:
+            failures[name] = str(result["failed"])
             print(f"[{k + 1}/{len(tests)}] {name}: failed: {result['failed']}", file=sys.stderr)
             return
         steps = result.get("steps_planned", 0)
         sim_s += steps * sum(args.phases)
-        verdict = "" if result.get("valid") else " INVALID: " + "; ".join(result["reasons"])
+        verdict = (
+            ""
+            if result.get("valid") is True
+            else " INVALID: " + "; ".join(map(str, result.get("reasons") or ["no verdict"]))
+        )
         print(
             f"[{k + 1}/{len(tests)}] {name}: {steps} steps in {seconds:.0f} s, quality"
-            f" {result['measured_quality']} / {result['predicted_quality']}{verdict}",
+            f" {result.get('measured_quality')} / {result.get('predicted_quality')}{verdict}",
             file=sys.stderr,
         )
 
@@ -296,9 +353,10 @@ def run(args: argparse.Namespace) -> int:
         print("interrupted: finished tests are kept; rerun to continue", file=sys.stderr)
         return 130
     wall = time.perf_counter() - t0
-    rows = [_result_row(out / f"{d}__{g}") for d, g in tests if (out / f"{d}__{g}").exists()]
+    rows = [_test_row(out, d, g, failures) for d, g in tests]
     summary = summarize(rows)
     summary.update(
+        tests=len(tests),
         wall_s=wall,
         simulated_plan_s=sim_s,
         real_time_factor_achieved=sim_s / wall if wall > 0 and sim_s else None,
@@ -336,11 +394,28 @@ def run(args: argparse.Namespace) -> int:
         print(f"wall time {wall:.0f} s; bags in {out}")
     if summary["runs_invalid"]:
         print(
-            f"{len(summary['runs_invalid'])} test(s) INVALID, left out of the regressions;"
-            " rerun the campaign to run them again",
+            f"{len(summary['runs_invalid'])} of {len(tests)} test(s) INVALID or not run, left"
+            " out of the regressions (the campaign's result is partial); rerun the campaign"
+            " to run them again",
             file=sys.stderr,
         )
-    return 0 if summary["runs_analysed"] == len(tests) else 1
+    return 0 if summary["valid"] and summary["runs_analysed"] == len(tests) else 1
+
+
+def _test_row(out: Path, design: str, grasp: str, failures: dict[str, str]) -> dict:
+    """The row of one test of the campaign: its analysis, or, when it has no bag (it
+    failed before recording, or was never run), an invalid row saying so: a test is never
+    left out of the campaign's rows, so a partial campaign is never taken for a whole one."""
+    name = f"{design}__{grasp}"
+    bag = out / name
+    if bag.exists():
+        try:
+            return _result_row(bag)
+        except Exception as err:  # an analysis that fails is that test's reason
+            return _invalid_row(bag, f"not analysed ({type(err).__name__}: {err})", design, grasp)
+    why = failures.get(name)
+    reason = f"no bag: the test failed ({why})" if why else "no bag: the test did not run"
+    return _invalid_row(bag, reason, design, grasp)
 
 
 def _set_aside(bag: Path) -> Path:
