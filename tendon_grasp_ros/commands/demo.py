@@ -73,10 +73,10 @@ def add_clock_lag_argument(p: argparse.ArgumentParser) -> None:
     )
 
 
-def run(args: argparse.Namespace) -> int:
-    from tqdm import tqdm
-
-    req = TrialRequest(
+def trial_request(args: argparse.Namespace) -> TrialRequest:
+    """The trial of ``tendon-grasp demo``'s arguments (``launch/sim_trial.launch.py`` asks
+    for the same one by its launch arguments)."""
+    return TrialRequest(
         grasp=args.grasp,
         design=args.design,
         study=args.study,
@@ -88,6 +88,12 @@ def run(args: argparse.Namespace) -> int:
         thread_priority=args.thread_priority,
         process_priority=args.process_priority,
     )
+
+
+def run(args: argparse.Namespace) -> int:
+    from tqdm import tqdm
+
+    req = trial_request(args)
     bar = tqdm(
         total=100,
         unit="%",

@@ -140,6 +140,71 @@ def rig_priority_args(thread_priority: int, process_priority: int) -> list[str]:
     ]  # fmt: skip
 
 
+#: The nodes of a trial, in their order of start: the executable of each (``ros2 run``, a
+#: launch file) and its module (what the nodes engine runs as ``python -m``).
+TRIAL_NODES = {
+    "sim_rig": "tendon_grasp_ros.nodes.sim_rig",
+    "theory_node": "tendon_grasp_ros.nodes.theory_node",
+    "experiment_node": "tendon_grasp_ros.nodes.experiment_node",
+}
+
+
+def trial_tag(req: TrialRequest, design_name: str) -> str:
+    """The trial's bag name (and its logs'): ``req.bag_name``, or ``<time>_<grasp>_<design>``."""
+    return req.bag_name or f"{time.strftime('%Y%m%d_%H%M%S')}_{req.grasp}_{design_name}"
+
+
+def trial_arguments(
+    req: TrialRequest,
+    bag_name: str,
+    *,
+    exit_when_done: bool = True,
+    progress_stdout: bool = False,
+    params_files: dict[str, list[str]] | None = None,
+) -> dict[str, list[str]]:
+    """Each node's command line after its executable (:data:`TRIAL_NODES`), the same on
+    every route: ``tendon-grasp demo`` and ``campaign`` (:func:`run_trial`) and
+    ``launch/sim_trial.launch.py``, so each writes the same bag of the same request.
+
+    ``params_files`` (node -> files) are read before the trial's parameters, which win.
+    ``exit_when_done`` and ``progress_stdout`` are the experiment node's (a launcher's
+    business: what it waits for, what it reads), not the trial's."""
+    files = {n: [a for f in (params_files or {}).get(n, []) for a in ("--params-file", f)]
+             for n in TRIAL_NODES}  # fmt: skip
+    study = ["--study", req.study] if req.study else []
+    design = ["--design", req.design] if req.design else []
+    rig = ["--grasp", req.grasp, *study, *design, "--real-time-factor", str(req.real_time_factor)]
+    if req.sim_config:
+        rig += ["--sim-config", req.sim_config]
+    # The paper sampled and controlled at 100 Hz; faster streams are for live inspection.
+    rig += [
+        "--telemetry-rate-hz", str(req.telemetry_rate_hz),
+        "--ros-args", *files["sim_rig"],
+        "-p", f"jr3_node:publish_rate_hz:={req.jr3_rate_hz}",
+        "-p", f"sim_rig:clock_lag_limit_s:={req.clock_lag_limit_s}",
+    ]  # fmt: skip
+    if req.rig_id:
+        rig += ["-p", f"sim_rig:rig_id:={_param(req.rig_id)}"]
+    rig += rig_priority_args(req.thread_priority, req.process_priority)
+    # The theory node publishes latched predictions once: it needs no simulated clock.
+    theory = ["--ros-args", *files["theory_node"]]
+    for k in ("grasp", "design", "study"):
+        theory += ["-p", f"{k}:={_param(getattr(req, k))}"]
+    params = {
+        **req.node_params(),
+        "bag_name": bag_name,
+        "autostart": True,
+        "exit_when_done": exit_when_done,
+        **({"progress_stdout": True} if progress_stdout else {}),
+    }
+    # The simulated rig's time (its /clock) at every real-time factor: the experiment
+    # node's phase markers and the rig's sample stamps then share one time base.
+    experiment = ["--ros-args", *files["experiment_node"], "-p", "use_sim_time:=true"]
+    for k, v in params.items():
+        experiment += ["-p", f"{k}:={_param(v)}"]
+    return {"sim_rig": rig, "theory_node": theory, "experiment_node": experiment}
+
+
 def _run_trial(
     req: TrialRequest, progress: Callable[[dict], None] | None, linger_s: float = 0.0
 ) -> dict:
@@ -149,37 +214,13 @@ def _run_trial(
     env = ros_environment()
     logs = Path(req.output_dir) / "logs"
     logs.mkdir(parents=True, exist_ok=True)
-    design_name = planning.study.selected.name
-    tag = req.bag_name or f"{time.strftime('%Y%m%d_%H%M%S')}_{req.grasp}_{design_name}"
-    # The simulated rig's time (its /clock) at every real-time factor: the experiment
-    # node's phase markers and the rig's sample stamps then share one time base.
-    common = ["-p", "use_sim_time:=true"]
-    study = ["--study", req.study] if req.study else []
-    design = ["--design", req.design] if req.design else []
-    rig_args = [
-        "tendon_grasp_ros.nodes.sim_rig",
-        "--grasp",
-        req.grasp,
-        *study,
-        *design,
-        "--real-time-factor",
-        str(req.real_time_factor),
-    ]
-    if req.sim_config:
-        rig_args += ["--sim-config", req.sim_config]
-    # The paper sampled and controlled at 100 Hz; faster streams are for live inspection.
-    rig_args += [
-        "--telemetry-rate-hz",
-        str(req.telemetry_rate_hz),
-        "--ros-args",
-        "-p",
-        f"jr3_node:publish_rate_hz:={req.jr3_rate_hz}",
-        "-p",
-        f"sim_rig:clock_lag_limit_s:={req.clock_lag_limit_s}",
-    ]
-    if req.rig_id:
-        rig_args += ["-p", f"sim_rig:rig_id:={req.rig_id}"]
-    rig_args += rig_priority_args(req.thread_priority, req.process_priority)
+    tag = trial_tag(req, planning.study.selected.name)
+    args = {
+        name: [TRIAL_NODES[name], *a]
+        for name, a in trial_arguments(
+            req, tag, exit_when_done=not linger_s > 0, progress_stdout=True
+        ).items()
+    }
     ready = threading.Event()
     result: dict = {}
 
@@ -197,30 +238,18 @@ def _run_trial(
 
     procs: list[NodeProcess] = []
     try:
-        rig = NodeProcess("sim_rig", rig_args, env, logs / f"{tag}_sim_rig.log", rig_line)
+        rig = NodeProcess("sim_rig", args["sim_rig"], env, logs / f"{tag}_sim_rig.log", rig_line)
         procs.append(rig)
         deadline = time.monotonic() + READY_TIMEOUT_S
         while not ready.wait(0.2):
             if not rig.alive() or time.monotonic() > deadline:
                 raise TrialFailed("the simulated rig did not start:\n" + "\n".join(rig.lines))
-        # The theory node publishes latched predictions once: it needs no simulated clock.
-        theory = ["tendon_grasp_ros.nodes.theory_node", "--ros-args"]
-        for k in ("grasp", "design", "study"):
-            theory += ["-p", f"{k}:={_param(getattr(req, k))}"]
-        procs.append(NodeProcess("theory_node", theory, env, logs / f"{tag}_theory.log"))
-        params = {
-            **req.node_params(),
-            "bag_name": tag,
-            "autostart": True,
-            "exit_when_done": not linger_s > 0,
-            "progress_stdout": True,
-        }
-        exp_args = ["tendon_grasp_ros.nodes.experiment_node", "--ros-args", *common]
-        for k, v in params.items():
-            exp_args += ["-p", f"{k}:={_param(v)}"]
+        theory = NodeProcess("theory_node", args["theory_node"], env, logs / f"{tag}_theory.log")
+        procs.append(theory)
         exp = NodeProcess(
-            "experiment_node", exp_args, env, logs / f"{tag}_experiment.log", exp_line
-        )
+            "experiment_node", args["experiment_node"], env, logs / f"{tag}_experiment.log",
+            exp_line,
+        )  # fmt: skip
         procs.append(exp)
         deadline = time.monotonic() + req.timeout_s
         stopped: dict[str, float] = {}
@@ -275,8 +304,10 @@ def unclean_exits(result: dict) -> dict[str, int | None]:
 
 
 def _param(value: Any) -> str:
+    """``value`` as the value of a ``-p name:=value`` argument; a string quoted, so rcl
+    keeps it one (``on``, ``1e3`` or ``''`` unquoted would be a bool, a number, empty)."""
     if isinstance(value, bool):
         return str(value).lower()
     if isinstance(value, str):
-        return value if value else "''"
+        return "'" + value.replace("'", "''") + "'"
     return str(value)
