@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import importlib.util
 import os
+import time
 from pathlib import Path
 
 import pytest
@@ -87,25 +88,38 @@ def load_launch_file(name: str):
     return module
 
 
-def resolve(name: str, given: dict[str, str] | None = None):
+def resolve(name: str, given: dict[str, str] | None = None, ready: bool = True):
     """The launch description of ``name`` with ``given`` launch arguments: (the names of
-    its arguments, the nodes it starts, each node's command line after the executable)."""
+    its arguments, the nodes it starts, each node's command line after the executable).
+    ``ready``: the nodes started once the simulated rig prints its ready line included, as
+    the launch would start them then."""
     pytest.importorskip("launch_ros")
     from launch import LaunchContext
-    from launch.actions import DeclareLaunchArgument, OpaqueFunction
+    from launch.actions import DeclareLaunchArgument, OpaqueFunction, RegisterEventHandler
+    from launch.event_handlers import OnProcessIO
     from launch.utilities import perform_substitutions
     from launch_ros.actions import Node
 
     description = load_launch_file(name).generate_launch_description()
     context = LaunchContext()
     context.launch_configurations.update(given or {})
-    declared, nodes = [], []
+    declared, nodes, on_output = [], [], []
     for entity in description.entities:
         if isinstance(entity, DeclareLaunchArgument):
             declared.append(entity.name)
             entity.execute(context)  # the default, unless given
         elif isinstance(entity, OpaqueFunction):
-            nodes += entity.execute(context)
+            for action in entity.execute(context):
+                if isinstance(action, Node):
+                    nodes.append(action)
+                elif isinstance(action, RegisterEventHandler) and isinstance(
+                    action.event_handler, OnProcessIO
+                ):
+                    on_output.append(action.event_handler)
+    if ready:
+        for node in list(nodes):
+            if node.node_executable == "sim_rig":
+                nodes += rig_ready(node, on_output, context)
     assert all(isinstance(n, Node) for n in nodes), nodes
     commands = {}
     for node in nodes:
@@ -114,14 +128,35 @@ def resolve(name: str, given: dict[str, str] | None = None):
     return declared, nodes, commands
 
 
-def params_of(command: list[str]) -> dict:
-    """The parameters the node is given by its ``--params-file`` arguments, later ones
-    winning (as rcl reads them)."""
+def rig_ready(rig, handlers, context, text: bytes = b"sim_rig ready: rig sim-x, 12 tendons\n"):
+    """What the launch starts when the simulated rig prints ``text`` (its ready line)."""
+    from launch.events.process import ProcessStdout
+
+    event = ProcessStdout(
+        action=rig, name="sim_rig-1", cmd=[], cwd=None, env=None, pid=1, text=text
+    )
+    out = []
+    for handler in handlers:
+        if handler.matches(event):
+            out += handler.handle(event, context) or []
+    return out
+
+
+def params_of(command: list[str], node: str | None = None) -> dict:
+    """The parameters the node ``node`` (default: any node of the process) is given by the
+    ``--params-file`` and ``-p`` arguments of ``command``, later ones winning (as rcl reads
+    them)."""
     out = {}
     for flag, value in zip(command, command[1:]):
         if flag == "--params-file":
-            for section in yaml.safe_load(Path(value).read_text()).values():
-                out.update(section["ros__parameters"])
+            for name, section in yaml.safe_load(Path(value).read_text()).items():
+                if node is None or name in ("/**", node):
+                    out.update(section["ros__parameters"])
+        elif flag == "-p":
+            name, text = value.rsplit(":=", 1)
+            target, _, name = name.rpartition(":")
+            if node is None or target in ("", node):
+                out[name] = yaml.safe_load(text)
     return out
 
 
@@ -145,17 +180,73 @@ def test_sim_trial_gives_the_study_design_and_grasp_to_every_node(tmp_path):
     )  # fmt: skip
     rig = cmd["sim_rig"]
     assert rig[: rig.index("--ros-args")] == [
-        "--grasp", "grasp_2", "--real-time-factor", "1.0", "--design", "best_n1_optimized"
+        "--grasp", "grasp_2", "--design", "best_n1_optimized", "--real-time-factor", "1.0",
+        "--telemetry-rate-hz", "100.0",
     ]  # fmt: skip
     ros = rig.index("--ros-args")
     assert rig[ros : ros + 3] == ["--ros-args", "--params-file", str(rig_file)]
-    assert params_of(rig) == {"publish_rate_hz": 100.0}  # the launch argument wins
+    assert params_of(rig, "jr3_node") == {"publish_rate_hz": 100.0}  # the launch argument wins
+    assert params_of(rig, "sim_rig") == {"clock_lag_limit_s": 0.05}
     theory = params_of(cmd["theory_node"])
     assert theory == {"study": "", "design": "best_n1_optimized", "grasp": "grasp_2"}
     experiment = params_of(cmd["experiment_node"])
-    assert experiment == dict(
-        theory, max_steps=12, use_sim_time=True, autostart=True, exit_when_done=True
-    )
+    bag_name = experiment.pop("bag_name")
+    assert bag_name.endswith("_grasp_2_best_n1_optimized")
+    assert experiment == {
+        "use_sim_time": True, "design": "best_n1_optimized", "grasp": "grasp_2",
+        "max_steps": 12, "autostart": True, "exit_when_done": True,
+    }  # fmt: skip
+
+
+def test_sim_trial_starts_the_trial_nodes_once_the_rig_is_ready():
+    """Only the rig at first; the theory and experiment nodes on its ready line (its /clock
+    runs), once, as ``tendon-grasp demo`` starts them: an experiment node up before the
+    rig's clock recorded the rig's first messages at time 0, and the bag replayed nothing."""
+    pytest.importorskip("launch_ros")
+    from launch import LaunchContext
+    from launch.actions import OpaqueFunction, RegisterEventHandler, TimerAction
+    from launch.event_handlers import OnProcessExit, OnProcessIO
+
+    _, nodes, _ = resolve("sim_trial.launch.py", ready=False)
+    assert [n.node_executable for n in nodes] == ["sim_rig"]
+    description = load_launch_file("sim_trial.launch.py").generate_launch_description()
+    context = LaunchContext()
+    actions = []
+    for entity in description.entities:
+        got = entity.execute(context)
+        if isinstance(entity, OpaqueFunction):
+            actions = got
+    rig = next(a for a in actions if getattr(a, "node_executable", None) == "sim_rig")
+    handlers = [a.event_handler for a in actions if isinstance(a, RegisterEventHandler)]
+    io = [h for h in handlers if isinstance(h, OnProcessIO)]
+    assert rig_ready(rig, io, context, b"[INFO] [tension_controller]: configured\n") == []
+    started = rig_ready(rig, io, context)
+    assert [n.node_executable for n in started] == ["theory_node", "experiment_node"]
+    assert rig_ready(rig, io, context) == []  # once
+    # a rig that ends before it is ready, or is not ready in time, ends the launch
+    assert any(isinstance(h, OnProcessExit) for h in handlers)
+    (timer,) = [a for a in actions if isinstance(a, TimerAction)]
+    assert float(timer.period) == 90.0
+
+
+def test_sim_trial_passes_what_the_demo_passes(monkeypatch, tmp_path):
+    """Each node's command line of the launch is the one ``tendon-grasp demo`` gives it for
+    the same trial (the demo's own: its NodeProcess arguments), but for the params files and
+    the experiment node's progress lines, which the demo reads."""
+    from test_hazard_launch_params import demo_commands, without_progress_lines
+
+    monkeypatch.setattr(time, "strftime", lambda *_: "20260101_000000")
+    given = {"design": "best_n1_optimized", "grasp": "grasp_2", "max_steps": "30",
+             "real_time_factor": "2.5"}  # fmt: skip
+    _, _, launched = resolve("sim_trial.launch.py", given)
+    for cmd in launched.values():  # (launch_ros ends every command line with one, empty)
+        assert cmd.pop() == "--ros-args"
+    demo = demo_commands(
+        ["--design", "best_n1_optimized", "--grasp", "grasp_2", "--steps", "30",
+         "--real-time-factor", "2.5"],
+        tmp_path,
+    )  # fmt: skip
+    assert launched == without_progress_lines(demo)
 
 
 def test_rig_launch_runs_the_real_drivers_whatever_the_params_file_says(tmp_path):
