@@ -49,7 +49,9 @@ def test_holds_setpoints_within_2_percent_and_settles_in_half_a_second(bench: Lo
     samples = bench.run(0.3)
     true_t = []
     for _ in range(10):  # 0.1 s chunks; re-send set-points as a publisher would
-        bench.loop.set_setpoints(dict(zip(bench.names, target)), bench.rig.clock.now_s(), bench.session)
+        bench.loop.set_setpoints(
+            dict(zip(bench.names, target)), bench.rig.clock.now_s(), bench.session
+        )
         for s in bench.run(0.1):
             samples.append(s)
             true_t.append(bench.rig.tensions_n())

@@ -36,16 +36,16 @@ from tendon_grasp_ros.control.tension_loop import TensionLoop, TensionSample
 
 __all__ = [
     "ANTIWINDUP_MODES",
+    "SESSION_TIMEOUT_S",
     "FixedRateLoop",
     "LoopClock",
     "LoopTiming",
     "MonotonicClock",
     "MotorModel",
-    "SESSION_TIMEOUT_S",
-    "SetpointRefused",
     "PiConfig",
     "PiController",
     "PiOutput",
+    "SetpointRefused",
     "SimLoopClock",
     "SteppedLoop",
     "TensionLoop",

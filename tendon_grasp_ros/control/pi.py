@@ -315,11 +315,17 @@ class PiController:
         self.configure(replace(self.config, **changes))
         return self.config
 
-    def reset(self) -> None:
-        """Zero the integral state and restart the reference model (on enable, after a fault)."""
+    def reset(self, output_a: np.ndarray | None = None) -> None:
+        """Zero the integral state and restart the reference model (on enable, after a fault).
+
+        ``output_a``: the current the motors are at now (the tension loop gives zero: they
+        are disabled); the first command after the reset then moves from it by at most
+        ``max_output_step_a``, as every other. None: the first command is free."""
         self.integral_a[:] = 0.0
         self.reference_n = None
-        self.last_output_a = None
+        self.last_output_a = (
+            None if output_a is None else self._vector(output_a, "output_a").copy()
+        )
 
     def clip_setpoints(self, setpoints_n: np.ndarray) -> np.ndarray:
         """Set-points clipped to ``[pretension_n, tension_ceiling_n]`` per tendon."""

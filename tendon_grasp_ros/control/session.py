@@ -31,4 +31,11 @@ def session_of(message: str) -> str | None:
 
 
 class SetpointRefused(ValueError):
-    """A set-point not of the session that enabled the loop (nothing is applied)."""
+    """A set-point not of the session that enabled the loop (nothing is applied).
+
+    ``late``: it carries the session that ended last (its sender's messages still in flight
+    after a release): refused all the same, nothing to warn about."""
+
+    def __init__(self, message: str, late: bool = False) -> None:
+        super().__init__(message)
+        self.late = late

@@ -115,6 +115,8 @@ class TensionLoop:
         self._index = {n: i for i, n in enumerate(self.tendon_names)}
         n = len(self.tendon_names)
         self._setpoint_n = np.zeros(n)
+        #: the disabled motors' current: the first command after an enable rises from it
+        self._zero_a = np.zeros(n)
         self._setpoint_stamp_s = np.full(n, -math.inf)
         self._enabled = False
         self._lock = threading.Lock()
@@ -122,6 +124,7 @@ class TensionLoop:
         #: set-points refused for not carrying the open session's token
         self.refused_setpoints = 0
         self._session: str | None = None
+        self._ended_session: str | None = None
         self._session_seen_s = -math.inf  # the session's opening or its latest set-point
         #: why the last session ended (None while one is open or before the first)
         self.session_end: str | None = None
@@ -162,7 +165,8 @@ class TensionLoop:
                     why = f"it is not of the open session (it carries {session!r})"
                 raise SetpointRefused(
                     f"set-point refused: {why}; set-points are followed only from the session"
-                    " that ~/enable opened, carried as header.frame_id"
+                    " that ~/enable opened, carried as header.frame_id",
+                    late=bool(session) and session == self._ended_session,
                 )
             for name, value in setpoints_n.items():
                 self._setpoint_n[self._index[name]] = float(value)
@@ -186,16 +190,13 @@ class TensionLoop:
 
     def _end_session(self, reason: str) -> None:
         if self._session is not None:
-            self._session = None
+            self._ended_session, self._session = self._session, None
             self.session_end = reason
             self.log.info("set-point session ended: %s", reason)
         self._setpoint_stamp_s[:] = -math.inf  # every tendon back to the pretension
 
     def _lapse(self, now_s: float) -> None:
-        if (
-            self._session is not None
-            and now_s - self._session_seen_s > self.session_timeout_s
-        ):
+        if self._session is not None and now_s - self._session_seen_s > self.session_timeout_s:
             self._end_session(f"no set-point of it for {self.session_timeout_s} s")
 
     def enable(self, now_s: float | None = None) -> str:
@@ -228,7 +229,7 @@ class TensionLoop:
                     "cannot enable: no fresh telemetry from "
                     + name_tendons(stale, self.tendon_names)
                 )
-            self.controller.reset()
+            self.controller.reset(self._zero_a)
             self.array.enable()
             self._end_session("a new session opened")
             # the session before the enabled flag: whoever reads enabled sees its session
@@ -243,7 +244,7 @@ class TensionLoop:
         with self._lock:
             self._enabled = False
             self._end_session("the controller was disabled")
-            self.controller.reset()
+            self.controller.reset(self._zero_a)
             self.array.disable()
 
     def emergency_stop(self) -> None:
@@ -324,7 +325,7 @@ class TensionLoop:
                 error, integral, saturated = out.error_n, out.integral_a, out.saturated
                 setpoint = out.setpoint_n
             else:
-                self.controller.reset()
+                self.controller.reset(self._zero_a)
                 setpoint = self.controller.clip_setpoints(setpoint)
                 error = setpoint - tension
                 integral, current = np.zeros(n), np.zeros(n)

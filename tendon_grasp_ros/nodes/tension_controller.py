@@ -380,7 +380,9 @@ class TensionControllerNode(ManagedDeviceNode):
                 dict(zip(msg.name, msg.effort)), self.clock.now_s(), msg.header.frame_id
             )
         except SetpointRefused as err:
-            if self.loop.enabled:  # (a disabled controller drives nothing: nothing to say)
+            # (a disabled controller drives nothing, and the ended session's last messages
+            # are still in flight: nothing to say)
+            if self.loop.enabled and not err.late:
                 self.get_logger().warning(str(err), throttle_duration_sec=5.0)
         except ValueError as err:
             self.get_logger().warning(f"set-point ignored: {err}", throttle_duration_sec=1.0)
