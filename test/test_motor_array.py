@@ -117,6 +117,39 @@ def test_out_of_order_frame_is_counted_and_ignored(bench: DriverBench) -> None:
     assert latest.tension_n != 9.0 and latest.counter != (last.counter - 2) % 256
 
 
+def test_a_telemetry_frame_too_short_to_read_trips_an_enabled_array(bench: DriverBench) -> None:
+    """A telemetry frame shorter than its DBC message is never read with its missing bits
+    as zeros: counted (and reported) while disabled, a trip while enabled. The receive
+    thread survives it."""
+    b = bench
+    b.advance(0.05)
+    short = can.Message(arbitration_id=0x182, data=b"\x01\x02", is_extended_id=False)
+    with can.Bus(interface="virtual", channel=b.rig.bus_channel) as intruder:
+        intruder.send(short)
+        assert wait_for(lambda: b.array.malformed_frames == 1, WAIT_S, poll_s=0.001)
+        assert b.array.fault is None
+        enabled_at(b, 0.5)
+        intruder.send(short)
+        assert wait_for(lambda: b.array.fault is not None, WAIT_S, poll_s=0.001)
+    assert "channel 2 (f1_t3): malformed frame 0x182" in b.array.fault
+    assert "2 data bytes, the DBC defines 6" in b.array.fault
+    assert wait_for(b.motors_at_zero, WAIT_S, poll_s=0.001)
+    b.advance(0.05)  # the telemetry is still read
+    assert b.array.malformed_frames == 2 and np.all(b.array.ages_s() <= CHUNK_S)
+
+
+def test_the_drivers_ignore_a_command_frame_too_short_to_read(bench: DriverBench) -> None:
+    b = bench
+    enabled_at(b, 0.5)
+    with can.Bus(interface="virtual", channel=b.rig.bus_channel) as intruder:
+        intruder.send(can.Message(arbitration_id=0x100, data=b"\xff", is_extended_id=False))
+        assert wait_for(lambda: b.rig.firmware.malformed == 1, WAIT_S, poll_s=0.001)
+        assert wait_for(lambda: b.array.malformed_frames == 1, WAIT_S, poll_s=0.001)
+    assert b.rig.firmware.setpoint_a[0] == pytest.approx(0.5)
+    assert b.array.fault is None  # not a frame of a driver
+    enabled_at(b, 0.3)  # the drivers still take commands
+
+
 def test_a_channel_back_from_a_long_silence_is_heard_at_once(bench: DriverBench) -> None:
     """Its counter ran on while it was silent: 0.8 s at 200 Hz is 160 frames, past half the
     8-bit counter's modulus, so the counter alone would call every frame back "out of

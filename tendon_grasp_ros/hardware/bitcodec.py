@@ -13,10 +13,17 @@ offsets. Messages with big-endian, float or multiplexed signals stay with cantoo
 :class:`IntelBatchCodec` encodes several such messages of the same signal names at once
 (the simulated drivers' telemetry: one frame per channel, every telemetry period) with numpy,
 each frame's bytes equal to :meth:`IntelCodec.encode`'s.
+
+Neither codec ever puts on the wire a value other than the one it was given (to the signal's
+scale): a value its bit field cannot hold (a current beyond what 16 bits of mA carry, a NaN,
+an infinity) is refused with a ValueError naming the signal, as cantools refuses it, never
+wrapped into the field (a set-point of 35 A would go out as -30.5 A). Data shorter than the
+message is refused too (cantools' "wrong data size"): its missing bits would decode as zeros.
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
@@ -35,6 +42,16 @@ class _Field:
     maximum: float | None
     mask: int  # (1 << length) - 1
     sign_bit: int  # 1 << (length - 1) for a signed field, else 0
+
+    @property
+    def raw_bounds(self) -> tuple[int, int]:
+        """The lowest and highest raw integers the field holds."""
+        return -self.sign_bit, self.mask - self.sign_bit
+
+    @property
+    def layout(self) -> tuple[int, int, int, float, float]:
+        """Where and how the field is packed: start, mask, sign bit, scale, offset."""
+        return (self.start, self.mask, self.sign_bit, self.scale, self.offset)
 
 
 class IntelCodec:
@@ -60,7 +77,11 @@ class IntelCodec:
             )
             for s in message.signals
         ]
-        # the decoder's layout as plain tuples (a frame's fields read in one loop)
+        # the encoder's and decoder's layouts as plain tuples (a frame's fields in one loop)
+        self._pack = tuple(
+            (f.name, f.minimum, f.maximum, f.start, f.mask, *f.raw_bounds, f.scale, f.offset, f)
+            for f in self.fields
+        )
         self._unpack = tuple(
             (f.name, f.start, f.mask, f.sign_bit, f.scale, f.offset) for f in self.fields
         )
@@ -74,25 +95,44 @@ class IntelCodec:
         )
 
     def encode(self, values: dict[str, float], strict: bool = True) -> bytes:
-        """The frame data; ``strict`` checks every value against its DBC range."""
+        """The frame data; ``strict`` checks every value against its DBC range.
+
+        Raises
+        ------
+        ValueError
+            Naming the signal: a value outside its DBC range (``strict``), or one its bit
+            field cannot hold (always: beyond the field, NaN, infinite).
+        """
         frame = 0
-        for f in self.fields:
-            value = values[f.name]
-            if strict and (
-                (f.minimum is not None and value < f.minimum)
-                or (f.maximum is not None and value > f.maximum)
-            ):
+        for name, lo, hi, start, mask, lowest, highest, scale, offset, f in self._pack:
+            value = values[name]
+            if strict and not (
+                (lo is None or value >= lo) and (hi is None or value <= hi)
+            ):  # (a NaN is outside every range)
                 raise ValueError(
-                    f"{self.name}.{f.name} = {value} outside its DBC range"
-                    f" [{f.minimum}, {f.maximum}]"
+                    f"{self.name}.{name} = {value} outside its DBC range [{lo}, {hi}]"
                 )
-            raw = round((value - f.offset) / f.scale)
-            frame |= (raw & f.mask) << f.start
+            try:
+                raw = round((value - offset) / scale)
+            except (ValueError, OverflowError, TypeError):  # a NaN, an infinity
+                raise _refusal(f"{self.name}.{name}", value, f.layout) from None
+            if not lowest <= raw <= highest:
+                raise _refusal(f"{self.name}.{name}", value, f.layout)
+            frame |= (raw & mask) << start
         return frame.to_bytes(self.length, "little")
 
     def decode(self, data: bytes) -> dict[str, float]:
-        """Signal values (scaled, SI) of the frame data."""
-        # (bytes past the message's length, if any, land above every field)
+        """Signal values (scaled, SI) of the frame data.
+
+        Raises
+        ------
+        ValueError
+            If ``data`` is shorter than the message (as cantools refuses it).
+        """
+        if len(data) < self.length:
+            raise ValueError(f"{self.name}: {len(data)} data bytes, the DBC defines {self.length}")
+        # (bytes past the message's length, if any, land above every field: ignored, as
+        # cantools ignores them)
         frame = int.from_bytes(data, "little")
         out = {}
         for name, start, mask, sign_bit, scale, offset in self._unpack:
@@ -124,12 +164,8 @@ class IntelBatchCodec:
             fields = [next(f for f in c.fields if f.name == name) for c in codecs]
             first = fields[0]
             # one layout in every message: a value the same in every frame is packed once
-            same = all(
-                (f.start, f.mask, f.scale, f.offset)
-                == (first.start, first.mask, first.scale, first.offset)
-                for f in fields
-            )
-            layout = [(f.start, f.mask, f.scale, f.offset) for f in fields]
+            same = all(f.layout == first.layout for f in fields)
+            layout = [f.layout for f in fields]
             self._fields.append((name, first if same else None, layout))
 
     @staticmethod
@@ -149,8 +185,9 @@ class IntelBatchCodec:
     def encode(self, values: Mapping[str, object]) -> list[bytes]:
         """The frames' data, one per message, each equal to ``IntelCodec.encode(values,
         strict=False)`` of its message; ``values`` maps each signal name to one value per
-        message (a sequence or array) or to one value for all. Values are not range-checked:
-        the caller keeps them in range (an out-of-range value wraps in its field)."""
+        message (a sequence or array) or to one value for all. Values are not checked
+        against their DBC ranges (the caller keeps them in range); a value its bit field
+        cannot hold is refused (ValueError), never wrapped."""
         n = len(self.lengths)
         common = 0  # the fields given one value, packed once
         columns = []
@@ -164,7 +201,7 @@ class IntelBatchCodec:
                     raise ValueError(f"{name}: {len(column)} values for {n} messages")
             if same is not None and column.count(column[0]) == n:
                 # one layout and one value (a status bit, the counter): packed once
-                raw = _raw(name, float(column[0]), same.scale, same.offset)
+                raw = _raw(name, float(column[0]), same.layout)
                 common |= (raw & same.mask) << same.start
             else:
                 columns.append((name, column, layout))
@@ -172,18 +209,39 @@ class IntelBatchCodec:
         for i, length in enumerate(self.lengths):
             frame = common
             for name, column, layout in columns:
-                start, mask, scale, offset = layout[i]
+                start, mask, sign_bit, scale, offset = layout[i]
                 try:
-                    frame |= (round((column[i] - offset) / scale) & mask) << start
-                except (ValueError, OverflowError):  # round() of a NaN or an infinity
-                    raise ValueError(f"{name} = {column[i]}: not a finite number") from None
+                    raw = round((column[i] - offset) / scale)
+                except (ValueError, OverflowError, TypeError):  # a NaN, an infinity
+                    raise _refusal(name, column[i], layout[i]) from None
+                if not -sign_bit <= raw <= mask - sign_bit:
+                    raise _refusal(name, column[i], layout[i])
+                frame |= (raw & mask) << start
             out.append(frame.to_bytes(length, "little"))
         return out
 
 
-def _raw(name: str, value: float, scale: float, offset: float) -> int:
-    """The raw integer of a signal value; a clear error for a NaN or an infinity."""
+def _raw(name: str, value: float, layout: tuple[int, int, int, float, float]) -> int:
+    """The raw integer of a signal value in the field of ``layout`` (:attr:`_Field.layout`);
+    ValueError (:func:`_refusal`) for a value the field cannot hold."""
+    _, mask, sign_bit, scale, offset = layout
     try:
-        return round((value - offset) / scale)
-    except (ValueError, OverflowError):
-        raise ValueError(f"{name} = {value}: not a finite number") from None
+        raw = round((value - offset) / scale)
+    except (ValueError, OverflowError, TypeError):
+        raise _refusal(name, value, layout) from None
+    if not -sign_bit <= raw <= mask - sign_bit:
+        raise _refusal(name, value, layout)
+    return raw
+
+
+def _refusal(name: str, value: object, layout: tuple[int, int, int, float, float]) -> ValueError:
+    """The error for a value of signal ``name`` its field cannot hold: a NaN, an infinity or
+    one beyond the field's raw range, which masking would wrap to another value."""
+    _, mask, sign_bit, scale, offset = layout
+    if not isinstance(value, int | float) or not math.isfinite(value):
+        return ValueError(f"{name} = {value}: not a finite number")
+    lo, hi = -sign_bit * scale + offset, (mask - sign_bit) * scale + offset
+    return ValueError(
+        f"{name} = {value}: beyond what its {mask.bit_length()}-bit field holds"
+        f" [{lo:.12g}, {hi:.12g}]"
+    )

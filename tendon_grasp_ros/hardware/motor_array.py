@@ -163,6 +163,8 @@ class MotorArray:
         #: bus timestamp of each channel's latest frame since the last enable
         self._bus_stamps: dict[int, float] = {}
         self.error_frames = 0
+        #: frames of the DBC too short for their message (never read as zeros)
+        self.malformed_frames = 0
         self._control_counter = 0
         self._heartbeat_counter = 0
         self._enabled = False
@@ -330,7 +332,11 @@ class MotorArray:
         if frame.is_error_frame:
             self._on_error_frame(frame)
             return
-        decoded = self.protocol.decode(frame)
+        try:
+            decoded = self.protocol.decode(frame)
+        except ValueError as err:
+            self._on_malformed_frame(frame, err)
+            return
         if decoded is None or decoded.kind != "telemetry" or decoded.channel not in self._monitors:
             return
         s = decoded.signals
@@ -377,6 +383,18 @@ class MotorArray:
             f"telemetry of '{self._tendon_of[oldest]}' (channel {oldest}) {skew:.3f} s behind "
             f"the bus's newest frame (limit {limit} s): the channel is silent or late"
         )
+
+    def _on_malformed_frame(self, frame: can.Message, err: ValueError) -> None:
+        """A frame of the DBC too short for its message: its signals cannot be read (the
+        missing ones are not taken as zeros). Telemetry of a channel of the array: its
+        driver is broken, a trip while enabled; any other is reported."""
+        self.malformed_frames += 1
+        kind, channel = self.protocol.identify(frame)
+        text = f"malformed frame 0x{frame.arbitration_id:x} ({err})"
+        if kind == "telemetry" and channel in self._monitors and self._enabled:
+            self.trip(f"channel {channel} ({self._tendon_of[channel]}): {text}")
+        else:
+            self._throttled.warning("malformed-frame", "%s", text)
 
     def _on_error_frame(self, frame: can.Message) -> None:
         report = read_error_frame(frame)

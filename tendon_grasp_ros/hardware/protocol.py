@@ -12,6 +12,14 @@ without it are left to the host's slower check of a reading unchanged under a mo
 A DBC has it in every telemetry message or in none.
 Frame IDs, bit layout, scale factors and ranges are data: a lab with other drivers edits the
 DBC, and this module finds the frames by name. Values are SI after decoding.
+
+Every encoder puts on the wire the value it was given (to the signal's scale) or refuses it
+with a ValueError naming the signal: a current set-point outside its DBC range, and any value
+its bit field cannot hold (a NaN, an infinity, one beyond the field), never wrapped into the
+field; telemetry given to :meth:`RigProtocol.encode_telemetry_frames` is clamped to its
+signals' ranges instead (documented there: a reading beyond them reads as the range's end).
+The decoder returns cantools' values for the same bytes or refuses the frame with a
+ValueError (data shorter than the message).
 """
 
 from __future__ import annotations
@@ -172,7 +180,15 @@ class RigProtocol:
         self, message: cantools.database.Message, values: dict, strict: bool = True
     ) -> can.Message:
         fast = self._fast.get(message.frame_id)
-        data = fast.encode(values, strict) if fast else message.encode(values, strict=strict)
+        if fast is not None:
+            data = fast.encode(values, strict)
+        else:
+            try:
+                data = message.encode(values, strict=strict)
+            except (cantools.database.EncodeError, ValueError, OverflowError) as err:
+                # (cantools' own words for a value out of range, not a number or beyond
+                # its field, named by the message)
+                raise ValueError(f"{message.name}: cannot encode {values}: {err}") from err
         return can.Message(
             arbitration_id=message.frame_id, data=data, is_extended_id=message.is_extended_frame
         )
@@ -216,7 +232,8 @@ class RigProtocol:
         """Telemetry frame of ``channel``; ``status`` maps status-bit names to booleans.
 
         Values must lie in the signal ranges (see :meth:`clip_tension_n`); they are not
-        range-checked here, for speed.
+        checked against them here, for speed, but a value its bit field cannot hold (beyond
+        the field, NaN, infinite) is refused with a ValueError, never wrapped.
         """
         self._check_channel(channel)
         msg = self.telemetry[channel]
@@ -304,8 +321,21 @@ class RigProtocol:
             self.heartbeat, {"Counter": counter % self.counter_modulus(self.heartbeat)}
         )
 
+    def identify(self, frame: can.Message) -> tuple[str, int | None] | None:
+        """What the DBC calls ``frame`` by its ID alone (its kind and motor channel, as in
+        :class:`Decoded`), its data unread; ``None`` for frames the DBC does not define."""
+        entry = self._by_id.get(frame.arbitration_id)
+        return None if entry is None else entry[:2]
+
     def decode(self, frame: can.Message) -> Decoded | None:
-        """Decode a frame of this protocol; ``None`` for frames the DBC does not define."""
+        """Decode a frame of this protocol; ``None`` for frames the DBC does not define.
+
+        Raises
+        ------
+        ValueError
+            If the frame's data is shorter than its message (its missing signals are not
+            read as zeros); bytes beyond the message are ignored, as cantools ignores them.
+        """
         entry = self._by_id.get(frame.arbitration_id)
         if entry is None:
             return None
@@ -313,7 +343,13 @@ class RigProtocol:
         fast = self._fast.get(frame.arbitration_id)
         if fast is not None:
             return Decoded(kind, channel, fast.decode(frame.data))
-        values = msg.decode(bytes(frame.data), decode_choices=False, scaling=True)
+        try:
+            values = msg.decode(bytes(frame.data), decode_choices=False, scaling=True)
+        except (cantools.database.DecodeError, ValueError) as err:
+            raise ValueError(
+                f"{msg.name}: cannot decode {len(frame.data)} data bytes (the DBC defines"
+                f" {msg.length}): {err}"
+            ) from err
         return Decoded(kind, channel, {k: float(v) for k, v in values.items()})
 
     def clip_tension_n(self, channel: int, tension_n: float) -> float:

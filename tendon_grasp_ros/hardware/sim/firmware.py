@@ -17,7 +17,9 @@ Semantics (the contract a real driver must meet too):
   stamped with the simulated time it is sent at (the bus timestamp a SocketCAN host gets);
 * drivers gone bus-off stop driving their motors at once (their abort-connection reaction)
   and no longer acknowledge: every frame the host sends meanwhile is counted in
-  :attr:`SimFirmware.unacknowledged`, which the rig reports to the host as an error frame.
+  :attr:`SimFirmware.unacknowledged`, which the rig reports to the host as an error frame;
+* a frame shorter than its DBC message is ignored (counted in :attr:`SimFirmware.malformed`):
+  a driver acts on no command it cannot read in full.
 """
 
 from __future__ import annotations
@@ -78,6 +80,7 @@ class SimFirmware(can.Listener):
         self._seq = 0
         self._drive_a = np.zeros(n)
         self.unacknowledged = 0
+        self.malformed = 0
 
     # -- bus side ---------------------------------------------------------------------------
     def on_message_received(self, msg: can.Message) -> None:
@@ -85,7 +88,11 @@ class SimFirmware(can.Listener):
             if not msg.is_error_frame:
                 self.unacknowledged += 1
             return
-        decoded = self.protocol.decode(msg)
+        try:
+            decoded = self.protocol.decode(msg)
+        except ValueError:
+            self.malformed += 1
+            return
         if decoded is None:
             return
         s = decoded.signals
