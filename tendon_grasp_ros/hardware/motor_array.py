@@ -8,6 +8,17 @@ counter gap, a driver fault bit, a frozen load cell or a broken tendon it *trips
 commands zero current with the enable bit cleared on every channel, sends a bus-wide
 disable, and latches the reason until
 :meth:`MotorArray.reset_fault`.
+
+The safe state is never lost on the bus. A trip and an emergency stop latch the fault
+before any frame is sent; then every frame of the safe state is tried, each on its own (a
+channel whose frame the bus refused, a full transmit queue, does not keep the next from its
+zero), the bus-wide disable or e-stop last; :meth:`MotorArray.disable` and
+:meth:`MotorArray.close` send the same frames the same way and trip if the bus refuses one.
+What the bus refused stays owed (:attr:`MotorArray.safe_state_pending`): the watchdog step
+sends it again every period and, until all of it is out, withholds the heartbeat, so the
+drivers' own heartbeat watchdog stops the motors even if the host never gets a frame out
+again. Once every frame went out the heartbeat resumes, the motors at zero and the fault
+still latched (it cannot be cleared before).
 """
 
 from __future__ import annotations
@@ -79,6 +90,8 @@ WAIT_POLL_S = 0.001
 #: saw the enable still carry it). A latch that outlives the enable trips as before; the
 #: drivers cut an overspeeding motor themselves meanwhile.
 BUS_LATCH_SIGNALS = ("WatchdogTripped", "EStopActive", "Overspeed")
+#: Longest wait (s) of one frame for room in the transmit queue.
+SEND_TIMEOUT_S = 0.01
 
 
 class MotorArray:
@@ -156,8 +169,9 @@ class MotorArray:
         modulus = self.protocol.counter_modulus(self.protocol.telemetry[0])
         self._monitors = {ch: ChannelMonitor(modulus, config.motor) for ch in self.channels}
         self._lock = threading.RLock()
-        #: Called once per latched fault, after the zero command went out (a quick callable
-        #: of the reason: the controller node publishes that zero at once).
+        #: Called once per latched fault, after the zero command was sent (or, for the
+        #: frames the bus refused, left to the watchdog to send again); a quick callable of
+        #: the reason: the controller node publishes that zero at once.
         self.on_trip: Callable[[str], None] | None = None
         self._counters = {ch: 0 for ch in self.channels}
         #: bus timestamp of each channel's latest frame since the last enable
@@ -171,6 +185,12 @@ class MotorArray:
         self._enabled_since_s = 0.0
         self._fault: str | None = None
         self._closed = False
+        #: the safe state still owed: the channels whose zero command the bus refused, and
+        #: the BusControl frame (None: none owed; True: the e-stop, False: a disable)
+        self._unsent_zero: set[int] = set()
+        self._unsent_bus: bool | None = None
+        self._send_error: Exception | None = None  # the bus's latest refusal
+        self._unconfirmed_reported = False
         self._updated = threading.Condition(self._lock)
         self._notifier = (
             can.Notifier(self.bus, [_Receiver(self)], timeout=0.05) if receive_thread else None
@@ -195,17 +215,33 @@ class MotorArray:
             self._send_all(np.zeros(len(self.channels)), enable=True)
 
     def disable(self) -> None:
-        """Command zero current and clear the enable bit on every channel."""
+        """Command zero current and clear the enable bit on every channel, then send the
+        bus-wide disable; every frame is tried, whichever the bus refuses.
+
+        Raises
+        ------
+        DriverIOError
+            If the bus refused a frame: the array has tripped (the refused frames are sent
+            again by the watchdog, the heartbeat withheld meanwhile).
+        """
         with self._lock:
             self._enabled = False
-            self._send_all(np.zeros(len(self.channels)), enable=False)
-            self._send(self.protocol.encode_bus_control(False, False, self._next_control()))
+            if self._request_safe_state(estop=False):
+                return
+            err = self._send_error
+            self._latch_and_notify(f"CAN send failed ({err})")
+            self._report_unconfirmed()
+            raise DriverIOError(
+                f"could not command zero on every channel ({self._unsent_text()} not sent);"
+                " the watchdog sends them again, the heartbeat withheld meanwhile"
+            ) from err
 
     def emergency_stop(self) -> None:
-        """Send the bus-wide emergency stop and latch a fault."""
-        with self._lock:
-            self._send(self.protocol.encode_bus_control(False, True, self._next_control()))
-            self.trip("emergency stop requested")
+        """Latch a fault, command zero with the enable bit cleared on every channel and
+        send the bus-wide emergency stop. Never raises for a frame the bus refuses: that
+        frame is owed (:attr:`safe_state_pending`) and sent again by the watchdog, which
+        withholds the heartbeat until it is out."""
+        self._trip("emergency stop requested", estop=True)
 
     def set_currents(self, currents_a: Sequence[float] | Mapping[str, float]) -> None:
         """Command motor currents (A), one per tendon in :attr:`tendon_names` order or by name.
@@ -268,11 +304,74 @@ class MotorArray:
         return self._control_counter
 
     def _send(self, frame: can.Message) -> None:
-        try:
-            self.bus.send(frame, timeout=0.01)
-        except can.CanError as err:
-            self._latch(f"CAN send failed ({err})")
+        """Send ``frame`` of a command; a refusal trips (every channel to zero, see
+        :meth:`trip`) and raises DriverIOError chained to the bus's error."""
+        if not self._try_send(frame):
+            err = self._send_error
+            self.trip(f"CAN send failed ({err})")
             raise DriverIOError(f"CAN send of frame 0x{frame.arbitration_id:x} failed") from err
+
+    def _try_send(self, frame: can.Message) -> bool:
+        """Send ``frame``; whether the bus took it (its error kept in ``_send_error``)."""
+        try:
+            self.bus.send(frame, timeout=SEND_TIMEOUT_S)
+        except (can.CanError, OSError) as err:
+            self._send_error = err
+            return False
+        return True
+
+    # -- safe state -------------------------------------------------------------------------
+    @property
+    def safe_state_pending(self) -> bool:
+        """Whether a frame of the safe state (a channel's zero command, the bus-wide
+        disable or e-stop) was refused by the bus and is still owed: the watchdog sends it
+        again every period and withholds the heartbeat until it is out."""
+        return bool(self._unsent_zero) or self._unsent_bus is not None
+
+    def _request_safe_state(self, estop: bool) -> bool:
+        """Owe every channel its zero command (enable bit cleared) and the bus a BusControl
+        disable (the e-stop when ``estop`` or when one is owed already), then send them;
+        whether all of them went out."""
+        self._unsent_zero = set(self.channels)
+        self._unsent_bus = bool(estop or self._unsent_bus)
+        return self._send_safe_state()
+
+    def _send_safe_state(self) -> bool:
+        """Try each owed frame once, each on its own, the channels' zeros first and the
+        BusControl frame last; what the bus refuses stays owed. Whether none is owed now."""
+        for ch in self.channels:
+            if ch in self._unsent_zero:
+                self._counters[ch] += 1
+                frame = self.protocol.encode_command(ch, 0.0, False, self._counters[ch])
+                if self._try_send(frame):
+                    self._unsent_zero.discard(ch)
+        if self._unsent_bus is not None:
+            frame = self.protocol.encode_bus_control(False, self._unsent_bus, self._next_control())
+            if self._try_send(frame):
+                self._unsent_bus = None
+        pending = self.safe_state_pending
+        if not pending and self._unconfirmed_reported:
+            self._unconfirmed_reported = False
+            self.log.info("safe state confirmed: every zero command sent, heartbeat resumed")
+        return not pending
+
+    def _unsent_text(self) -> str:
+        """The owed frames of the safe state, as a fault text says them."""
+        names = [self._tendon_of[ch] for ch in self.channels if ch in self._unsent_zero]
+        parts = [f"zero command of {name_tendons(names, self.tendon_names)}"] if names else []
+        if self._unsent_bus is not None:
+            parts.append("bus-wide e-stop" if self._unsent_bus else "bus-wide disable")
+        return " and ".join(parts)
+
+    def _report_unconfirmed(self) -> None:
+        self._unconfirmed_reported = True
+        self._throttled.error(
+            "safe-state",
+            "safe state unconfirmed: %s not sent (%s); heartbeat withheld so the drivers'"
+            " watchdog stops the motors, sending again every watchdog period",
+            self._unsent_text(),
+            self._send_error,
+        )
 
     # -- faults -----------------------------------------------------------------------------
     @property
@@ -301,28 +400,51 @@ class MotorArray:
         self._enabled = False
 
     def trip(self, reason: str) -> None:
-        """Latch ``reason``, command zero and disable every channel (best effort); then,
-        if no fault was latched before, call :attr:`on_trip` with the reason (in the thread
-        that found the fault: the receive thread, the watchdog, a service)."""
+        """Latch ``reason`` (before any frame is sent), command zero with the enable bit
+        cleared on every channel and send the bus-wide disable, each frame tried whichever
+        the bus refuses (those are owed: :attr:`safe_state_pending`); then, if no fault was
+        latched before, call :attr:`on_trip` with the reason (in the thread that found the
+        fault: the receive thread, the watchdog, a service). Never raises for a refused
+        frame."""
+        self._trip(reason, estop=False)
+
+    def _trip(self, reason: str, estop: bool) -> None:
         with self._lock:
             first = self._fault is None
             self._latch(reason)
+            if not self._request_safe_state(estop):
+                self._report_unconfirmed()
+            if first:
+                self._notify_trip(reason)
+
+    def _latch_and_notify(self, reason: str) -> None:
+        """Latch ``reason`` and, if it is the first fault, call :attr:`on_trip`."""
+        first = self._fault is None
+        self._latch(reason)
+        if first:
+            self._notify_trip(reason)
+
+    def _notify_trip(self, reason: str) -> None:
+        if self.on_trip is not None:
             try:
-                self._send_all(np.zeros(len(self.channels)), enable=False)
-                self._send(self.protocol.encode_bus_control(False, False, self._next_control()))
-            except DriverIOError as err:
-                self._throttled.error(
-                    "trip-send", "could not command zero after trip: %s", err.__cause__
-                )
-            if first and self.on_trip is not None:
-                try:
-                    self.on_trip(reason)
-                except Exception as err:  # the trip itself is done: never undo it
-                    self._throttled.error("on-trip", "trip callback failed: %r", err)
+                self.on_trip(reason)
+            except Exception as err:  # the trip itself is done: never undo it
+                self._throttled.error("on-trip", "trip callback failed: %r", err)
 
     def reset_fault(self) -> None:
-        """Clear the latched fault; channels stay disabled until :meth:`enable`."""
+        """Clear the latched fault; channels stay disabled until :meth:`enable`.
+
+        While the safe state is unconfirmed (:attr:`safe_state_pending`) its owed frames
+        are sent first; if the bus still refuses one the fault stays latched (logged): the
+        motors were never confirmed at zero."""
         with self._lock:
+            if self.safe_state_pending and not self._send_safe_state():
+                self._report_unconfirmed()
+                self.log.error(
+                    "fault not cleared: the safe state is unconfirmed (%s not sent)",
+                    self._unsent_text(),
+                )
+                return
             if self._fault is not None:
                 self.log.info("fault cleared: %s", self._fault)
             self._fault = None
@@ -502,15 +624,18 @@ class MotorArray:
         return self.bus.state
 
     def check(self) -> None:
-        """Send a heartbeat and trip on bus error or stale telemetry (the watchdog's step)."""
+        """The watchdog's step: send again what of the safe state the bus refused (and,
+        while some of it is still owed, withhold the heartbeat: the drivers' watchdog then
+        stops the motors), send a heartbeat, and trip on bus error or stale telemetry."""
         with self._lock:
             if self._closed:
                 return
+            if self.safe_state_pending and not self._send_safe_state():
+                self._report_unconfirmed()
+                return
             self._heartbeat_counter += 1
-            try:
-                self._send(self.protocol.encode_heartbeat(self._heartbeat_counter))
-            except DriverIOError as err:
-                self.trip(f"heartbeat not sent ({err.__cause__})")
+            if not self._try_send(self.protocol.encode_heartbeat(self._heartbeat_counter)):
+                self.trip(f"heartbeat not sent ({self._send_error})")
                 return
             if self.bus_state == can.BusState.ERROR:
                 self.trip("CAN controller in error state (bus-off)")
@@ -541,14 +666,21 @@ class MotorArray:
 
     # -- lifetime ---------------------------------------------------------------------------
     def close(self) -> None:
-        """Command zero, disable, stop the threads and shut the bus down. Idempotent."""
+        """Command zero, disable (every channel tried), stop the threads and shut the bus
+        down. Idempotent. A frame the bus refused is not sent again (no watchdog after
+        this), nor is any heartbeat: the drivers' own watchdog stops the motors."""
         with self._lock:
             if self._closed:
                 return
             try:
                 self.disable()
             except DriverIOError as err:
-                self.log.error("could not disable motors on close: %s", err.__cause__)
+                self.log.error(
+                    "could not disable motors on close (%s): %s; no heartbeat follows, the"
+                    " drivers' watchdog stops them",
+                    err.__cause__,
+                    err,
+                )
             self._closed = True
         self._stop.set()
         if self._thread is not None:
