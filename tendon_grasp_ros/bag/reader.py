@@ -249,19 +249,37 @@ def mcap_file(path: str | Path) -> Path:
 # ----------------------------------------------------------------------------- the reader
 
 
-def _decompress(compression: str, data: bytes) -> bytes:
+#: The largest chunk (its records, decompressed) a bag may hold: a writer's chunks are a
+#: few MB (rosbag2's default 4 MiB). A header that says more, or compressed data that
+#: expands past it (a decompression bomb, a damaged stream), is refused before the memory
+#: is spent.
+MAX_CHUNK_BYTES = 256 * 2**20
+
+
+def _decompress(compression: str, data: bytes, limit: int = MAX_CHUNK_BYTES) -> bytes:
+    """``data`` decompressed, never more than ``limit`` bytes of output (beyond: damaged)."""
     if compression == "lz4":
         import lz4.frame
 
-        return lz4.frame.decompress(data)
-    if compression == "zstd":
+        out = lz4.frame.LZ4FrameDecompressor().decompress(data, max_length=limit + 1)
+    elif compression == "zstd":
+        import io
+
         import zstandard
 
-        # A stream decompressor: no buffer sized by a (possibly damaged) header field.
-        return zstandard.ZstdDecompressor().decompressobj().decompress(data)
-    if compression == "":
-        return data
-    raise _Damaged(f"its compression '{compression}' is unknown (lz4, zstd or none)")
+        # A stream read of at most limit + 1 bytes: no buffer sized by a header field.
+        with zstandard.ZstdDecompressor().stream_reader(io.BytesIO(data)) as reader:
+            out = reader.read(limit + 1)
+    elif compression == "":
+        out = data
+    else:
+        raise _Damaged(f"its compression '{compression}' is unknown (lz4, zstd or none)")
+    if len(out) > limit:
+        raise _Damaged(
+            f"it decompresses to more than {limit:,} bytes (the largest chunk read; a"
+            " damaged or hostile stream)"
+        )
+    return out
 
 
 def _decode(cls, body: bytes):
@@ -546,6 +564,11 @@ class McapScanner:
                     f"its records ({records:,} bytes) run past the chunk record ({len(body):,})"
                 )
             raw = body[40 + n : 40 + n + records]
+            if size > MAX_CHUNK_BYTES:
+                raise _Damaged(
+                    f"its header says {size:,} bytes of records, more than the largest chunk"
+                    f" read ({MAX_CHUNK_BYTES:,})"
+                )
             try:
                 data = _decompress(compression, raw)
             except _Damaged:

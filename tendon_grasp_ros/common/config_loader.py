@@ -138,6 +138,63 @@ def _yaml_problem(err: yaml.YAMLError) -> str:
     return " ".join(f"{problem}{where}".split())
 
 
+#: Bounds on what a configuration file may cost to read, checked before the work: its size,
+#: the values it holds once every alias is expanded (a few aliases can stand for billions
+#: of values), a scalar's length, and a number's (Python refuses ints past 4300 digits).
+MAX_CONFIG_BYTES = 2**20
+MAX_EXPANDED_VALUES = 100_000
+MAX_SCALAR_CHARS = 4096
+MAX_NUMBER_CHARS = 64
+_NUMBER_TAGS = ("tag:yaml.org,2002:int", "tag:yaml.org,2002:float")
+
+
+def _check_cost(node: Node, file: str) -> None:
+    """Refuse a document whose expanded size, scalars or numbers are beyond the bounds."""
+    sizes: dict[int, int] = {}
+    on_path: set[int] = set()
+    stack: list[tuple[Node, bool]] = [(node, False)]
+    while stack:  # post-order, each distinct node once; an alias counts its subtree again
+        n, done = stack.pop()
+        kids = [c for kv in n.value for c in kv] if isinstance(n, MappingNode) else n.value
+        if not done:
+            if id(n) in sizes or id(n) in on_path:
+                continue
+            if isinstance(n, ScalarNode):
+                text = str(n.value)
+                number = n.tag in _NUMBER_TAGS
+                if len(text) > (MAX_NUMBER_CHARS if number else MAX_SCALAR_CHARS):
+                    what = "number" if number else "value"
+                    raise ConfigError(
+                        file,
+                        f"<line {n.start_mark.line + 1}>",
+                        f"holds a {what} of {len(text):,} characters",
+                        f"at most {MAX_NUMBER_CHARS if number else MAX_SCALAR_CHARS}",
+                    )
+                sizes[id(n)] = 1
+                continue
+            if any(id(c) in on_path or c is n for c in kids):
+                raise ConfigError(
+                    file,
+                    f"<line {n.start_mark.line + 1}>",
+                    "holds itself through an alias (a value without end)",
+                    "an alias of a value defined before it, not of one that contains it",
+                )
+            on_path.add(id(n))
+            stack.append((n, True))
+            stack.extend((c, False) for c in kids if id(c) not in sizes)
+            continue
+        on_path.discard(id(n))
+        total = 1 + sum(sizes[id(c)] for c in kids)
+        if total > MAX_EXPANDED_VALUES:
+            raise ConfigError(
+                file,
+                "<file>",
+                f"expands to more than {MAX_EXPANDED_VALUES:,} values through its aliases",
+                "write the values out, or use fewer nested aliases",
+            )
+        sizes[id(n)] = total
+
+
 def load_yaml(path: Path | str) -> Any:
     """Read ``path`` strictly (UTF-8, one YAML document, no duplicate key, YAML 1.2 numbers).
 
@@ -149,6 +206,14 @@ def load_yaml(path: Path | str) -> Any:
     path = Path(path)
     file = str(path)
     try:
+        size = path.stat().st_size
+        if size > MAX_CONFIG_BYTES:
+            raise ConfigError(
+                file,
+                "<file>",
+                f"is {size:,} bytes, more than a configuration file may be ({MAX_CONFIG_BYTES:,})",
+                "the rig's YAML settings, not data",
+            )
         raw = path.read_bytes()
     except OSError as err:
         why = err.strerror or str(err)
@@ -174,6 +239,7 @@ def load_yaml(path: Path | str) -> Any:
         node = loader.get_single_node()
         if node is None:
             raise ConfigError(file, "<file>", "is empty", "a YAML mapping of keys to values")
+        _check_cost(node, file)
         _check_duplicates(node, "", file, set())
         data = loader.construct_document(node)
         if data is None:
