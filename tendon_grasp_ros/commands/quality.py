@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
+import sys
 
 from tendon_grasp_ros.design.losses import load_losses
 from tendon_grasp_ros.design.study import evaluate_design, load_study
@@ -52,10 +54,31 @@ def quality_report(config: str | None, design: str | None, losses: str | None = 
 
 
 def run(args: argparse.Namespace) -> int:
+    """The report; a grasp whose quality, volume or dimension is not a number the theory
+    can give (not finite, negative, no dimension) is named, with status 1."""
     report = quality_report(args.config, args.design, args.losses)
+    bad = [
+        name
+        for name, g in report["grasps"].items()
+        if not (
+            math.isfinite(g["quality"])
+            and math.isfinite(g["volume"])
+            and g["quality"] >= 0
+            and g["volume"] >= 0
+            and g["dimension"] >= 1
+        )
+    ]
+    for name in bad:
+        g = report["grasps"][name]
+        print(
+            f"tendon-grasp quality: grasp {name}: quality {g['quality']}, volume {g['volume']},"
+            f" dimension {g['dimension']}: not a grasp wrench set",
+            file=sys.stderr,
+        )
+    status = 1 if bad else 0
     if args.json:
         print(json.dumps(report, indent=2))
-        return 0
+        return status
     print(f"design {report['design']}  ({report['config']})")
     if report["losses"]:
         print(f"with the rig's measured losses of {report['losses']}")
@@ -71,4 +94,4 @@ def run(args: argparse.Namespace) -> int:
             f" {g['dimension']:>4d} {g['vertices']:>9d} {per:>11}"
         )
     print(f"fitness (sum of qualities): {report['fitness']:.4f} N")
-    return 0
+    return status

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import argparse
+import json
+import math
 import sys
 import time
 from pathlib import Path
@@ -87,7 +89,89 @@ def _setter(bar):
     return update
 
 
+def _finite(value) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+
+
+def _point_problem(entry, where: str) -> str | None:
+    """What is wrong with one stored evaluation (``fitness`` and ``qualities``), or None."""
+    if not isinstance(entry, dict):
+        return f"{where} is not an object"
+    if not _finite(entry.get("fitness")):
+        return f"{where} has no finite fitness ({entry.get('fitness')!r})"
+    q = entry.get("qualities")
+    if not isinstance(q, dict) or not all(_finite(v) for v in q.values()):
+        return f"{where} has no finite qualities"
+    return None
+
+
+def results_problems(path: Path) -> list[str]:
+    """What makes a ``results.json`` one a study cannot resume from: not JSON, not the
+    file's layout, or a stored evaluation that is not a finite number (a resumed study
+    would rank designs by it and report it as found). Empty for a file that is sound, or
+    none."""
+    if not path.exists():
+        return []
+    try:
+        data = json.loads(path.read_text(), parse_constant=lambda c: float("nan"))
+    except (OSError, UnicodeDecodeError, ValueError) as err:
+        return [f"not JSON ({err})"]
+    if not isinstance(data, dict):
+        return ["not a JSON object"]
+    problems = []
+    for key in ("fingerprint", "routings", "designs"):
+        if not isinstance(data.get(key), dict):
+            problems.append(f"no {key} object")
+    if problems:
+        return problems
+    for family, fam in data["routings"].items():
+        if not isinstance(fam, dict):
+            problems.append(f"routings of {family} are not an object")
+            continue
+        for key, entry in fam.items():
+            problem = _point_problem(entry, f"routing {key} of {family}")
+            if problem:
+                problems.append(problem)
+    for name, entry in data["designs"].items():
+        if not isinstance(entry, dict):
+            problems.append(f"design {name} is not an object")
+            continue
+        for stage in ("initial", "pulley", "mcmc"):
+            if stage in entry:
+                problem = _point_problem(entry[stage], f"design {name}'s {stage}")
+                if problem:
+                    problems.append(problem)
+    return problems
+
+
 def run(args: argparse.Namespace) -> int:
+    """The study, resumed from ``--out``; a results file it cannot trust is refused, and
+    an error of the study is said in one line (status 1), never a traceback."""
+    problems = results_problems(Path(args.out) / "results.json")
+    if problems:
+        shown = "; ".join(problems[:3]) + (
+            f"; and {len(problems) - 3} more" if len(problems) > 3 else ""
+        )
+        print(
+            f"tendon-grasp reproduce: {Path(args.out) / 'results.json'} cannot be resumed"
+            f" from: {shown}; use another --out directory, or delete the file to start again",
+            file=sys.stderr,
+        )
+        return 1
+    try:
+        return _run(args)
+    except (ValueError, FileNotFoundError):
+        raise  # the command line's one-line error (status 2)
+    except Exception as err:  # an error of the study: finished work is kept
+        print(
+            f"tendon-grasp reproduce: error: {type(err).__name__}: {err}; finished work is"
+            f" kept in {Path(args.out) / 'results.json'}",
+            file=sys.stderr,
+        )
+        return 1
+
+
+def _run(args: argparse.Namespace) -> int:
     study = load_study(args.study)
     settings = StudySettings(
         seed=args.seed,
@@ -129,6 +213,18 @@ def run(args: argparse.Namespace) -> int:
         )
         return 130
     rows = summary_rows(results)
+    bad = [
+        r["design"]
+        for r in rows
+        if not all(_finite(r[k]) for k in ("fitness_initial", "fitness_pulleys", "fitness_final"))
+    ]
+    if bad:
+        print(
+            f"tendon-grasp reproduce: designs {bad} have a fitness that is not a finite number;"
+            " no table or figure is written from them",
+            file=sys.stderr,
+        )
+        return 1
     table = markdown_table(rows)
     (out / "designs.md").write_text("# Optimized designs\n\n" + table)
     figures = write_figures(results.path, out, NAIVE)
