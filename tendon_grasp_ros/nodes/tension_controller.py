@@ -475,6 +475,15 @@ class TensionControllerNode(ManagedDeviceNode):
 
     def on_clear_fault(self, req: Trigger.Request, res: Trigger.Response) -> Trigger.Response:
         fault = self.loop.clear_fault() if self.loop is not None else None
+        still = self.loop.fault if self.loop is not None else None
+        if still is not None:  # the safe state is not confirmed: the bus refuses its frames
+            res.success = False
+            res.message = (
+                f"not cleared: {still}; the motors' zero commands have not all gone out (the"
+                " CAN bus refuses them): fix the bus, then call clear_fault again"
+            )
+            self.publish_status()
+            return res
         fault, self.latched = fault or self.latched, None
         res.success, res.message = True, f"cleared: {fault}" if fault else "no fault latched"
         self.publish_status()
