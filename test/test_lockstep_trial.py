@@ -115,6 +115,25 @@ def test_lockstep_without_loss_measures_the_prediction(lossless):
     assert r["measured_volume_root"] == pytest.approx(r["predicted_volume_root"], rel=0.02)
 
 
+def test_the_result_records_the_limits_in_force_and_their_source(lossless):
+    """Every protective limit the controller ran with, the rig's absolute limits beside
+    them and the rig.yaml they came from; each operating limit within its absolute one."""
+    lim = lossless[0]["limits"]
+    absolute = lim["absolute"]
+    assert lim["absolute_from"].endswith("rig.yaml")
+    assert "tension_controller parameters" in lim["operating_from"]
+    assert max(lim["tension_ceiling_n"]) <= absolute["tension_ceiling_n"]
+    assert 0 < lim["output_max_a"] <= absolute["current_limit_a"]
+    assert lim["driver_current_limit_a"] <= absolute["current_limit_a"]
+    assert lim["output_min_a"] >= (
+        -absolute["current_limit_a"] if absolute["drivers_can_push"] else 0
+    )
+    assert lim["pretension_n"] < min(lim["tension_ceiling_n"])
+    for watchdog in ("stale_telemetry_s", "telemetry_timeout_s", "heartbeat_period_s",
+                     "session_timeout_s", "max_output_step_a"):  # fmt: skip
+        assert 0 < lim[watchdog] < 10.0, watchdog
+
+
 def test_lockstep_runs_repeat_exactly(lossless):
     a, b = lossless
     assert a["measured_quality"] == b["measured_quality"]

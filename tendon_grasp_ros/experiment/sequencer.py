@@ -520,6 +520,8 @@ class TrialSequencer:
             "excluded_steps": sorted(self.excluded_steps),
             "retries": sum(1 for a in self.runner.attempts if a > 1),
             "rig_id": self.rig_id,
+            # the limits in force on the controller, as its last state said (None: never)
+            "limits": (self._controller or {}).get("limits"),
         }
 
     # -- internals --------------------------------------------------------------------------

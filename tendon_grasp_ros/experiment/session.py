@@ -178,6 +178,7 @@ class TrialSession:
             online_rejected_holds=sequence.get("rejected_holds", []),
             retries=sequence.get("retries", 0),
             rig_id=sequence.get("rig_id"),
+            limits=sequence.get("limits"),
         )
         (self.bag_dir / "result.json").write_text(json.dumps(result, indent=1))
         return result

@@ -336,6 +336,39 @@ class TensionControllerNode(ManagedDeviceNode):
             "setpoint_publishers": list(self.setpoint_publishers),
             "realtime": runner is not None and runner.realtime,
             "published": self.published.snapshot(),
+            "limits": self.limits_in_force(),
+        }
+
+    def limits_in_force(self) -> dict | None:
+        """Every limit and watchdog that protects the rig as it is set now, beside the rig's
+        absolute limits and the file they came from (None while unconfigured). Each value
+        was checked against those absolute limits when it was set."""
+        loop = self.loop
+        if loop is None:
+            return None
+        c, cfg = loop.controller.config, self.array.config
+        lim = loop.controller.limits
+        return {
+            "tension_ceiling_n": loop.controller.clip_setpoints(
+                np.full(len(self.names), np.finfo(float).max)
+            ).tolist(),
+            "pretension_n": c.pretension_n,
+            "output_min_a": c.output_min_a,
+            "output_max_a": c.output_max_a,
+            "max_output_step_a": c.max_output_step_a,
+            "driver_current_limit_a": min(cfg.motor.current_limit_a, lim.current_limit_a),
+            "stale_telemetry_s": loop.stale_telemetry_s,
+            "telemetry_timeout_s": cfg.motor.telemetry_timeout_s,
+            "heartbeat_period_s": cfg.motor.heartbeat_period_s,
+            "setpoint_timeout_s": loop.setpoint_timeout_s,
+            "session_timeout_s": loop.session_timeout_s,
+            "absolute": {
+                "tension_ceiling_n": lim.tension_ceiling_n,
+                "current_limit_a": lim.current_limit_a,
+                "drivers_can_push": lim.drivers_can_push,
+            },
+            "absolute_from": str(lim.source),
+            "operating_from": f"{self.get_fully_qualified_name()} parameters, {cfg.source}",
         }
 
     def publish_status(self) -> None:
