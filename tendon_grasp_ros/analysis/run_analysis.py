@@ -179,6 +179,15 @@ def analyze_bag(
     return run
 
 
+#: The message type of each topic the judgement reads.
+TOPIC_TYPES = {
+    PHASE_TOPIC: "std_msgs/msg/String",
+    WRENCH_TOPIC: "geometry_msgs/msg/WrenchStamped",
+    SATURATED_TOPIC: "geometry_msgs/msg/WrenchStamped",
+    TENSION_TOPIC: "sensor_msgs/msg/JointState",
+}
+
+
 def _analyze(
     bag: BagData, run: RunAnalysis, settle_s: float | None, rules: HoldRules | None
 ) -> None:
@@ -231,6 +240,12 @@ def _analyze(
         run.planned_steps = len(plan.steps)
         if run.prediction is not None:
             _plan_and_prediction(run, plan, run.prediction)
+    for topic, expected in TOPIC_TYPES.items():
+        if topic in bag.topics and bag.topics[topic] != expected:
+            run.reasons.append(
+                f"topic {topic} is of type '{bag.topics[topic]}', not {expected}: its messages"
+                " are not what the analysis reads"
+            )
     missing = [t for t in (PHASE_TOPIC, WRENCH_TOPIC) if bag.count(t) == 0]
     for topic in missing:
         run.reasons.append(f"topic {topic} is missing or empty: no measured set")
@@ -406,9 +421,11 @@ def _marker_reasons(
     held = set()
     for w in report.windows:
         held.add(w.step)
-        if not 0 <= w.step < len(plan.steps):
+        if w.pair is None:
+            foreign.append(f"the hold of step {w.step} names no vertex pair")
+        elif not 0 <= w.step < len(plan.steps):
             foreign.append(f"a hold of step {w.step}, which the plan of {len(plan.steps)} lacks")
-        elif w.pair is not None and tuple(w.pair) != plan.steps[w.step].pair:
+        elif tuple(w.pair) != plan.steps[w.step].pair:
             foreign.append(
                 f"the hold of step {w.step} is of pair {list(w.pair)}, the plan's"
                 f" {list(plan.steps[w.step].pair)}"
