@@ -199,11 +199,32 @@ def _result_row(bag: Path) -> dict:
     if done.exists():
         row, problem = _read_result(done)
         if problem is None:
-            return row
+            return _still_so(bag, done, row)
         return _invalid_row(
             bag, f"{done.name} is unreadable ({problem}): the test's record is damaged"
         )
     return analyze_run(bag).as_dict()
+
+
+def _still_so(bag: Path, done: Path, row: dict) -> dict:
+    """A test's result as its ``result.json`` says, unless a file of its bag changed after
+    it was written (repaired in place, cut, replaced): then the bag is judged again, and
+    the test is valid only if both judgements say so (the result also holds the online
+    verdict, which the bag alone does not)."""
+    written = done.stat().st_mtime_ns
+    newer = sorted(f.name for f in bag.iterdir() if f != done and f.stat().st_mtime_ns > written)
+    if not newer:
+        return row
+    again = analyze_run(bag).as_dict()
+    changed = (
+        f"the bag changed after its {done.name} was written ({', '.join(newer)}): judged again"
+    )
+    again["reasons"] = [*row["reasons"], *(r for r in again["reasons"] if r not in row["reasons"])]
+    again["valid"] = bool(row["valid"] and again["valid"])
+    again["notes"] = [*again.get("notes", []), changed]
+    if not again["valid"]:
+        again["reasons"].append(changed)
+    return again
 
 
 def _read_result(path: Path) -> tuple[dict, str | None]:
