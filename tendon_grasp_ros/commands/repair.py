@@ -38,6 +38,12 @@ def run(args: argparse.Namespace) -> int:
             print(f"tendon-grasp repair: error: {err}", file=sys.stderr)
             failed += 1
             continue
+        except Exception as err:  # one bag's error is that bag's, said in one line
+            print(
+                f"tendon-grasp repair: error: {bag}: {type(err).__name__}: {err}", file=sys.stderr
+            )
+            failed += 1
+            continue
         where = f" into {r.out_dir}" if out is not None else ""
         if r.was_complete:
             state = "was complete" + (f", copied{where}" if out is not None else "")
@@ -54,4 +60,9 @@ def run(args: argparse.Namespace) -> int:
             )
         for line in r.damage:
             print(f"  {line}")
+        if not r.was_complete:
+            print(
+                f"{bag}: the repaired bag carries a repair record: `tendon-grasp analyze`"
+                " judges its run invalid (incomplete)"
+            )
     return 1 if failed else 0
