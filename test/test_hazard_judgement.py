@@ -27,7 +27,7 @@ from hypothesis import strategies as st
 
 from tendon_grasp_ros.analysis.hold_validation import HoldRules, check_hold
 from tendon_grasp_ros.analysis.holds import hold_windows
-from tendon_grasp_ros.analysis.run_analysis import analyze_run, judge_holds
+from tendon_grasp_ros.analysis.run_analysis import analyze_bag, analyze_run, judge_holds
 from tendon_grasp_ros.bag.cdr import encode_joint_state, joint_state_values, string_value
 from tendon_grasp_ros.bag.reader import read_bag
 from tendon_grasp_ros.bag.recorder import RUN_RECORD, BagRecorder
@@ -566,6 +566,34 @@ def test_records_of_the_wrong_form_are_reasons_not_tracebacks(base, tmp_path):
         assert not run.valid and any(name in r for r in run.reasons), (name, text, run.reasons)
 
 
+def test_a_stream_of_another_type_or_a_hold_without_its_pair_is_invalid(base, tmp_path):
+    """A topic recorded with another message type would be decoded as garbage by the plain
+    decoders; a hold marker that names no vertex pair cannot be matched with the plan."""
+    bag, _ = base
+    data = read_bag(bag)
+    data.topics[WRENCH_TOPIC] = "geometry_msgs/msg/Wrench"
+    run = analyze_bag(data)
+    assert not run.valid and any("not geometry_msgs/msg/WrenchStamped" in r for r in run.reasons)
+
+    def no_pair(msgs):
+        out = []
+        for topic, t, d in msgs:
+            if (
+                topic == PHASE_TOPIC
+                and '"hold"' in string_value(d)
+                and '"step": 3,' in string_value(d)
+            ):
+                marker = json.loads(string_value(d))
+                marker["pair"] = None
+                d = string_msg(json.dumps(marker))
+            out.append((topic, t, d))
+        return out
+
+    run = analyze_run(rewrite_bag(bag, tmp_path / "no_pair", messages=no_pair))
+    assert not run.valid
+    assert any("the hold of step 3 names no vertex pair" in r for r in run.reasons), run.reasons
+
+
 def test_a_split_bag_with_an_unreadable_file_is_marked_repaired(base, tmp_path):
     """The second file of a split bag has nothing readable: its repair leaves the first
     intact, and the bag still says a part was lost (it would read as the whole run)."""
@@ -652,6 +680,15 @@ def test_a_campaign_counts_a_failed_or_unreadable_test_and_says_it_is_partial(
     assert summary["runs_analysed"] == 1 and summary["runs_invalid"] == [failed["run"]]
     assert any("naive_2n__grasp_2" in r and "no bag" in r for r in summary["reasons"])
     assert "1 of 2 test(s) INVALID or not run" in err and "partial" in err
+    # a bag cut after its result.json was written: the result is not taken as it stands
+    file = out / "naive_2n__grasp_1" / "naive_2n__grasp_1_0.mcap"
+    file.write_bytes(file.read_bytes()[: file.stat().st_size // 2])
+    code, data, err = campaign(out, monkeypatch, capsys, {"grasp_1": "valid", "grasp_2": "fails"})
+    assert code == 1 and "naive_2n__grasp_1: already recorded" in err
+    cut = {Path(r["run"]).name: r for r in data["runs"]}["naive_2n__grasp_1"]
+    assert cut["valid"] is False
+    assert any("changed after its result.json" in r for r in cut["reasons"]), cut["reasons"]
+    assert any("truncated" in r for r in cut["reasons"]), cut["reasons"]
     # a result.json that is not one: set aside and run again; a bag of noise: invalid
     (out / "naive_2n__grasp_1" / "result.json").write_text('{"valid": tru')
     code, data, err = campaign(
