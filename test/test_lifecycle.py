@@ -144,6 +144,35 @@ def test_the_controller_walks_every_transition(bench: Bench) -> None:
         node.destroy_node()
 
 
+def test_a_latched_fault_survives_every_transition_until_clear_fault(bench: Bench) -> None:
+    """An e-stop while active, then deactivate, cleanup, configure and activate: the new
+    bus comes up tripped (its drivers sent zero), enable is refused until clear_fault."""
+    node = TensionControllerNode(context=bench.ctx, parameter_overrides=MANAGED)
+    fw = bench.rig.firmware
+    try:
+        assert node.trigger_configure() == OK and node.trigger_activate() == OK
+        node.array.wait_for_telemetry(2.0)
+        assert enable(node).success
+        node.on_emergency_stop(Trigger.Request(), Trigger.Response())
+        for step in (node.trigger_deactivate, node.trigger_cleanup):
+            assert step() == OK
+            assert status(node)["fault"] == "emergency stop requested", step
+        assert node.array is None
+        assert node.trigger_configure() == OK and node.trigger_activate() == OK
+        node.array.wait_for_telemetry(2.0)
+        assert node.array.fault == "emergency stop requested"
+        res = enable(node)
+        assert not res.success and "clear_fault" in res.message
+        require(lambda: np.all(fw.drive_currents_a() == 0.0), "the motors at zero")
+        assert (
+            "cleared: emergency stop"
+            in node.on_clear_fault(Trigger.Request(), Trigger.Response()).message
+        )
+        assert status(node)["fault"] is None and enable(node).success
+    finally:
+        node.destroy_node()
+
+
 def test_a_refused_configuration_leaves_the_controller_unconfigured(bench: Bench) -> None:
     bad = [*MANAGED, Parameter("tendon_names", value=["f7_t1"])]
     node = TensionControllerNode(context=bench.ctx, parameter_overrides=bad)
