@@ -59,18 +59,19 @@ class HoldReport:
 
 
 def hold_windows(markers: list[tuple[int, str]]) -> HoldReport:
-    """Hold windows from ``(log_time_ns, marker_json)`` phase markers in time order (markers
-that all carry stamp times are taken in the order of those).
+    """Hold windows from ``(log_time_ns, marker_json)`` phase markers in time order
+    (markers that all carry stamp times are taken in the order of those).
 
     A hold ends at the next marker (its ramp-down, or a pause). A hold with no marker
     after it (the run stopped during the hold) is incomplete and not used.
 
     The markers of a run follow each step's phases: a hold begins after the ramp-up of the
     same step and attempt (or after a pause, resumed), and ends at its ramp-down (or at a
-    pause, or at an abort). A hold whose neighbours are anything else was placed on the
-    wrong span (a ramp-down marker lost stretches a hold over the ramp-down): each such hold
-    is listed in ``sequence_errors``, as markers repeated exactly and markers without a
-    stamp time among stamped ones are counted, for the analysis to judge.
+    pause, or at an abort); nothing but idle follows the done marker. A hold whose
+    neighbours are anything else was placed on the wrong span (a ramp-down marker lost
+    stretches a hold over the ramp-down): each such hold, and each marker after the done
+    one, is listed in ``sequence_errors``, as markers repeated exactly and markers without
+    a stamp time among stamped ones are counted, for the analysis to judge.
     """
     report = HoldReport()
     parsed = []
@@ -96,6 +97,10 @@ that all carry stamp times are taken in the order of those).
     steps = set()
     begun: set[tuple[int, int]] = set()
     for k, (t, m) in enumerate(parsed):
+        if report.done and m["phase"] not in ("done", "idle"):
+            report.sequence_errors.append(
+                f"a {m['phase']} marker of step {m['step']} after the done marker"
+            )
         steps.add(m["step"])
         report.aborted |= m["phase"] == "aborted"
         report.done |= m["phase"] == "done"
