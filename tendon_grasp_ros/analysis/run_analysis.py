@@ -200,9 +200,16 @@ def _analyze(
             run.reasons.append(f"{err}; the default hold rules used")
     if settle_s is not None:
         try:
+            trial_settle_s = run.rules.settle_s
             run.rules = replace(run.rules, settle_s=settle_s)
         except ValueError as err:
             run.reasons.append(f"settle time refused ({err}); the rules' own used")
+        else:
+            if settle_s != trial_settle_s:
+                run.notes.append(
+                    f"holds judged after a settle time of {settle_s} s given, not the"
+                    f" {trial_settle_s} s of the rules"
+                )
     run.message_counts = {t: bag.count(t) for t in sorted(bag.topics)}
     _losses(bag, run)
     damage = list(getattr(bag, "damage", []) or [])
