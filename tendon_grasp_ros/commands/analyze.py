@@ -168,17 +168,15 @@ def _plots(args: argparse.Namespace, runs) -> list[Path]:
 
 
 def run(args: argparse.Namespace) -> int:
-    runs = []
-    missing = 0
-    for path in args.runs:
-        if not Path(path).exists():
-            print(f"{path}: no such bag; skipped", file=sys.stderr)
-            missing += 1
-            continue
-        runs.append(analyze_run(path, args.settle))
-    if not runs:
+    missing = [path for path in args.runs if not Path(path).exists()]
+    if len(missing) == len(args.runs):
         raise ValueError("none of the given runs exists")
-    status = 0 if all(r.valid for r in runs) and not missing else 1
+    for path in missing:
+        print(f"{path}: no such bag; an invalid run", file=sys.stderr)
+    # a run given that is not there is a row of its own (invalid: no such bag), so that a
+    # summary over the others never reads as one over every run given
+    runs = [analyze_run(path, args.settle) for path in args.runs]
+    status = 0 if all(r.valid for r in runs) else 1
     rows = [r.as_dict() for r in runs]
     summary = summarize(rows)
     if args.csv:
