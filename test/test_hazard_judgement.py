@@ -530,7 +530,7 @@ def test_a_lost_ramp_down_marker_or_a_repeated_hold_marker_is_out_of_sequence():
 
     def marks(*phases):
         return [
-            (k, phase_marker(step, phase, (0, step), t_s=0.1 * k))
+            (k, phase_marker(step, phase, (0, step) if step >= 0 else None, t_s=0.1 * k))
             for k, (step, phase) in enumerate(phases)
         ]
 
@@ -541,6 +541,22 @@ def test_a_lost_ramp_down_marker_or_a_repeated_hold_marker_is_out_of_sequence():
     ]
     twice = hold_windows(marks((0, "ramp_up"), (0, "hold"), (0, "hold"), (0, "ramp_down")))
     assert len(twice.sequence_errors) == 2
+    late = hold_windows(marks((0, "ramp_up"), (0, "hold"), (0, "ramp_down"), (-1, "done"),
+                              (1, "ramp_up"), (1, "hold"), (1, "ramp_down")))  # fmt: skip
+    assert "a hold marker of step 1 after the done marker" in late.sequence_errors
+
+
+def test_analyze_counts_a_run_given_that_is_not_there(base, tmp_path, capsys):
+    """A path given that holds no bag is a row of its own, invalid; the summary over the
+    others says it is not over every run given."""
+    bag, _ = base
+    nowhere = tmp_path / "nowhere"
+    assert main(["analyze", str(bag), str(nowhere), "--json"]) == 1
+    out = json.loads(capsys.readouterr().out)
+    rows = {r["run"]: r for r in out["runs"]}
+    assert rows[str(bag)]["valid"] is True and rows[str(nowhere)]["valid"] is False
+    assert "no such bag" in rows[str(nowhere)]["reasons"][0]
+    assert out["summary"]["valid"] is False and out["summary"]["runs_invalid"] == [str(nowhere)]
 
 
 def test_records_of_the_wrong_form_are_reasons_not_tracebacks(base, tmp_path):
