@@ -237,3 +237,31 @@ def test_a_request_refuses_unknown_settings_and_engines(tmp_path):
         TrialRequest(output_dir=str(tmp_path), engine="lockstep", nope=1)
     with pytest.raises(ValueError, match="unknown engine"):
         run_trial(TrialRequest(output_dir=str(tmp_path), engine="warp"))
+
+
+def test_a_tare_by_another_mid_trial_aborts_it(tmp_path):
+    """``ros2 service call /jr3_node/bias`` during a trial moves the zero every later hold
+    is measured from: the trial is aborted and invalid, with that reason."""
+    from std_srvs.srv import Trigger
+
+    from tendon_grasp_ros.nodes.lockstep_trial import LockstepTrial, ros_context
+
+    req = TrialRequest(
+        max_steps=STEPS, output_dir=str(tmp_path), bag_name="tare", ramp_up_s=PHASES[0],
+        hold_s=PHASES[1], ramp_down_s=PHASES[2], engine="lockstep",
+    )  # fmt: skip
+    with ros_context():
+        trial = LockstepTrial(req)
+        reports = []
+
+        def meddle(info):
+            reports.append(info)
+            if len(reports) == 30:
+                assert trial.jr3.on_bias(Trigger.Request(), Trigger.Response()).success
+
+        try:
+            result = trial.run(meddle)
+        finally:
+            trial.close()
+    assert result["state"] == "aborted" and not result["valid"]
+    assert any("JR3 was tared again" in r for r in result["reasons"]), result["reasons"]

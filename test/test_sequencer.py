@@ -62,6 +62,8 @@ class ScriptedRig:
         self.backlog: list[float] = []
         self.requests: list[tuple[float, str]] = []
         self.session_open = False
+        self.tares, self.tared_at, self.filter_stage = 3, 12.0, 4  # a JR3 tared before
+        self.stale_jr3_state = False
         self.enable_answer: str | None = None  # None: a controller's answer, with SESSION
         #: the engine's wall clock at simulated time t (None: not given, as the lockstep
         #: engine gives none); by default the rig runs in real time
@@ -135,7 +137,14 @@ class ScriptedRig:
                     seq.on_release_result(t, True, f"released {SESSION}")
                     self.state(t)
                 elif what == "tare":
+                    stale = (self.tares, self.tared_at)
+                    # the rig's stamp of its tare 40 ms ahead of this node's lagging clock
+                    self.tares, self.tared_at = self.tares + 1, t + 0.04
                     seq.on_tare_result(t, True, "tared")
+                    if self.stale_jr3_state:  # one published before the tare, late
+                        self.tares, self.tared_at, fresh = *stale, (self.tares, self.tared_at)
+                        jr3_state(self, t)
+                        self.tares, self.tared_at = fresh
             if out.finished:
                 return t - 1000.0
             t = round(t + DT, 6)
@@ -216,6 +225,52 @@ def test_a_state_from_before_the_enable_is_not_taken_for_an_ended_session():
 
     rig.run(events=[(k * DT, stale_state) for k in range(1, 150)])
     assert enabled_at and seq.stage == "done", seq.reasons
+
+
+def jr3_state(rig: ScriptedRig, t: float) -> None:
+    rig.seq.on_jr3_state(
+        t,
+        {
+            "rig_id": "scripted",
+            "tares": rig.tares,
+            "tared_at_s": rig.tared_at,
+            "filter_stage": rig.filter_stage,
+        },
+    )
+
+
+def every_second(action, start: float = 0.05, end: float = 30.0):
+    return [(start + k, action) for k in range(int(end - start))]
+
+
+def test_the_trials_own_tare_is_not_taken_for_another():
+    """The JR3's states before and after the trial's tare (its count one up, its stamp
+    before the answer) let the trial run to its end."""
+    seq, rig = make()
+    rig.stale_jr3_state = True
+    rig.run(events=every_second(jr3_state))
+    assert seq.stage == "done", seq.reasons
+    assert rig.tares == 4
+
+
+@pytest.mark.parametrize("what", ["tare", "filter"])
+def test_a_tare_or_filter_change_by_another_mid_trial_aborts(what):
+    """Someone calls /jr3_node/bias (or sets its filter_stage) during the trial: the zero
+    (or the filter) of every later hold is not the trial's; aborted, with that reason."""
+    seq, rig = make()
+
+    def meddle(rig: ScriptedRig, t: float) -> None:
+        if what == "tare":
+            rig.tares += 1
+            rig.tared_at = t
+        else:
+            rig.filter_stage = 2
+        jr3_state(rig, t)
+
+    rig.run(events=[*every_second(jr3_state, end=2.0), (2.5, meddle)])
+    assert seq.stage == "aborted"
+    said = "tared again" if what == "tare" else "filter stage changed from 4 to 2"
+    assert said in seq.reasons[0], seq.reasons
 
 
 def fault(rig: ScriptedRig, t: float) -> None:

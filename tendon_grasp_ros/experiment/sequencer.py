@@ -67,6 +67,9 @@ SUPERVISED = ("enabling", "settling", "taring", "running")
 #: After the enable answer, how long (s) a controller state not showing the trial's
 #: set-point session may still be one published before the enable (then it aborts).
 SESSION_STATE_GRACE_S = 1.0
+#: How much later (s) than the trial's tare answer the JR3's own stamp of a tare may be and
+#: still be that tare (this node's clock lags the rig's by at most the clock-lag limit).
+TARE_CLOCK_SLACK_S = 0.5
 #: Enable and tare requests unanswered for this long (s) abort the trial.
 REQUEST_TIMEOUT_S = 10.0
 #: Graph problems that refuse a start at once (others may resolve as nodes come up).
@@ -227,6 +230,10 @@ class TrialSequencer:
         #: the trial carries it (as header.frame_id); None before the enable
         self.setpoint_session: str | None = None
         self._release_requested = False
+        self._jr3: dict[str, Any] | None = None
+        self._tared_at: float | None = None  # when the trial's tare was answered
+        self._tares_before: int | None = None  # the JR3's tare count before the trial's
+        self._jr3_filter: Any = None  # the JR3 filter stage the trial was tared with
         self._last_tension = -math.inf
         self._last_wrench = -math.inf
         self._saturated_since: float | None = None
@@ -318,6 +325,12 @@ class TrialSequencer:
         if state.get("enabled") and self._enable_confirmed:
             self._seen_enabled = True
 
+    def on_jr3_state(self, now_s: float, state: dict[str, Any]) -> None:
+        """The JR3 node's published condition (its tares, filter stage, rig id)."""
+        self._jr3 = state
+        if self._tared_at is not None and self._jr3_filter is None:
+            self._jr3_filter = state.get("filter_stage")
+
     def on_rig_clock(self, now_s: float, state: dict[str, Any]) -> None:
         """A simulated rig's clock against the wall clock (``/sim_rig/state``: its
         ``real_time_factor``, ``behind_s`` and ``clock_lag_limit_s``)."""
@@ -401,6 +414,10 @@ class TrialSequencer:
         if not ok:
             self.abort(now_s, f"the JR3 tare failed: {message}")
             return
+        self._tared_at = now_s  # the trial's own tare happened before this answer
+        self._jr3_filter = (self._jr3 or {}).get("filter_stage")
+        tares = (self._jr3 or {}).get("tares")
+        self._tares_before = tares if isinstance(tares, int) else None
         self.runner.start(now_s)
         self._running_since = now_s
         self._enter("running", now_s)
@@ -524,6 +541,33 @@ class TrialSequencer:
             "limits": (self._controller or {}).get("limits"),
         }
 
+    def _jr3_problem(self) -> str | None:
+        """A change of the JR3's zero or filter after the trial's tare: every hold after it
+        would be measured against another reference than the trial's."""
+        j = self._jr3 or {}
+        if self._tared_at is None or not j:
+            return None
+        tares, at = j.get("tares"), j.get("tared_at_s")
+        before = self._tares_before
+        counted = isinstance(tares, int) and before is not None and tares > before + 1
+        # (this node's clock may lag the rig's by up to the clock-lag limit: a tare stamped
+        # later than the answer by more than that is another's)
+        late = isinstance(at, (int, float)) and at > self._tared_at + TARE_CLOCK_SLACK_S
+        if counted or late:
+            at = at if isinstance(at, (int, float)) else float("nan")
+            return (
+                f"the JR3 was tared again at t = {at:.3f} s, not by this trial (its tare was"
+                f" answered at {self._tared_at:.3f} s): the holds after it would be measured"
+                " from another zero"
+            )
+        f = j.get("filter_stage")
+        if self._jr3_filter is not None and f is not None and f != self._jr3_filter:
+            return (
+                f"the JR3 filter stage changed from {self._jr3_filter} to {f} during the"
+                " trial: the holds after it would be measured through another filter"
+            )
+        return None
+
     # -- internals --------------------------------------------------------------------------
     def _enter(self, stage: str, now_s: float) -> None:
         self.stage, self._stage_at = stage, now_s
@@ -604,6 +648,10 @@ class TrialSequencer:
                 "the tension controller ended this trial's set-point session (no longer"
                 " following its set-points)",
             )
+            return
+        problem = self._jr3_problem()
+        if problem:
+            self.abort(now_s, problem)
             return
         age = now_s - self._last_tension
         if age > r.liveness_s:

@@ -327,6 +327,7 @@ class ExperimentNode(Node):
         state = self._rig_state("jr3_node", data)
         rig = self.seq.rig_id
         if state is not None and (rig is None or state.get("rig_id") == rig):
+            self.seq.on_jr3_state(self.now_s(), state)
             self._manage("jr3_node", state)
 
     def _on_sim_state(self, data: bytes) -> None:

@@ -100,6 +100,9 @@ class Jr3Node(ManagedDeviceNode):
         self.configure_error: Exception | None = None
         self.lock = threading.Lock()
         self.counts = dict(saturated=0, near_saturation=0, repeated=0)
+        #: tares taken through ~/bias, and the stamp-base time of the last one: a trial
+        #: tells its own tare from another's by them
+        self.tares, self.tared_at_s = 0, None
         self.samples = 0  # new samples since the start, valid or saturated
         self._rate_mark: tuple[float, int] | None = None  # (loop time, samples) of the last
         self.last_stamp_s = float("-inf")
@@ -177,6 +180,8 @@ class Jr3Node(ManagedDeviceNode):
         try:
             with self.lock:
                 bias = self.jr3.tare(self.get_parameter("tare_samples").value)
+                self.tares += 1
+                self.tared_at_s = self.clock.epoch_offset_s + self.clock.now_s()
             res.success, res.message = True, bias_message(bias, self.jr3.tare_samples_used)
         except DriverError as err:
             res.success, res.message = False, f"tare failed: {err}"
@@ -231,6 +236,9 @@ class Jr3Node(ManagedDeviceNode):
             "saturated": c["saturated"],
             "lifecycle": self.lifecycle,
             "published": published,
+            "tares": self.tares,
+            "tared_at_s": self.tared_at_s,
+            "filter_stage": self.jr3.filter_stage,
         }
         self.pub_status.publish(String(data=json.dumps(status)))
         self.counts.update(saturated=0, near_saturation=0)  # levels describe the last period

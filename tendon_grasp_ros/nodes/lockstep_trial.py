@@ -182,6 +182,8 @@ class LockstepTrial:
             seq.on_controller_cycle(now, header_stamp_s(data))
         elif topic == "/tension_controller/state":
             seq.on_controller_state(now, json.loads(msg.data))
+        elif topic == "/jr3_node/state":
+            seq.on_jr3_state(now, json.loads(msg.data))
 
     def _record_predictions(self) -> None:
         s = self.session
