@@ -85,3 +85,32 @@ def test_no_setting_raises_a_limit_past_the_rig(ceiling, current, push, values) 
     out = ctrl.step(np.full(3, 1e9), np.zeros(3), 0.01)
     assert np.all(out.output_a <= limits.current_limit_a)
     assert np.all(out.setpoint_n <= limits.tension_ceiling_n)
+
+
+def test_another_config_dir_names_its_rig_yaml_and_cannot_pass_the_hardware(
+    tmp_path, monkeypatch
+) -> None:
+    """``TENDON_GRASP_CONFIG_DIR`` chooses another rig.yaml: its absolute limits rule, the
+    limits say which file they came from, and no file raises them past the hardware."""
+    import shutil
+
+    import pytest
+
+    from tendon_grasp_ros.common.paths import config_dir
+    from tendon_grasp_ros.hardware import load_rig_config
+
+    shipped = config_dir()
+    lab = tmp_path / "lab_config"
+    shutil.copytree(shipped, lab)
+    rig = lab / "rig.yaml"
+    text = rig.read_text()
+    monkeypatch.setenv("TENDON_GRASP_CONFIG_DIR", str(lab))
+    rig.write_text(text.replace("current_limit_a: 3.0 ", "current_limit_a: 2.0 "))
+    cfg = load_rig_config()
+    assert cfg.limits.current_limit_a == 2.0 and str(rig) in str(cfg.limits.source)
+    with pytest.raises(ValueError, match="output_max_a"):
+        PiConfig.from_flat(PiConfig().flat() | {"output_max_a": 2.5}, limits=cfg.limits)
+    rig.write_text(text.replace("current_limit_a: 3.0 ", "current_limit_a: 20.0 "))
+    with pytest.raises(ConfigError, match=r"limits\.current_limit_a") as info:
+        load_rig_config()
+    assert str(rig) in str(info.value)
