@@ -8,7 +8,6 @@ file if its chunk is whole (before a cut) and intact (not the one flipped).
 dropped, repeated or corrupted, messages dropped, repeated or altered), for the tests of
 what a judgement makes of such a bag (``test_analysis``, ``test_hazard_judgement``)."""
 
-import json
 import shutil
 from collections.abc import Callable
 from pathlib import Path
@@ -19,11 +18,10 @@ from mcap.reader import make_reader
 from mcap.records import Message, Metadata
 from mcap.stream_reader import StreamReader, breakup_chunk
 
-from tendon_grasp_ros.analysis.hold_validation import HoldRules
 from tendon_grasp_ros.bag.reader import bag_files, read_bag
 from tendon_grasp_ros.bag.recorder import BagRecorder
 from tendon_grasp_ros.bag.repair import REPAIR_RECORD, repair_bag
-from tendon_grasp_ros.bag.run_info import PHASE_TOPIC, RULES_RECORD, WRENCH_TOPIC, phase_marker
+from tendon_grasp_ros.bag.run_info import PHASE_TOPIC, WRENCH_TOPIC, phase_marker
 from tendon_grasp_ros.experiment.synthetic import string_msg, wrench_msg
 
 SEED = 12
@@ -205,11 +203,3 @@ def rewrite_bag(
     _write_mcap(scan, info, target, file)
     _write_metadata(dest, [info])
     return dest
-
-
-def with_hold_rules(bag: Path, dest: Path, rules: HoldRules | None = None) -> Path:
-    """A copy of ``bag`` with the hold rules record a trial writes (default rules): the
-    synthetic trials of ``experiment.synthetic`` carry none, and a bag without it is judged
-    invalid (the rules its holds had to meet are unknown)."""
-    text = json.dumps((rules or HoldRules()).as_dict())
-    return rewrite_bag(bag, dest, records=lambda r: [*r, (RULES_RECORD, {"json": text})])

@@ -4,7 +4,6 @@ import json
 
 import numpy as np
 import pytest
-from damaged_bags import with_hold_rules
 
 from tendon_grasp_ros.analysis.hold_validation import HoldRules, check_hold, reference_rate_hz
 from tendon_grasp_ros.analysis.holds import hold_statistics, hold_windows
@@ -20,7 +19,6 @@ from tendon_grasp_ros.experiment.synthetic import write_trial
 def bags(tmp_path_factory):
     """Synthetic trials, each with the hold rules record a trial writes."""
     root = tmp_path_factory.mktemp("bags")
-    raw = tmp_path_factory.mktemp("raw")
     out = {}
     for name, kwargs in {
         "exact_1": {"grasp": "grasp_1"},
@@ -34,8 +32,8 @@ def bags(tmp_path_factory):
         "delayed": {"grasp": "grasp_1", "marker_delay_s": 0.25},
         "unstamped": {"grasp": "grasp_1", "stamped_markers": False, "marker_delay_s": 0.25},
     }.items():
-        write_trial(raw / name, **kwargs)
-        out[name] = with_hold_rules(raw / name, root / name)
+        write_trial(root / name, **kwargs)
+        out[name] = root / name
     return out
 
 

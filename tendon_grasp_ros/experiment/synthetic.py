@@ -8,17 +8,20 @@ load-cell tensions (tracking the plan exactly, or off by ``tension_error_n`` on 
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import numpy as np
 from rosbags.typesys import Stores, get_typestore
 
+from tendon_grasp_ros.analysis.hold_validation import HoldRules
 from tendon_grasp_ros.bag.cdr import encode_joint_state
 from tendon_grasp_ros.bag.recorder import BagRecorder
 from tendon_grasp_ros.bag.run_info import (
     PHASE_TOPIC,
     PLAN_RECORD,
     PREDICTION_RECORD,
+    RULES_RECORD,
     SATURATED_TOPIC,
     TENSION_TOPIC,
     WRENCH_TOPIC,
@@ -78,12 +81,14 @@ def write_trial(
     saturated_steps: tuple[int, ...] = (),
     stamped_markers: bool = True,
     marker_delay_s: float = 0.0,
+    rules: HoldRules | None = None,
 ) -> Prediction:
     """Write a trial bag; ``noise_n`` is the force noise (N) per sample, torque noise is
     ``noise_n`` times the torque scale (so both are alike in the theory's coordinates).
     ``saturated_steps``: one JR3 sample of those holds is saturated (on the saturated topic).
     ``marker_delay_s``: phase markers are logged this much after their phase began (a slow
-    network, a busy recorder)."""
+    network, a busy recorder). ``rules``: the hold rules recorded, as a trial records the
+    ones it ran with (default :class:`HoldRules`)."""
     rng = np.random.default_rng(seed)
     pred, pairs, wrenches = predicted_pairs(grasp)
     plan = plan_from_study(load_study(), grasp, ramp_up_s=ramp_s, hold_s=hold_s,
@@ -93,6 +98,7 @@ def write_trial(
     rec = BagRecorder(bag_dir, config={"synthetic": True}, chunk_size_bytes=chunk_size_bytes)
     rec.add_metadata(PREDICTION_RECORD, pred.to_record())
     rec.add_metadata(PLAN_RECORD, {"json": plan.to_json()})
+    rec.add_metadata(RULES_RECORD, {"json": json.dumps((rules or HoldRules()).as_dict())})
     rec.add_topic(PHASE_TOPIC, "std_msgs/msg/String", "latched")
     rec.add_topic(TENSION_TOPIC, "sensor_msgs/msg/JointState", "reliable")
     rec.add_topic(SATURATED_TOPIC, "geometry_msgs/msg/WrenchStamped", "reliable")
