@@ -202,29 +202,46 @@ def test_interrupted_lockstep_trial_leaves_a_readable_bag(tmp_path):
     assert not (tmp_path / "runs" / "cut" / "result.json").exists()
 
 
-@pytest.mark.parametrize("fault", ["break_tendon", "silence"])
-def test_a_rig_fault_in_a_lockstep_trial_stops_the_motors_and_aborts(tmp_path, fault):
+def trial_with(tmp_path, name: str, action, after=None):
+    """A short lockstep trial with ``action(trial)`` done at its 30th progress report (well
+    into the plan: the pretension settles in 10), ``after(trial)`` before it is closed;
+    its result and the trial."""
     from tendon_grasp_ros.nodes.lockstep_trial import LockstepTrial, ros_context
 
     req = TrialRequest(
-        max_steps=STEPS, output_dir=str(tmp_path), bag_name="fault", ramp_up_s=PHASES[0],
+        max_steps=STEPS, output_dir=str(tmp_path), bag_name=name, ramp_up_s=PHASES[0],
         hold_s=PHASES[1], ramp_down_s=PHASES[2], engine="lockstep",
     )  # fmt: skip
     with ros_context():
         trial = LockstepTrial(req)
         reports = []
 
-        def inject(info):
+        def at_report(info):
             reports.append(info)
-            if len(reports) == 30:  # well into the plan: the pretension settles in 10
-                getattr(trial.rig.faults, fault)(trial.names[3])
+            if len(reports) == 30:
+                action(trial)
 
         try:
-            result = trial.run(inject)
-            driven = trial.rig.firmware.driven()
-            fault_text = trial.ctrl.loop.fault
+            result = trial.run(at_report)
+            if after is not None:
+                after(trial)
         finally:
             trial.close()
+    return result, trial
+
+
+@pytest.mark.parametrize("fault", ["break_tendon", "silence"])
+def test_a_rig_fault_in_a_lockstep_trial_stops_the_motors_and_aborts(tmp_path, fault):
+    seen = {}
+
+    def inject(trial):
+        getattr(trial.rig.faults, fault)(trial.names[3])
+
+    def after(trial):
+        seen.update(driven=trial.rig.firmware.driven(), fault=trial.ctrl.loop.fault)
+
+    result, trial = trial_with(tmp_path, "fault", inject, after)
+    driven, fault_text = seen["driven"], seen["fault"]
     assert result["state"] == "aborted"
     assert fault_text is not None and trial.names[3] in fault_text
     assert not driven.any()  # every motor off once the loop tripped
@@ -244,24 +261,9 @@ def test_a_tare_by_another_mid_trial_aborts_it(tmp_path):
     is measured from: the trial is aborted and invalid, with that reason."""
     from std_srvs.srv import Trigger
 
-    from tendon_grasp_ros.nodes.lockstep_trial import LockstepTrial, ros_context
+    def meddle(trial):
+        assert trial.jr3.on_bias(Trigger.Request(), Trigger.Response()).success
 
-    req = TrialRequest(
-        max_steps=STEPS, output_dir=str(tmp_path), bag_name="tare", ramp_up_s=PHASES[0],
-        hold_s=PHASES[1], ramp_down_s=PHASES[2], engine="lockstep",
-    )  # fmt: skip
-    with ros_context():
-        trial = LockstepTrial(req)
-        reports = []
-
-        def meddle(info):
-            reports.append(info)
-            if len(reports) == 30:
-                assert trial.jr3.on_bias(Trigger.Request(), Trigger.Response()).success
-
-        try:
-            result = trial.run(meddle)
-        finally:
-            trial.close()
+    result, _ = trial_with(tmp_path, "tare", meddle)
     assert result["state"] == "aborted" and not result["valid"]
     assert any("JR3 was tared again" in r for r in result["reasons"]), result["reasons"]
