@@ -199,14 +199,17 @@ def test_a_rig_fault_mid_trial_aborts_it(ros, tmp_path, fault, value, words):
 
 def node_pid(module: str, argument: str) -> int:
     """The pid of the process running ``tendon_grasp_ros.nodes.<module>`` with ``argument``
-    among its command-line arguments (one the trial gave it alone)."""
+    among its command-line arguments (one the trial gave it alone; ``name:=value`` matches
+    the value quoted too, as the trial passes a string)."""
+    name, _, value = argument.partition(":=")
+    wanted = {argument.encode(), f"{name}:='{value}'".encode()}
     for entry in Path("/proc").iterdir():
         if entry.name.isdigit():
             try:
                 cmd = (entry / "cmdline").read_bytes().split(b"\0")
             except OSError:
                 continue
-            if f"tendon_grasp_ros.nodes.{module}".encode() in cmd and argument.encode() in cmd:
+            if f"tendon_grasp_ros.nodes.{module}".encode() in cmd and wanted & set(cmd):
                 return int(entry.name)
     raise AssertionError(f"no {module} process with {argument}")
 
@@ -401,11 +404,13 @@ def test_a_spoiled_hold_is_rejected_and_run_again(ros, tmp_path):
 
 def test_the_controller_refuses_setpoints_from_two_publishers(ros, tmp_path):
     """Two nodes sending set-points: the controller (which this test started) names them
-    in its state and lets every tendon fall back to the pretension until one is left."""
+    in its state and lets every tendon fall back to the pretension; refused that long, the
+    session ends, and the one left is followed only after a new enable."""
     from sensor_msgs.msg import JointState
     from std_msgs.msg import String
     from std_srvs.srv import SetBool
 
+    from tendon_grasp_ros.control import session_of
     from tendon_grasp_ros.nodes import ros_common as rc
 
     rig = start_extra_rig(tmp_path, f"setpoints-{os.getpid()}")
@@ -425,12 +430,14 @@ def test_the_controller_refuses_setpoints_from_two_publishers(ros, tmp_path):
     second_node = rclpy.create_node("test_second_setpoints", context=ros.context)
     second = None
     stop = threading.Event()
+    session = [""]  # the set-point session of the enable below: both senders carry it
 
     def send() -> None:
         while not stop.is_set():
             for pub in (first, second):
                 if pub is not None:
-                    pub.publish(rc.joint_state(names, [5.0] * len(names), 0.0))
+                    sp = rc.joint_state(names, [5.0] * len(names), 0.0, frame_id=session[0])
+                    pub.publish(sp)
             time.sleep(0.02)
 
     sender = threading.Thread(target=send, daemon=True)
@@ -443,14 +450,25 @@ def test_the_controller_refuses_setpoints_from_two_publishers(ros, tmp_path):
             time.sleep(0.02)
 
     try:
-        assert call(ros, SetBool, "/tension_controller/enable", SetBool.Request(data=True)).success
+        enabled = call(ros, SetBool, "/tension_controller/enable", SetBool.Request(data=True))
+        assert enabled.success, enabled.message
+        session[0] = session_of(enabled.message)
         wait(lambda: tension.get("f1_t1", 0.0) > 4.5, "the set-points were not followed")
         second = second_node.create_publisher(JointState, "/tendons/setpoint", 10)
         wait(lambda: len(state.get("setpoint_publishers", [])) == 2, "two publishers unseen")
         assert "/test_second_setpoints" in state["setpoint_publishers"]
         wait(lambda: tension["f1_t1"] < 1.5, "the tendons did not fall back to the pretension")
+        # refused for longer than session_timeout_s: the session is over, one publisher left
+        # is not followed until a new enable (the conflict is not resolved silently)
+        wait(lambda: state.get("session_open") is False, "the session did not end")
         second_node.destroy_publisher(second)
         second = None
+        wait(lambda: len(state.get("setpoint_publishers", [])) == 1, "one publisher unseen")
+        time.sleep(0.3)
+        assert tension["f1_t1"] < 1.5, "followed without a new session"
+        enabled = call(ros, SetBool, "/tension_controller/enable", SetBool.Request(data=True))
+        assert enabled.success, enabled.message
+        session[0] = session_of(enabled.message)
         wait(lambda: tension["f1_t1"] > 4.5, "one publisher again, but not followed")
     finally:
         stop.set()

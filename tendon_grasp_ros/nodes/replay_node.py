@@ -34,8 +34,10 @@ from tendon_grasp_ros.nodes import ros_common as rc
 ACTUATOR_TOPICS = ("/tendons/setpoint", rc.ESTOP_TOPIC)
 #: A tension controller on the graph publishes this.
 CONTROLLER_TOPIC = "/tendons/motor_command"
-#: With ``actuator_topics``: how long (s) discovery is given before the graph is judged.
-DISCOVERY_S = 2.0
+#: With ``actuator_topics``: how long (s) discovery is given before the graph is judged
+#: (the longest DDS discovery on one host, as the experiment node waits; a controller
+#: found later still stops those topics).
+DISCOVERY_S = 4.0
 #: How often (s) the graph is checked for a controller while actuator topics replay.
 GRAPH_PERIOD_S = 0.5
 
