@@ -179,3 +179,36 @@ CommandPath.TestCase.settings = settings(
     suppress_health_check=[HealthCheck.too_slow],
 )
 test_command_path = CommandPath.TestCase
+
+
+def test_a_new_session_waits_for_its_first_set_point_then_lapses_on_silence() -> None:
+    """A person calls ``~/enable`` and starts ``ros2 topic pub`` with the token: seconds
+    pass before its first set-point, and the session waits for it (up to the start grace);
+    once heard, ``session_timeout_s`` of silence ends it."""
+    from tendon_grasp_ros.control.session import SESSION_START_GRACE_S
+
+    bench = LoopBench(noise=False)
+    try:
+        bench.run(0.05)
+        loop, name = bench.loop, bench.names[0]
+        t0 = bench.rig.clock.now_s()
+        token = loop.enable(t0)
+        late = t0 + SESSION_START_GRACE_S - 1.0
+        loop.set_setpoints({name: 3.0}, late, token)  # accepted: the session waited
+        silence = late + loop.session_timeout_s + 0.01
+        try:
+            loop.set_setpoints({name: 3.0}, silence, token)
+        except SetpointRefused as err:
+            assert f"no set-point of it for {loop.session_timeout_s} s" in str(err)
+        else:
+            raise AssertionError("a session silent past its timeout was followed")
+        token = loop.enable(silence)
+        never = silence + SESSION_START_GRACE_S + 0.01
+        try:
+            loop.set_setpoints({name: 3.0}, never, token)
+        except SetpointRefused as err:
+            assert f"for {SESSION_START_GRACE_S} s" in str(err)
+        else:
+            raise AssertionError("a session never heard was followed past its grace")
+    finally:
+        bench.close()

@@ -17,6 +17,9 @@ SESSION_PREFIX = "session-"
 _SESSION_RE = re.compile(rf"\b{SESSION_PREFIX}[0-9a-f]{{16}}\b")
 #: Default of ``session_timeout_s``: a session with no set-point for this long (s) ends.
 SESSION_TIMEOUT_S = 1.0
+#: How long (s) a new session waits for its first set-point before it ends: its sender
+#: may be a person starting ``ros2 topic pub`` with the token (no one else has it).
+SESSION_START_GRACE_S = 30.0
 
 
 def new_session_token() -> str:

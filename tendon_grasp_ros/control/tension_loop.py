@@ -14,8 +14,9 @@ One :meth:`TensionLoop.tick` per control period reads the latest load-cell tensi
   opens one and returns its token, and a set-point that does not carry it (a replayed bag,
   a tool, a second experiment) is refused. The session ends at :meth:`release`, at
   :meth:`disable`, at any fault, and when no set-point of it arrived for
-  ``session_timeout_s``; the tendons then hold the pretension (the loop stays enabled, so
-  they stay taut), and only a new :meth:`enable` opens another.
+  ``session_timeout_s`` (before its first, ``SESSION_START_GRACE_S``: its sender may be a
+  person starting a tool with the token); the tendons then hold the pretension (the loop
+  stays enabled, so they stay taut), and only a new :meth:`enable` opens another.
 """
 
 from __future__ import annotations
@@ -30,6 +31,7 @@ import numpy as np
 
 from tendon_grasp_ros.control.pi import PiConfig, PiController
 from tendon_grasp_ros.control.session import (
+    SESSION_START_GRACE_S,
     SESSION_TIMEOUT_S,
     SetpointRefused,
     new_session_token,
@@ -125,6 +127,7 @@ class TensionLoop:
         self.refused_setpoints = 0
         self._session: str | None = None
         self._ended_session: str | None = None
+        self._session_heard = False  # a set-point of the open session arrived
         self._session_seen_s = -math.inf  # the session's opening or its latest set-point
         #: why the last session ended (None while one is open or before the first)
         self.session_end: str | None = None
@@ -172,6 +175,7 @@ class TensionLoop:
                 self._setpoint_n[self._index[name]] = float(value)
                 self._setpoint_stamp_s[self._index[name]] = now_s
             self._session_seen_s = now_s
+            self._session_heard = True
             self.setpoint_messages += 1
 
     @property
@@ -196,8 +200,13 @@ class TensionLoop:
         self._setpoint_stamp_s[:] = -math.inf  # every tendon back to the pretension
 
     def _lapse(self, now_s: float) -> None:
-        if self._session is not None and now_s - self._session_seen_s > self.session_timeout_s:
-            self._end_session(f"no set-point of it for {self.session_timeout_s} s")
+        if self._session is None:
+            return
+        limit = self.session_timeout_s
+        if not self._session_heard:  # its sender may still be starting
+            limit = max(limit, SESSION_START_GRACE_S)
+        if now_s - self._session_seen_s > limit:
+            self._end_session(f"no set-point of it for {limit} s")
 
     def enable(self, now_s: float | None = None) -> str:
         """Enable the motors, start controlling from a fresh integral, and open a new
@@ -235,6 +244,7 @@ class TensionLoop:
             # the session before the enabled flag: whoever reads enabled sees its session
             self._session = new_session_token()
             self._session_seen_s = now_s
+            self._session_heard = False
             self.session_end = None
             self._enabled = True
             return self._session
