@@ -40,6 +40,7 @@ setup(
             "pytest-timeout",
             "pytest-random-order",
             "hypothesis",
+            "ruff==0.17.8",  # pinned: another release may format the same code otherwise
             "dask[distributed]",
         ],
         "pypi": pypi_requires,

@@ -280,9 +280,7 @@ def test_a_recorder_writes_what_came_before_its_clock_at_the_clocks_start(tmp_pa
     bag = read_bag(clock_bag(tmp_path / "bag"))
     times = sorted(t for msgs in bag.messages.values() for t, _ in msgs)
     assert len(times) == 54 and times[:5] == [EPOCH_NS] * 5 and times[5] > EPOCH_NS
-    assert [d for _, d in bag.messages[PHASE_TOPIC]] == [
-        string_msg(phase_marker(0, "idle"))
-    ]
+    assert [d for _, d in bag.messages[PHASE_TOPIC]] == [string_msg(phase_marker(0, "idle"))]
     wrench = [d for _, d in bag.messages[WRENCH_TOPIC]]
     assert wrench[:3] == [wrench_msg(0, np.full(6, -1.0 - k)) for k in (0, 2, 3)]  # in order
     meta = yaml.safe_load((tmp_path / "bag" / "metadata.yaml").read_text())
