@@ -152,11 +152,11 @@ def main(priority: str | None = None, jr3_rate_hz: float = SIM_JR3_RATE_HZ) -> N
         ex.add_node(n)
     spin = threading.Thread(target=ex.spin, daemon=True)
     spin.start()
+    feeder_stop = threading.Event()
     try:
         ctl.array.wait_for_telemetry(5.0)
         ctl.session = ctl.loop.enable()
         setpoints = dict.fromkeys(names, HOLD_N)
-        feeder_stop = threading.Event()
 
         def feed() -> None:  # a set-point publisher at 50 Hz
             while not feeder_stop.wait(0.02):
@@ -165,12 +165,12 @@ def main(priority: str | None = None, jr3_rate_hz: float = SIM_JR3_RATE_HZ) -> N
         threading.Thread(target=feed, daemon=True).start()
         time.sleep(1.0)
         t0 = time.monotonic()
-        n0, twin0, jr3_0 = len(samples), len(twin.stamps), jr3.counts["published"]
+        n0, twin0, jr3_0 = len(samples), len(twin.stamps), jr3_published(jr3)
         time.sleep(TIMING_S)
         t1 = time.monotonic()
         loop_t = np.array([s[0] for s in samples[n0:]])
         twin_t = np.array(twin.stamps[twin0:])
-        jr3_rate = (jr3.counts["published"] - jr3_0) / (t1 - t0)
+        jr3_rate = (jr3_published(jr3) - jr3_0) / (t1 - t0)
         hold = np.array([s[1].tension_n for s in samples[n0:]])
         rms = float(np.sqrt(np.mean((hold - HOLD_N) ** 2)))
         timing = ctl.runner.timing.snapshot()
@@ -203,14 +203,19 @@ def main(priority: str | None = None, jr3_rate_hz: float = SIM_JR3_RATE_HZ) -> N
             time.sleep(1.0)  # back at the hold
             peak = stall_at_step(ctl, rig, samples, setpoints, names, event, where, baseline)
             baseline = peak if baseline is None else baseline
-        feeder_stop.set()
     finally:
+        feeder_stop.set()  # (before the nodes go: it feeds the controller's loop)
         ex.shutdown(timeout_sec=2.0)
         for n in (twin, jr3, ctl):
             n.destroy_node()
         rig.close()
         rclpy.try_shutdown()
         normal_scheduling()  # the next run starts as this one did
+
+
+def jr3_published(jr3) -> int:
+    """The wrench messages the JR3 node has published so far (its published counts)."""
+    return jr3.published.snapshot()["/jr3/wrench"][0]
 
 
 def stall_at_step(

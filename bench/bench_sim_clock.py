@@ -54,7 +54,9 @@ def trial_lag(out: Path, tag: str, steps: int) -> dict:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--repeats", type=int, default=2)
-    ap.add_argument("--steps", type=int, default=8)
+    # (the demo's quick subset: fewer pairs may not span the grasp wrench set, and the
+    # trial planner refuses a plan it cannot compare with its prediction)
+    ap.add_argument("--steps", type=int, default=24)
     ap.add_argument("--busy", type=int, default=2, help="busy processes beside the loaded runs")
     args = ap.parse_args()
     runs: dict[str, list[dict]] = {"quiet": [], "loaded": []}
