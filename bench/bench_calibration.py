@@ -1,12 +1,23 @@
-"""Time to calibrate a whole campaign on one core, and how well the calibration explains it.
+"""Time to calibrate a whole campaign on one core, how well the calibration explains it, and
+whether its intervals hold the simulated rig's truth.
 
-Calibrates every test of a campaign directory (``tendon-grasp campaign --out DIR``), one after
-another in this process with one BLAS thread, and prints for each: the time to read and fit
-it, and its predicted, calibrated-predicted and measured quality; then the total time (the
-target: under 30 s for the 18 tests) and the regression slopes of measured on predicted and
-on calibrated-predicted quality (the calibration should bring the slope near 1).
+Calibrates every test of one or more campaign directories (``tendon-grasp campaign --out
+DIR``), one after another in this process with one BLAS thread, and prints for each test:
+the time to read and fit it, and its predicted, calibrated-predicted and measured quality;
+then the total time (the target: under 30 s for the 18 tests) and the regression slopes of
+measured on predicted and on calibrated-predicted quality (the calibration should bring the
+slope near 1).
 
-Usage: python bench/bench_calibration.py CAMPAIGN_DIR [--repeats K]
+Then the coverage table: each campaign's tests were run on a simulated rig of known losses
+(``--sim-config``, one per campaign, in order; default ``config/sim.yaml``: give each
+campaign the file it was run with), so for every quantity calibrate reports
+(:data:`~tendon_grasp_ros.analysis.calibration.COVERED`) the table counts, per campaign and
+over all, the values whose 95 % interval holds the simulated truth
+(:func:`~tendon_grasp_ros.analysis.calibration.simulated_truth`) out of those the runs
+identify, and how many they do not identify. The target: at least 90 % per quantity and
+95 % over all. (The JR3 zero has no truth to compare with: it is each run's tare error.)
+
+Usage: python bench/bench_calibration.py DIR [DIR ...] [--sim-config FILE ...] [--repeats K]
 """
 
 from __future__ import annotations
@@ -22,54 +33,147 @@ import sys  # noqa: E402
 import time  # noqa: E402
 from pathlib import Path  # noqa: E402
 
-from tendon_grasp_ros.analysis.calibration import calibrate_run, combine, run_data  # noqa: E402
+import numpy as np  # noqa: E402
+
+from tendon_grasp_ros.analysis.calibration import (  # noqa: E402
+    BOOTSTRAP_REFITS,
+    calibrate_run,
+    combine,
+    coverage,
+    run_data,
+    simulated_truth,
+)
 from tendon_grasp_ros.analysis.run_analysis import zero_intercept_fit  # noqa: E402
 from tendon_grasp_ros.design.study import load_study  # noqa: E402
+from tendon_grasp_ros.hardware.sim.sim_config import load_sim_config  # noqa: E402
+
+#: The rows of the coverage table: (label, quantity, which of its values).
+ROWS = (
+    ("efficiency (each tendon)", "efficiencies", None),
+    ("efficiency at each joint", "joint_efficiencies", None),
+    ("contact offset x", "contact_offsets_m", (slice(None), 0)),
+    ("contact offset y", "contact_offsets_m", (slice(None), 1)),
+    ("contact offset z", "contact_offsets_m", (slice(None), 2)),
+    ("JR3 roll", "jr3_rotation_deg", 0),
+    ("JR3 pitch", "jr3_rotation_deg", 1),
+    ("JR3 yaw", "jr3_rotation_deg", 2),
+)
+
+
+def coverage_counts(calibrations, sim) -> dict[str, tuple[int, int, int, float]]:
+    """Per row of :data:`ROWS`: values covered, values identifiable, values not identifiable
+    and the largest error in units of the half-width, over ``calibrations`` of runs of the
+    simulated rig ``sim``."""
+    out = {label: [0, 0, 0, 0.0] for label, _, _ in ROWS}
+    for c in calibrations:
+        truth = simulated_truth(c.data, sim)
+        cov = coverage(c, truth)
+        for label, name, pick in ROWS:
+            ok, hit = cov[name]
+            est = getattr(c, name)
+            err = np.abs(est.value - truth[name]) / est.ci95
+            if pick is not None:
+                ok, hit, err = ok[pick], hit[pick], err[pick]
+            row = out[label]
+            row[0] += int(np.sum(hit))
+            row[1] += int(np.sum(ok))
+            row[2] += int(np.size(ok) - np.sum(ok))
+            if np.any(ok):
+                row[3] = max(row[3], float(np.max(np.asarray(err)[np.asarray(ok)])))
+    return {k: tuple(v) for k, v in out.items()}
+
+
+def _pct(hit: int, n: int) -> str:
+    return f"{hit}/{n} ({100.0 * hit / n:.0f} %)" if n else "-"
 
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("campaign", help="a campaign's output directory")
+    ap.add_argument("campaigns", nargs="+", help="campaigns' output directories")
+    ap.add_argument(
+        "--sim-config", nargs="+", help="the sim YAML of each campaign (default: the package's)"
+    )
     ap.add_argument("--repeats", type=int, default=3, help="whole calibrations timed")
+    ap.add_argument("--bootstrap", type=int, default=BOOTSTRAP_REFITS, help="refits per run")
     args = ap.parse_args()
-    bags = sorted(
-        p for p in Path(args.campaign).iterdir() if p.is_dir() and (p / "result.json").exists()
-    )
-    if not bags:
-        print(f"no finished tests in {args.campaign}; run tendon-grasp campaign", file=sys.stderr)
-        return 1
+    sims = args.sim_config or [None] * len(args.campaigns)
+    if len(sims) != len(args.campaigns):
+        print("give one --sim-config per campaign, in order", file=sys.stderr)
+        return 2
     study = load_study()
-    totals = []
-    for rep in range(args.repeats):
-        t0 = time.perf_counter()
-        runs = []
-        for bag in bags:
-            t1 = time.perf_counter()
-            c = calibrate_run(run_data(bag, study))
-            runs.append((c, time.perf_counter() - t1))
-        combine([c for c, _ in runs])
-        totals.append(time.perf_counter() - t0)
-        if rep == 0:
-            print(f"{'test':<36} {'holds':>5} {'s':>5} {'pred Q':>7} {'cal Q':>7} {'meas Q':>7}")
-            for c, s in runs:
-                print(
-                    f"{c.data.path.name:<36} {c.holds:>5} {s:>5.2f} {c.predicted_quality:>7.4f}"
-                    f" {c.calibrated_quality:>7.4f} {c.measured_quality:>7.4f}"
-                )
-            cs = [c for c, _ in runs]
-            meas = [c.measured_quality for c in cs]
-            raw, r2 = zero_intercept_fit([c.predicted_quality for c in cs], meas)
-            cal, r2c = zero_intercept_fit([c.calibrated_quality for c in cs], meas)
-            print(
-                f"measured on predicted quality: slope {raw:.3f} (R² {r2:.3f}); on calibrated"
-                f" prediction: slope {cal:.3f} (R² {r2c:.3f})"
-            )
-    print(
-        f"calibration of {len(bags)} tests on one core: min / median / max"
-        f" {min(totals):.1f} / {statistics.median(totals):.1f} / {max(totals):.1f} s"
-        f" over {args.repeats} runs (target < 30 s)"
-    )
+    tables = []
+    for campaign, sim_path in zip(args.campaigns, sims):
+        bags = sorted(
+            p for p in Path(campaign).iterdir() if p.is_dir() and (p / "result.json").exists()
+        )
+        if not bags:
+            print(f"no finished tests in {campaign}; run tendon-grasp campaign", file=sys.stderr)
+            return 1
+        sim = load_sim_config(sim_path)
+        print(f"== {campaign} (sim seed {sim.seed}, {len(bags)} tests)")
+        totals = []
+        for rep in range(args.repeats):
+            t0 = time.perf_counter()
+            runs = []
+            for bag in bags:
+                t1 = time.perf_counter()
+                c = calibrate_run(run_data(bag, study), bootstrap=args.bootstrap)
+                runs.append((c, time.perf_counter() - t1))
+            combine([c for c, _ in runs])
+            totals.append(time.perf_counter() - t0)
+            if rep == 0:
+                cs = [c for c, _ in runs]
+                _table(runs)
+                tables.append((f"seed {sim.seed}", coverage_counts(cs, sim)))
+        print(
+            f"calibration of {len(bags)} tests on one core: min / median / max"
+            f" {min(totals):.1f} / {statistics.median(totals):.1f} / {max(totals):.1f} s"
+            f" over {args.repeats} runs (target < 30 s)"
+        )
+    _coverage_table(tables)
     return 0
+
+
+def _table(runs) -> None:
+    print(f"{'test':<36} {'holds':>5} {'s':>5} {'pred Q':>7} {'cal Q':>7} {'meas Q':>7}")
+    for c, s in runs:
+        print(
+            f"{c.data.path.name:<36} {c.holds:>5} {s:>5.2f} {c.predicted_quality:>7.4f}"
+            f" {c.calibrated_quality:>7.4f} {c.measured_quality:>7.4f}"
+        )
+    cs = [c for c, _ in runs]
+    meas = [c.measured_quality for c in cs]
+    if len(cs) >= 2:
+        raw, r2 = zero_intercept_fit([c.predicted_quality for c in cs], meas)
+        cal, r2c = zero_intercept_fit([c.calibrated_quality for c in cs], meas)
+        print(
+            f"measured on predicted quality: slope {raw:.3f} (R² {r2:.3f}); on calibrated"
+            f" prediction: slope {cal:.3f} (R² {r2c:.3f})"
+        )
+
+
+def _coverage_table(tables) -> None:
+    """Covered / identifiable per quantity and campaign, and over all (target >= 90 % each,
+    >= 95 % over all), then the values not identified and the worst error / half-width."""
+    print("\ncoverage of the simulated truth by the 95 % intervals (covered / identifiable):")
+    heads = [name for name, _ in tables]
+    print(
+        f"{'quantity':<26} " + " ".join(f"{h:>16}" for h in heads) + f" {'all':>16}  unid.  worst"
+    )
+    total = [0, 0]
+    for label, _, _ in ROWS:
+        cells, hit, n, unid, worst = [], 0, 0, 0, 0.0
+        for _, t in tables:
+            h, k, u, w = t[label]
+            cells.append(_pct(h, k))
+            hit, n, unid, worst = hit + h, n + k, unid + u, max(worst, w)
+        total[0] += hit
+        total[1] += n
+        print(
+            f"{label:<26} " + " ".join(f"{c:>16}" for c in cells) + f" {_pct(hit, n):>16}"
+            f"  {unid:>5}  {worst:.2f}"
+        )
+    print(f"{'over all':<26} {_pct(*total)} (targets: >= 90 % per quantity, >= 95 % over all)")
 
 
 if __name__ == "__main__":

@@ -4,8 +4,12 @@ For each hold ``k`` of a run, the load cells give the tendon tensions ``t_k`` (h
 the pretension at which the JR3 was tared) and the JR3 the wrench ``w_k``. The model of the
 rig is the theory's statics with four kinds of unknowns:
 
-* a transmission efficiency ``e_j`` per tendon (load-cell tension to tension at the joints:
-  pulley friction, and the load cell's gain error, which is indistinguishable from it);
+* a transmission efficiency ``a_{qj}`` of each tendon ``j`` at each joint ``q`` it wraps (load-
+  cell tension to the tension acting at that joint: the friction of the pulleys passed so far,
+  which grows joint by joint, and the load cell's gain error, which divides every joint of
+  the tendon alike and cannot be told from it); each tendon's efficiency ``e_j`` is then the
+  one number that best gives its fingertip force, the projection of its force column
+  :math:`J^{-T}(R_j \\circ a_j)` on the designed :math:`J^{-T} R_j` (what a losses file holds);
 * a contact offset ``c_i`` per finger: where its fingertip force acts, against the designed
   contact point (in the object frame, m);
 * the JR3's rotation ``Q`` against the object frame (roll, pitch, yaw about fixed x, y, z);
@@ -13,17 +17,28 @@ rig is the theory's statics with four kinds of unknowns:
 
 .. math::
 
-    F_{ik} = J_i^{-T} R_i (e_i \\circ t_{ik}), \\qquad
+    F_{ik} = J_i^{-T} (R_i \\circ A_i)\\, t_{ik}, \\qquad
     w_k = \\begin{bmatrix} Q^T \\sum_i F_{ik} \\\\ Q^T \\sum_i (p_i + c_i) \\times F_{ik}
     \\end{bmatrix} + b
 
 The JR3's origin offset ``r`` enters only as ``- r x F``, the same as a common shift of every
 contact: with point contacts, the fit sees ``c_i = delta_i - r`` (each finger's seating error
-less the sensor's origin offset) and cannot tell the two apart.
+less the sensor's origin offset) and cannot tell the two apart, so that difference is what
+it reports.
 
-The fit is nonlinear least squares over all holds (torques scaled by ``1/L`` so that every
-residual is in N, as the theory's wrench coordinates); confidence intervals are 95 % from
-the Gauss-Newton covariance ``s^2 (J^T J)^{-1}`` with ``s^2`` the residual variance.
+The fit is weighted nonlinear least squares over all holds: torques scaled by ``1/L`` so that
+every residual is in N, as the theory's wrench coordinates, and each of the six wrench
+components weighted by its own residual scale (the JR3's force and torque noise differ), found
+from a first unweighted fit. A quantity the holds cannot determine is said so, with why, and
+given no number: a tendon the plan never loads; parameters whose columns of the Jacobian are
+linearly dependent (a singular value of the column-normalised Jacobian below
+:data:`CONFOUNDED_BELOW` of the largest: a direction the grasp does not excite, or two
+quantities that move the wrench alike), held at their start and named; an efficiency whose
+interval reaches beyond :data:`EFFICIENCY_RANGE`. The 95 % intervals are the larger of the
+Gauss-Newton one, ``s^2 (J^T J)^{-1}``, and a seeded bootstrap over the holds (holds drawn
+with replacement, refitted from the estimate): the linearised interval assumes independent
+residuals of one variance, which the controller's tracking and the hold-to-hold structure
+of a real run need not give.
 """
 
 from __future__ import annotations
@@ -152,13 +167,51 @@ def run_data(path: str | Path, study: Study) -> RunData:
 
 @dataclass(frozen=True)
 class Estimate:
-    """A fitted value and its 95 % confidence half-width (same shape)."""
+    """Fitted values and their 95 % confidence half-widths (same shape), and for each value
+    the reason it is not identifiable (``None`` where it is). A value that is not
+    identifiable is NaN with an infinite half-width: there is no number to give."""
 
     value: np.ndarray
     ci95: np.ndarray
+    why: np.ndarray | None = None  # object array of str | None, the shape of value
+
+    def __post_init__(self) -> None:
+        why = self.why
+        if why is None:
+            why = np.full(np.shape(self.value), None, dtype=object)
+        why = np.asarray(why, dtype=object).reshape(np.shape(self.value))
+        value = np.array(self.value, dtype=float)
+        ci = np.array(self.ci95, dtype=float)
+        unknown = why != None  # noqa: E711 (elementwise over an object array)
+        value[unknown], ci[unknown] = np.nan, np.inf
+        object.__setattr__(self, "value", value)
+        object.__setattr__(self, "ci95", ci)
+        object.__setattr__(self, "why", why)
+
+    @property
+    def identifiable(self) -> np.ndarray:
+        return (self.why == None) & np.isfinite(self.value) & np.isfinite(self.ci95)  # noqa: E711
 
     def as_dict(self) -> dict:
-        return {"value": self.value.tolist(), "ci95": self.ci95.tolist()}
+        """JSON: ``null`` for a value (and its interval) that is not identifiable, with its
+        reason in ``not_identifiable`` (``null`` where it is identifiable)."""
+
+        def nested(a, f):
+            return np.vectorize(f, otypes=[object])(a).tolist() if np.size(a) else []
+
+        ok = self.identifiable
+        return {
+            "value": nested(np.where(ok, self.value, np.nan), _number),
+            "ci95": nested(np.where(ok, self.ci95, np.nan), _number),
+            "not_identifiable": nested(self.why, lambda w: w),
+        }
+
+    def __getitem__(self, k) -> Estimate:
+        return Estimate(self.value[k], self.ci95[k], self.why[k])
+
+
+def _number(v: float) -> float | None:
+    return float(v) if np.isfinite(v) else None
 
 
 @dataclass
@@ -166,7 +219,7 @@ class RunCalibration:
     """The fitted model of one run and the predictions it makes."""
 
     data: RunData
-    efficiencies: Estimate  # (n,)
+    efficiencies: Estimate  # (n,): each tendon's efficiency (projection of its joints')
     contact_offsets_m: Estimate  # (fingers, 3)
     jr3_rotation_deg: Estimate  # (3,)
     zero_wrench: Estimate  # (6,) N, N·m
@@ -178,6 +231,10 @@ class RunCalibration:
     calibrated_volume_root: float
     measured_quality: float
     measured_volume_root: float
+    joint_efficiencies: Estimate | None = None  # (entries,): tendon at each joint it wraps
+    joint_entries: list[tuple[str, int]] | None = None  # (tendon name, joint row) of each
+    bootstrap_refits: int = 0
+    notes: list[str] | None = None
 
     def as_dict(self) -> dict:
         d = self.data
@@ -188,10 +245,16 @@ class RunCalibration:
             "holds": self.holds,
             "tendon_names": d.tendon_names,
             "efficiencies": self.efficiencies.as_dict(),
+            "joint_efficiencies": {
+                "entries": [{"tendon": n, "joint": q} for n, q in self.joint_entries or []],
+                **(self.joint_efficiencies.as_dict() if self.joint_efficiencies else {}),
+            },
             "contact_offsets_m": self.contact_offsets_m.as_dict(),
             "jr3_rotation_deg": self.jr3_rotation_deg.as_dict(),
             "zero_wrench": self.zero_wrench.as_dict(),
             "rms_residual_n": self.rms_residual_n,
+            "bootstrap_refits": self.bootstrap_refits,
+            "notes": list(self.notes or []),
             "predicted_quality": self.predicted_quality,
             "calibrated_quality": self.calibrated_quality,
             "measured_quality": self.measured_quality,
@@ -202,47 +265,110 @@ class RunCalibration:
 
 
 class RigModel:
-    """The calibration model of one run's fingers (see the module docstring)."""
+    """The calibration model of one run's fingers (see the module docstring).
+
+    Its unknowns, in order: the efficiency of each (tendon, joint) entry the tendons wrap
+    (finger by finger, tendon by tendon, proximal joint first), each finger's contact
+    offset (3), the JR3's roll, pitch, yaw (deg) and the constant wrench (6)."""
 
     def __init__(self, data: RunData) -> None:
-        self.G = [np.linalg.solve(J.T, R) for J, R in zip(data.jacobians, data.moment_arms)]
         self.points = data.points_m
-        self.sizes = [G.shape[1] for G in self.G]
-        self.n = sum(self.sizes)
-        self.fingers = len(self.G)
+        self.fingers = len(data.jacobians)
         self.L = data.analysis.prediction.torque_scale_m
+        sizes = [R.shape[1] for R in data.moment_arms]
+        self.n = sum(sizes)
         if self.n != data.tensions_n.shape[1]:
             raise CalibrationError(
                 f"{data.path}: the plan has {data.tensions_n.shape[1]} tendons, the design"
                 f" '{data.design}' {self.n}: give the study the run used (--study)"
             )
+        self.tendon = []  # the column of the tension of each entry
+        self.finger = []  # its finger
+        self.joint = []  # its joint row
+        self.U = []  # its fingertip force per unit tension at full efficiency (3,)
+        start = 0
+        for i, (J, R) in enumerate(zip(data.jacobians, data.moment_arms)):
+            JinvT = np.linalg.inv(np.asarray(J, dtype=float).T)
+            for j in range(R.shape[1]):
+                for q in range(R.shape[0]):
+                    if R[q, j] != 0:
+                        self.tendon.append(start + j)
+                        self.finger.append(i)
+                        self.joint.append(q)
+                        self.U.append(JinvT[:, q] * R[q, j])
+            start += R.shape[1]
+        self.tendon = np.asarray(self.tendon)
+        self.finger = np.asarray(self.finger)
+        self.U = np.asarray(self.U, dtype=float)
+        self.entries = len(self.U)
+        # each tendon's efficiency: the projection of its force column on the designed one
+        self.projection = np.zeros((self.n, self.entries))
+        for j in range(self.n):
+            sel = self.tendon == j
+            u = self.U[sel].sum(axis=0)
+            if u @ u > 0:
+                self.projection[j, sel] = self.U[sel] @ u / (u @ u)
 
     @property
     def unknowns(self) -> int:
-        return self.n + 3 * self.fingers + 3 + 6
+        return self.entries + 3 * self.fingers + 3 + 6
 
     def split(self, x: np.ndarray):
-        n, f = self.n, self.fingers
-        return x[:n], x[n : n + 3 * f].reshape(f, 3), x[n + 3 * f : n + 3 * f + 3], x[-6:]
+        m, f = self.entries, self.fingers
+        return x[:m], x[m : m + 3 * f].reshape(f, 3), x[m + 3 * f : m + 3 * f + 3], x[-6:]
+
+    def start(self) -> np.ndarray:
+        return np.concatenate([np.ones(self.entries), np.zeros(3 * self.fingers + 3 + 6)])
+
+    def _forces(self, a: np.ndarray, tensions: np.ndarray) -> list[np.ndarray]:
+        A = tensions[:, self.tendon] * a  # (k, entries)
+        return [A[:, self.finger == i] @ self.U[self.finger == i] for i in range(self.fingers)]
 
     def wrenches(self, x: np.ndarray, tensions: np.ndarray, zero: bool = True) -> np.ndarray:
         """Model wrenches (k, 6) in the JR3 frame for tensions (k, n) above the tare's."""
-        e, c, rpy, b = self.split(x)
+        a, c, rpy, b = self.split(x)
         Q = Rotation.from_euler("xyz", rpy, degrees=True).as_matrix()
-        F = np.zeros((len(tensions), 3))
-        tau = np.zeros((len(tensions), 3))
-        k = 0
-        for i, G in enumerate(self.G):
-            m = G.shape[1]
-            Fi = (tensions[:, k : k + m] * e[k : k + m]) @ G.T
-            F += Fi
-            tau += np.cross(self.points[i] + c[i], Fi)
-            k += m
+        Fs = self._forces(a, tensions)
+        F = np.sum(Fs, axis=0)
+        tau = np.sum([np.cross(self.points[i] + c[i], Fi) for i, Fi in enumerate(Fs)], axis=0)
         out = np.hstack([F @ Q, tau @ Q])
         return out + b if zero else out
 
-    def start(self) -> np.ndarray:
-        return np.concatenate([np.ones(self.n), np.zeros(3 * self.fingers + 3 + 6)])
+    def jacobian(self, x: np.ndarray, tensions: np.ndarray) -> np.ndarray:
+        """d wrenches / d x, (k, 6, unknowns), analytic (the rotation's by central
+        differences of its matrix)."""
+        a, c, rpy, _ = self.split(x)
+        k = len(tensions)
+        Q = Rotation.from_euler("xyz", rpy, degrees=True).as_matrix()
+        Fs = self._forces(a, tensions)
+        F = np.sum(Fs, axis=0)
+        tau = np.sum([np.cross(self.points[i] + c[i], Fi) for i, Fi in enumerate(Fs)], axis=0)
+        out = np.zeros((k, 6, self.unknowns))
+        m = self.entries
+        # efficiencies: t_j [Q^T u; Q^T (p + c) x u]
+        P = np.asarray([self.points[i] + c[i] for i in self.finger])
+        t = tensions[:, self.tendon]  # (k, m)
+        out[:, :3, :m] = t[:, None, :] * (self.U @ Q).T[None]
+        out[:, 3:, :m] = t[:, None, :] * (np.cross(P, self.U) @ Q).T[None]
+        # contact offsets: d (c x F) / d c_l = e_l x F
+        eye = np.eye(3)
+        for i, Fi in enumerate(Fs):
+            for lv in range(3):
+                out[:, 3:, m + 3 * i + lv] = np.cross(eye[lv], Fi) @ Q
+        # rotation
+        h = 1e-4
+        for lv in range(3):
+            d = np.zeros(3)
+            d[lv] = h
+            dQ = (
+                Rotation.from_euler("xyz", rpy + d, degrees=True).as_matrix()
+                - Rotation.from_euler("xyz", rpy - d, degrees=True).as_matrix()
+            ) / (2 * h)
+            col = m + 3 * self.fingers + lv
+            out[:, :3, col] = F @ dQ
+            out[:, 3:, col] = tau @ dQ
+        out[:, np.arange(6), self.unknowns - 6 + np.arange(6)] = 1.0
+        return out
 
 
 def _scaled(W: np.ndarray, L: float) -> np.ndarray:
@@ -251,14 +377,79 @@ def _scaled(W: np.ndarray, L: float) -> np.ndarray:
     return out
 
 
-def calibrate_run(data: RunData) -> RunCalibration:
+#: A singular value of the column-normalised Jacobian below this fraction of the largest is a
+#: linear dependence of its columns: the parameters of that direction are not identifiable.
+CONFOUNDED_BELOW = 1e-6
+#: A parameter of the singular direction weighing at least this much in it is named in it.
+CONFOUNDED_WEIGHT = 0.1
+#: Bootstrap refits per run (the holds drawn with replacement); 0: the Gauss-Newton
+#: intervals alone.
+BOOTSTRAP_REFITS = 200
+#: The seed of the bootstrap's draws (a run's intervals are the same on every call).
+BOOTSTRAP_SEED = 0
+
+
+class _Fit:
+    """Weighted least squares of a :class:`RigModel` over some holds, with unknowns held at
+    fixed values (those that are not identifiable)."""
+
+    def __init__(self, model: RigModel, tensions, wrenches, free: np.ndarray) -> None:
+        self.model, self.free = model, free
+        self.tensions = np.asarray(tensions, dtype=float)
+        self.target = _scaled(wrenches, model.L)
+        self.scale = np.array([1.0] * 3 + [1.0 / model.L] * 3)
+        self.weight = np.ones(6)  # per wrench component, 1 / its residual scale
+
+    def full(self, z: np.ndarray, x0: np.ndarray) -> np.ndarray:
+        x = np.array(x0, dtype=float, copy=True)
+        x[self.free] = z
+        return x
+
+    def residual(self, x: np.ndarray) -> np.ndarray:
+        w = self.model.wrenches(x, self.tensions) * self.scale
+        return ((w - self.target) * self.weight).ravel()
+
+    def jac(self, x: np.ndarray) -> np.ndarray:
+        J = self.model.jacobian(x, self.tensions) * (self.scale * self.weight)[None, :, None]
+        return J.reshape(-1, self.model.unknowns)[:, self.free]
+
+    def solve(self, x0: np.ndarray, max_nfev: int | None = None):
+        fit = least_squares(
+            lambda z: self.residual(self.full(z, x0)),
+            x0[self.free],
+            jac=lambda z: self.jac(self.full(z, x0)),
+            method="lm",
+            x_scale="jac",
+            max_nfev=max_nfev,
+        )
+        return self.full(fit.x, x0), fit
+
+
+def _names(model: RigModel, data: RunData) -> list[str]:
+    """A name for each unknown, for the reasons a quantity is not identifiable."""
+    joints = ("abduction", "MCP", "PIP")
+    out = [
+        f"efficiency of {data.tendon_names[j]} at joint {joints[q] if q < 3 else q}"
+        for j, q in zip(model.tendon, model.joint)
+    ]
+    out += [f"contact offset {ax} of finger {i + 1}" for i in range(model.fingers) for ax in "xyz"]
+    out += [f"JR3 {ax}" for ax in ("roll", "pitch", "yaw")]
+    out += [f"JR3 zero {ax}" for ax in ("Fx", "Fy", "Fz", "Tx", "Ty", "Tz")]
+    return out
+
+
+def calibrate_run(
+    data: RunData, bootstrap: int = BOOTSTRAP_REFITS, seed: int = BOOTSTRAP_SEED
+) -> RunCalibration:
     """Fit the model of one run by least squares over its holds; predictions beside it.
 
-    A fit that does not converge, or gives a value or a prediction that is not a finite
-    number, is a :class:`CalibrationError` saying so, not numbers to print: the same for
-    any error of the fit itself."""
+    ``bootstrap`` refits over holds drawn with replacement (seeded by ``seed``) widen each
+    interval where the holds scatter more than the linearised one says. A fit that does not
+    converge, or gives a value or a prediction that is not a finite number, is a
+    :class:`CalibrationError` saying so, not numbers to print: the same for any error of
+    the fit itself."""
     try:
-        return _calibrate_run(data)
+        return _calibrate_run(data, bootstrap, seed)
     except CalibrationError:
         raise
     except Exception as err:  # the fit's libraries raise their own types
@@ -267,7 +458,7 @@ def calibrate_run(data: RunData) -> RunCalibration:
         ) from err
 
 
-def _calibrate_run(data: RunData) -> RunCalibration:
+def _calibrate_run(data: RunData, bootstrap: int, seed: int) -> RunCalibration:
     model = RigModel(data)
     k = len(data.tensions_n)
     if k * 6 < MIN_HOLDS_PER_UNKNOWN * model.unknowns:
@@ -276,30 +467,102 @@ def _calibrate_run(data: RunData) -> RunCalibration:
             f" run of at least {int(np.ceil(MIN_HOLDS_PER_UNKNOWN * model.unknowns / 6))}"
             " steps (a full plan is best)"
         )
-    target = _scaled(data.wrenches, model.L)
-
-    def residual(x: np.ndarray) -> np.ndarray:
-        return (_scaled(model.wrenches(x, data.tensions_n), model.L) - target).ravel()
-
-    fit = least_squares(residual, model.start(), x_scale="jac", method="lm")
-    if not fit.success or not np.all(np.isfinite(fit.x)) or not np.all(np.isfinite(fit.fun)):
+    names = _names(model, data)
+    why: list[str | None] = [None] * model.unknowns
+    # a tendon the plan never loads above the pretension: nothing of it reaches the JR3
+    loaded = np.abs(data.plan_tensions_n).max(axis=0) > 0
+    for e, j in enumerate(model.tendon):
+        if not loaded[j]:
+            why[e] = "the plan never loads the tendon above the pretension"
+    x = model.start()
+    fit = None
+    for _ in range(model.unknowns):  # each round fixes at least one more unknown
+        free = np.array([w is None for w in why])
+        solver = _Fit(model, data.tensions_n, data.wrenches, free)
+        x, fit = solver.solve(model.start())
+        res = solver.residual(x).reshape(-1, 6)
+        # each wrench component weighed by its own residual scale, then the fit again
+        rms = np.sqrt(np.mean(res**2, axis=0) * res.size / max(1, res.size - free.sum()))
+        solver.weight = 1.0 / np.maximum(rms, 1e-12 * max(1e-300, rms.max()))
+        x, fit = solver.solve(x)
+        J = solver.jac(x)
+        norms = np.linalg.norm(J, axis=0)
+        dead = norms <= 1e-12 * max(1e-300, norms.max())
+        _, sv, Vt = np.linalg.svd(J / np.where(dead, 1.0, norms), full_matrices=False)
+        idx = np.flatnonzero(free)
+        newly = [int(idx[i]) for i in np.flatnonzero(dead)]
+        for s, v in zip(sv, Vt):
+            if s < CONFOUNDED_BELOW * sv[0]:
+                group = [int(idx[i]) for i in np.flatnonzero(np.abs(v) >= CONFOUNDED_WEIGHT)]
+                for p in group:
+                    others = [names[o] for o in group if o != p]
+                    why[p] = (
+                        f"confounded with {', '.join(others)}: the holds move the wrench"
+                        " alike for them"
+                        if others
+                        else "the holds do not move the wrench along it"
+                    )
+        for p in newly:
+            why[p] = "the holds do not move the wrench along it"
+        if all(w is None for w in np.asarray(why)[free]):
+            break
+    if not fit.success or not np.all(np.isfinite(x)) or not np.all(np.isfinite(fit.fun)):
         raise CalibrationError(
             f"{data.path}: the fit of {model.unknowns} unknowns over {k} holds did not"
             f" converge ({fit.message}): no calibration from this run"
         )
-    dof = max(1, fit.fun.size - fit.x.size)
+    free = solver.free  # the unknowns of the last fit (and of J)
+    dof = max(1, fit.fun.size - int(free.sum()))
     s2 = float(fit.fun @ fit.fun) / dof
-    JTJ = fit.jac.T @ fit.jac
-    cov = np.linalg.pinv(JTJ) * s2
+    cov_free = np.linalg.pinv(J.T @ J) * s2
+    cov = np.zeros((model.unknowns, model.unknowns))
+    cov[np.ix_(free, free)] = cov_free
+    # each tendon's efficiency: a linear map of its joints'
+    T = np.zeros((model.n, model.unknowns))
+    T[:, : model.entries] = model.projection
     half = Z95 * np.sqrt(np.clip(np.diag(cov), 0.0, None))
-    unseen = np.abs(np.diag(JTJ)) < 1e-12 * max(1.0, np.abs(np.diag(JTJ)).max())
-    half[unseen] = np.inf  # a parameter the holds do not move: unknown
-    e, c, rpy, b = model.split(fit.x)
-    he, hc, hr, hb = model.split(half)
+    half_e = Z95 * np.sqrt(np.clip(np.einsum("ij,jk,ik->i", T, cov, T), 0.0, None))
+    notes = []
+    if bootstrap > 0:
+        rng = np.random.default_rng(seed)
+        draws = []
+        for _ in range(bootstrap):
+            pick = rng.integers(0, k, k)
+            again = _Fit(model, data.tensions_n[pick], data.wrenches[pick], free)
+            again.weight = solver.weight
+            xb, fb = again.solve(x, max_nfev=50)
+            if fb.status > 0 and np.all(np.isfinite(xb)):
+                draws.append(xb)
+        if len(draws) >= max(10, bootstrap // 2):
+            X = np.asarray(draws)
+            half = np.maximum(half, Z95 * X.std(axis=0, ddof=1))
+            half_e = np.maximum(half_e, Z95 * (X @ T.T).std(axis=0, ddof=1))
+        else:
+            notes.append(
+                f"the bootstrap converged in {len(draws)} of {bootstrap} refits: intervals"
+                " are the linearised ones alone"
+            )
+    whys = np.asarray(why, dtype=object)
+    a, c, rpy, b = model.split(x)
+    ha, hc, hr, hb = model.split(half)
+    wa, wc, wr, wb = model.split(whys)
+    e = model.projection @ a
+    we = np.full(model.n, None, dtype=object)
+    for j in range(model.n):
+        parts = [w for w in wa[model.tendon == j] if w is not None]
+        if parts:
+            we[j] = parts[0]
+    low, high = EFFICIENCY_RANGE
+    for j in range(model.n):
+        if we[j] is None and not (e[j] - half_e[j] > low and e[j] + half_e[j] <= high):
+            we[j] = (
+                f"the holds load it too little: its 95 % interval (±{half_e[j]:.3g}) reaches"
+                f" beyond the efficiencies a tendon can have ({low:g} to {high:g})"
+            )
     pred = data.analysis.prediction
     d = pred.dimension
     cal = experimental_quality(
-        model.wrenches(fit.x, data.plan_tensions_n, zero=False), pred.basis, pred.torque_scale_m
+        model.wrenches(x, data.plan_tensions_n, zero=False), pred.basis, pred.torque_scale_m
     )
     run = data.analysis
     if not (np.isfinite(cal.quality) and np.isfinite(cal.volume) and cal.volume >= 0):
@@ -307,13 +570,15 @@ def _calibrate_run(data: RunData) -> RunCalibration:
             f"{data.path}: the calibrated model predicts quality {cal.quality}, volume"
             f" {cal.volume}: not a prediction"
         )
+    res = model.wrenches(x, data.tensions_n) * np.array([1.0] * 3 + [1.0 / model.L] * 3)
+    res = res - _scaled(data.wrenches, model.L)
     return RunCalibration(
         data,
-        Estimate(e, he),
-        Estimate(c, hc),
-        Estimate(rpy, hr),
-        Estimate(b, hb),
-        float(np.sqrt(fit.fun @ fit.fun / fit.fun.size)),
+        Estimate(e, half_e, we),
+        Estimate(c, hc, wc),
+        Estimate(rpy, hr, wr),
+        Estimate(b, hb, wb),
+        float(np.sqrt(np.mean(res**2))),
         k,
         float(run.reference_quality),
         float(run.volume_root(False)),
@@ -321,18 +586,25 @@ def _calibrate_run(data: RunData) -> RunCalibration:
         cal.volume ** (1.0 / d),
         float(run.measured_quality),
         float(run.volume_root(True)),
+        Estimate(a, ha, wa),
+        [(data.tendon_names[j], int(q)) for j, q in zip(model.tendon, model.joint)],
+        bootstrap,
+        notes,
     )
 
 
 def _weighted_mean(values: list[np.ndarray], halves: list[np.ndarray]) -> np.ndarray:
-    """Inverse-variance weighted mean of estimates (an infinite half-width weighs nothing;
-    with no finite one, the plain mean)."""
+    """Inverse-variance weighted mean of estimates (an infinite half-width, or a value that
+    is not identifiable, weighs nothing; with no finite one, the plain mean of the finite
+    values, and NaN where there is none)."""
     V, H = np.asarray(values, dtype=float), np.asarray(halves, dtype=float)
-    w = np.where(np.isfinite(H) & (H > 0), 1.0 / np.maximum(H, 1e-300) ** 2, 0.0)
+    known = np.isfinite(V)
+    w = np.where(known & np.isfinite(H) & (H > 0), 1.0 / np.maximum(H, 1e-300) ** 2, 0.0)
     total = w.sum(axis=0)
-    plain = V.mean(axis=0)
+    V0 = np.where(known, V, 0.0)
     with np.errstate(invalid="ignore", divide="ignore"):
-        mean = (w * V).sum(axis=0) / total
+        mean = (w * V0).sum(axis=0) / total
+        plain = V0.sum(axis=0) / known.sum(axis=0)
     return np.where(total > 0, mean, plain)
 
 
@@ -372,7 +644,7 @@ def combine(calibrations: list[RunCalibration]) -> RigLosses:
         tendons[design] = {n: float(e) for n, e, s in zip(names, mean, seen) if s}
     offsets = {
         grasp: [
-            tuple(float(x) for x in row)
+            tuple(float(x) if np.isfinite(x) else 0.0 for x in row)  # unknown: as designed
             for row in _weighted_mean(
                 [c.contact_offsets_m.value for c in cs], [c.contact_offsets_m.ci95 for c in cs]
             )
@@ -389,7 +661,7 @@ def combine(calibrations: list[RunCalibration]) -> RigLosses:
         per_joint_efficiency=per_joint,
         tendon_efficiencies=tendons,
         contact_offsets_m=offsets,
-        jr3_rotation_deg=tuple(float(x) for x in rotation),  # type: ignore[arg-type]
+        jr3_rotation_deg=tuple(float(x) if np.isfinite(x) else 0.0 for x in rotation),  # type: ignore[arg-type]
         runs=tuple(str(c.data.path) for c in calibrations),
     )
 
@@ -412,3 +684,74 @@ def _wraps_fit(calibrations: list[RunCalibration]) -> tuple[float, float]:
         return float(np.exp(np.average(y, weights=weight))), 1.0
     coef, *_ = np.linalg.lstsq(X * sw[:, None], np.asarray(y) * sw, rcond=None)
     return float(np.exp(coef[0])), float(np.exp(coef[1]))
+
+
+#: The quantities :func:`coverage` checks, as :class:`RunCalibration` holds them.
+COVERED = ("efficiencies", "joint_efficiencies", "contact_offsets_m", "jr3_rotation_deg")
+
+
+def simulated_truth(data: RunData, sim_config=None, study: Study | None = None) -> dict:
+    """What the simulated rig applied in the run of ``data``, in the calibration's terms.
+
+    Rebuilt from the simulator's own parts (``sim_config``, a
+    :class:`~tendon_grasp_ros.hardware.sim.sim_config.SimConfig` or a path, default
+    ``config/sim.yaml``; the study's fingers of the run's design and grasp), not from the
+    run: each (tendon, joint) efficiency is the friction's efficiency there over the load
+    cell's gain (the cell reads ``g t``: a tension step of ``t`` reads as ``g t``), each
+    tendon's the projection of those (:class:`RigModel`), each contact offset the finger's
+    seating error less the JR3's origin offset, and the rotation the JR3's. The JR3 zero
+    has no truth here: it is this run's tare error, a draw of the sensor's noise."""
+    from tendon_grasp_ros.hardware.sim.fingers import sim_fingers
+    from tendon_grasp_ros.hardware.sim.physics import LoadCells
+    from tendon_grasp_ros.hardware.sim.rig import CALIBRATION_SEED
+    from tendon_grasp_ros.hardware.sim.sim_config import SimConfig, load_sim_config
+    from tendon_grasp_ros.hardware.sim.statics import rig_statics
+
+    sim = sim_config if isinstance(sim_config, SimConfig) else load_sim_config(sim_config)
+    if study is None:
+        from tendon_grasp_ros.design.study import load_study
+
+        study = load_study()
+    fingers = sim_fingers(study, data.grasp, study.designs[data.design])
+    names = [n for f in fingers for n in f.tendon_names]
+    if names != list(data.tendon_names):
+        raise CalibrationError(
+            f"{data.path}: the simulated rig's tendons {names} are not the run's"
+        )
+    statics = rig_statics(sim, fingers)
+    seeds = np.random.SeedSequence(sim.seed).spawn(CALIBRATION_SEED + 1)
+    cells = LoadCells(
+        len(names),
+        sim.load_cell,
+        np.random.default_rng(seeds[0]),
+        calibration_rng=np.random.default_rng(seeds[CALIBRATION_SEED]),
+    )
+    model = RigModel(data)
+    starts = np.cumsum([0] + [len(f.tendon_names) for f in fingers])
+    joint = np.array(
+        [
+            statics.efficiencies[i][q, j - starts[i]] / cells.gain[j]
+            for i, j, q in zip(model.finger, model.tendon, model.joint)
+        ]
+    )
+    r = np.asarray(sim.mounting.jr3_offset_m, dtype=float)
+    return {
+        "efficiencies": model.projection @ joint,
+        "joint_efficiencies": joint,
+        "contact_offsets_m": np.array([d - r for d in statics.contact_offsets_m]),
+        "jr3_rotation_deg": np.asarray(sim.mounting.jr3_rotation_deg, dtype=float),
+    }
+
+
+def coverage(cal: RunCalibration, truth: dict) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """For each quantity of :data:`COVERED`: which values are identifiable, and which of
+    those have a 95 % interval that holds ``truth`` (:func:`simulated_truth`), both as
+    boolean arrays of the quantity's shape."""
+    out = {}
+    for name in COVERED:
+        est: Estimate = getattr(cal, name)
+        ok = est.identifiable
+        with np.errstate(invalid="ignore"):
+            covered = ok & (np.abs(est.value - truth[name]) <= est.ci95)
+        out[name] = (ok, covered)
+    return out

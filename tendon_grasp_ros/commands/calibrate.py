@@ -11,13 +11,14 @@ from pathlib import Path
 import numpy as np
 
 from tendon_grasp_ros.analysis.calibration import (
+    BOOTSTRAP_REFITS,
     CalibrationError,
     RunCalibration,
     calibrate_run,
     combine,
-    determined,
     run_data,
 )
+from tendon_grasp_ros.analysis.run_analysis import zero_intercept_fit
 from tendon_grasp_ros.design.losses import load_losses
 from tendon_grasp_ros.design.study import evaluate_design, load_study
 
@@ -28,8 +29,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="learn each tendon's efficiency and the contact and JR3 offsets from runs",
         description="From the hold phases of recorded runs (simulated or real), estimate by "
         "least squares each tendon's transmission efficiency (load-cell tension to fingertip "
-        "force, through the JR3), each finger's contact offset and the JR3's rotation, with "
-        "95 %% confidence intervals; then predict each run's grasp quality and volume with "
+        "force, through the JR3; at each joint it wraps, and in one number), each finger's "
+        "contact offset and the JR3's rotation, with 95 %% confidence intervals (the larger of "
+        "the linearised one and a bootstrap over the holds); a quantity the run cannot "
+        "determine (a tendon never loaded, quantities the holds confound) is said so, with "
+        "why, and given no number; then predict each run's grasp quality and volume with "
         "the calibrated model beside the uncalibrated prediction and the measurement. "
         "--out writes the losses for `quality --losses`, `reproduce --losses` and the "
         "theory node's losses_file parameter.",
@@ -37,31 +41,65 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("runs", nargs="+", help="bag directories or .mcap files of valid runs")
     p.add_argument("--study", help="the study YAML the runs used (default: the package's)")
     p.add_argument("--out", help="write the combined losses to this YAML file")
+    p.add_argument(
+        "--bootstrap",
+        type=int,
+        default=BOOTSTRAP_REFITS,
+        help="refits per run over holds drawn with replacement, for the intervals (seeded:"
+        f" the same on every call; 0: the linearised intervals alone; default {BOOTSTRAP_REFITS})",
+    )
     p.add_argument("--json", action="store_true", help="print JSON")
     p.set_defaults(func=run)
 
 
 def _fmt(est, scale: float = 1.0, digits: int = 3) -> str:
+    """Values with their intervals; a value that is not identifiable is a dash (its reason
+    is printed below it by :func:`_unknowns`)."""
     return " ".join(
-        f"{v * scale:.{digits}f}±{h * scale:.{digits}f}" if np.isfinite(h) else f"{v:.3f}±?"
-        for v, h in zip(np.ravel(est.value), np.ravel(est.ci95))
+        f"{v * scale:.{digits}f}±{h * scale:.{digits}f}" if ok else "-"
+        for v, h, ok in zip(np.ravel(est.value), np.ravel(est.ci95), np.ravel(est.identifiable))
     )
+
+
+def _unknowns(est, labels: list[str]) -> list[str]:
+    """One line per value of ``est`` that is not identifiable: its label and why."""
+    return [
+        f"    {label}: not identifiable ({why})"
+        for label, why, ok in zip(labels, np.ravel(est.why), np.ravel(est.identifiable))
+        if not ok
+    ]
 
 
 def _print_run(c: RunCalibration, calibrated_theory: float | None) -> None:
     d = c.data
     print(f"{d.path}  ({d.design} in {d.grasp}, {c.holds} holds, rms {c.rms_residual_n:.4f} N)")
-    known = determined(c.efficiencies)
-    for name, v, h, k in zip(d.tendon_names, c.efficiencies.value, c.efficiencies.ci95, known):
-        ci = f"± {h:.3f}" if np.isfinite(h) else "(not seen)"
-        if np.isfinite(h) and not k:
-            ci += " (not determined: left to the wraps model)"
-        print(f"  efficiency {name:<8} {v:.3f} {ci}")
+    je, entries = c.joint_efficiencies, c.joint_entries or []
+    joints = ("abduction", "MCP", "PIP")
+    for j, name in enumerate(d.tendon_names):
+        e = c.efficiencies[j]
+        if not e.identifiable:
+            print(f"  efficiency {name:<8} not identifiable ({e.why})")
+            continue
+        parts = [
+            f"{joints[q]} {je.value[k]:.3f}±{je.ci95[k]:.3f}"
+            if je.identifiable[k]
+            else f"{joints[q]} not identifiable"
+            for k, (n, q) in enumerate(entries)
+            if n == name
+        ]
+        at = f"  (at each joint: {', '.join(parts)})" if len(parts) > 1 else ""
+        print(f"  efficiency {name:<8} {e.value:.3f} ± {e.ci95:.3f}{at}")
     for k in range(len(c.contact_offsets_m.value)):
-        row = type(c.contact_offsets_m)(c.contact_offsets_m.value[k], c.contact_offsets_m.ci95[k])
+        row = c.contact_offsets_m[k]
         print(f"  contact offset, finger {k + 1} (mm): {_fmt(row, 1e3, 2)}")
+        for line in _unknowns(row, [f"{ax}" for ax in "xyz"]):
+            print(line)
     print(f"  JR3 rotation (deg, roll pitch yaw): {_fmt(c.jr3_rotation_deg, 1.0, 2)}")
-    print(f"  JR3 zero (N, N m): {' '.join(f'{v:.4f}' for v in c.zero_wrench.value)}")
+    for line in _unknowns(c.jr3_rotation_deg, ["roll", "pitch", "yaw"]):
+        print(line)
+    print(f"  JR3 zero (N, N m): {_fmt(c.zero_wrench, 1.0, 4)}")
+    for line in _unknowns(c.zero_wrench, ["Fx", "Fy", "Fz", "Tx", "Ty", "Tz"]):
+        print(line)
     print(
         f"  quality   predicted {c.predicted_quality:.4f}  calibrated {c.calibrated_quality:.4f}"
         f"  measured {c.measured_quality:.4f} N"
@@ -70,6 +108,8 @@ def _print_run(c: RunCalibration, calibrated_theory: float | None) -> None:
         f"  volume^(1/d) predicted {c.predicted_volume_root:.4f}  calibrated"
         f" {c.calibrated_volume_root:.4f}  measured {c.measured_volume_root:.4f} N"
     )
+    for note in c.notes or []:
+        print(f"  note: {note}")
     if calibrated_theory is not None:
         print(f"  the design on this rig (calibrated theory, full set): {calibrated_theory:.4f} N")
 
@@ -95,6 +135,29 @@ def _combined(done: list[RunCalibration], study) -> tuple:
     return losses, theory
 
 
+def regressions(done: list[RunCalibration]) -> dict | None:
+    """Measured on predicted and on calibrated-predicted quality and volume^(1/d) over the
+    runs (lines through the origin, as the paper's Fig. 9 and 10): slope and R² of each;
+    None with fewer than two runs."""
+    if len(done) < 2:
+        return None
+    out = {}
+    for what, pred, cal, meas in (
+        ("quality", "predicted_quality", "calibrated_quality", "measured_quality"),
+        ("volume_root", "predicted_volume_root", "calibrated_volume_root", "measured_volume_root"),
+    ):
+        y = [getattr(c, meas) for c in done]
+        row = {}
+        for key, attr in (("predicted", pred), ("calibrated", cal)):
+            try:
+                slope, r2 = zero_intercept_fit([getattr(c, attr) for c in done], y)
+            except ValueError:
+                continue
+            row[key] = {"slope": slope, "r2": r2}
+        out[what] = row
+    return out
+
+
 def run(args: argparse.Namespace) -> int:
     """Calibrate every run given; each run that cannot be used is named with its reason
     (and the exit status is 1); no number is printed for it, and no losses are written
@@ -106,7 +169,7 @@ def run(args: argparse.Namespace) -> int:
             failed.append(f"{path}: no such bag")
             continue
         try:
-            done.append(calibrate_run(run_data(path, study)))
+            done.append(calibrate_run(run_data(path, study), bootstrap=args.bootstrap))
         except CalibrationError as err:
             failed.append(str(err))
         except Exception as err:  # a run the calibration fails on is named, not a traceback
@@ -141,6 +204,7 @@ def run(args: argparse.Namespace) -> int:
                     "runs": rows,
                     "failed": failed,
                     "losses": json.loads(json.dumps(losses.__dict__, default=list)),
+                    "regression": regressions(done),
                     "out": args.out,
                 },
                 indent=2,
@@ -149,6 +213,15 @@ def run(args: argparse.Namespace) -> int:
     else:
         for c in done:
             _print_run(c, theory[(c.data.design, c.data.grasp)])
+        for what, row in (regressions(done) or {}).items():
+            print(
+                f"measured {what} over {len(done)} runs, on the "
+                + "; on the ".join(
+                    f"{'uncalibrated' if key == 'predicted' else key} prediction: slope"
+                    f" {v['slope']:.3f} (R² {v['r2']:.3f})"
+                    for key, v in row.items()
+                )
+            )
         print(
             f"wraps model over {len(done)} run(s): e = {losses.base_efficiency:.3f} x"
             f" {losses.per_joint_efficiency:.3f}^(joints wrapped - 1)"
