@@ -36,9 +36,9 @@ linearly dependent (a singular value of the column-normalised Jacobian below
 quantities that move the wrench alike), held at their start and named; an efficiency whose
 interval reaches beyond :data:`EFFICIENCY_RANGE`. The 95 % intervals are the larger of the
 Gauss-Newton one, ``s^2 (J^T J)^{-1}``, and a seeded bootstrap over the holds (holds drawn
-with replacement, refitted from the estimate): the linearised interval assumes independent
-residuals of one variance, which the controller's tracking and the hold-to-hold structure
-of a real run need not give.
+with replacement, each draw refitted by one Gauss-Newton step from the estimate): the
+linearised interval assumes independent residuals of one variance, which the controller's
+tracking and the hold-to-hold structure of a real run need not give.
 """
 
 from __future__ import annotations
@@ -382,8 +382,8 @@ def _scaled(W: np.ndarray, L: float) -> np.ndarray:
 CONFOUNDED_BELOW = 1e-6
 #: A parameter of the singular direction weighing at least this much in it is named in it.
 CONFOUNDED_WEIGHT = 0.1
-#: Bootstrap refits per run (the holds drawn with replacement); 0: the Gauss-Newton
-#: intervals alone.
+#: Bootstrap draws per run (the holds drawn with replacement, each refitted by one
+#: Gauss-Newton step from the estimate); 0: the Gauss-Newton intervals alone.
 BOOTSTRAP_REFITS = 200
 #: The seed of the bootstrap's draws (a run's intervals are the same on every call).
 BOOTSTRAP_SEED = 0
@@ -524,23 +524,30 @@ def _calibrate_run(data: RunData, bootstrap: int, seed: int) -> RunCalibration:
     half_e = Z95 * np.sqrt(np.clip(np.einsum("ij,jk,ik->i", T, cov, T), 0.0, None))
     notes = []
     if bootstrap > 0:
+        # one Gauss-Newton step from the estimate per draw of the holds (the one-step
+        # bootstrap: the model is near linear over an interval's width, and the step of
+        # each draw is a sum of its holds' normal equations, computed once)
+        r = fit.fun.reshape(k, 6)
+        Jh = J.reshape(k, 6, -1)
+        H = np.einsum("kip,kiq->kpq", Jh, Jh)
+        g = np.einsum("kip,ki->kp", Jh, r)
         rng = np.random.default_rng(seed)
+        counts = np.stack(
+            [np.bincount(rng.integers(0, k, k), minlength=k) for _ in range(bootstrap)]
+        )
         draws = []
-        for _ in range(bootstrap):
-            pick = rng.integers(0, k, k)
-            again = _Fit(model, data.tensions_n[pick], data.wrenches[pick], free)
-            again.weight = solver.weight
-            xb, fb = again.solve(x, max_nfev=50)
-            if fb.status > 0 and np.all(np.isfinite(xb)):
-                draws.append(xb)
-        if len(draws) >= max(10, bootstrap // 2):
-            X = np.asarray(draws)
+        for n in counts:
+            step, *_ = np.linalg.lstsq(np.tensordot(n, H, 1), -(n @ g), rcond=None)
+            xb = np.array(x, copy=True)
+            xb[free] += step
+            draws.append(xb)
+        X = np.asarray(draws)
+        if np.all(np.isfinite(X)):
             half = np.maximum(half, Z95 * X.std(axis=0, ddof=1))
             half_e = np.maximum(half_e, Z95 * (X @ T.T).std(axis=0, ddof=1))
         else:
             notes.append(
-                f"the bootstrap converged in {len(draws)} of {bootstrap} refits: intervals"
-                " are the linearised ones alone"
+                "the bootstrap's steps are not finite: the intervals are the linearised ones alone"
             )
     whys = np.asarray(why, dtype=object)
     a, c, rpy, b = model.split(x)
