@@ -20,6 +20,7 @@ import math
 from dataclasses import replace
 
 import numpy as np
+import pytest
 from hypothesis import HealthCheck, settings
 from hypothesis import strategies as st
 from hypothesis.stateful import (
@@ -196,19 +197,11 @@ def test_a_new_session_waits_for_its_first_set_point_then_lapses_on_silence() ->
         late = t0 + SESSION_START_GRACE_S - 1.0
         loop.set_setpoints({name: 3.0}, late, token)  # accepted: the session waited
         silence = late + loop.session_timeout_s + 0.01
-        try:
+        with pytest.raises(SetpointRefused, match=f"for {loop.session_timeout_s} s"):
             loop.set_setpoints({name: 3.0}, silence, token)
-        except SetpointRefused as err:
-            assert f"no set-point of it for {loop.session_timeout_s} s" in str(err)
-        else:
-            raise AssertionError("a session silent past its timeout was followed")
         token = loop.enable(silence)
         never = silence + SESSION_START_GRACE_S + 0.01
-        try:
+        with pytest.raises(SetpointRefused, match=f"for {SESSION_START_GRACE_S} s"):
             loop.set_setpoints({name: 3.0}, never, token)
-        except SetpointRefused as err:
-            assert f"for {SESSION_START_GRACE_S} s" in str(err)
-        else:
-            raise AssertionError("a session never heard was followed past its grace")
     finally:
         bench.close()
