@@ -5,8 +5,8 @@ declares them: a bad file ends in ``RCLError: Couldn't parse params file`` or an
 ``InvalidParameterValueException`` traceback, neither naming the file. Here each file is
 read with the package's strict YAML loader (:mod:`tendon_grasp_ros.common.config_loader`)
 and every parameter of a node this package knows (``tension_controller``, ``jr3_node``,
-``theory_node``, ``experiment_node``, ``sim_rig``) is checked against the node's table of
-:class:`~.ros_common.Param`: its type
+``theory_node``, ``experiment_node``, ``sim_rig``, ``replay_node``) is checked against the
+node's table of :class:`~.ros_common.Param`: its type
 (a double is written with a dot: ``100.0``), its range, its choices, finite numbers, and a
 name the node declares (unknown names with a did-you-mean). Sections ``<node>:``,
 ``/<node>:``, ``/<ns>/<node>:``, nested namespaces and the wildcards ``/**:`` / ``/*:`` are
@@ -212,7 +212,15 @@ def _tables() -> dict[str, NodeTable]:
         _TABLES["experiment_node"] = NodeTable(
             "experiment_node", exp.PARAMS, exp.CHOICES, non_empty=("grasp", "output_dir")
         )
+        replay = importlib.import_module("tendon_grasp_ros.nodes.replay_node")
+        _TABLES["replay_node"] = NodeTable("replay_node", replay.PARAMS)
     return _TABLES
+
+
+def node_tables() -> dict[str, NodeTable]:
+    """Node name -> its parameter table (:class:`NodeTable`), for every node of the package:
+    what the params-file check holds files to, and what ``docs/ros-interface.md`` lists."""
+    return dict(_tables())
 
 
 def known_nodes() -> list[str]:

@@ -613,8 +613,9 @@ SERVICE_QOS = QoSProfile(
 #: The emergency-stop topic (std_msgs/Empty) any node or button publishes to; every rig
 #: controller trips on it (motors to zero, fault latched until ``~/clear_fault``).
 ESTOP_TOPIC = "/emergency_stop"
-#: Its QoS: reliable, KEEP_ALL, volatile (an old e-stop does not trip a controller that starts
-#: later). Publish reliably: ``ros2 topic pub --once /emergency_stop std_msgs/msg/Empty``.
+#: The e-stop topic's QoS: reliable, KEEP_ALL, volatile (an old e-stop does not trip a
+#: controller that starts later). Publish reliably:
+#: ``ros2 topic pub --once /emergency_stop std_msgs/msg/Empty``.
 ESTOP_QOS = QoSProfile(
     reliability=ReliabilityPolicy.RELIABLE,
     history=HistoryPolicy.KEEP_ALL,
