@@ -7,13 +7,14 @@ second (min / median / max) and the ratio of the medians. Both readers must coun
 message; the scanner also checks every chunk's CRC, which StreamReader does not by default
 (``validate_crcs=False``), so the comparison is of the scanner doing more work.
 
-Usage: python bench/bench_bag_reader.py [--messages N] [--repeats K]
+Usage: python bench/bench_bag_reader.py [--messages N] [--repeats K] [--quick]
 """
 
 from __future__ import annotations
 
 import argparse
 import statistics
+import sys
 import tempfile
 import time
 from pathlib import Path
@@ -57,6 +58,9 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--messages", type=int, default=200_000)
     ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--quick", action="store_true", help="seconds: 2,000 messages, 1 repeat")
+    if "--quick" in sys.argv[1:]:
+        ap.set_defaults(messages=2_000, repeats=1)
     args = ap.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
         file = record(Path(tmp) / "bag", args.messages)

@@ -8,13 +8,14 @@ of ``--frames`` frames) and what cantools would cost at the rig's frame rate (12
 commands at 100 Hz and telemetry at 100 Hz: 2,400 frames/s, each encoded once and decoded
 once).
 
-Usage: python bench/bench_bitcodec.py [--frames N] [--repeats K]
+Usage: python bench/bench_bitcodec.py [--frames N] [--repeats K] [--quick]
 """
 
 from __future__ import annotations
 
 import argparse
 import statistics
+import sys
 import time
 
 from tendon_grasp_ros.common.paths import config_file
@@ -38,6 +39,9 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--frames", type=int, default=20000)
     ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--quick", action="store_true", help="seconds: 200 frames, 1 repeat")
+    if "--quick" in sys.argv[1:]:
+        ap.set_defaults(frames=200, repeats=1)
     args = ap.parse_args()
     protocol = RigProtocol(config_file("tendon_rig.dbc"))
     db = protocol.db

@@ -6,6 +6,7 @@ count, and prints evaluations/s and the speed-up over one worker. ``--fitness
 module:function`` swaps in any picklable ``fitness(R, max_tensions_n) -> float``.
 
     python bench/bench_design_search.py --cost-ms 0.5 --workers 1 2
+    python bench/bench_design_search.py --quick
 """
 
 from __future__ import annotations
@@ -15,6 +16,7 @@ import contextlib
 import functools
 import importlib
 import os
+import sys
 import time
 
 import numpy as np
@@ -56,6 +58,11 @@ def main(argv: list[str] | None = None) -> int:
         "--local-dask", type=int, metavar="N", help="also time a loopback Dask LocalCluster"
     )
     parser.add_argument("--progress", action="store_true", help="show a tqdm bar")
+    parser.add_argument(
+        "--quick", action="store_true", help="seconds: the N+1 routing (512), 0.05 ms a call"
+    )
+    if "--quick" in (sys.argv[1:] if argv is None else argv):
+        parser.set_defaults(routing="N+1", cost_ms=0.05)
     args = parser.parse_args(argv)
 
     S = _routing(args.routing)

@@ -16,7 +16,9 @@ larger study's throughput; each beside the previous fitness pipeline in the same
    angles moved by a normal offset of 5 deg (s.d.) and its contact point moved along z by
    a uniform [-3, 3] mm; the study is written to a temporary file.
 
-Usage: python bench/bench_design_study.py [--repeats R] [--skip-study] [--large]
+``--quick``: seconds, every section (``--large`` too) at its smallest, once.
+
+Usage: python bench/bench_design_study.py [--repeats R] [--skip-study] [--large] [--quick]
 """
 
 import argparse
@@ -25,6 +27,7 @@ import copy
 import functools
 import io
 import json
+import sys
 import tempfile
 import time
 from concurrent.futures import ProcessPoolExecutor
@@ -42,6 +45,26 @@ from tendon_grasp_ros.design.study import StudyFitness, load_study
 from tendon_grasp_ros.theory.pulley_search import search_pulley_sizes
 from tendon_grasp_ros.theory.routings import NAIVE_2N, enumerate_routings
 from tendon_grasp_ros.theory.tendons import LARGE_PULLEY_M, moment_arm_matrix
+
+#: ``--quick``: the smallest study that runs every stage (one family's best routing, a
+#: few MCMC steps), the pulley search over the first N+1 routing (512 evaluations) in grasp
+#: 1 alone, two routings of each family in the larger study, one pass, a short machine
+#: check.
+QUICK_STUDY_ARGS = ["--families", "N+1", "--no-naive", "--mcmc-steps", "5"]
+QUICK = False
+
+
+def one_grasp_study(grasp: str = "grasp_1"):
+    """The package's study with ``grasp`` alone."""
+    study = yaml.safe_load((config_dir() / "study.yaml").read_text())
+    for key in ("finger", "grasps", "designs"):
+        study[key] = yaml.safe_load((config_dir() / study[key]).read_text())[key]
+    study["grasps"] = {grasp: study["grasps"][grasp]}
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "one_grasp_study.yaml"
+        path.write_text(yaml.safe_dump(study, sort_keys=False))
+        return load_study(path)
+
 
 #: The stages timed, by the module whose name for them the study calls.
 STAGES = {
@@ -97,7 +120,7 @@ def run_study(cls) -> tuple[float, dict, dict]:
     with tempfile.TemporaryDirectory() as tmp, fitness_class(cls), timed_stages() as spent:
         t0 = time.perf_counter()
         with contextlib.redirect_stdout(io.StringIO()):  # the command's own tables
-            cli(["reproduce", "--out", tmp, "--no-progress"])
+            cli(["reproduce", "--out", tmp, "--no-progress", *(QUICK_STUDY_ARGS if QUICK else [])])
         wall = time.perf_counter() - t0
         results = json.loads((Path(tmp) / "results.json").read_text())
     return wall, results, dict(spent)
@@ -142,9 +165,10 @@ def spin(n: int) -> int:
     return total
 
 
-def parallel_check(n: int = 5_000_000) -> str:
+def parallel_check(n: int | None = None) -> str:
     """How much of a second core this machine gives now: two pure-Python loops at once
     against one (x2.0 on an idle 2-core machine; less when another load shares it)."""
+    n = n or (200_000 if QUICK else 5_000_000)
     with ProcessPoolExecutor(max_workers=2) as pool:
         list(pool.map(spin, [10, 10]))
         t0 = time.perf_counter()
@@ -157,8 +181,12 @@ def parallel_check(n: int = 5_000_000) -> str:
 
 
 def pulley_scaling(repeats: int) -> None:
-    print("\nnaive 2N pulley search, 4096 evaluations, eval/s (min / median / max)")
-    study = load_study()
+    if QUICK:
+        S, label, study = enumerate_routings("N+1")[0], "first N+1 (grasp 1)", one_grasp_study()
+    else:
+        S, label, study = NAIVE_2N, "naive 2N", load_study()
+    evaluations = 2 ** int(np.count_nonzero(S))
+    print(f"\n{label} pulley search, {evaluations} evaluations, eval/s (min / median / max)")
     for name, fitness in (
         ("prepared", StudyFitness(study)),
         ("previous", ReferenceFitness(study)),
@@ -167,7 +195,7 @@ def pulley_scaling(repeats: int) -> None:
         for _ in range(repeats):
             for workers in (1, 2):
                 t0 = time.perf_counter()
-                res = search_pulley_sizes(NAIVE_2N, fitness, workers=workers)
+                res = search_pulley_sizes(S, fitness, workers=workers)
                 rates[workers].append(res.fitness.size / (time.perf_counter() - t0))
         print(
             f"  {name:<9} 1 worker {spread(rates[1])}, 2 workers {spread(rates[2])},"
@@ -210,7 +238,7 @@ def large_study_file(directory: Path, seed: int) -> Path:
 def every_routing() -> list[tuple[np.ndarray, np.ndarray]]:
     out = []
     for family in ("N+1", "N+2", "2N"):
-        for S in enumerate_routings(family):
+        for S in enumerate_routings(family)[: 2 if QUICK else None]:
             out.append(
                 (moment_arm_matrix(S, LARGE_PULLEY_M), np.full(S.shape[1], 60.0 / S.shape[1]))
             )
@@ -273,7 +301,14 @@ def main() -> None:
     parser.add_argument("--large", action="store_true", help="the six-grasp study's rates")
     parser.add_argument("--seed", type=int, default=0, help="of the six grasps' variants")
     parser.add_argument("--passes", type=int, default=4, help="passes over the routings")
+    parser.add_argument(
+        "--quick", action="store_true", help="seconds: 1 repeat of the smallest runs, --large too"
+    )
+    if "--quick" in sys.argv[1:]:
+        parser.set_defaults(repeats=1, large=True, passes=1)
     args = parser.parse_args()
+    global QUICK
+    QUICK = args.quick
     if not args.skip_study:
         whole_study(args.repeats)
     if not args.skip_pulleys:

@@ -8,10 +8,11 @@ a whole ``design_fitness`` (which also builds the grasp geometry and the sets) a
 Qhull hull that also gives the volume. Target: median at most 1 ms for the prepared
 fitness, its value equal to the reference's.
 
-Usage: python bench/bench_fitness.py [--repeats R] [--evaluations N]
+Usage: python bench/bench_fitness.py [--repeats R] [--evaluations N] [--quick]
 """
 
 import argparse
+import sys
 import time
 
 import numpy as np
@@ -34,6 +35,9 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=7)
     parser.add_argument("--evaluations", type=int, default=300, help="per repeat")
+    parser.add_argument("--quick", action="store_true", help="seconds: 1 repeat of 20")
+    if "--quick" in sys.argv[1:]:
+        parser.set_defaults(repeats=1, evaluations=20)
     args = parser.parse_args()
     study = load_study()
     design = study.selected

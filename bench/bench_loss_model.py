@@ -14,13 +14,14 @@ settles to, without noise) instead of running the trials. Prints, for the shippe
 A whole campaign on the rig path (``tendon-grasp campaign``) is what the README reports;
 this bench shows why its figures are what they are, and how much each cause moves them.
 
-Usage: python bench/bench_loss_model.py [--seeds N] [--sim-config FILE]
+Usage: python bench/bench_loss_model.py [--seeds N] [--sim-config FILE] [--quick]
 """
 
 from __future__ import annotations
 
 import argparse
 import statistics
+import sys
 import time
 from dataclasses import replace
 
@@ -56,10 +57,18 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seeds", type=int, default=8, help="seeds of the spread (default 8)")
     ap.add_argument("--sim-config", help="sim YAML (default: config/sim.yaml)")
+    ap.add_argument(
+        "--quick", action="store_true", help="seconds: the two tests of the ratio, one seed"
+    )
+    if "--quick" in sys.argv[1:]:
+        ap.set_defaults(seeds=1)
     args = ap.parse_args()
     t0 = time.perf_counter()
     study = load_study()
     designs, grasps = load_campaign(None, study)
+    if args.quick:  # the tests of the best / naive ratio alone
+        designs = list(dict.fromkeys(d for d, _ in QUALITY_COMPARISON))
+        grasps = list(dict.fromkeys(g for _, g in QUALITY_COMPARISON))
     sim = load_sim_config(args.sim_config)
     none = replace(
         sim,

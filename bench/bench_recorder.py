@@ -5,11 +5,14 @@ WrenchStamped-sized one, interleaved as on the rig), from one thread and from fo
 chunks and with none; then the bag is read back with rosbags and every message counted, so
 "zero dropped" is measured, not assumed. No ROS graph is needed.
 
-Run: ``PYTHONPATH=. python bench/bench_recorder.py``
+Run: ``python bench/bench_recorder.py [--messages N] [--quick]`` (``--quick``: 2,000
+messages)
 """
 
 from __future__ import annotations
 
+import argparse
+import sys
 import tempfile
 import threading
 import time
@@ -27,9 +30,12 @@ PAYLOADS = {
 }
 
 
-def run(bag: Path, compression: str, threads: int) -> tuple[float, float, int]:
-    """(msg/s, bytes/s, messages read back) for MESSAGES messages over ``threads`` writers."""
-    per_thread = MESSAGES // threads
+def run(
+    bag: Path, compression: str, threads: int, messages: int = MESSAGES
+) -> tuple[float, float, int]:
+    """(msg/s, bytes/s, messages read back) for ``messages`` messages over ``threads``
+    writers."""
+    per_thread = messages // threads
     topics = list(PAYLOADS)
     with BagRecorder(bag, compression=compression) as rec:
         for topic, (msgtype, _) in PAYLOADS.items():
@@ -56,11 +62,18 @@ def run(bag: Path, compression: str, threads: int) -> tuple[float, float, int]:
 
 
 def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--messages", type=int, default=MESSAGES)
+    ap.add_argument("--quick", action="store_true", help="seconds: 2,000 messages")
+    if "--quick" in sys.argv[1:]:
+        ap.set_defaults(messages=2_000)
+    args = ap.parse_args()
+    messages = args.messages
     with tempfile.TemporaryDirectory() as tmp:
         for compression in ("lz4", "none"):
             for threads in (1, 4):
                 bag = Path(tmp) / f"bench_{compression}_{threads}"
-                rate, bps, read = run(bag, compression, threads)
+                rate, bps, read = run(bag, compression, threads, messages)
                 size = sum(p.stat().st_size for p in bag.iterdir())
                 print(
                     f"{compression:>4} {threads} thread(s): {rate:9.0f} msg/s "

@@ -12,11 +12,13 @@
    the rig's clock did before (one condition variable, ``notify_all``); alternating, three
    rounds, the median printed with the spread.
 
-Run: ``PYTHONPATH=. python bench/bench_sim.py``
+Run: ``python bench/bench_sim.py [--quick]`` (``--quick``: seconds, every figure from a
+few hundred steps, 20 round trips and one round of 0.3 simulated s per clock and factor)
 """
 
 from __future__ import annotations
 
+import argparse
 import logging
 import math
 import statistics
@@ -35,6 +37,7 @@ from tendon_grasp_ros.hardware.sim.demo import demo_fingers
 PHYSICS_STEPS = 20_000
 RIG_STEPS = 10_000
 ROUND_TRIPS = 200
+CLOCK_ROUNDS = 3
 CURRENT_STEP_A = 0.05
 LOG = logging.getLogger("bench_sim")
 
@@ -153,6 +156,11 @@ def bench_clock_waiters(clock: SimClock, factor: float) -> float:
 
 
 def main() -> None:
+    global PHYSICS_STEPS, RIG_STEPS, ROUND_TRIPS, CLOCK_ROUNDS, CLOCK_SIM_S
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="seconds: the smallest runs")
+    if ap.parse_args().quick:
+        PHYSICS_STEPS, RIG_STEPS, ROUND_TRIPS, CLOCK_ROUNDS, CLOCK_SIM_S = 500, 500, 20, 1, 0.3
     cfg = replace(load_rig_config(), sim_bus_channel=f"bench_{uuid.uuid4().hex}")
     with SimRig(load_sim_config(), cfg, demo_fingers(), LOG) as rig:
         physics = bench_physics(rig)
@@ -169,7 +177,7 @@ def main() -> None:
     print(f"waiters on the simulated clock ({work:.0f} ms of work per simulated s):")
     for factor in (1.0, 2.0, 8.0):
         got: dict[str, list[float]] = {"SimClock": [], "broadcast": []}
-        for k in range(3):
+        for k in range(CLOCK_ROUNDS):
             kinds = (SimClock, BroadcastClock) if k % 2 == 0 else (BroadcastClock, SimClock)
             for kind in kinds:
                 name = "SimClock" if kind is SimClock else "broadcast"
