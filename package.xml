@@ -2,7 +2,7 @@
 <?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
 <package format="3">
   <name>tendon_grasp_ros</name>
-  <version>0.1.0</version>
+  <version>0.5.0</version>
   <description>
     Grasp test rig of a tendon-driven robotic hand: grasp-quality prediction from a finger
     design, 100 Hz tension control of the motor array over CAN, JR3 force/torque streaming,

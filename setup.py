@@ -24,11 +24,11 @@ ros_wheels = ["ros-jazzy-rclpy[fastrtps]", "ros-jazzy-common-interfaces"]
 
 setup(
     name=package_name,
-    version="0.1.0",
+    version="0.5.0",
     packages=find_packages(exclude=["test", "test.*", "bench"]),
     data_files=[
         ("share/ament_index/resource_index/packages", [f"resource/{package_name}"]),
-        (f"share/{package_name}", ["package.xml"]),
+        (f"share/{package_name}", ["package.xml", "LICENSE"]),
         (f"share/{package_name}/config", sorted(glob("config/*"))),
         (f"share/{package_name}/launch", sorted(glob("launch/*.launch.py"))),
     ],
@@ -53,6 +53,7 @@ setup(
     maintainer_email="maintainers@tendon-grasp.invalid",
     description="Grasp test rig of a tendon-driven robotic hand: prediction, control, recording.",
     license="Apache-2.0",
+    license_files=["LICENSE"],
     entry_points={
         "console_scripts": [
             "tendon-grasp = tendon_grasp_ros.cli:main",

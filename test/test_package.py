@@ -18,10 +18,31 @@ PKG = ROOT / "tendon_grasp_ros"
 
 
 def test_versions_agree():
+    """package.xml, setup.py, the package and the newest section of CHANGELOG.rst (the ROS
+    changelog convention: ``X.Y.Z (YYYY-MM-DD)`` underlined, newest first) say one version."""
     xml = (ROOT / "package.xml").read_text()
     setup = (ROOT / "setup.py").read_text()
     assert re.search(r"<version>(.+?)</version>", xml).group(1) == tendon_grasp_ros.__version__
     assert f'version="{tendon_grasp_ros.__version__}"' in setup
+    changelog = (ROOT / "CHANGELOG.rst").read_text()
+    assert "Changelog for package tendon_grasp_ros" in changelog
+    sections = re.findall(r"^(\d+\.\d+\.\d+) \((\d{4}-\d\d-\d\d)\)\n-+$", changelog, re.M)
+    assert sections and sections[0][0] == tendon_grasp_ros.__version__, sections[:1]
+    versions = [tuple(map(int, v.split("."))) for v, _ in sections]
+    assert versions == sorted(versions, reverse=True), "newest first"
+    dates = [d for _, d in sections]
+    assert dates == sorted(dates, reverse=True), "newest first"
+
+
+def test_the_license_is_the_one_package_xml_declares():
+    """Apache-2.0, as package.xml and setup.py say, its full text installed with the package."""
+    assert "<license>Apache-2.0</license>" in (ROOT / "package.xml").read_text()
+    text = (ROOT / "LICENSE").read_text()
+    assert "Apache License" in text and "Version 2.0, January 2004" in text
+    assert "TERMS AND CONDITIONS FOR USE, REPRODUCTION, AND DISTRIBUTION" in text
+    assert "END OF TERMS AND CONDITIONS" in text
+    setup = (ROOT / "setup.py").read_text()
+    assert 'license="Apache-2.0"' in setup and '"LICENSE"' in setup
 
 
 def test_ament_layout():
