@@ -21,7 +21,7 @@ designs:                # one or more designs, by name
   # and grasps of this directory while equal fitness values were still told apart by their
   # last bits; the study now takes the first of equals, starts the MCMC of the best N+1
   # pulleys and of the best N+2 and 2N routings from other designs of the same fitness and
-  # ends elsewhere (README, "The design study"). Rerun it after changing them.
+  # ends elsewhere (docs/theory.md, "The design study"). Rerun it after changing them.
   best_n1_pulleys:
     description: best N+1 routing, optimized pulleys, even tensions
     routing:

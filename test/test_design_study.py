@@ -118,16 +118,16 @@ def test_a_rigs_losses_change_the_study_and_refuse_to_resume_without_them(tmp_pa
         ResultsFile(tmp_path, study_fingerprint(study, StudySettings(), losses))
 
 
-def test_the_readme_design_study_figures_are_what_reproduce_computes(tmp_path):
-    """The README's table of the design study (seed 0, the default 600 MCMC steps) is what
-    ``tendon-grasp reproduce`` computes, and holds the paper's findings: every step raises
-    fitness, the naive 2N design gains the most, and the optimized N+1 design beats every
-    unoptimized N+2 and 2N design."""
+def test_the_documented_design_study_figures_are_what_reproduce_computes(tmp_path):
+    """The table of the design study in docs/theory.md (seed 0, the default 600 MCMC
+    steps) is what ``tendon-grasp reproduce`` computes, and holds the paper's findings:
+    every step raises fitness, the naive 2N design gains the most, and the optimized N+1
+    design beats every unoptimized N+2 and 2N design."""
     import re
     from pathlib import Path
 
-    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
-    section = readme.split("## The design study", 1)[1].split("\n## ", 1)[0]
+    page = (Path(__file__).resolve().parents[1] / "docs" / "theory.md").read_text()
+    section = page.split("## The design study", 1)[1].split("\n## ", 1)[0]
     rows = {
         m[0]: [float(x) for x in m[1:4]] + [float(m[4])]
         for m in re.findall(

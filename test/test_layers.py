@@ -3,7 +3,7 @@ imports only from its own layer or the layers below it, and no modules import ea
 a circle (imports inside functions included). Only ``nodes/`` imports rclpy or message
 packages.
 
-The layers, bottom to top (the README's layout section draws the same map):
+The layers, bottom to top (docs/architecture.md draws the same map):
 """
 
 from __future__ import annotations

@@ -39,7 +39,7 @@ def test_every_hazard_names_tests_that_exist() -> None:
 
 def test_each_readme_promise_is_a_row() -> None:
     readme = (ROOT / "README.md").read_text()
-    section = readme.split("### Safety", 1)[1].split("\n## ", 1)[0]
+    section = readme.split("## Safety", 1)[1].split("\n## ", 1)[0]
     assert "docs/SAFETY.md" in section
     cited = re.findall(
         r"\(([A-Z]\d+(?:[-,]\s*[A-Z]?\d+)*(?:,\s*[A-Z]\d+(?:-[A-Z]\d+)?)*)\)", section
