@@ -11,8 +11,9 @@ settles to, without noise) instead of running the trials. Prints, for the shippe
 * all together over ``--seeds`` seeds (each seed another set of mountings and load-cell
   calibrations): min / median / max of each figure.
 
-A whole campaign on the rig path (``tendon-grasp campaign``) is what the README reports;
-this bench shows why its figures are what they are, and how much each cause moves them.
+A whole campaign on the rig path (``tendon-grasp campaign``) is what
+``docs/operator-guide.md`` reports (the simulated rig's losses); this bench shows why its
+figures are what they are, and how much each cause moves them.
 
 Usage: python bench/bench_loss_model.py [--seeds N] [--sim-config FILE] [--quick]
 """

@@ -14,10 +14,9 @@ Default sample fraction, one half: the controller publishes a new tension only a
 ticks that found new telemetry, and its 100 Hz loop beats against the drivers' 100 Hz
 frames, so over a 0.3 s window the tension stream of a healthy run on a busy 2-core machine
 carries from about two thirds to more than all of the samples its rate before the hold
-promises (a nodes-engine run of 12 steps: 19 to 30 samples where 26-28 were due, never a
-gap over 21 ms). Every other sample missing is still a beat; fewer than half is a stream
-that lost samples. A stream silent for longer than the experiment's liveness limit
-aborts the trial (``SupervisionRules``) whatever this fraction.
+promises, without long gaps. Every other sample missing is still a beat; fewer than half
+is a stream that lost samples. A stream silent for longer than the experiment's liveness
+limit aborts the trial (``SupervisionRules``) whatever this fraction.
 
 Default tolerance: the simulated rig tracks a hold with an RMS error of about 0.01 N
 (``bench/bench_loop_timing.py``) over 0.01 N of load-cell noise, and the paper's 100 Hz loop

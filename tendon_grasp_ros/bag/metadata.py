@@ -123,9 +123,9 @@ class BagInfo:
         the same text as dumping it, from a template of everything but the counts and times.
 
         A recorder rewrites ``metadata.yaml`` at every flush, and dumping the whole mapping
-        (every topic's QoS profiles) took 3.8 ms for 24 topics (0.03 ms from the template),
-        7 % of the experiment node's CPU during a trial by py-spy; the template is dumped
-        once per set of topics."""
+        (every topic's QoS profiles) each time costs about a hundred times what filling the
+        template does, a share of the experiment node's CPU a profile of a trial shows; the
+        template is dumped once per set of topics."""
         key = (
             wrapped,
             self.file_name,

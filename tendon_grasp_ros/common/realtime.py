@@ -3,9 +3,9 @@ system allows it.
 
 In Python a thread on ``SCHED_FIFO`` still needs the interpreter lock to run. When a thread
 at normal priority holds that lock and a busy process preempts it, the real-time thread
-waits for it, whatever its priority: beside two processes spinning a core each, a 100 Hz
-loop on FIFO 50 alone got the lock back 3.8-5.3 ms after its wake-up (p99)
-(``bench/bench_loop_timing.py``). :func:`raise_process_priority` puts every other thread of
+waits for it, whatever its priority: beside busy processes, a 100 Hz loop on FIFO alone
+gets the lock back milliseconds after its wake-up (``bench/bench_loop_timing.py`` measures
+it). :func:`raise_process_priority` puts every other thread of
 the process on a lower FIFO priority, so no holder of the lock is preempted by a normal
 process; threads made afterwards inherit it.
 """

@@ -123,22 +123,20 @@ class FixedRateLoop:
         thread also needs the interpreter lock, which a preempted thread of normal priority
         can hold: the nodes' ``process_priority`` puts the process's other threads on a
         lower FIFO priority (:func:`~tendon_grasp_ros.common.realtime.raise_process_priority`).
-        Beside two processes that spin a core each (``bench/bench_loop_timing.py --busy 2
-        --thread-priorities 0 50 50/10``), the 100 Hz loop's p99 period error was 6.9-9.5 ms
-        at normal priority (seven runs), 1.1-4.5 ms with the loop alone on FIFO 50 (five
-        runs; its other threads then starve: the simulated rig's telemetry went stale after
-        the injected stalls in all five) and 0.03-0.22 ms (five runs) with the rest of the
-        process on 10. Where the system refuses the priority (no ``rtprio`` allowance) the
-        loop runs at normal priority and says so once; :attr:`realtime` tells which.
+        Beside busy processes the loop on FIFO alone still waits for a lock its process's
+        preempted threads hold, and those threads starve; with the rest of the process on a
+        lower FIFO priority it keeps its period (``bench/bench_loop_timing.py --busy 2
+        --thread-priorities 0 50 50/10`` measures the three settings side by side). Where the
+        system refuses the priority (no ``rtprio`` allowance) the loop runs at normal
+        priority and says so once; :attr:`realtime` tells which.
     deadline_from : str
         Which deadlines a late iteration skips. ``"end"`` (the controller's): every one
         before the callback ended, so no two steps run back to back. ``"wake"`` (a sensor
         stream's, and an rclpy timer's): only those before the loop woke; one that passed
-        during the callback runs at once. On a 2-core VM beside two processes spinning a
-        core each, the thread woke one scheduler tick (4 ms) late often enough that a 250 Hz
-        JR3 stream kept 88-91 % of its periods with ``"end"`` and 99.9-100 % with
-        ``"wake"``, as an rclpy timer doing the same work did (99.0-99.8 %;
-        ``bench/bench_jr3_node.py --busy 2``).
+        during the callback runs at once. On a loaded machine a thread often wakes a
+        scheduler tick (4 ms) late, which at 250 Hz is a whole period: counted from the end,
+        each such wake skips a sample; counted from the wake, the stream keeps its rate, as
+        an rclpy timer does (``bench/bench_jr3_node.py --busy 2`` compares them).
     """
 
     def __init__(

@@ -1,10 +1,10 @@
 """Fast encoding and decoding of DBC messages whose signals are little-endian integers.
 
-cantools interprets every signal on every call: about 5 us to encode the rig's 3-signal
-command frame and 1.7 us to decode it on the development VM, against 0.8 and 0.7 us here
-(``bench/bench_bitcodec.py`` measures both side by side). At the rig's 2,400 frames/s that is
-2-3 % of a core for cantools, under 0.6 % for this codec: little on the rig, but frames are
-the hot path of the lockstep engine, which runs many times faster than real time. A message whose
+cantools interprets every signal on every call, several times the work of the bit fields
+below for the rig's 3-signal command frame (``bench/bench_bitcodec.py`` measures both side
+by side; the figures are in ``docs/benchmarks.md``). At the rig's 2,400 frames/s either is
+a small share of a core, but frames are the hot path of the lockstep engine, which runs
+many times faster than real time. A message whose
 signals are all little-endian (Intel) integers is one little-endian integer of the frame
 length, and each signal a bit field of it: :class:`IntelCodec` packs and unpacks those
 fields with Python integers, using the DBC's start bits, lengths, signedness, scales and

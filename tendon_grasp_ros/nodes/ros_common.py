@@ -172,8 +172,8 @@ def joint_state_cdr(
     """The CDR bytes of :func:`joint_state` of the same arguments, as DDS carries them.
 
     The rig's streams publish these bytes (``Publisher.publish`` of ``bytes``): building
-    the message object and rclpy's conversion of it cost two to three times as much CPU as
-    the publication itself (``bench/bench_publish.py``)."""
+    the message object and rclpy's conversion of it cost more CPU than the publication
+    itself (``bench/bench_publish.py`` measures both)."""
     sec, nanosec = stamp_parts(t_s)
     values = np.ascontiguousarray(effort, "<f8").tobytes()
     return encode_joint_state(sec, nanosec, frame_id, names, effort=values)
@@ -394,8 +394,8 @@ def init_ros(args: Sequence[str] | None = None) -> None:
     zero, the bag closed); SIGKILL still ends a process that does not stop.
     While the executor spins, the interrupt is raised once its call returns (within
     :data:`SPIN_WAKE_S`), never inside a callback it runs: through the events executor's
-    C++ loop an exception would leave it in a state its teardown crashed on (a ``sim_rig``
-    stopped right after it was ready ended with a segmentation fault once in a full suite).
+    C++ loop an exception can leave it in a state its teardown crashes on (a segmentation
+    fault of a process stopped right after it started).
     """
     import signal
 
@@ -581,8 +581,8 @@ EXECUTOR_ENV = "TENDON_GRASP_EXECUTOR"
 
 def make_executor():
     """The nodes' executor: rclpy's EventsExecutor (``rclpy.experimental``, C++), which
-    dispatches a recorded message for a third to a quarter of the CPU of the
-    SingleThreadedExecutor (``bench/bench_experiment_cpu.py`` compares the two in one run).
+    dispatches a recorded message for a fraction of the CPU of the SingleThreadedExecutor
+    (``bench/bench_experiment_cpu.py`` compares the two in one run).
     Loops that must keep time run on threads of their own. A process using it must release
     it before destroying its nodes (:func:`release_executor`; ``bench/bench_teardown.py``
     starts and stops the rig and experiment processes many times to show it).

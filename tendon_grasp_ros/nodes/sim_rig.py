@@ -7,8 +7,8 @@ parameter of the ``sim_rig`` node (``-p sim_rig:grasp:=grasp_2``, or a params fi
 option given on the command line wins. The nodes read
 ``config/tension_controller.yaml`` and ``config/jr3.yaml``, but the JR3 streams at
 :data:`SIM_JR3_RATE_HZ` (250 Hz, the real node's default too) whatever ``config/jr3.yaml``
-says: beside the simulator in one process it holds that rate through a whole trial (99.7 %
-and more, also beside two busy processes; about 70 % of 1 kHz: ``bench/bench_jr3_rate.py``).
+says: beside the simulator in one process it holds that rate through a whole trial, also on
+a loaded machine, where 1 kHz it does not (``bench/bench_jr3_rate.py`` measures each rate).
 ``--ros-args`` after them override (``-p jr3_node:publish_rate_hz:=1000.0``). The loops run
 on the simulated clock, and ``/clock`` is published for the other processes
 (``use_sim_time``), at real time too. Prints ``sim_rig ready`` (flushed, with the rig id)
@@ -58,7 +58,7 @@ READY = "sim_rig ready"
 CLOCK_TICKS_PER_SIM_S = 200
 #: Faster than real time the ticks thin out to one per 10 ms (still each 100 Hz period)
 #: once they would come faster than this in wall time: every message costs each process
-#: on simulated time a dispatch (0.1-0.2 ms).
+#: on simulated time a dispatch, a fraction of a millisecond of CPU.
 MAX_CLOCK_RATE_HZ = 1000.0
 FAST_CLOCK_TICKS_PER_SIM_S = 100
 #: Below a physics step (1 ms): a tick is reached when the summed steps are that close.
