@@ -7,6 +7,10 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
+pytestmark = pytest.mark.rig  # the bench starts rclpy (its replay and session hazards)
+
 BENCH = Path(__file__).resolve().parents[1] / "bench" / "bench_hazards.py"
 
 

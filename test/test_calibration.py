@@ -25,6 +25,8 @@ from tendon_grasp_ros.common.ros_env import ros_environment
 from tendon_grasp_ros.design.losses import RigLosses, load_losses
 from tendon_grasp_ros.design.study import evaluate_design, load_study
 
+pytestmark = pytest.mark.rig  # starts ROS processes or joins DDS
+
 DESIGN, GRASP = "best_2n_optimized", "grasp_1"
 OFFSETS = [[0.001, -0.0008, 0.0005], [-0.0006, 0.0012, -0.001]]
 ROTATION = [1.0, -1.5, 2.0]

@@ -30,6 +30,8 @@ from tendon_grasp_ros.common.paths import config_dir
 from tendon_grasp_ros.design.study import load_study
 from tendon_grasp_ros.hardware.sim.sim_config import load_sim_config
 
+pytestmark = pytest.mark.rig  # starts ROS processes or joins DDS
+
 #: (design, grasp, simulator seed) of the small campaign: four routings, both grasps (four
 #: runs, so that one interval of the 12 rotations may miss, as one in 20 should).
 TESTS = (

@@ -11,6 +11,8 @@ from trial_config import PHASES, STEPS, UNIFORM_EFFICIENCY, uniform_loss_config
 from tendon_grasp_ros.bag.reader import read_bag
 from tendon_grasp_ros.common.ros_env import ros_environment
 
+pytestmark = pytest.mark.rig  # starts ROS processes or joins DDS
+
 
 def test_campaign_runs_lockstep_tests_in_parallel_and_resumes(tmp_path):
     out = tmp_path / "campaign"

@@ -25,6 +25,7 @@ def run_demo(*args: str, timeout_s: float = 120.0) -> subprocess.CompletedProces
     )  # fmt: skip
 
 
+@pytest.mark.rig
 def test_the_demo_runs_a_trial_and_prints_what_its_bag_says(tmp_path):
     """The lockstep engine (one process, no DDS), 12 vertex pairs: exit 0; the printed
     numbers are the bag's result.json, the full set's quality the theory's own."""

@@ -4,9 +4,13 @@ guard process itself finding a node on a domain it watches."""
 from __future__ import annotations
 
 import os
+import subprocess
+import sys
+from types import SimpleNamespace
 
+import conftest
 import pytest
-from conftest import WATCH, DomainGuard, DomainWatch, candidate_domains, is_ros_module
+from domain_guard import DomainGuard, DomainWatch, candidate_domains, rig_modules
 from waits import wait_for
 
 rclpy = pytest.importorskip("rclpy")
@@ -98,7 +102,7 @@ def test_a_lingering_node_whose_process_has_ended_is_a_ghost_not_an_intruder():
     import os
     import time
 
-    from conftest import ghost, process_start_s
+    from domain_guard import ghost, process_start_s
 
     alive = {int(p) & 0xFFFF for p in os.listdir("/proc") if p.isdigit()}
     dead = next(k for k in range(1, 0xFFFF) if k not in alive)
@@ -131,15 +135,24 @@ def test_a_lingering_node_whose_process_has_ended_is_a_ghost_not_an_intruder():
             assert f"pid {os.getpid()}, started" in found[0] and "python" in found[0], found
 
 
-def test_ros_modules_are_told_by_their_text(tmp_path):
-    ros = tmp_path / "test_a.py"
-    ros.write_text("import rclpy\n")
-    plain = tmp_path / "test_b.py"
-    plain.write_text("import numpy\n")
-    assert is_ros_module(ros) and not is_ros_module(plain)
+class FakeItem:
+    def __init__(self, module: str, rig: bool) -> None:
+        self.module = SimpleNamespace(__name__=module)
+        self.rig = rig
+
+    def get_closest_marker(self, name: str):
+        return object() if self.rig and name == "rig" else None
 
 
+def test_a_module_with_a_rig_test_gets_a_domain_and_a_unit_module_none():
+    items = [FakeItem("a", False), FakeItem("b", True), FakeItem("a", False), FakeItem("c", False)]
+    items += [FakeItem("c", True), FakeItem("b", True)]
+    assert rig_modules(items) == ["b", "c"]
+
+
+@pytest.mark.rig
 def test_this_module_runs_on_a_domain_of_its_own():
+    WATCH = conftest.WATCH
     own = WATCH.domain_of(__name__)
     if own is None:  # fewer free domains than ROS modules, or one forced for the run
         assert WATCH.forced is not None or __name__ in WATCH.shared
@@ -148,7 +161,9 @@ def test_this_module_runs_on_a_domain_of_its_own():
     assert len(set(WATCH.module_domains.values())) == len(WATCH.module_domains)
 
 
+@pytest.mark.rig
 def test_the_guard_process_sees_a_node_on_a_domain_it_keeps():
+    WATCH = conftest.WATCH
     taken = {WATCH.domain, *WATCH.module_domains.values()}
     candidates = [d for d in candidate_domains(os.getpid() + 11, 12) if d not in taken][:4]
     guard = DomainGuard(candidates)
@@ -178,3 +193,26 @@ def test_the_guard_process_sees_a_node_on_a_domain_it_keeps():
             rclpy.try_shutdown(context=ctx)
     finally:
         guard.close()
+
+
+def test_a_unit_test_can_start_no_rclpy_here_nor_in_a_process_it_starts():
+    from rclpy.context import Context
+
+    assert os.environ["ROS_DOMAIN_ID"] == conftest.NO_DOMAIN
+    ctx = Context()
+    with pytest.raises(Exception, match="ROS_DOMAIN_ID is not an integral number"):
+        rclpy.init(context=ctx)
+    child = subprocess.run(
+        [sys.executable, "-c", "import rclpy; rclpy.init()"],
+        capture_output=True, text=True, timeout=60,
+    )  # fmt: skip
+    assert child.returncode != 0 and "ROS_DOMAIN_ID is not an integral number" in child.stderr
+
+
+@pytest.mark.rig
+def test_a_rig_test_runs_on_a_domain_of_the_run():
+    domain = os.environ["ROS_DOMAIN_ID"]
+    assert domain.isdigit() and int(domain) in {
+        conftest.WATCH.domain,
+        *conftest.WATCH.module_domains.values(),
+    }

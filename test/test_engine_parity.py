@@ -17,6 +17,8 @@ from tendon_grasp_ros.bag.run_info import PHASE_TOPIC, parse_phase_marker
 from tendon_grasp_ros.experiment.request import TrialRequest
 from tendon_grasp_ros.launch.trial import run_trial
 
+pytestmark = pytest.mark.rig  # starts ROS processes or joins DDS
+
 pytest.importorskip("rclpy")
 
 STEPS = 12  # 12 vertex pairs span the set (the quality of a subset still scales by the loss)

@@ -29,6 +29,8 @@ from waits import wait_for
 from tendon_grasp_ros.control import session_of
 from tendon_grasp_ros.nodes import ros_common as rc
 
+pytestmark = pytest.mark.rig  # starts ROS processes or joins DDS
+
 BURST = 600
 ANSWER_TIMEOUT_S = 30.0  # every request of a burst answered within this (wall)
 TRIP_TIMEOUT_S = 2.0  # motors at zero after an e-stop, as seen over DDS

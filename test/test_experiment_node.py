@@ -29,6 +29,8 @@ from tendon_grasp_ros.nodes import ros_common as rc
 from tendon_grasp_ros.nodes.jr3_node import Jr3Node
 from tendon_grasp_ros.nodes.tension_controller import TensionControllerNode
 
+pytestmark = pytest.mark.rig  # starts ROS processes or joins DDS
+
 
 @pytest.fixture(scope="module")
 def ros():

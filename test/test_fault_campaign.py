@@ -13,6 +13,8 @@ from pathlib import Path
 
 import pytest
 
+pytestmark = pytest.mark.rig  # starts ROS processes or joins DDS
+
 BENCH = Path(__file__).resolve().parents[1] / "bench" / "bench_faults.py"
 
 

@@ -32,6 +32,8 @@ from tendon_grasp_ros.experiment.synthetic import wrench_msg
 from tendon_grasp_ros.nodes import ros_common as rc
 from tendon_grasp_ros.nodes.replay_node import ACTUATOR_TOPICS, replay_topics
 
+pytestmark = pytest.mark.rig  # starts ROS processes or joins DDS
+
 PRETENSION_N = 1.0
 REPLAYED_N = 11.0  # what the recorded set-points ask: far from the pretension
 VICTIM = NAMES[0]

@@ -28,6 +28,8 @@ from tendon_grasp_ros.nodes import ros_common as rc  # noqa: E402
 from tendon_grasp_ros.nodes.jr3_node import Jr3Node  # noqa: E402
 from tendon_grasp_ros.nodes.tension_controller import TensionControllerNode  # noqa: E402
 
+pytestmark = pytest.mark.rig  # starts ROS processes or joins DDS
+
 LOG = logging.getLogger("test_lifecycle")
 OK = TransitionCallbackReturn.SUCCESS
 MANAGED = [Parameter("driver", value="sim"), Parameter("autostart", value=False)]

@@ -17,6 +17,8 @@ from tendon_grasp_ros.bag.reader import read_bag
 from tendon_grasp_ros.experiment.request import TrialRequest
 from tendon_grasp_ros.launch.trial import run_trial
 
+pytestmark = pytest.mark.rig  # starts ROS processes or joins DDS
+
 
 def lockstep(tmp_path, name, sim, **kw):
     progress = kw.pop("progress", None)

@@ -24,6 +24,8 @@ from tendon_grasp_ros.hardware import config_file
 from tendon_grasp_ros.nodes.jr3_node import Jr3Node
 from tendon_grasp_ros.nodes.params_check import check_params_file
 
+pytestmark = pytest.mark.rig  # starts ROS processes or joins DDS
+
 
 def test_jr3_node_loads_yaml_and_sets_the_filter_stage(ctx: Context) -> None:
     node = Jr3Node(context=ctx, parameter_overrides=SIM)

@@ -13,6 +13,7 @@ from __future__ import annotations
 import re
 import time
 
+import pytest
 from diagnostic_msgs.msg import DiagnosticStatus
 from node_fixtures import SIM
 from rclpy.context import Context
@@ -21,6 +22,8 @@ from std_srvs.srv import Trigger
 
 from tendon_grasp_ros.control import SteppedLoop
 from tendon_grasp_ros.nodes.jr3_node import Jr3Node, bias_message, sensor_status
+
+pytestmark = pytest.mark.rig  # starts ROS processes or joins DDS
 
 NUMBER = r"-?\d+(\.\d+)?(e-?\d+)?"
 TRIPLE = rf"\[{NUMBER}, {NUMBER}, {NUMBER}\]"

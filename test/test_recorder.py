@@ -157,6 +157,7 @@ def ros_context():
     rclpy.try_shutdown()
 
 
+@pytest.mark.rig
 def test_empty_sequences_recorded_as_received_read_with_rosbags(tmp_path, ros_context):
     msg = JointState(name=["f1_t1", "f1_t2"], effort=[2.0, 3.0])  # position, velocity empty
     on_wire = wire_bytes(msg, "/probe/joint_state")

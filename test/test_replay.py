@@ -109,6 +109,7 @@ def stop(proc: subprocess.Popen) -> None:
             proc.wait(timeout=10)
 
 
+@pytest.mark.rig
 def test_replay_node_republishes_with_recorded_spacing(small_bag):
     expected = read_bag(small_bag).messages[WRENCH_TOPIC]
     listener = Listener()
@@ -130,6 +131,7 @@ def test_replay_node_republishes_with_recorded_spacing(small_bag):
         listener.close()
 
 
+@pytest.mark.rig
 def test_replay_node_rate_loop_offset_and_topics(small_bag):
     """``rate`` 2, ``loop``, ``start_offset_s`` 0.5 s and ``topics`` [the wrench]: only the
     wrench messages from 0.5 s on (25 of 50), pass after pass, at twice the recorded pace,
@@ -211,6 +213,7 @@ def run_replay(bag: Path, timeout_s: float = 60.0) -> subprocess.CompletedProces
     )
 
 
+@pytest.mark.rig
 def test_replay_node_refuses_unreadable_bags_and_replays_a_cut_one(intact, tmp_path):
     pytest.importorskip("rclpy")
     bag, file, layout, _ = intact["lz4"]
@@ -355,6 +358,7 @@ def test_a_replay_refuses_log_times_that_jump_and_says_where_to_start(tmp_path):
         replay_schedule(bag, start_offset_s=offset / 2)
 
 
+@pytest.mark.rig
 def test_replay_node_replays_a_bag_recorded_before_its_clock_started(tmp_path, recorded_as_before):
     """The launch route's bag as it was: the node replays every wrench message at the
     recorded spacing, the first ones at once, and says which it moved."""
@@ -375,6 +379,7 @@ def test_replay_node_replays_a_bag_recorded_before_its_clock_started(tmp_path, r
         listener.close()
 
 
+@pytest.mark.rig
 def test_replay_node_refuses_a_bag_whose_log_times_jump(tmp_path):
     pytest.importorskip("rclpy")
     early = [5 * 10**9 + k * SPACING_NS for k in range(20)]

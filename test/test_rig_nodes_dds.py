@@ -26,6 +26,8 @@ from waits import wait_for
 
 from tendon_grasp_ros.control import session_of
 
+pytestmark = pytest.mark.rig  # starts ROS processes or joins DDS
+
 DISCOVERY_TIMEOUT_S = CALL_TIMEOUT_S
 RATE_WINDOW_S = 3.0
 RATE_TOL = 0.2  # +-20 %

@@ -23,6 +23,8 @@ from tendon_grasp_ros.experiment.synthetic import wrench_msg
 
 rclpy = pytest.importorskip("rclpy")
 
+pytestmark = pytest.mark.rig  # starts ROS processes or joins DDS
+
 #: What a node may take from the signal to its exit (s).
 EXIT_WITHIN_S = 2.0
 #: The experiment node's status after an interrupt (its trial, if any, did not end).

@@ -30,6 +30,8 @@ from waits import wait_for
 
 from tendon_grasp_ros.control import session_of
 
+pytestmark = pytest.mark.rig  # starts ROS processes or joins DDS
+
 TRIP_TIMEOUT_S = 5.0  # fault -> zero commands and the fault in /diagnostics (~1 Hz)
 VICTIM = "f1_t3"
 #: The watchdog's fault when every channel went stale together (motor_array.stale_telemetry).

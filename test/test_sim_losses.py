@@ -193,6 +193,7 @@ def test_the_mounting_section_is_checked(tmp_path):
             sim_config_from_mapping(bad, "sim.yaml")
 
 
+@pytest.mark.rig
 def test_a_realistic_trial_settles_where_the_static_model_says(tmp_path):
     """A lockstep trial on the shipped (lossy, mis-mounted, mis-calibrated) rig: every hold's
     mean wrench is the static model's, within the JR3 noise and the loop's tracking."""

@@ -38,6 +38,8 @@ from tendon_grasp_ros.hardware import config_file, load_rig_config
 from tendon_grasp_ros.nodes import ros_common as rc
 from tendon_grasp_ros.nodes.tension_controller import TensionControllerNode
 
+pytestmark = pytest.mark.rig  # starts ROS processes or joins DDS
+
 
 def test_tension_controller_loads_yaml_and_declares_ranges(ctx: Context) -> None:
     node = TensionControllerNode(context=ctx, parameter_overrides=SIM)

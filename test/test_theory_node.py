@@ -20,6 +20,8 @@ from tendon_grasp_ros.nodes.msg_convert import multiarray_to_array  # noqa: E402
 from tendon_grasp_ros.nodes.ros_common import LATCHED_QOS  # noqa: E402
 from tendon_grasp_ros.nodes.theory_node import TheoryNode  # noqa: E402
 
+pytestmark = pytest.mark.rig  # starts ROS processes or joins DDS
+
 TIMEOUT_S = 20.0
 
 

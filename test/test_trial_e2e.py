@@ -28,6 +28,8 @@ from tendon_grasp_ros.common.ros_env import ros_environment
 from tendon_grasp_ros.experiment.request import TrialRequest
 from tendon_grasp_ros.launch.trial import NodeProcess, run_trial
 
+pytestmark = pytest.mark.rig  # starts ROS processes or joins DDS
+
 #: Vertex pairs per trial: 12 span each grasp's set (a smaller plan is refused at the start),
 #: and every expectation here holds for any such subset (a loss scales its quality; the
 #: per-pulley volume ratio lies between the routings' efficiencies).

@@ -28,6 +28,8 @@ from tendon_grasp_ros.launch.trial import run_trial
 
 rclpy = pytest.importorskip("rclpy")
 
+pytestmark = pytest.mark.rig  # starts ROS processes or joins DDS
+
 CONTROL_PERIOD_S = 0.01
 #: The news-to-abort bound: two control periods, plus one tick of the simulated clock the
 #: experiment node keeps (/clock moves in steps of 5 ms of simulated time), since both the
