@@ -46,24 +46,31 @@ from tendon_grasp_ros.theory.pulley_search import search_pulley_sizes
 from tendon_grasp_ros.theory.routings import NAIVE_2N, enumerate_routings
 from tendon_grasp_ros.theory.tendons import LARGE_PULLEY_M, moment_arm_matrix
 
-#: ``--quick``: the smallest study that runs every stage (one family's best routing, a
-#: few MCMC steps), the pulley search over the first N+1 routing (512 evaluations) in grasp
-#: 1 alone, two routings of each family in the larger study, one pass, a short machine
-#: check.
+#: ``--quick``: the smallest study that runs every stage (:func:`few_routings`, the N+1
+#: design optimized, a few MCMC steps), the pulley search over :data:`QUICK_ROUTING`, two
+#: routings of each family in the larger study, one pass, a short machine check.
 QUICK_STUDY_ARGS = ["--families", "N+1", "--no-naive", "--mcmc-steps", "5"]
+#: A realizable N+1 routing of 6 moment arms (64 pulley assignments; its fitness > 0).
+QUICK_ROUTING = np.array([[-1, 0, 0, 1], [-1, 0, 1, 0], [-1, 1, 0, 0]])
 QUICK = False
 
 
-def one_grasp_study(grasp: str = "grasp_1"):
-    """The package's study with ``grasp`` alone."""
-    study = yaml.safe_load((config_dir() / "study.yaml").read_text())
-    for key in ("finger", "grasps", "designs"):
-        study[key] = yaml.safe_load((config_dir() / study[key]).read_text())[key]
-    study["grasps"] = {grasp: study["grasps"][grasp]}
-    with tempfile.TemporaryDirectory() as tmp:
-        path = Path(tmp) / "one_grasp_study.yaml"
-        path.write_text(yaml.safe_dump(study, sort_keys=False))
-        return load_study(path)
+@contextlib.contextmanager
+def few_routings(count: int = 2):
+    """The study's routings (``--quick``): :data:`QUICK_ROUTING` alone for N+1 (the design
+    optimized: 64 pulley assignments), the first ``count`` of each other family."""
+    saved = design_study.enumerate_routings, reproduce.enumerate_routings
+
+    def first(family: str, criterion: str = "exact", unique: bool = True):
+        if family == "N+1":
+            return [QUICK_ROUTING.copy()]
+        return enumerate_routings(family, criterion, unique)[:count]
+
+    design_study.enumerate_routings = reproduce.enumerate_routings = first
+    try:
+        yield
+    finally:
+        design_study.enumerate_routings, reproduce.enumerate_routings = saved
 
 
 #: The stages timed, by the module whose name for them the study calls.
@@ -117,7 +124,8 @@ def fitness_class(cls):
 
 
 def run_study(cls) -> tuple[float, dict, dict]:
-    with tempfile.TemporaryDirectory() as tmp, fitness_class(cls), timed_stages() as spent:
+    few = few_routings() if QUICK else contextlib.nullcontext()
+    with tempfile.TemporaryDirectory() as tmp, fitness_class(cls), few, timed_stages() as spent:
         t0 = time.perf_counter()
         with contextlib.redirect_stdout(io.StringIO()):  # the command's own tables
             cli(["reproduce", "--out", tmp, "--no-progress", *(QUICK_STUDY_ARGS if QUICK else [])])
@@ -181,12 +189,10 @@ def parallel_check(n: int | None = None) -> str:
 
 
 def pulley_scaling(repeats: int) -> None:
-    if QUICK:
-        S, label, study = enumerate_routings("N+1")[0], "first N+1 (grasp 1)", one_grasp_study()
-    else:
-        S, label, study = NAIVE_2N, "naive 2N", load_study()
+    S, label = (QUICK_ROUTING, "a 6-arm N+1") if QUICK else (NAIVE_2N, "naive 2N")
     evaluations = 2 ** int(np.count_nonzero(S))
     print(f"\n{label} pulley search, {evaluations} evaluations, eval/s (min / median / max)")
+    study = load_study()
     for name, fitness in (
         ("prepared", StudyFitness(study)),
         ("previous", ReferenceFitness(study)),

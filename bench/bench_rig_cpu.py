@@ -9,7 +9,7 @@ factor it achieved is printed beside). ``--baseline DIR`` runs the code of DIR (
 the package: ``git worktree add /tmp/base REV``) beside this, alternating, its order
 swapped each round; the medians and spreads are printed side by side.
 
-``--quick``: seconds, one round of 0.5 s after 0.3 s of settling.
+``--quick``: seconds, one round of 0.3 s after 0.2 s of settling.
 
 Usage: python bench/bench_rig_cpu.py [--rounds 3] [--factor 1.0] [--baseline DIR] [--quick]
 """
@@ -55,7 +55,7 @@ print(json.dumps({"cpu_ms": 1000 * (c1 - c0) / (s1 - s0), "factor": (s1 - s0) / 
 
 def measure(tree: Path, case: str, factor: float, quick: bool = False) -> dict:
     env = dict(os.environ, PYTHONPATH=str(tree))
-    settle, span = (0.3, 0.5) if quick else (SETTLE_S, SPAN_S)
+    settle, span = (0.2, 0.3) if quick else (SETTLE_S, SPAN_S)
     args = [sys.executable, "-c", PROBE, case, str(factor), str(settle), str(span)]
     out = subprocess.run(args, env=env, capture_output=True, text=True, check=False)
     if out.returncode != 0:
@@ -72,7 +72,7 @@ def main() -> None:
     ap.add_argument("--rounds", type=int, default=3)
     ap.add_argument("--factor", type=float, default=1.0)
     ap.add_argument("--baseline", type=Path, help="tree of the code to compare with")
-    ap.add_argument("--quick", action="store_true", help="seconds: 1 round of 0.5 s")
+    ap.add_argument("--quick", action="store_true", help="seconds: 1 round of 0.3 s")
     if "--quick" in sys.argv[1:]:
         ap.set_defaults(rounds=1)
     args = ap.parse_args()

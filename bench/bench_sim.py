@@ -13,7 +13,7 @@
    rounds, the median printed with the spread.
 
 Run: ``python bench/bench_sim.py [--quick]`` (``--quick``: seconds, every figure from a
-few hundred steps, 20 round trips and one round of 0.3 simulated s per clock and factor)
+few hundred steps, 20 round trips and one round of 0.2 simulated s per clock and factor)
 """
 
 from __future__ import annotations
@@ -160,7 +160,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="seconds: the smallest runs")
     if ap.parse_args().quick:
-        PHYSICS_STEPS, RIG_STEPS, ROUND_TRIPS, CLOCK_ROUNDS, CLOCK_SIM_S = 500, 500, 20, 1, 0.3
+        PHYSICS_STEPS, RIG_STEPS, ROUND_TRIPS, CLOCK_ROUNDS, CLOCK_SIM_S = 500, 500, 20, 1, 0.2
     cfg = replace(load_rig_config(), sim_bus_channel=f"bench_{uuid.uuid4().hex}")
     with SimRig(load_sim_config(), cfg, demo_fingers(), LOG) as rig:
         physics = bench_physics(rig)
