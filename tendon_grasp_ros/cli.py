@@ -18,6 +18,7 @@ COMMANDS = [
     "analyze",
     "calibrate",
     "repair",
+    "report",
 ]
 
 

@@ -181,4 +181,20 @@ class TrialSession:
             limits=sequence.get("limits"),
         )
         (self.bag_dir / "result.json").write_text(json.dumps(result, indent=1))
+        write_report(self.bag_dir, result)
         return result
+
+
+def write_report(bag_dir: Path, result: dict[str, Any]) -> Path | None:
+    """``report.html`` beside the bag (``analysis/trial_report.py``): a view of ``result``,
+    which is already written; a report that cannot be written is a warning, never a lost
+    or changed result."""
+    from tendon_grasp_ros.analysis.trial_report import write_trial_report
+
+    try:
+        return write_trial_report(bag_dir, result)
+    except Exception as err:  # any failure of the view: the result stands as written
+        logging.getLogger(__name__).warning(
+            "%s: report.html not written: %s: %s", bag_dir, type(err).__name__, err
+        )
+        return None
