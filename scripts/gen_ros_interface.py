@@ -38,7 +38,7 @@ def parameter_tables() -> Mapping[str, Any]:
     """Node name -> its parameter table: ``.params`` (rows of ``nodes.params.Param``),
     ``.choices`` (string parameter -> its values) and ``.non_empty`` (strings that must
     not be empty)."""
-    from tendon_grasp_ros.nodes.params_check import node_tables
+    from tendon_grasp_ros.nodes.params import node_tables
 
     return node_tables()
 
@@ -52,7 +52,7 @@ def node_interfaces() -> Mapping[str, Any]:
 
 def standard_parameters() -> tuple:
     """The parameters rclpy declares on every node."""
-    from tendon_grasp_ros.nodes.params_check import STANDARD_PARAMS
+    from tendon_grasp_ros.nodes.params import STANDARD_PARAMS
 
     return STANDARD_PARAMS
 
@@ -191,7 +191,7 @@ INTRO = """\
 
 Every node of the package: what it publishes and subscribes to, the services it offers and
 calls, and its parameters. `{command}` writes this page from the nodes' parameter tables
-(`tendon_grasp_ros/nodes/params_check.py`, `node_tables()`), their interface table
+(`tendon_grasp_ros/nodes/params.py`, `node_tables()`), their interface table
 (`tendon_grasp_ros/nodes/interface.py`) and the QoS profiles of
 `tendon_grasp_ros/nodes/ros_common.py`; `test/test_ros_interface_doc.py` fails when the page
 is not what the code makes, and when the interface table is not what the nodes create.

@@ -503,9 +503,9 @@ def test_every_number_of_the_shipped_files_has_a_documented_range() -> None:
 @pytest.mark.parametrize("file", sorted(PARAMS_FILES))
 def test_params_files_document_the_nodes_ranges(file: str) -> None:
     """The range in each comment of a params file is the one its node declares."""
-    from tendon_grasp_ros.nodes.params_check import _tables
+    from tendon_grasp_ros.nodes.params import node_tables
 
-    table = _tables()[PARAMS_FILES[file]]
+    table = node_tables()[PARAMS_FILES[file]]
     text = (CONFIG / file).read_text()
     docs = docs_of(text)
     node = PARAMS_FILES[file]

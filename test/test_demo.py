@@ -99,9 +99,9 @@ def test_a_trial_is_held_to_the_rigs_own_lag_limit_unless_asked():
     """An operator's trial is judged by the simulated rig's default lag limit (50 ms), and
     a request cannot ask past the lag at which the rig gives its time up."""
     from tendon_grasp_ros.hardware.sim.rig import MAX_LAG_WALL_S
-    from tendon_grasp_ros.nodes.sim_faults import SETTINGS
+    from tendon_grasp_ros.nodes.params import SIM_RIG_SETTINGS
 
-    rig_default = next(p.default for p in SETTINGS if p.name == "clock_lag_limit_s")
+    rig_default = next(p.default for p in SIM_RIG_SETTINGS if p.name == "clock_lag_limit_s")
     assert TrialRequest().clock_lag_limit_s == rig_default == 0.05
     assert TrialRequest.REQUEST_RANGES["clock_lag_limit_s"][1] == MAX_LAG_WALL_S
 

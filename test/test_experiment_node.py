@@ -74,14 +74,14 @@ def test_the_bag_records_the_qos_each_publisher_offers(ctx: Context, tmp_path) -
     QoS its publisher was made with (the rig's streams depth 50, the experiment's events
     depth 100, latched states and predictions), not a preset of depth 10."""
     from tendon_grasp_ros.nodes.experiment_node import ExperimentNode
-    from tendon_grasp_ros.nodes.sim_faults import SimFaultsNode
+    from tendon_grasp_ros.nodes.sim_rig import SimRigNode
     from tendon_grasp_ros.nodes.theory_node import TheoryNode
 
     nodes = [
         TensionControllerNode(context=ctx, parameter_overrides=SIM),
         Jr3Node(context=ctx, parameter_overrides=SIM),
         TheoryNode(context=ctx, parameter_overrides=[Parameter("grasp", value="grasp_1")]),
-        SimFaultsNode(context=ctx),
+        SimRigNode(context=ctx),
     ]
     nodes[-1].watch_clock(lambda: None)  # the simulated rig's /sim_rig/state
     try:

@@ -57,12 +57,34 @@ def layer_of(module: str) -> str:
     return parts[1]
 
 
-def imports_of(module: str) -> set[str]:
-    """The package modules ``module`` imports (at the top or inside functions)."""
-    path = MODULES[module]
-    package = module.split(".") if path.name == "__init__.py" else module.split(".")[:-1]
+def _dynamic_import_target(node: ast.AST) -> str | None:
+    """The module an ``importlib.import_module(...)`` / ``__import__(...)`` call names: its
+    string, or the literal start of an f-string (``"?"`` where the name is computed)."""
+    if not isinstance(node, ast.Call) or not node.args:
+        return None
+    f = node.func
+    called = f.attr if isinstance(f, ast.Attribute) else f.id if isinstance(f, ast.Name) else ""
+    if called not in ("import_module", "__import__"):
+        return None
+    arg = node.args[0]
+    if isinstance(arg, ast.Constant) and isinstance(arg.value, str):
+        return arg.value
+    if isinstance(arg, ast.JoinedStr):
+        head = arg.values[0] if arg.values else None
+        if isinstance(head, ast.Constant) and isinstance(head.value, str):
+            return head.value + "?"
+        return "?"
+    return "?"
+
+
+def imports_in(source: str, module: str, is_package: bool = False) -> set[str]:
+    """The package modules the code ``source`` of ``module`` imports: ``import`` and
+    ``from`` statements at the top or inside functions, and ``importlib.import_module`` /
+    ``__import__`` of a name written in the code. A name computed in a package module
+    (``import_module(f"tendon_grasp_ros.nodes.{name}")``) cannot be read: it is an error."""
+    package = module.split(".") if is_package else module.split(".")[:-1]
     found: set[str] = set()
-    for node in ast.walk(ast.parse(path.read_text(), str(path))):
+    for node in ast.walk(ast.parse(source, module)):
         names: list[str] = []
         if isinstance(node, ast.Import):
             names = [a.name for a in node.names]
@@ -72,12 +94,25 @@ def imports_of(module: str) -> set[str]:
                 up = package[: len(package) - (node.level - 1)]
                 base = ".".join(up + ([node.module] if node.module else []))
             names = [base] + [f"{base}.{a.name}" for a in node.names]
+        elif (target := _dynamic_import_target(node)) is not None:
+            if target.startswith("tendon_grasp_ros") and target.endswith("?"):
+                raise AssertionError(
+                    f"{module}:{node.lineno}: imports a package module by a computed name"
+                    f" ({target[:-1]}...): name it, so its layer and circles can be read"
+                )
+            names = [target]
         for name in names:
             while name and name not in MODULES:
                 name = name.rpartition(".")[0]
             if name and name != module and name.startswith("tendon_grasp_ros"):
                 found.add(name)
     return found
+
+
+def imports_of(module: str) -> set[str]:
+    """The package modules ``module`` imports (at the top or inside functions)."""
+    path = MODULES[module]
+    return imports_in(path.read_text(), module, path.name == "__init__.py")
 
 
 def external_roots(module: str) -> set[str]:
@@ -118,8 +153,9 @@ def test_no_module_imports_from_a_layer_above_its_own(layer):
     assert not upward, "imports from a layer above:\n" + "\n".join(upward)
 
 
-def test_no_import_circle():
-    """Tarjan's strongly connected components of the module graph: each must be one module."""
+def circles_of(graph: dict[str, set[str]]) -> list[list[str]]:
+    """Tarjan's strongly connected components of ``graph`` with more than one module: the
+    modules that import each other in a circle."""
     index: dict[str, int] = {}
     low: dict[str, int] = {}
     stack: list[str] = []
@@ -130,7 +166,7 @@ def test_no_import_circle():
         index[v] = low[v] = len(index)
         stack.append(v)
         on_stack.add(v)
-        for w in sorted(GRAPH[v]):
+        for w in sorted(graph[v] & graph.keys()):
             if w not in index:
                 visit(w)
                 low[v] = min(low[v], low[w])
@@ -147,10 +183,42 @@ def test_no_import_circle():
             if len(component) > 1:
                 circles.append(sorted(component))
 
-    for v in sorted(GRAPH):
+    for v in sorted(graph):
         if v not in index:
             visit(v)
+    return circles
+
+
+def test_no_import_circle():
+    """Each strongly connected component of the module graph is one module."""
+    circles = circles_of(GRAPH)
     assert not circles, f"modules that import each other in a circle: {circles}"
+
+
+@pytest.mark.parametrize("layer", LAYERS)
+def test_no_import_circle_within_a_layer(layer):
+    """The files of one layer (folder) import each other without a circle: no module of
+    ``nodes/`` imports a module that imports it back (at the top, inside a function or by
+    ``importlib``)."""
+    mine = {m: GRAPH[m] for m in MODULES if layer_of(m) == layer}
+    circles = circles_of(mine)
+    assert not circles, f"{layer}: modules that import each other in a circle: {circles}"
+
+
+def test_a_circle_and_a_dynamic_import_are_seen():
+    """The reading itself: an import inside a function and an ``importlib`` import of a
+    literal name are edges; a circle of them is found; a computed package name is refused."""
+    a, b = "tendon_grasp_ros.nodes.params_check", "tendon_grasp_ros.nodes.ros_common"
+    inside = "def f():\n    from tendon_grasp_ros.nodes.ros_common import spin_node\n"
+    dynamic = "import importlib\nimportlib.import_module('tendon_grasp_ros.nodes.params_check')\n"
+    graph = {a: imports_in(inside, a), b: imports_in(dynamic, b)}
+    assert graph == {a: {b}, b: {a}}
+    assert circles_of(graph) == [sorted([a, b])]
+    computed = "import importlib\nimportlib.import_module(f'tendon_grasp_ros.nodes.{x}')\n"
+    with pytest.raises(AssertionError, match="computed name"):
+        imports_in(computed, a)
+    # a message package by a computed name (the replay node's) is not a package module
+    assert imports_in("import importlib\nimportlib.import_module(f'{pkg}.msg')\n", a) == set()
 
 
 def test_only_the_ros_layers_import_ros():

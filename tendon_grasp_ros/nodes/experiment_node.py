@@ -34,9 +34,9 @@ from visualization_msgs.msg import MarkerArray
 from tendon_grasp_ros.bag.cdr import header_stamp_s, joint_state_values
 from tendon_grasp_ros.experiment.request import TrialSettings
 from tendon_grasp_ros.experiment.sequencer import SUPERVISED
-from tendon_grasp_ros.experiment.session import SUBSETS, TrialSession
+from tendon_grasp_ros.experiment.session import TrialSession
 from tendon_grasp_ros.nodes import ros_common as rc
-from tendon_grasp_ros.nodes.params import Param
+from tendon_grasp_ros.nodes.params import EXPERIMENT_NODE_PARAMS as PARAMS
 
 RATE_HZ = 100.0
 TAIL_S = 0.3  # recording goes on this long after the last phase
@@ -151,39 +151,6 @@ def tick_messages(
         }
         progress = String(data=json.dumps(info))
     return sp, progress
-
-
-def _settings_params() -> tuple[Param, ...]:
-    defaults = TrialSettings()
-    out = []
-    for f in dataclasses.fields(TrialSettings):
-        if f.name == "extra":
-            continue
-        low, high = TrialSettings.RANGES.get(f.name, (None, None))
-        out.append(
-            Param(f.name, getattr(defaults, f.name), TrialSettings.DESCRIPTIONS[f.name], low, high)
-        )
-    return tuple(out)
-
-
-#: The experiment node's parameters: every :class:`TrialSettings` field (its default,
-#: description and range held there), then the node's own.
-PARAMS = (
-    *_settings_params(),
-    Param("autostart", False, "start by itself (as ~/start)"),
-    Param("exit_when_done", False, "exit after the trial"),
-    Param("progress_stdout", False, "print progress lines on stdout"),
-    Param(
-        "liveness_wall_s",
-        0.5,
-        "no rig sample for this long in wall time (a stopped rig or clock) ends the trial at"
-        " once (s)",
-        0.05,
-        60.0,
-    ),
-)
-#: String parameters with a fixed set of values.
-CHOICES = {"subset": SUBSETS}
 
 
 class ExperimentNode(Node):

@@ -394,7 +394,7 @@ EXPERIMENT_NODE = NodeInterface(
 
 SIM_RIG = NodeInterface(
     node="sim_rig",
-    modules=("tendon_grasp_ros.nodes.sim_faults", "tendon_grasp_ros.nodes.sim_rig"),
+    modules=("tendon_grasp_ros.nodes.sim_rig", "tendon_grasp_ros.nodes.sim_faults"),
     executables=("sim_rig",),
     summary=(
         "The simulated rig in one process: its physics, the motor firmware on a virtual CAN"

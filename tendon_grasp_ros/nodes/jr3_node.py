@@ -29,54 +29,7 @@ from tendon_grasp_ros.control import FixedRateLoop, loop_clock_of
 from tendon_grasp_ros.hardware import DriverError, make_jr3
 from tendon_grasp_ros.nodes import ros_common as rc
 from tendon_grasp_ros.nodes.managed import ManagedDeviceNode
-from tendon_grasp_ros.nodes.ros_common import Param
-
-PARAMS = (
-    Param("driver", "pci", "JR3 driver: pci (receiver card) | sim (simulated rig)"),
-    Param("rig_config", "", "rig.yaml path (jr3 section); empty: the package's config/rig.yaml"),
-    Param("frame_id", "jr3_sensor", "frame of the wrenches (sensor = object frame)"),
-    Param(
-        "publish_rate_hz",
-        250.0,
-        "publish rate of /jr3/wrench (Hz); the default is one the node holds at normal"
-        " priority, also beside busy processes; 1 kHz needs thread_priority and"
-        " process_priority (e.g. 49 and 10)",
-        1.0,
-        1000.0,
-    ),
-    Param(
-        "thread_priority",
-        0,
-        "SCHED_FIFO priority of the stream's thread, 1-99, below the control loop's; 0:"
-        " normal scheduling; refused by the system: normal, warned",
-        0,
-        99,
-    ),
-    Param(
-        "process_priority",
-        0,
-        "SCHED_FIFO priority of the process's other threads, below thread_priority; 0:"
-        " normal scheduling (beside the controller in sim_rig, the controller's sets it)",
-        0,
-        98,
-    ),
-    Param(
-        "filter_stage", 2, "JR3 low-pass stage: 0 none, n: 500/4^(n-1) Hz", 0, 6, read_only=False
-    ),
-    Param("tare_samples", 50, "readings averaged by ~/bias", 1, 10000, read_only=False),
-    Param("tare_on_start", False, "tare once at start (object unloaded)"),
-    Param("diagnostics_period_s", 1.0, "period of /diagnostics (s)", 0.1, 10.0),
-    Param(
-        "rig_id",
-        "tendon_rig",
-        "identity of this rig, shared by its nodes (sim_rig sets a unique one)",
-    ),
-    Param(
-        "autostart",
-        True,
-        "configure and activate at start; false: wait, unconfigured, for the transitions",
-    ),
-)
+from tendon_grasp_ros.nodes.params import JR3_NODE_PARAMS as PARAMS
 
 
 class Jr3Node(ManagedDeviceNode):

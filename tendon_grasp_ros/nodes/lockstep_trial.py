@@ -53,9 +53,10 @@ from tendon_grasp_ros.nodes.experiment_node import (
     tick_messages,
 )
 from tendon_grasp_ros.nodes.jr3_node import Jr3Node
+from tendon_grasp_ros.nodes.params import FRAME_ID, MARKER_SCALE_M_PER_N
 from tendon_grasp_ros.nodes.sim_rig import RigOptions, build_rig
 from tendon_grasp_ros.nodes.tension_controller import TensionControllerNode
-from tendon_grasp_ros.nodes.theory_node import FRAME_ID, MARKER_SCALE_M_PER_N, prediction_messages
+from tendon_grasp_ros.nodes.theory_node import prediction_messages
 
 #: Simulated bound on the first telemetry after start-up (s).
 TELEMETRY_WAIT_S = 1.0

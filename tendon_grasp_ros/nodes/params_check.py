@@ -6,7 +6,7 @@ declares them: a bad file ends in ``RCLError: Couldn't parse params file`` or an
 read with the package's strict YAML loader (:mod:`tendon_grasp_ros.common.config_loader`)
 and every parameter of a node this package knows (``tension_controller``, ``jr3_node``,
 ``theory_node``, ``experiment_node``, ``sim_rig``, ``replay_node``) is checked against the
-node's table of :class:`~.ros_common.Param`: its type
+node's table (:mod:`~tendon_grasp_ros.nodes.params`, which imports no node): its type
 (a double is written with a dot: ``100.0``), its range, its choices, finite numbers, and a
 name the node declares (unknown names with a did-you-mean). Sections ``<node>:``,
 ``/<node>:``, ``/<ns>/<node>:``, nested namespaces and the wildcards ``/**:`` / ``/*:`` are
@@ -19,146 +19,34 @@ rig's limits), so a refused file is one :class:`ConfigError` naming the file, th
 from __future__ import annotations
 
 import difflib
-import importlib
 import math
-from collections.abc import Callable, Iterable, Mapping, Sequence
-from dataclasses import dataclass, field
+from collections.abc import Iterable, Mapping, Sequence
 from typing import Any
 
 import yaml
 
 from tendon_grasp_ros.common.config_loader import ConfigError, load_yaml_mapping
-from tendon_grasp_ros.nodes.params import Param
-
-#: Parameters every rclpy node declares itself.
-STANDARD_PARAMS = (
-    Param("use_sim_time", False, "use the /clock topic"),
-    Param("start_type_description_service", True, "offer the type description service"),
+from tendon_grasp_ros.nodes.params import (
+    NODE_TABLES,
+    STANDARD_PARAMS,
+    STANDARD_PREFIXES,
+    NodeTable,
+    Param,
+    known_nodes,
+    node_tables,
 )
-#: Parameter name prefixes rclpy handles itself (QoS overrides of publishers/subscriptions).
-STANDARD_PREFIXES = ("qos_overrides.",)
 
-
-@dataclass(frozen=True)
-class NodeTable:
-    """What a node accepts: its parameters, string choices and a consistency check.
-
-    ``check(values, refuse)`` gets the node's values (defaults, then the file's) and calls
-    ``refuse(param, message)`` (which raises) for a refused combination.
-    """
-
-    node: str
-    params: tuple[Param, ...]
-    choices: Mapping[str, tuple[str, ...]] = field(default_factory=dict)
-    non_empty: tuple[str, ...] = ()
-    check: Callable[[dict[str, Any], Callable[[str, str], None]], None] | None = None
-
-    def param(self, name: str) -> Param | None:
-        for p in (*self.params, *STANDARD_PARAMS):
-            if p.name == name:
-                return p
-        return None
-
-    @property
-    def names(self) -> list[str]:
-        return [p.name for p in (*self.params, *STANDARD_PARAMS)]
-
-
-# --------------------------------------------------------------------------- node checks
-
-
-def _rig_check(values: dict[str, Any], problem: Callable[[str, str], None]):
-    """The rig config named by ``rig_config`` ("" = the package's), or None if refused."""
-    from tendon_grasp_ros.hardware import load_rig_config
-
-    path = values.get("rig_config", "")
-    try:
-        return load_rig_config(path or None)
-    except ConfigError as err:
-        problem("rig_config", f"names a rig configuration that is refused ({err})")
-    return None
-
-
-def _controller_check(values: dict[str, Any], problem: Callable[[str, str], None]) -> None:
-    from tendon_grasp_ros.control.pi import PiConfig, PiConfigError
-
-    cfg = _rig_check(values, problem)
-    if cfg is None:
-        return
-    if values["tendon_names"] != [""] and "" in values["tendon_names"]:
-        problem("tendon_names", "mixes '' with names; expected [''] (every tendon) or names")
-    if values["motor_channels"] != [-1] and not all(
-        0 <= c <= 63 for c in values["motor_channels"]
-    ):
-        problem("motor_channels", "expected [-1] (channels from rig.yaml) or channels 0..63")
-    names = [n for n in values["tendon_names"] if n]
-    chans = [c for c in values["motor_channels"] if c >= 0]
-    if chans and not names:
-        problem(
-            "motor_channels",
-            "gives channels without tendon_names; expected [-1], or tendon_names as well",
-        )
-    if names and chans and len(names) != len(chans):
-        problem(
-            "motor_channels",
-            f"gives {len(chans)} channels for {len(names)} tendon_names; expected one per name",
-        )
-    if len(set(names)) != len(names) or len(set(chans)) != len(chans):
-        problem("tendon_names" if len(set(names)) != len(names) else "motor_channels",
-                "repeats an entry; expected each tendon and channel once")  # fmt: skip
-    if names and not chans:
-        unknown = [n for n in names if n not in cfg.channels]
-        if unknown:
-            problem(
-                "tendon_names",
-                f"{unknown[0]!r} is not in {cfg.source} channels; expected names of "
-                f"{', '.join(cfg.channels)} (or give motor_channels)",
-            )
-    tendons = len(names) if names else len(cfg.channels)
-    ceiling = values["tension_ceiling_n"]
-    if len(ceiling) not in (1, tendons):
-        problem(
-            "tension_ceiling_n",
-            f"has {len(ceiling)} values for {tendons} tendons; expected one value or one per "
-            "tendon",
-        )
-    try:
-        PiConfig.from_flat(values, limits=cfg.limits)
-    except PiConfigError as err:
-        named = [p.name for p in _tables()["tension_controller"].params if p.name in str(err)]
-        problem(named[0] if named else "tension_ceiling_n", str(err))
-
-
-def _jr3_check(values: dict[str, Any], problem: Callable[[str, str], None]) -> None:
-    _rig_check(values, problem)
-
-
-def _theory_check(values: dict[str, Any], problem: Callable[[str, str], None]) -> None:
-    from tendon_grasp_ros.design.study import load_study
-
-    try:
-        study = load_study(values["study"] or None)
-    except (ConfigError, ValueError) as err:
-        problem("study", f"names a study that is refused ({err})")
-        return
-    if values["design"] and values["design"] not in study.designs:
-        problem(
-            "design",
-            f"is not a design of {study.source}; expected one of " + ", ".join(study.designs),
-        )
-    grasps = [g.name for g in study.grasps]
-    if values["grasp"] and values["grasp"] not in grasps:
-        problem(
-            "grasp",
-            f"is not a grasp of {study.source}; expected one of " + ", ".join(grasps),
-        )
-    if values.get("losses_file"):
-        from tendon_grasp_ros.design.losses import load_losses
-
-        try:
-            load_losses(values["losses_file"])
-        except (ConfigError, ValueError) as err:
-            problem("losses_file", f"names a losses file that is refused ({err})")
+__all__ = [
+    "STANDARD_PARAMS",
+    "NodeTable",
+    "check_param_overrides",
+    "check_params_args",
+    "check_params_file",
+    "known_nodes",
+    "node_tables",
+    "param_overrides",
+    "params_files",
+]
 
 
 class _Refused(Exception):
@@ -167,65 +55,6 @@ class _Refused(Exception):
 
 def _refuse(name: str, message: str) -> None:
     raise _Refused(name, message)
-
-
-_TABLES: dict[str, NodeTable] = {}
-
-
-def _tables() -> dict[str, NodeTable]:
-    """The parameter tables of the package's nodes (imported on first use)."""
-    if not _TABLES:
-        from tendon_grasp_ros.control.pi import ANTIWINDUP_MODES
-        from tendon_grasp_ros.hardware.factory import JR3S, MOTOR_ARRAYS
-        from tendon_grasp_ros.hardware.rig_config import BUS_INTERFACES
-
-        tc = importlib.import_module("tendon_grasp_ros.nodes.tension_controller")
-        jr3 = importlib.import_module("tendon_grasp_ros.nodes.jr3_node")
-        _TABLES["tension_controller"] = NodeTable(
-            "tension_controller",
-            tuple(tc.PARAMS),
-            {
-                "driver": tuple(MOTOR_ARRAYS),
-                "antiwindup": ANTIWINDUP_MODES,
-                "can_interface": ("", *BUS_INTERFACES),
-            },
-            check=_controller_check,
-        )
-        _TABLES["jr3_node"] = NodeTable(
-            "jr3_node",
-            tuple(jr3.PARAMS),
-            {"driver": tuple(JR3S)},
-            non_empty=("frame_id",),
-            check=_jr3_check,
-        )
-        sim = importlib.import_module("tendon_grasp_ros.nodes.sim_faults")
-        _TABLES["sim_rig"] = NodeTable(
-            "sim_rig",
-            (*sim.SETTINGS, Param("rig_id", "", "identity of this rig"), *sim.FAULT_PARAMS),
-            non_empty=("grasp",),
-        )
-        theory = importlib.import_module("tendon_grasp_ros.nodes.theory_node")
-        _TABLES["theory_node"] = NodeTable(
-            "theory_node", theory.PARAMS, non_empty=("frame_id",), check=_theory_check
-        )
-        exp = importlib.import_module("tendon_grasp_ros.nodes.experiment_node")
-        _TABLES["experiment_node"] = NodeTable(
-            "experiment_node", exp.PARAMS, exp.CHOICES, non_empty=("grasp", "output_dir")
-        )
-        replay = importlib.import_module("tendon_grasp_ros.nodes.replay_node")
-        _TABLES["replay_node"] = NodeTable("replay_node", replay.PARAMS)
-    return _TABLES
-
-
-def node_tables() -> dict[str, NodeTable]:
-    """Node name -> its parameter table (:class:`NodeTable`), for every node of the package:
-    what the params-file check holds files to, and what ``docs/ros-interface.md`` lists."""
-    return dict(_tables())
-
-
-def known_nodes() -> list[str]:
-    """Names of the nodes whose parameters are checked."""
-    return list(_tables())
 
 
 # --------------------------------------------------------------------------- values
@@ -351,7 +180,7 @@ def check_params_file(file: str, nodes: Sequence[str] | None = None) -> dict[str
     ConfigError
         Naming the file, ``<node>.ros__parameters.<param>``, the value and what is expected.
     """
-    tables = _tables()
+    tables = NODE_TABLES
     mine = list(nodes) if nodes is not None else list(tables)
     data = load_yaml_mapping(file)
     given: dict[str, dict[str, Any]] = {}
@@ -469,7 +298,7 @@ def check_param_overrides(argv: Sequence[str], nodes: Sequence[str] | None = Non
     ConfigError
         Naming the command line's ``-p name:=value``, and what is expected.
     """
-    tables = _tables()
+    tables = NODE_TABLES
     mine = [n for n in (nodes if nodes is not None else tables) if n in tables]
     for node, name, text in param_overrides(argv):
         if name.startswith(STANDARD_PREFIXES):

@@ -29,7 +29,7 @@ from tendon_grasp_ros.analysis.replay import loop_schedule, replay_check, replay
 from tendon_grasp_ros.bag.qos import parse_qos_yaml
 from tendon_grasp_ros.bag.reader import read_bag
 from tendon_grasp_ros.nodes import ros_common as rc
-from tendon_grasp_ros.nodes.params import Param
+from tendon_grasp_ros.nodes.params import REPLAY_NODE_PARAMS as PARAMS
 
 #: Topics that command the rig: never replayed unless asked (``actuator_topics``).
 ACTUATOR_TOPICS = ("/tendons/setpoint", rc.ESTOP_TOPIC)
@@ -41,28 +41,6 @@ CONTROLLER_TOPIC = "/tendons/motor_command"
 DISCOVERY_S = 4.0
 #: How often (s) the graph is checked for a controller while actuator topics replay.
 GRAPH_PERIOD_S = 0.5
-
-#: The replay node's parameters, read once at the start.
-PARAMS = (
-    Param("bag", "", "bag directory or .mcap file to replay (required)"),
-    Param("rate", 1.0, "replay speed: 1.0 the recorded speed, 2.0 twice as fast; > 0"),
-    Param("loop", False, "replay again from the start at the end"),
-    Param("start_offset_s", 0.0, "skip this much of the recording's start (s); >= 0"),
-    Param("topics", [""], "topics to replay; ['']: every recorded topic"),
-    Param("exit_when_done", True, "exit when the replay has ended"),
-    Param(
-        "wait_for_subscribers_s",
-        0.0,
-        "wait up to this long for a subscriber on every topic before starting (s); 0: start"
-        " at once",
-    ),
-    Param(
-        "actuator_topics",
-        False,
-        "replay the set-points and the e-stop too, only while no tension controller is on"
-        " the graph",
-    ),
-)
 
 
 def message_class(type_name: str):

@@ -1,7 +1,7 @@
-"""The ``sim_rig`` node: the simulated rig's fault injector as ROS parameters.
+"""The simulated rig's faults as ROS parameters: what the ``sim_rig`` node
+(:class:`~tendon_grasp_ros.nodes.sim_rig.SimRigNode`) declares of its rig's fault injector.
 
-It runs in the sim_rig process beside tension_controller and jr3_node. Every parameter is
-read-write and applied to the rig at once:
+Every fault parameter is read-write and applied to the rig at once:
 
 * ``fault_broken_tendons`` (string array): tendons broken (tension zero, motor runs free);
 * ``fault_frozen_load_cells`` (string array): load cells frozen at their present reading;
@@ -21,74 +21,30 @@ until ``/tension_controller/clear_fault``. Examples::
     ros2 param set /sim_rig fault_broken_tendons "[f1_t3]"
     ros2 param set /sim_rig fault_external_wrench "[0.0, 0.0, 500.0, 0.0, 0.0, 0.0]"
     ros2 service call /sim_rig/clear_faults std_srvs/srv/Trigger
-
-``rig_id`` (read-only): the identity the process gives its nodes; by default
-``sim-<hostname>-<pid>``, unique per process ('' means the same).
-
-The rig's build settings are read-only parameters of the same node (:data:`SETTINGS`:
-study, grasp, design, sim and rig configs, real-time factor, telemetry rate), so they can
-come from a params file or ``-p sim_rig:grasp:=grasp_2``; ``sim_rig``'s command-line options
-map onto them (and win over ``--ros-args``).
 """
 
 from __future__ import annotations
 
-import json
 import math
-import os
-import socket
-import time
-from collections import deque
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from typing import Any
 
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, SetParametersResult
-from rclpy.clock import Clock, ClockType
-from rclpy.node import Node
 from rclpy.parameter import Parameter
-from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
 from tendon_grasp_ros.hardware.sim.faults import FaultInjector
-from tendon_grasp_ros.nodes import ros_common as rc
-from tendon_grasp_ros.nodes.params import Param
+from tendon_grasp_ros.nodes.params import SIM_RIG_FAULTS
 
-#: What the simulated rig is built from; read once, at start (read-only).
-SETTINGS = (
-    Param("study", "", "study YAML path; empty: the package's config/study.yaml"),
-    Param("grasp", "grasp_1", "grasp of the study whose fingers are mounted"),
-    Param("design", "", "design of the study; empty: the study's own design"),
-    Param("sim_config", "", "sim YAML path; empty: the package's config/sim.yaml"),
-    Param("rig_config", "", "rig YAML path; empty: the package's config/rig.yaml"),
-    Param("real_time_factor", 1.0, "simulated s per wall s: 1 real time, > 1 faster", 0.01, 1e3),
-    Param(
-        "telemetry_rate_hz",
-        0.0,
-        "load-cell telemetry rate of the simulated drivers (Hz); 0: the sim config's",
-        0.0,
-        10000.0,
-    ),
-    Param(
-        "clock_lag_limit_s",
-        0.05,
-        "at a real-time factor <= 1, the simulated clock this far (wall s) behind the wall"
-        " clock is a lag: diagnostics ERROR, /sim_rig/state lagging; a trial during which it"
-        " lasts over a second, or time is given up, is invalid",
-        0.001,
-        10.0,
-    ),
-)
-#: Wall period (s) of ``/sim_rig/state``; ``/diagnostics`` goes out every second.
-STATE_PERIOD_S = 0.25
-#: Time given up within this window (wall s) keeps the rig's state and diagnostics lagging.
-LAG_WINDOW_S = 10.0
-
+_WHAT = {p.name: p.description for p in SIM_RIG_FAULTS}
 #: tendon-list parameters: the injector's method and what the fault does
 TENDON_FAULTS = {
-    "fault_broken_tendons": ("break_tendon", "tendons broken: tension zero, motor runs free"),
-    "fault_frozen_load_cells": ("freeze_load_cell", "load cells frozen at their reading"),
-    "fault_silent_tendons": ("silence", "tendons whose telemetry stops (drivers run on)"),
+    name: (method, _WHAT[name])
+    for name, method in (
+        ("fault_broken_tendons", "break_tendon"),
+        ("fault_frozen_load_cells", "freeze_load_cell"),
+        ("fault_silent_tendons", "silence"),
+    )
 }
 NONE: dict[str, Any] = {
     **{name: [] for name in TENDON_FAULTS},
@@ -104,60 +60,16 @@ TYPES = {
 }
 
 
-#: The fault parameters as a table (for the params-file check; declared below).
-FAULT_PARAMS = (
-    *(Param(name, [""], what, read_only=False) for name, (_, what) in TENDON_FAULTS.items()),
-    Param("fault_drop_probability", 0.0, "telemetry drop probability", 0.0, 1.0, read_only=False),
-    Param("fault_bus_off", False, "the drivers go bus-off", read_only=False),
-    Param("fault_external_wrench", [0.0] * 6, "external load on the object", read_only=False),
-)
+class FaultParameters:
+    """The fault parameters of an rclpy node (a mixin: ``class SimRigNode(FaultParameters,
+    Node)``): :meth:`attach` declares them for a rig's :class:`FaultInjector`, checks and
+    applies those given at start; set later, each is checked and applied at once;
+    ``~/clear_faults`` clears them all. :meth:`_changed` is called whenever the applied
+    faults change (the node overrides it)."""
 
-
-def default_rig_id() -> str:
-    """``sim-<hostname>-<pid>``: unique per process on this host."""
-    return f"sim-{socket.gethostname()}-{os.getpid()}"
-
-
-class SimFaultsNode(Node):
-    """Node ``sim_rig``: applies fault parameters to ``faults`` as they are set.
-
-    Parameters
-    ----------
-    faults : FaultInjector
-        The simulated rig's injector.
-    **kwargs
-        Passed to ``rclpy.node.Node`` (``parameter_overrides``, ``context``).
-
-    Raises
-    ------
-    ValueError
-        If a fault parameter given at start names an unknown tendon or is malformed.
-    """
-
-    def __init__(self, faults: FaultInjector | None = None, **kwargs) -> None:
-        super().__init__("sim_rig", **kwargs)
-        #: the rig's build settings (:data:`SETTINGS`), as given
-        self.settings = rc.declare(self, SETTINGS)
-        self.faults: FaultInjector | None = None
-        #: the rig's time (epoch-based s, as its stamps) of the last fault change, once the
-        #: rig's clock is watched; ``None`` before any change
-        self.faults_changed_s: float | None = None
-        self._now_s: Callable[[], float] | None = None
-        self.pub_state = None
-        self.rig_id = (
-            self.declare_parameter(
-                "rig_id",
-                default_rig_id(),
-                ParameterDescriptor(
-                    description="identity of this rig, given to tension_controller and "
-                    "jr3_node (default sim-<hostname>-<pid>, unique per process; '' the same)",
-                    read_only=True,
-                ),
-            ).value
-            or default_rig_id()
-        )
-        if faults is not None:
-            self.attach(faults)
+    faults: FaultInjector | None = None
+    #: the faults applied (parameter -> value; :data:`NONE`: no fault)
+    applied: dict[str, Any]
 
     def attach(self, faults: FaultInjector) -> None:
         """Take the built rig's fault injector: declare the fault parameters, check and
@@ -270,13 +182,7 @@ class SimFaultsNode(Node):
             self._changed()
 
     def _changed(self) -> None:
-        """The faults changed: when, on the rig's clock, published at once (not at the next
-        state period), so the bag holds the moment a fault campaign counts from."""
-        if self._now_s is None:  # the faults given at start: no clock watched yet
-            return
-        self.faults_changed_s = round(self._now_s(), 6)
-        if self.pub_state is not None:
-            self.publish_state()
+        """The applied faults changed (the node's hook)."""
 
     def _apply_each(self, params: Sequence[Parameter]) -> None:
         f = self.faults
@@ -305,93 +211,6 @@ class SimFaultsNode(Node):
                     f.apply_external_wrench(new)
                     self.get_logger().warning(f"fault: external wrench {new} N, N·m")
             self.applied[p.name] = new
-
-    # -- the simulated clock against the wall clock ------------------------------------------
-    def watch_clock(
-        self, pace: Callable[[], dict | None], now_s: Callable[[], float] | None = None
-    ) -> None:
-        """Publish ``pace()`` (:meth:`SimRig.clock_pace`) on ``/sim_rig/state`` (String, JSON,
-        latched, every :data:`STATE_PERIOD_S` wall s, and at once when a fault changes, with
-        ``faults_changed_s`` from ``now_s``, the rig's time) and in ``/diagnostics`` (1 s).
-
-        At a real-time factor <= 1, a simulated clock more than ``clock_lag_limit_s`` behind
-        the wall clock is a lag (``lagging``: the machine did not keep up; the experiment node
-        marks a trial that ran through it invalid). Faster than real time the factor is an
-        upper bound: the rig runs as fast as the machine lets it, every stamp and limit is
-        on the simulated clock, and the achieved factor is reported."""
-        self._pace = pace
-        self._now_s = now_s
-        self._lag_window: deque[tuple[float, float]] = deque()
-        self._state: dict[str, Any] | None = None
-        self.pub_state = self.create_publisher(String, "/sim_rig/state", rc.LATCHED_QOS)
-        self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", rc.DIAGNOSTICS_QOS)
-        steady = Clock(clock_type=ClockType.STEADY_TIME)  # the wall clock it is compared with
-        self.create_timer(STATE_PERIOD_S, self.publish_state, clock=steady)
-        self.create_timer(1.0, self.publish_diagnostics, clock=steady)
-
-    def clock_state(self) -> dict[str, Any]:
-        """The state of ``/sim_rig/state`` (see :meth:`watch_clock`): the pace, and
-        ``lagging`` (at a real-time factor <= 1) while the simulated clock is more than
-        ``clock_lag_limit_s`` behind, or when the rig gave time up within the last
-        :data:`LAG_WINDOW_S`."""
-        pace = self._pace() or {}
-        limit = float(self.settings["clock_lag_limit_s"])
-        factor = pace.get("real_time_factor", math.inf)
-        now = time.monotonic()
-        given_up = pace.get("given_up_s", 0.0)
-        w = self._lag_window
-        w.append((now, given_up))
-        while w and w[0][0] < now - LAG_WINDOW_S:
-            w.popleft()
-        recent = given_up - w[0][1]
-        return {
-            "rig_id": self.rig_id,
-            **{k: round(v, 6) for k, v in pace.items()},
-            "recent_given_up_s": round(recent, 6),
-            "clock_lag_limit_s": limit,
-            "lagging": factor <= 1.0 and (pace.get("behind_s", 0.0) > limit or recent > 0),
-            "faults": self.active(),
-            "faults_changed_s": self.faults_changed_s,
-        }
-
-    def publish_state(self) -> None:
-        self._state = self.clock_state()
-        self.pub_state.publish(String(data=json.dumps(self._state)))
-
-    def publish_diagnostics(self) -> None:
-        """The last ``/sim_rig/state`` (at most :data:`STATE_PERIOD_S` old) as a status."""
-        st = self._state or self.clock_state()
-        factor = st.get("real_time_factor")
-        if factor is None:
-            level, text = DiagnosticStatus.OK, "stepped by its owner (no wall-clock pace)"
-        elif st["lagging"]:
-            level = DiagnosticStatus.ERROR
-            text = (
-                f"the simulated clock is {st['behind_s'] * 1e3:.0f} ms behind the wall clock"
-                f" (limit {st['clock_lag_limit_s'] * 1e3:.0f} ms), and gave up"
-                f" {st['recent_given_up_s']:.3f} s in the last {LAG_WINDOW_S:.0f} s: the"
-                f" machine does not keep up with real-time factor {factor:g}; a trial that"
-                " runs through it is invalid"
-            )
-        elif factor > 1.0:
-            level = DiagnosticStatus.OK
-            text = (
-                f"x{st['achieved_factor']:.2f} of the requested x{factor:g} (faster than real"
-                " time the factor is an upper bound)"
-            )
-        else:
-            level = DiagnosticStatus.OK
-            text = (
-                f"{st['behind_s'] * 1e3:.0f} ms behind the wall clock (limit"
-                f" {st['clock_lag_limit_s'] * 1e3:.0f} ms); {st['given_up_s']:.3f} s given up"
-                f" since ready; the physics waited {st.get('host_wait_s', 0.0):.3f} s for the"
-                " host's driver to read its frames"
-            )
-        values = {k: v for k, v in st.items() if k not in ("rig_id", "faults")}
-        msg = DiagnosticArray()
-        msg.header.stamp = self.get_clock().now().to_msg()
-        msg.status = [rc.diag_status("sim_rig: clock", level, text, self.rig_id, values)]
-        self.pub_diag.publish(msg)
 
     def _on_params(self, params: list[Parameter]) -> SetParametersResult:
         if self._clearing:  # the reset of clear_faults: the injector is clear already

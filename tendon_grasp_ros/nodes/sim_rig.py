@@ -14,41 +14,56 @@ on the simulated clock, and ``/clock`` is published for the other processes
 (``use_sim_time``), at real time too. Prints ``sim_rig ready`` (flushed, with the rig id)
 once telemetry flows and the loops run.
 
-The node ``sim_rig`` (:mod:`tendon_grasp_ros.nodes.sim_faults`) offers the rig's fault
-injector as parameters (``ros2 param set /sim_rig fault_broken_tendons "[f1_t3]"``) and
-``/sim_rig/clear_faults``, and reports the simulated clock against the wall clock on
-``/sim_rig/state`` and ``/diagnostics`` (a lag beyond ``clock_lag_limit_s`` at real time
-invalidates the trial); its ``rig_id`` (default ``sim-<hostname>-<pid>``) is given to both
-rig nodes.
+The node ``sim_rig`` (:class:`SimRigNode`, defined here) holds the rig's build settings as
+read-only parameters (:data:`~tendon_grasp_ros.nodes.params.SIM_RIG_SETTINGS`: study, grasp,
+design, sim and rig configs, real-time factor, telemetry rate), offers the rig's fault
+injector as parameters (:mod:`tendon_grasp_ros.nodes.sim_faults`: ``ros2 param set /sim_rig
+fault_broken_tendons "[f1_t3]"``) and ``/sim_rig/clear_faults``, and reports the simulated
+clock against the wall clock on ``/sim_rig/state`` and ``/diagnostics`` (a lag beyond
+``clock_lag_limit_s`` at real time invalidates the trial); its read-only ``rig_id`` (default
+``sim-<hostname>-<pid>``, unique per process; '' means the same) is given to both rig nodes.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import logging
 import math
+import os
+import socket
 import sys
 import threading
+import time
+from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, replace
+from typing import Any
 
 import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.clock import Clock as RosClock
+from rclpy.clock import ClockType
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.utilities import remove_ros_args
 from rosgraph_msgs.msg import Clock
+from std_msgs.msg import String
 
 from tendon_grasp_ros.bag.cdr import encode_clock
 from tendon_grasp_ros.common.log_throttle import ThrottledLogger
 from tendon_grasp_ros.control import sim_loop_clock
 from tendon_grasp_ros.design.study import load_study
 from tendon_grasp_ros.hardware.sim import SimRig, load_sim_config
+from tendon_grasp_ros.hardware.sim.faults import FaultInjector
 from tendon_grasp_ros.hardware.sim.fingers import sim_fingers
 from tendon_grasp_ros.nodes import ros_common as rc
 from tendon_grasp_ros.nodes.jr3_node import Jr3Node
+from tendon_grasp_ros.nodes.params import SIM_RIG_SETTINGS
 from tendon_grasp_ros.nodes.params_check import check_params_args
-from tendon_grasp_ros.nodes.sim_faults import SimFaultsNode
+from tendon_grasp_ros.nodes.sim_faults import FaultParameters
 from tendon_grasp_ros.nodes.tension_controller import TensionControllerNode
 
 READY = "sim_rig ready"
@@ -83,9 +98,161 @@ class RigOptions:
     telemetry_rate_hz: float = 0.0  # 0: the sim config's
 
 
+#: Wall period (s) of ``/sim_rig/state``; ``/diagnostics`` goes out every second.
+STATE_PERIOD_S = 0.25
+#: Time given up within this window (wall s) keeps the rig's state and diagnostics lagging.
+LAG_WINDOW_S = 10.0
+
+
+def default_rig_id() -> str:
+    """``sim-<hostname>-<pid>``: unique per process on this host."""
+    return f"sim-{socket.gethostname()}-{os.getpid()}"
+
+
+class SimRigNode(FaultParameters, Node):
+    """Node ``sim_rig``: the rig's build settings (read-only parameters,
+    :data:`~tendon_grasp_ros.nodes.params.SIM_RIG_SETTINGS`), its identity (``rig_id``), its
+    fault parameters (:mod:`~tendon_grasp_ros.nodes.sim_faults`), applied to ``faults`` as
+    they are set, and its simulated clock against the wall clock (:meth:`watch_clock`).
+
+    Parameters
+    ----------
+    faults : FaultInjector
+        The simulated rig's injector.
+    **kwargs
+        Passed to ``rclpy.node.Node`` (``parameter_overrides``, ``context``).
+
+    Raises
+    ------
+    ValueError
+        If a fault parameter given at start names an unknown tendon or is malformed.
+    """
+
+    def __init__(self, faults: FaultInjector | None = None, **kwargs) -> None:
+        super().__init__("sim_rig", **kwargs)
+        #: the rig's build settings (:data:`~.params.SIM_RIG_SETTINGS`), as given
+        self.settings = rc.declare(self, SIM_RIG_SETTINGS)
+        self.faults: FaultInjector | None = None
+        #: the rig's time (epoch-based s, as its stamps) of the last fault change, once the
+        #: rig's clock is watched; ``None`` before any change
+        self.faults_changed_s: float | None = None
+        self._now_s: Callable[[], float] | None = None
+        self.pub_state = None
+        self.rig_id = (
+            self.declare_parameter(
+                "rig_id",
+                default_rig_id(),
+                ParameterDescriptor(
+                    description="identity of this rig, given to tension_controller and "
+                    "jr3_node (default sim-<hostname>-<pid>, unique per process; '' the same)",
+                    read_only=True,
+                ),
+            ).value
+            or default_rig_id()
+        )
+        if faults is not None:
+            self.attach(faults)
+
+    def _changed(self) -> None:
+        """The faults changed: when, on the rig's clock, published at once (not at the next
+        state period), so the bag holds the moment a fault campaign counts from."""
+        if self._now_s is None:  # the faults given at start: no clock watched yet
+            return
+        self.faults_changed_s = round(self._now_s(), 6)
+        if self.pub_state is not None:
+            self.publish_state()
+
+    # -- the simulated clock against the wall clock ------------------------------------------
+    def watch_clock(
+        self, pace: Callable[[], dict | None], now_s: Callable[[], float] | None = None
+    ) -> None:
+        """Publish ``pace()`` (:meth:`SimRig.clock_pace`) on ``/sim_rig/state`` (String, JSON,
+        latched, every :data:`STATE_PERIOD_S` wall s, and at once when a fault changes, with
+        ``faults_changed_s`` from ``now_s``, the rig's time) and in ``/diagnostics`` (1 s).
+
+        At a real-time factor <= 1, a simulated clock more than ``clock_lag_limit_s`` behind
+        the wall clock is a lag (``lagging``: the machine did not keep up; the experiment node
+        marks a trial that ran through it invalid). Faster than real time the factor is an
+        upper bound: the rig runs as fast as the machine lets it, every stamp and limit is
+        on the simulated clock, and the achieved factor is reported."""
+        self._pace = pace
+        self._now_s = now_s
+        self._lag_window: deque[tuple[float, float]] = deque()
+        self._state: dict[str, Any] | None = None
+        self.pub_state = self.create_publisher(String, "/sim_rig/state", rc.LATCHED_QOS)
+        self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", rc.DIAGNOSTICS_QOS)
+        steady = RosClock(clock_type=ClockType.STEADY_TIME)  # the wall clock it is compared with
+        self.create_timer(STATE_PERIOD_S, self.publish_state, clock=steady)
+        self.create_timer(1.0, self.publish_diagnostics, clock=steady)
+
+    def clock_state(self) -> dict[str, Any]:
+        """The state of ``/sim_rig/state`` (see :meth:`watch_clock`): the pace, and
+        ``lagging`` (at a real-time factor <= 1) while the simulated clock is more than
+        ``clock_lag_limit_s`` behind, or when the rig gave time up within the last
+        :data:`LAG_WINDOW_S`."""
+        pace = self._pace() or {}
+        limit = float(self.settings["clock_lag_limit_s"])
+        factor = pace.get("real_time_factor", math.inf)
+        now = time.monotonic()
+        given_up = pace.get("given_up_s", 0.0)
+        w = self._lag_window
+        w.append((now, given_up))
+        while w and w[0][0] < now - LAG_WINDOW_S:
+            w.popleft()
+        recent = given_up - w[0][1]
+        return {
+            "rig_id": self.rig_id,
+            **{k: round(v, 6) for k, v in pace.items()},
+            "recent_given_up_s": round(recent, 6),
+            "clock_lag_limit_s": limit,
+            "lagging": factor <= 1.0 and (pace.get("behind_s", 0.0) > limit or recent > 0),
+            "faults": self.active(),
+            "faults_changed_s": self.faults_changed_s,
+        }
+
+    def publish_state(self) -> None:
+        self._state = self.clock_state()
+        self.pub_state.publish(String(data=json.dumps(self._state)))
+
+    def publish_diagnostics(self) -> None:
+        """The last ``/sim_rig/state`` (at most :data:`STATE_PERIOD_S` old) as a status."""
+        st = self._state or self.clock_state()
+        factor = st.get("real_time_factor")
+        if factor is None:
+            level, text = DiagnosticStatus.OK, "stepped by its owner (no wall-clock pace)"
+        elif st["lagging"]:
+            level = DiagnosticStatus.ERROR
+            text = (
+                f"the simulated clock is {st['behind_s'] * 1e3:.0f} ms behind the wall clock"
+                f" (limit {st['clock_lag_limit_s'] * 1e3:.0f} ms), and gave up"
+                f" {st['recent_given_up_s']:.3f} s in the last {LAG_WINDOW_S:.0f} s: the"
+                f" machine does not keep up with real-time factor {factor:g}; a trial that"
+                " runs through it is invalid"
+            )
+        elif factor > 1.0:
+            level = DiagnosticStatus.OK
+            text = (
+                f"x{st['achieved_factor']:.2f} of the requested x{factor:g} (faster than real"
+                " time the factor is an upper bound)"
+            )
+        else:
+            level = DiagnosticStatus.OK
+            text = (
+                f"{st['behind_s'] * 1e3:.0f} ms behind the wall clock (limit"
+                f" {st['clock_lag_limit_s'] * 1e3:.0f} ms); {st['given_up_s']:.3f} s given up"
+                f" since ready; the physics waited {st.get('host_wait_s', 0.0):.3f} s for the"
+                " host's driver to read its frames"
+            )
+        values = {k: v for k, v in st.items() if k not in ("rig_id", "faults")}
+        msg = DiagnosticArray()
+        msg.header.stamp = self.get_clock().now().to_msg()
+        msg.status = [rc.diag_status("sim_rig: clock", level, text, self.rig_id, values)]
+        self.pub_diag.publish(msg)
+
+
 def parse_args(argv: list[str]) -> dict:
     """The command-line options given, as ``sim_rig`` parameter values (name -> value):
-    a convenience that maps onto the node's parameters (:data:`~.sim_faults.SETTINGS`)."""
+    a convenience that maps onto the node's parameters (:data:`~.params.SIM_RIG_SETTINGS`)."""
     ap = argparse.ArgumentParser(
         prog="sim_rig",
         description=__doc__.split("\n\n")[0],
@@ -190,13 +357,13 @@ def main(args: list[str] | None = None) -> None:
     given = parse_args(remove_ros_args(argv)[1:])
     try:
         # the node of the rig's settings and faults: its parameters say what is built
-        faults = SimFaultsNode(
+        rig_node = SimRigNode(
             parameter_overrides=[Parameter(k, value=v) for k, v in given.items()]
         )
-        ns = rig_options(faults.settings)
+        ns = rig_options(rig_node.settings)
         rig, names = build_rig(ns)
         try:
-            faults.attach(rig.faults)  # the fault parameters given at start, checked, applied
+            rig_node.attach(rig.faults)  # the fault parameters given at start, checked, applied
         except ValueError:
             rig.close()
             raise
@@ -226,8 +393,8 @@ def main(args: list[str] | None = None) -> None:
     # serves set-points, services and parameters, and a single-threaded one costs least.
     executor = rc.make_executor()
     try:
-        nodes.append(faults)
-        rig_id = faults.rig_id
+        nodes.append(rig_node)
+        rig_id = rig_node.rig_id
         # The rig's own nodes keep time with the simulated clock directly (their loops and
         # stamps); they do not need /clock, which is published for the other processes.
         common = [
@@ -237,7 +404,7 @@ def main(args: list[str] | None = None) -> None:
             Parameter("autostart", value=False),  # managed here: configured, then activated
         ]
         rig.start(ns.real_time_factor)
-        faults.watch_clock(rig.clock_pace, rig_time_of(rig))
+        rig_node.watch_clock(rig.clock_pace, rig_time_of(rig))
         nodes.append(
             TensionControllerNode(
                 parameter_overrides=[

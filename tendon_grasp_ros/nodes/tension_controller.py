@@ -49,7 +49,6 @@ from std_msgs.msg import Empty, Float64MultiArray, String
 from std_srvs.srv import SetBool, Trigger
 
 from tendon_grasp_ros.control import (
-    SESSION_TIMEOUT_S,
     FixedRateLoop,
     PiConfig,
     PiController,
@@ -58,86 +57,15 @@ from tendon_grasp_ros.control import (
     loop_clock_of,
 )
 from tendon_grasp_ros.hardware import DriverError, DriverFaultError, make_motor_array
-from tendon_grasp_ros.hardware.rig_config import PHYSICAL_MAX_CURRENT_A as MAX_A
 from tendon_grasp_ros.nodes import ros_common as rc
 from tendon_grasp_ros.nodes.managed import ManagedDeviceNode
-from tendon_grasp_ros.nodes.ros_common import Param
+from tendon_grasp_ros.nodes.params import TENSION_CONTROLLER_PARAMS as PARAMS
 
 #: How often the controller looks for other set-point publishers on the graph (s).
 SETPOINT_GRAPH_PERIOD_S = 0.5
 #: At shutdown, how long (s) the zero command waits to reach its subscribers.
 ZERO_ACK_WAIT_S = 0.2
 STATE_FIELDS = ("setpoint_n", "error_n", "integral_a", "output_a", "saturated")
-LIVE = dict(read_only=False)
-#: The controller's defaults are PiConfig's, held once (config/tension_controller.yaml
-#: documents the same values)
-PI = PiConfig()
-# fmt: off
-PARAMS = (
-    Param("driver", "can", "motor array driver: can (SocketCAN rig) | sim (simulated rig)"),
-    Param("rig_config", "", "rig.yaml path; empty: the package's config/rig.yaml"),
-    Param("can_interface", "", "python-can interface; empty: rig.yaml bus.interface"),
-    Param("can_channel", "", "CAN channel, e.g. can0; empty: rig.yaml bus.channel"),
-    Param("tendon_names", [""], "tendons to control; ['']: all of rig.yaml channels"),
-    Param("motor_channels", [-1], "motor channel per tendon; [-1]: from rig.yaml"),
-    Param("rate_hz", 100.0, "control loop rate (Hz)", 10.0, 1000.0),
-    Param("spin_margin_s", 0.002, "wall clock: wake this early, poll to the deadline (s)",
-          0.0, 0.005),
-    Param("thread_priority", 0, "SCHED_FIFO priority of the control loop thread, 1-99 (50:"
-          " ros2_control's); 0: normal scheduling; refused by the system: normal, warned",
-          0, 99),
-    Param("process_priority", 0, "SCHED_FIFO priority of the process's other threads, below"
-          " thread_priority (10 beside 50), so no holder of Python's lock waits behind a"
-          " normal process; 0: normal scheduling",
-          0, 98),
-    Param("kp_a_per_n", PI.kp_a_per_n, "proportional gain (A/N); finite", 0.0, 10.0, **LIVE),
-    Param("ki_a_per_n_s", PI.ki_a_per_n_s, "integral gain (A/(N s)); finite", 0.0, 100.0, **LIVE),
-    Param("antiwindup", PI.antiwindup, "back_calculation | conditional_integration | none",
-          **LIVE),
-    Param("tracking_time_constant_s", PI.tracking_time_constant_s,
-          "back-calculation tracking time (s)", 1e-4, 10.0,
-          **LIVE),
-    Param("reference_time_constant_s", PI.reference_time_constant_s,
-          "drive reference model for the P and I terms (s); "
-          "0: raw error", 0.0, 1.0, **LIVE),
-    Param("max_output_step_a", PI.max_output_step_a,
-          "largest change of the current command per step (A;"
-          " 0: any)", 0.0, 10.0, **LIVE),
-    Param("output_min_a", PI.output_min_a, "lowest motor current command (A); >= 0 unless rig.yaml"
-          " limits.drivers_can_push", -MAX_A, MAX_A, **LIVE),
-    Param("output_max_a", PI.output_max_a, "highest motor current command (A); at most rig.yaml"
-          " limits.current_limit_a", 0.0, MAX_A, **LIVE),
-    Param("pretension_n", PI.pretension_n,
-          "floor of every set-point (N); below every ceiling", 0.0, 10.0,
-          **LIVE),
-    Param("tension_ceiling_n", [PI.tension_ceiling_n],
-          "set-point ceiling (N): one value or one per tendon,"
-          " each finite, > 0 and at most rig.yaml limits.tension_ceiling_n", **LIVE),
-    Param("max_dt_s", PI.max_dt_s,
-          "longest step integrated (s); longer ones are clamped", 1e-3, 1.0,
-          **LIVE),
-    Param("torque_constant_nm_per_a", PI.motor.torque_constant_nm_per_a,
-          "feed-forward motor k_t (N m/A)", 1e-4, 10.0,
-          **LIVE),
-    Param("spool_radius_m", PI.motor.spool_radius_m,
-          "feed-forward spool radius (m)", 1e-4, 0.1, **LIVE),
-    Param("setpoint_timeout_s", 0.5, "no set-point for this long: pretension (s; 0: never)",
-          0.0, 60.0, **LIVE),
-    Param("session_timeout_s", SESSION_TIMEOUT_S, "a set-point session with no set-point of it"
-          " for this long ends; the tendons hold the pretension until a new ~/enable (s)",
-          0.05, 60.0),
-    Param("stale_telemetry_s", 0.05, "older telemetry trips the motors (s)", 0.005, 1.0),
-    Param("telemetry_timeout_s", 0.0, "motor-array watchdog: telemetry older than this trips"
-          " (s; 0: rig.yaml motor.telemetry_timeout_s)", 0.0, 10.0),
-    Param("diagnostics_period_s", 1.0, "period of /diagnostics (s)", 0.1, 10.0),
-    Param("rig_id", "tendon_rig", "identity of this rig, shared by its nodes; the experiment"
-          " node checks it (sim_rig sets a unique one)"),
-    Param("exclusive_setpoints", True, "refuse set-points while more than one node publishes"
-          " /tendons/setpoint (they fall back to the pretension)"),
-    Param("autostart", True, "configure and activate at start; false: wait, unconfigured,"
-          " for the lifecycle transitions"),
-)
-# fmt: on
 
 
 class TensionControllerNode(ManagedDeviceNode):

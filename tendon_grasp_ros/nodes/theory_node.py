@@ -29,31 +29,10 @@ from tendon_grasp_ros.design.study import evaluate_design, load_study
 from tendon_grasp_ros.hardware.sim.fingers import finger_tendon_names
 from tendon_grasp_ros.nodes import ros_common as rc
 from tendon_grasp_ros.nodes.msg_convert import array_to_multiarray, triangle_marker
-from tendon_grasp_ros.nodes.params import Param
+from tendon_grasp_ros.nodes.params import THEORY_NODE_PARAMS as PARAMS
 
 WRENCH_LABEL = "wrench[fx,fy,fz,tx/L,ty/L,tz/L]"
 VERTEX_LABELS = ["vertex", WRENCH_LABEL]
-FRAME_ID = "jr3_sensor"  # default frame of the marker
-MARKER_SCALE_M_PER_N = 0.005  # default marker length per newton
-RW = {"read_only": False}
-
-
-#: The theory node's parameters, writable: set them, then call ``~/recompute``.
-PARAMS = (
-    Param("study", "", "study YAML path; empty: the package's config/study.yaml", **RW),
-    Param("design", "", "design name; empty: the study's default design", **RW),
-    Param("grasp", "", "grasp name; empty: every grasp of the study", **RW),
-    Param("frame_id", FRAME_ID, "frame of the force-set marker", **RW),
-    Param(
-        "marker_scale_m_per_n",
-        MARKER_SCALE_M_PER_N,
-        "marker length per newton (m/N)",
-        1e-6,
-        1.0,
-        **RW,
-    ),
-    Param("losses_file", "", "a rig's measured losses (calibrate --out); empty: none", **RW),
-)
 
 
 class TheoryNode(Node):
