@@ -17,7 +17,11 @@ over all, the values whose 95 % interval holds the simulated truth
 identify, and how many they do not identify. The target: at least 90 % per quantity and
 95 % over all. (The JR3 zero has no truth to compare with: it is each run's tare error.)
 
+``--quick`` without DIR: seconds, a campaign of two 12-step tests (``tendon-grasp campaign``,
+the lockstep engine: it joins DDS on a free ROS domain) calibrated once, 20 bootstrap refits.
+
 Usage: python bench/bench_calibration.py DIR [DIR ...] [--sim-config FILE ...] [--repeats K]
+       [--quick]
 """
 
 from __future__ import annotations
@@ -29,7 +33,9 @@ for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
 
 import argparse  # noqa: E402
 import statistics  # noqa: E402
+import subprocess  # noqa: E402
 import sys  # noqa: E402
+import tempfile  # noqa: E402
 import time  # noqa: E402
 from pathlib import Path  # noqa: E402
 
@@ -44,6 +50,7 @@ from tendon_grasp_ros.analysis.calibration import (  # noqa: E402
     simulated_truth,
 )
 from tendon_grasp_ros.analysis.run_analysis import zero_intercept_fit  # noqa: E402
+from tendon_grasp_ros.common.ros_env import use_free_domain  # noqa: E402
 from tendon_grasp_ros.design.study import load_study  # noqa: E402
 from tendon_grasp_ros.hardware.sim.sim_config import load_sim_config  # noqa: E402
 
@@ -87,15 +94,44 @@ def _pct(hit: int, n: int) -> str:
     return f"{hit}/{n} ({100.0 * hit / n:.0f} %)" if n else "-"
 
 
+def quick_campaign(out: Path) -> Path:
+    """Two 12-step tests of grasp 1 (``tendon-grasp campaign``, lockstep) into ``out``."""
+    use_free_domain(68)  # before the campaign's rclpy: LOCALHOST, a domain no graph is on
+    cmd = [
+        sys.executable, "-m", "tendon_grasp_ros.cli", "campaign", "--out", str(out),
+        "--designs", "best_2n_optimized", "naive_2n", "--grasps", "grasp_1", "--steps", "12",
+        "--phases", "0.2", "0.5", "0.2", "--no-progress",
+    ]  # fmt: skip
+    proc = subprocess.run(cmd, capture_output=True, text=True)
+    if proc.returncode not in (0, 1):
+        sys.exit(f"campaign failed ({proc.returncode}):\n{proc.stderr[-3000:]}")
+    return out
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("campaigns", nargs="+", help="campaigns' output directories")
+    ap.add_argument("campaigns", nargs="*", help="campaigns' output directories")
     ap.add_argument(
         "--sim-config", nargs="+", help="the sim YAML of each campaign (default: the package's)"
     )
     ap.add_argument("--repeats", type=int, default=3, help="whole calibrations timed")
     ap.add_argument("--bootstrap", type=int, default=BOOTSTRAP_REFITS, help="refits per run")
+    ap.add_argument(
+        "--quick", action="store_true", help="seconds: once; without DIR a 2-test campaign"
+    )
+    if "--quick" in sys.argv[1:]:
+        ap.set_defaults(repeats=1, bootstrap=20)
     args = ap.parse_args()
+    if not args.campaigns:
+        if not args.quick:
+            ap.error("give campaign directories (or --quick, which runs a small campaign)")
+        with tempfile.TemporaryDirectory() as tmp:
+            args.campaigns = [str(quick_campaign(Path(tmp) / "campaign"))]
+            return calibrate(args)
+    return calibrate(args)
+
+
+def calibrate(args) -> int:
     sims = args.sim_config or [None] * len(args.campaigns)
     if len(sims) != len(args.campaigns):
         print("give one --sim-config per campaign, in order", file=sys.stderr)

@@ -10,8 +10,11 @@ Target: the whole campaign in under 10 minutes.
 ``--engine nodes`` measures the processes-over-DDS engine instead (use ``--designs`` to
 limit it: at x2-x3 real time the whole campaign takes an hour).
 
+``--quick``: seconds, two tests (the best 2N optimized and the naive 2N design in grasp 1)
+of 12 steps, phases 0.2 / 0.5 / 0.2 s.
+
 Usage: python bench/bench_campaign.py [--engine lockstep|nodes] [--designs ...]
-[--grasps ...] [--steps N] [--jobs N] [--real-time-factor F]
+[--grasps ...] [--steps N] [--jobs N] [--real-time-factor F] [--quick]
 """
 
 import argparse
@@ -25,6 +28,7 @@ from pathlib import Path
 from tendon_grasp_ros.common.ros_env import use_free_domain
 
 PHASES = (0.5, 1.0, 0.5)
+QUICK_DESIGNS = ["best_2n_optimized", "naive_2n"]
 STREAMS = ("/tendons/setpoint", "/tendons/tension", "/tendons/motor_command", "/jr3/wrench")
 
 
@@ -36,7 +40,12 @@ def main() -> None:
     parser.add_argument("--steps", type=int, default=0, help="0: full plans")
     parser.add_argument("--jobs", type=int, default=0, help="lockstep workers (0: cores)")
     parser.add_argument("--real-time-factor", type=float, default=4.0, help="nodes engine")
+    parser.add_argument("--quick", action="store_true", help="seconds: two tests of 12 steps")
+    if "--quick" in sys.argv[1:]:
+        parser.set_defaults(designs=QUICK_DESIGNS, grasps=["grasp_1"], steps=12)
     args = parser.parse_args()
+    global PHASES
+    PHASES = (0.2, 0.5, 0.2) if args.quick else PHASES
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp) / "campaign"
         cmd = [

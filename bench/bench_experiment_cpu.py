@@ -12,10 +12,11 @@ messages the rig published between its first and last recorded state and how man
 the bag holds (the result's ``recording_losses``): a faster recorder that loses messages is
 no gain either.
 
-``--busy B``: every trial beside B processes spinning a core each.
+``--busy B``: every trial beside B processes spinning a core each. ``--quick``: seconds
+per trial, one trial per executor with phases of 0.1 / 0.3 / 0.1 s, watched 2.5 s after it.
 
 Usage: python bench/bench_experiment_cpu.py [--repeats K] [--steps N] [--executors events]
-       [--busy B]
+       [--busy B] [--quick]
 """
 
 from __future__ import annotations
@@ -23,6 +24,7 @@ from __future__ import annotations
 import argparse
 import os
 import statistics
+import sys
 import tempfile
 import threading
 import time
@@ -43,6 +45,11 @@ TICKS_S = os.sysconf("SC_CLK_TCK")
 AFTER_S = 8.0
 SETTLE_S = 2.0
 WINDOWS = ("during", "settling", "after")
+#: The trials' phases (s).
+TRIAL = {"ramp_up_s": 0.3, "hold_s": 0.6, "ramp_down_s": 0.3, "settle_s": 0.3}
+#: ``--quick``: shorter phases, a short rest at the pretension.
+QUICK_TRIAL = {"ramp_up_s": 0.1, "hold_s": 0.3, "ramp_down_s": 0.1, "settle_s": 0.1,
+               "pretension_settle_s": 0.2}  # fmt: skip
 
 
 def find_pid(tag: str) -> int | None:
@@ -53,7 +60,8 @@ def find_pid(tag: str) -> int | None:
             cmd = (entry / "cmdline").read_bytes().replace(b"\0", b" ").decode()
         except OSError:
             continue
-        if "tendon_grasp_ros.nodes.experiment_node" in cmd and f"bag_name:={tag}" in cmd:
+        named = f"bag_name:={tag} " in cmd or f"bag_name:='{tag}'" in cmd  # (quoted or not)
+        if "tendon_grasp_ros.nodes.experiment_node" in cmd and named:
             return int(entry.name)
     return None
 
@@ -104,7 +112,7 @@ def one_trial(out: Path, tag: str, executor: str, steps: int) -> tuple:
     sampler.start()
     req = TrialRequest(
         max_steps=steps, real_time_factor=1.0, output_dir=str(out), bag_name=tag,
-        ramp_up_s=0.3, hold_s=0.6, ramp_down_s=0.3, settle_s=0.3, timeout_s=300.0,
+        **TRIAL, timeout_s=300.0,
     )  # fmt: skip
     try:
         result = run_trial(req, progress, linger_s=AFTER_S)
@@ -128,7 +136,14 @@ def main() -> None:
         "--executors", nargs="+", choices=("events", "single"), default=["events", "single"]
     )
     ap.add_argument("--busy", type=int, default=0, help="processes spinning a core each")
+    ap.add_argument("--quick", action="store_true", help="seconds: 1 short trial per executor")
+    if "--quick" in sys.argv[1:]:
+        ap.set_defaults(repeats=1)
     args = ap.parse_args()
+    if args.quick:
+        global AFTER_S, SETTLE_S
+        AFTER_S, SETTLE_S = 2.5, 1.0
+        TRIAL.update(QUICK_TRIAL)
     shares: dict[str, list[tuple[float, ...]]] = {e: [] for e in args.executors}
     with tempfile.TemporaryDirectory() as tmp, busy_processes(args.busy):
         for k in range(args.repeats):

@@ -38,8 +38,13 @@ Targets: motors at zero within 2 control periods, every trial aborted and invali
 bag readable, no tension above the controller's ceiling (recorded, or true where known).
 Exit status 1 if one is missed.
 
+``--quick``: one repeat; on the nodes engine only one fault of each route there (a service
+call, a message: :data:`QUICK_NODES_FAULTS`), whose time to zero (one trial over DDS, at this
+machine's load of the moment) the exit status leaves out.
+
 Usage: python bench/bench_faults.py [--repeats N] [--engines lockstep nodes]
 [--faults ...] [--steps N] [--phases U H D] [--real-time-factor F] [--out DIR] [--json]
+[--quick]
 """
 
 from __future__ import annotations
@@ -75,6 +80,9 @@ FINGER_1 = [f"f1_t{k}" for k in range(1, 7)]
 TENDON = "f1_t2"
 SATURATING_WRENCH = [0.0, 0.0, 400.0, 0.0, 0.0, 0.0]
 DROP_PROBABILITY = 0.5
+#: ``--quick`` on the nodes engine: one fault of each way a fault gets there (a rig parameter
+#: set over its service, as the e-stop service is called; a message on the e-stop topic).
+QUICK_NODES_FAULTS = ("broken_tendon", "estop_topic")
 
 
 @dataclass(frozen=True)
@@ -418,7 +426,10 @@ def campaign(args, out: Path, log: Callable[[str], None]) -> list[Run]:
     ros = Ros() if "nodes" in args.engines else None
     try:
         for engine in args.engines:
-            for name in args.faults:
+            faults = args.faults
+            if args.quick and engine == "nodes":
+                faults = [f for f in faults if f in QUICK_NODES_FAULTS] or faults[:1]
+            for name in faults:
                 fault = FAULTS[name]
                 for k in range(args.repeats):
                     run = Run(name, engine, k)
@@ -436,6 +447,7 @@ def campaign(args, out: Path, log: Callable[[str], None]) -> list[Run]:
                         rig_id=f"bench-faults-{os.getpid()}-{tag}" if engine == "nodes" else "",
                         settle_s=SETTLE_S,
                         engine=engine,
+                        **({"pretension_settle_s": 0.2} if args.quick else {}),
                     )
                     t0 = time.perf_counter()
                     try:
@@ -521,6 +533,11 @@ def main() -> int:
     parser.add_argument("--real-time-factor", type=float, default=1.0, help="nodes engine")
     parser.add_argument("--out", help="keep the bags here (default: a scratch directory)")
     parser.add_argument("--json", action="store_true", help="print every run as JSON too")
+    parser.add_argument(
+        "--quick", action="store_true", help="seconds a trial: 1 repeat, 2 faults on nodes"
+    )
+    if "--quick" in sys.argv[1:]:
+        parser.set_defaults(repeats=1)
     args = parser.parse_args()
     ceiling_n, limit_n = ceilings()
     t0 = time.perf_counter()
@@ -535,6 +552,7 @@ def main() -> int:
             f" {args.repeats} repeats, {args.steps} steps, phases"
             f" {'/'.join(f'{p:g}' for p in args.phases)} s, injected at step 2"
             f" (hold; frozen load cells: ramp up); {wall:.0f} s"
+            + (f"; --quick: on nodes only {', '.join(QUICK_NODES_FAULTS)}" if args.quick else "")
         )
         print("\n".join(lines))
         print()
@@ -552,6 +570,14 @@ def main() -> int:
         + "; ".join(f"{k} {'ok' if v else 'MISSED'}" for k, v in ok.items())
         + (f" -> {len(missed)} missed" if missed else " -> all met")
     )
+    if args.quick and missed:
+        # One trial of each: the nodes engine's time to zero (over DDS, on the wall clock)
+        # is this machine's load of the moment as much as the code's; the exit status
+        # counts the lockstep engine's (simulated time) for it, and every other target.
+        zero = next(iter(ok))
+        _, lockstep = table([r for r in runs if r.engine == "lockstep"], ceiling_n, limit_n)
+        missed = [k for k in missed if k != zero or not lockstep[zero]]
+        print(f"--quick: the nodes engine's time to zero not counted; {len(missed)} missed")
     return 1 if missed else 0
 
 

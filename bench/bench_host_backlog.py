@@ -10,7 +10,9 @@ step the frames waiting for the host's driver. The run "without" replaces
 ``SimRig.host_behind`` by one that never waits: the rig as it was before the wait. Runs
 alternate, their order swapped each round; medians over the rounds with the spread.
 
-Usage: python bench/bench_host_backlog.py [--rounds 3] [--seconds 20] [--busy 2]
+``--quick``: seconds, one round of 8 s beside one busy process.
+
+Usage: python bench/bench_host_backlog.py [--rounds 3] [--seconds 20] [--busy 2] [--quick]
 """
 
 from __future__ import annotations
@@ -110,6 +112,9 @@ def main() -> None:
     ap.add_argument("--rounds", type=int, default=3)
     ap.add_argument("--seconds", type=float, default=20.0)
     ap.add_argument("--busy", type=int, default=2, help="busy processes beside each run")
+    ap.add_argument("--quick", action="store_true", help="seconds: 1 round of 8 s, 1 busy")
+    if "--quick" in sys.argv[1:]:
+        ap.set_defaults(rounds=1, seconds=8.0, busy=1)
     args = ap.parse_args()
     domain = use_free_domain(160)
     print(f"ROS domain {domain}; {args.rounds} rounds of {args.seconds:g} s, {args.busy} busy")

@@ -17,7 +17,8 @@ Usage: python bench/bench_jr3_node.py [--rates 1000 500 250] [--seconds 10] [--r
 [--busy N] [--priorities 0 49/10] [--baseline DIR] (``49/10``: the stream's thread on
 SCHED_FIFO 49, the process's other threads on 10, the trial's setting beside a controller on
 50; ``--baseline DIR``: the node of another checkout of the package, e.g. a ``git worktree``
-of an earlier commit, run too, alternating)
+of an earlier commit, run too, alternating; ``--quick``: seconds, one round of 1 s at 250 Hz,
+the driver's read() timed once over 2,000 reads)
 """
 
 from __future__ import annotations
@@ -200,10 +201,13 @@ def parse_priority(text: str) -> tuple[int, int]:
     return int(thread), int(process or 0)
 
 
-def run_child(kind: str, rate: float, seconds: float, priority: str, baseline: str) -> dict:
+def run_child(
+    kind: str, rate: float, seconds: float, priority: str, baseline: str, quick: bool = False
+) -> dict:
     child = {"base": "node", "base-read": "read"}.get(kind, kind)
     cmd = [sys.executable, __file__, "--child", child]
     cmd += ["--rates", str(rate), "--seconds", str(seconds), "--priorities", priority]
+    cmd += ["--quick"] if quick else []
     env = dict(os.environ)
     if kind.startswith("base"):  # the baseline checkout's package first on the path
         env["PYTHONPATH"] = os.pathsep.join(filter(None, [baseline, env.get("PYTHONPATH")]))
@@ -223,9 +227,12 @@ def main() -> None:
     ap.add_argument("--priorities", nargs="+", default=["0"])
     ap.add_argument("--baseline", help="another checkout whose node runs too (alternating)")
     ap.add_argument("--child", choices=["node", "timer", "read"], help=argparse.SUPPRESS)
+    ap.add_argument("--quick", action="store_true", help="seconds: 1 round of 1 s at 250 Hz")
+    if "--quick" in sys.argv[1:]:
+        ap.set_defaults(rates=[250.0], seconds=1.0, rounds=1)
     args = ap.parse_args()
     if args.child == "read":
-        child_read()
+        child_read(*((2_000, 1) if args.quick else ()))
         return
     if args.child:
         thread, process = parse_priority(args.priorities[0])
@@ -235,9 +242,12 @@ def main() -> None:
     from tendon_grasp_ros.common.ros_env import use_free_domain
 
     use_free_domain(71)  # before any rclpy: LOCALHOST, a domain no other graph is on
-    for _ in range(2):
+    for _ in range(1 if args.quick else 2):
         kinds = ["read", "base-read"] if args.baseline else ["read"]
-        costs = [f"{run_child(kind, 0, 0, '0', args.baseline)['read_us']:.1f}" for kind in kinds]
+        costs = [
+            f"{run_child(kind, 0, 0, '0', args.baseline, args.quick)['read_us']:.1f}"
+            for kind in kinds
+        ]
         print(
             "the driver's read() on the synthetic card: "
             + costs[0]

@@ -10,14 +10,16 @@ tension rate and its longest gap (the controller's 50 ms stale-telemetry limit i
 long gap would trip), and whether the trial was valid.
 
 Usage: python bench/bench_jr3_rate.py [--rates 1000 500 250 100] [--repeats K] [--busy N]
-[--priorities 0 50/10] (``50/10``: the rig's control loop on SCHED_FIFO 50, the JR3 stream
-on 49, the rig process's other threads on 10)
+[--priorities 0 50/10] [--quick] (``50/10``: the rig's control loop on SCHED_FIFO 50, the JR3
+stream on 49, the rig process's other threads on 10; ``--quick``: seconds a trial, one trial
+at 250 Hz with phases of 0.1 / 0.3 / 0.1 s)
 """
 
 from __future__ import annotations
 
 import argparse
 import os
+import sys
 import tempfile
 from pathlib import Path
 
@@ -35,6 +37,11 @@ WRENCH_TOPICS = ("/jr3/wrench", "/jr3/wrench_saturated")
 TENSION_TOPIC = "/tendons/tension"
 #: The first and last second of the streams are left out (start-up and the bag's close).
 EDGE_S = 1.0
+#: The trials' phases (s).
+TRIAL = {"ramp_up_s": 0.3, "hold_s": 0.6, "ramp_down_s": 0.3, "settle_s": 0.3}
+#: ``--quick``: shorter phases, a short rest at the pretension.
+QUICK_TRIAL = {"ramp_up_s": 0.1, "hold_s": 0.3, "ramp_down_s": 0.1, "settle_s": 0.1,
+               "pretension_settle_s": 0.2}  # fmt: skip
 
 
 def stamps_s(bag, topics) -> np.ndarray:
@@ -63,8 +70,8 @@ def one_trial(out: Path, tag: str, rate_hz: float, steps: int, priority: str = "
     thread, process = parse_priority(priority)
     req = TrialRequest(
         max_steps=steps, real_time_factor=1.0, output_dir=str(out), bag_name=tag,
-        ramp_up_s=0.3, hold_s=0.6, ramp_down_s=0.3, settle_s=0.3, timeout_s=300.0,
-        jr3_rate_hz=rate_hz, thread_priority=thread, process_priority=process,
+        **TRIAL, timeout_s=300.0, jr3_rate_hz=rate_hz, thread_priority=thread,
+        process_priority=process,
     )  # fmt: skip
     result = run_trial(req)
     bag = read_bag(result["bag"], [*WRENCH_TOPICS, TENSION_TOPIC])
@@ -96,7 +103,12 @@ def main() -> None:
         help="the rig's scheduling, one trial each: 0 normal, 50/10 the control loop on"
         " SCHED_FIFO 50 and the rig process's other threads on 10",
     )
+    ap.add_argument("--quick", action="store_true", help="seconds: one short trial at 250 Hz")
+    if "--quick" in sys.argv[1:]:
+        ap.set_defaults(rates=[250.0], repeats=1)
     args = ap.parse_args()
+    if args.quick:
+        TRIAL.update(QUICK_TRIAL)
     rows: dict[tuple[float, str], list[dict]] = {
         (r, p): [] for r in args.rates for p in args.priorities
     }

@@ -18,7 +18,8 @@ plain rclpy timer at 100 Hz does the same work (read the tensions, a PI step, pu
 Run: ``python bench/bench_loop_timing.py [--busy N] [--thread-priorities 0 50 50/10]``
 (sets LOCALHOST discovery and a free domain itself; ``--busy 2``: beside two processes that
 spin a core each; ``--thread-priorities``: one run per setting, 0 is normal scheduling,
-``50/10`` the loops on 50 and every other thread of the process on 10).
+``50/10`` the loops on 50 and every other thread of the process on 10; ``--quick``: seconds,
+1 s of loop timing and 0.4 s after each step).
 """
 
 from __future__ import annotations
@@ -51,6 +52,8 @@ from tendon_grasp_ros.nodes.tension_controller import TensionControllerNode
 
 RATE_HZ = 100.0
 TIMING_S = 10.0
+SETTLE_S = 1.0  # before the timing, and at the hold before each step
+STEP_S = 1.0  # each step watched this long
 HOLD_N = 5.0
 STEP_N = 8.0
 STALL_S = 0.05
@@ -163,7 +166,7 @@ def main(priority: str | None = None, jr3_rate_hz: float = SIM_JR3_RATE_HZ) -> N
                 ctl.loop.set_setpoints(setpoints, ctl.clock.now_s(), ctl.session)
 
         threading.Thread(target=feed, daemon=True).start()
-        time.sleep(1.0)
+        time.sleep(SETTLE_S)
         t0 = time.monotonic()
         n0, twin0, jr3_0 = len(samples), len(twin.stamps), jr3_published(jr3)
         time.sleep(TIMING_S)
@@ -175,7 +178,7 @@ def main(priority: str | None = None, jr3_rate_hz: float = SIM_JR3_RATE_HZ) -> N
         rms = float(np.sqrt(np.mean((hold - HOLD_N) ** 2)))
         timing = ctl.runner.timing.snapshot()
         print(
-            f"== loop timing, {TIMING_S:.0f} s at {RATE_HZ:.0f} Hz, JR3 node streaming at "
+            f"== loop timing, {TIMING_S:g} s at {RATE_HZ:.0f} Hz, JR3 node streaming at "
             f"{jr3_rate_hz:.0f} Hz in the same process =="
         )
         print(
@@ -200,7 +203,7 @@ def main(priority: str | None = None, jr3_rate_hz: float = SIM_JR3_RATE_HZ) -> N
         ):
             setpoints.update(dict.fromkeys(names, HOLD_N))
             ctl.loop.set_setpoints(setpoints, ctl.clock.now_s(), ctl.session)
-            time.sleep(1.0)  # back at the hold
+            time.sleep(SETTLE_S)  # back at the hold
             peak = stall_at_step(ctl, rig, samples, setpoints, names, event, where, baseline)
             baseline = peak if baseline is None else baseline
     finally:
@@ -231,7 +234,7 @@ def stall_at_step(
     ctl.loop.set_setpoints(setpoints, ctl.clock.now_s(), ctl.session)
     n1 = len(samples)
     event.set()
-    time.sleep(1.0)
+    time.sleep(STEP_S)
     after = ctl.runner.timing.snapshot()
     seg = samples[n1:] or samples[-2:]
     peak_meas = max(float(np.max(s[1].tension_n)) for s in seg)
@@ -292,6 +295,9 @@ if __name__ == "__main__":
         help="one run each: the loops' thread_priority (0: normal scheduling, the nodes'"
         " default), or thread/process priority (50/10: the process's other threads on 10)",
     )
+    ap.add_argument("--quick", action="store_true", help="seconds: 1 s of timing, short steps")
     args = ap.parse_args()
+    if args.quick:
+        TIMING_S, SETTLE_S, STEP_S = 1.0, 0.5, 0.4
     use_free_domain(65)  # before any rclpy: LOCALHOST, a domain no other graph is on
     with_busy(args.busy, args.thread_priorities or [None], args.jr3_rate_hz)

@@ -15,8 +15,10 @@ trial then runs in a process of its own, ``--rounds`` times per factor, this cod
 (its processes on ``PYTHONPATH=DIR``) alternating, their order swapped each round; the
 medians are printed side by side.
 
+``--quick``: seconds, one 12-step trial at x4 (with ``--baseline``: one round).
+
 Usage: python bench/bench_nodes_rtf.py [--factors 2 4 8] [--steps 24]
-       [--baseline DIR --rounds 3]
+       [--baseline DIR --rounds 3] [--quick]
 """
 
 from __future__ import annotations
@@ -41,6 +43,8 @@ from tendon_grasp_ros.launch.trial import run_trial
 
 STATE_TOPIC = "/sim_rig/state"
 PROGRESS_TOPIC = "/experiment/progress"
+#: More of the trial's settings (``--quick``: a short rest at the pretension).
+MORE: dict = {}
 
 
 #: The node processes whose CPU is counted: the simulated rig and the experiment node.
@@ -89,7 +93,7 @@ def one_trial(out: Path, factor: float, steps: int) -> dict:
 
     req = TrialRequest(
         max_steps=steps, real_time_factor=factor, output_dir=str(out),
-        bag_name=f"rtf_{factor:g}", timeout_s=900.0,
+        bag_name=f"rtf_{factor:g}", timeout_s=900.0, **MORE,
     )  # fmt: skip
     result = run_trial(req, progress)
     end = time.monotonic()
@@ -120,6 +124,7 @@ def _subprocess_trial(tree: Path, factor: float, steps: int) -> dict:
     """One trial of the code in ``tree`` (this script run on ``PYTHONPATH=tree``)."""
     env = dict(os.environ, PYTHONPATH=str(tree))
     cmd = [sys.executable, __file__, "--one", str(factor), "--steps", str(steps)]
+    cmd += ["--quick"] if MORE else []
     out = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=1200)
     lines = [ln for ln in out.stdout.splitlines() if ln.startswith("{")]
     if out.returncode != 0 or not lines:
@@ -175,7 +180,12 @@ def main() -> None:
     ap.add_argument("--baseline", help="a tree of the package to run beside this code")
     ap.add_argument("--rounds", type=int, default=3, help="trials per factor and code")
     ap.add_argument("--one", type=float, help=argparse.SUPPRESS)  # one trial, as JSON
+    ap.add_argument("--quick", action="store_true", help="seconds: one 12-step trial at x4")
+    if "--quick" in sys.argv[1:]:
+        ap.set_defaults(factors=[4.0], steps=12, rounds=1)
     args = ap.parse_args()
+    if args.quick:
+        MORE["pretension_settle_s"] = 0.2
     if args.baseline:
         return _compare(args)
     with tempfile.TemporaryDirectory() as tmp:

@@ -6,11 +6,13 @@ For each stream (the 12-tendon JointState, the controller's 5 x 12 state array, 
 WrenchStamped): 5,000 publications of each kind, alternating, three rounds; the median and the
 spread of the CPU time per publication (``time.process_time``).
 
-Run: ``. scripts/env.sh && python bench/bench_publish.py``
+Run: ``. scripts/env.sh && python bench/bench_publish.py [--quick]`` (``--quick``: 200
+publications of each kind, one round)
 """
 
 from __future__ import annotations
 
+import argparse
 import statistics
 import time
 
@@ -88,5 +90,9 @@ def main() -> None:
 
 
 if __name__ == "__main__":
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="seconds: 200 publications, 1 round")
+    if ap.parse_args().quick:
+        N, ROUNDS = 200, 1
     use_free_domain(67)  # before any rclpy: LOCALHOST, a domain no other graph is on
     main()

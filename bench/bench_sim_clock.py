@@ -7,7 +7,10 @@ clock during the plan at most (it catches up on hiccups at twice the factor), th
 gave up (more than 0.5 s behind), and whether the trial stayed valid. A trial during which
 time was given up must be invalid: the benchmark says so when one is not.
 
-Usage: python bench/bench_sim_clock.py [--repeats K] [--steps N] [--busy B]
+``--quick``: seconds a trial, one quiet and one loaded (one busy process) trial of 12 steps,
+phases 0.1 / 0.3 / 0.1 s.
+
+Usage: python bench/bench_sim_clock.py [--repeats K] [--steps N] [--busy B] [--quick]
 """
 
 from __future__ import annotations
@@ -16,6 +19,7 @@ import argparse
 import json
 import os
 import statistics
+import sys
 import tempfile
 from pathlib import Path
 
@@ -28,11 +32,17 @@ from tendon_grasp_ros.common.ros_env import use_free_domain
 from tendon_grasp_ros.experiment.request import TrialRequest
 from tendon_grasp_ros.launch.trial import run_trial
 
+#: The trials' phases (s).
+TRIAL = {"ramp_up_s": 0.3, "hold_s": 0.6, "ramp_down_s": 0.3, "settle_s": 0.3}
+#: ``--quick``: shorter phases, a short rest at the pretension.
+QUICK_TRIAL = {"ramp_up_s": 0.1, "hold_s": 0.3, "ramp_down_s": 0.1, "settle_s": 0.1,
+               "pretension_settle_s": 0.2}  # fmt: skip
+
 
 def trial_lag(out: Path, tag: str, steps: int) -> dict:
     req = TrialRequest(
         max_steps=steps, real_time_factor=1.0, output_dir=str(out), bag_name=tag,
-        ramp_up_s=0.3, hold_s=0.6, ramp_down_s=0.3, settle_s=0.3, timeout_s=300.0,
+        **TRIAL, timeout_s=300.0,
     )  # fmt: skip
     result = run_trial(req)
     bag = read_bag(result["bag"], topics=["/sim_rig/state", "/experiment/phase"])
@@ -58,7 +68,12 @@ def main() -> None:
     # trial planner refuses a plan it cannot compare with its prediction)
     ap.add_argument("--steps", type=int, default=24)
     ap.add_argument("--busy", type=int, default=2, help="busy processes beside the loaded runs")
+    ap.add_argument("--quick", action="store_true", help="seconds: 2 trials of 12 short steps")
+    if "--quick" in sys.argv[1:]:
+        ap.set_defaults(repeats=1, steps=12, busy=1)
     args = ap.parse_args()
+    if args.quick:
+        TRIAL.update(QUICK_TRIAL)
     runs: dict[str, list[dict]] = {"quiet": [], "loaded": []}
     silent = 0
     with tempfile.TemporaryDirectory() as tmp:

@@ -16,7 +16,10 @@ A clean exit is the documented status (0; the experiment node 130 when interrupt
 "Traceback" or "callbacks remaining" in the output. Prints one line per run and the
 counts per executor (``--executors events single`` side by side).
 
-Usage: python bench/bench_teardown.py [--trials K] [--signals M] [--executors ...]
+``--quick``: one trial (phases 0.1 / 0.2 / 0.1 s) and two signals (SIGINT to a ``sim_rig``
+and to an experiment node) per executor.
+
+Usage: python bench/bench_teardown.py [--trials K] [--signals M] [--executors ...] [--quick]
 """
 
 from __future__ import annotations
@@ -39,6 +42,11 @@ from tendon_grasp_ros.launch.trial import READY_LINE, run_trial, unclean_exits
 
 CRASH_WORDS = ("Fatal Python error", "Traceback", "callbacks remaining", "core dumped")
 EXIT_WITHIN_S = 2.0
+#: The trials' phases (s).
+TRIAL = {"ramp_up_s": 0.2, "hold_s": 0.3, "ramp_down_s": 0.2, "settle_s": 0.2}
+#: ``--quick``: shorter phases, a short rest at the pretension.
+QUICK_TRIAL = {"ramp_up_s": 0.1, "hold_s": 0.2, "ramp_down_s": 0.1, "settle_s": 0.1,
+               "pretension_settle_s": 0.2}  # fmt: skip
 
 
 def crash_text(text: str) -> str | None:
@@ -48,8 +56,8 @@ def crash_text(text: str) -> str | None:
 def one_trial(out: Path, tag: str) -> str | None:
     """None if every process of a short trial ended cleanly, else what went wrong."""
     req = TrialRequest(
-        max_steps=12, real_time_factor=1.0, output_dir=str(out), bag_name=tag,
-        ramp_up_s=0.2, hold_s=0.3, ramp_down_s=0.2, settle_s=0.2, timeout_s=120.0,
+        max_steps=12, real_time_factor=1.0, output_dir=str(out), bag_name=tag, **TRIAL,
+        timeout_s=120.0,
     )  # fmt: skip
     result = run_trial(req)
     exits = result.get("exit_status", {})
@@ -111,7 +119,12 @@ def main() -> None:
     ap.add_argument("--signals", type=int, default=12)
     ap.add_argument("--executors", nargs="+", default=["events", "single"])
     ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--quick", action="store_true", help="1 trial, 2 signals per executor")
+    if "--quick" in sys.argv[1:]:
+        ap.set_defaults(trials=1, signals=2)
     args = ap.parse_args()
+    if args.quick:
+        TRIAL.update(QUICK_TRIAL)
     rng = random.Random(args.seed)
     tally: dict[str, list[int]] = {e: [0, 0] for e in args.executors}  # runs, unclean
     with tempfile.TemporaryDirectory() as tmp:

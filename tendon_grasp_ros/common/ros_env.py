@@ -34,6 +34,10 @@ rclpy.shutdown()
 #: The ROS default and the domains the package's scripts use by default (env.sh, the CI):
 #: a benchmark's probe and the test suite's both skip them.
 DEFAULT_DOMAINS = (0, 42, 57)
+#: ``1``: the ``ROS_DOMAIN_ID`` given was found free by whoever set it, who watches it
+#: (the test suite runs the benchmarks on a domain of its own, where its guard's node is):
+#: :func:`use_free_domain` keeps it without a probe.
+DOMAIN_CHECKED_ENV = "TENDON_GRASP_DOMAIN_CHECKED"
 
 
 def _domain_free(domain: int, probe_s: float) -> bool:
@@ -52,7 +56,8 @@ def use_free_domain(start: int, probe_s: float = 2.5, tries: int = 12) -> int:
     of this host is seen (a benchmark's graph must not meet another's), starting at
     ``start``. A ``ROS_DOMAIN_ID`` already set is the caller's choice: it is kept if it is
     free, and refused if not. The network rule (``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``)
-    is applied first. Call it before any rclpy of this process starts.
+    is applied first. Call it before any rclpy of this process starts. With
+    :data:`DOMAIN_CHECKED_ENV` set to ``1`` a given ``ROS_DOMAIN_ID`` is kept unprobed.
 
     Raises
     ------
@@ -62,6 +67,8 @@ def use_free_domain(start: int, probe_s: float = 2.5, tries: int = 12) -> int:
     os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     given = os.environ.get("ROS_DOMAIN_ID", "").strip()
     if given:
+        if os.environ.get(DOMAIN_CHECKED_ENV) == "1":
+            return int(given)
         if not _domain_free(int(given), probe_s):
             raise RuntimeError(
                 f"ROS_DOMAIN_ID={given} has other nodes on it: run elsewhere (unset"
