@@ -4,8 +4,8 @@ import cantools
 import numpy as np
 import pytest
 
+from tendon_grasp_ros.common.paths import config_file
 from tendon_grasp_ros.hardware.bitcodec import IntelBatchCodec, IntelCodec
-from tendon_grasp_ros.hardware.paths import config_file
 
 DB = cantools.database.load_file(str(config_file("tendon_rig.dbc")))
 

@@ -28,8 +28,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from tendon_grasp_ros.common.paths import config_dir
 from tendon_grasp_ros.hardware.bitcodec import IntelBatchCodec, IntelCodec
-from tendon_grasp_ros.hardware.paths import config_dir
 from tendon_grasp_ros.hardware.protocol import RigProtocol
 
 DBC = config_dir() / "tendon_rig.dbc"

@@ -177,7 +177,7 @@ def test_the_mounting_section_is_checked(tmp_path):
     import yaml
 
     from tendon_grasp_ros.common.config_loader import ConfigError
-    from tendon_grasp_ros.hardware.paths import config_dir
+    from tendon_grasp_ros.common.paths import config_dir
 
     data = yaml.safe_load((config_dir() / "sim.yaml").read_text())
     for key, value, match in (

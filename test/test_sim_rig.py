@@ -15,8 +15,8 @@ import numpy as np
 import pytest
 from waits import wait_for
 
+from tendon_grasp_ros.common.paths import config_dir
 from tendon_grasp_ros.hardware import ConfigError, load_rig_config, make_motor_array
-from tendon_grasp_ros.hardware.paths import config_dir
 from tendon_grasp_ros.hardware.sim import (
     SimClock,
     SimConfig,

@@ -12,6 +12,7 @@ Public entry points:
 No module here imports rclpy or ROS message types.
 """
 
+from tendon_grasp_ros.common.paths import config_dir, config_file
 from tendon_grasp_ros.hardware.errors import (
     ConfigError,
     DriverError,
@@ -23,7 +24,6 @@ from tendon_grasp_ros.hardware.factory import make_jr3, make_motor_array
 from tendon_grasp_ros.hardware.jr3 import Jr3, Wrench
 from tendon_grasp_ros.hardware.jr3_pci import Jr3Pci
 from tendon_grasp_ros.hardware.motor_array import MotorArray
-from tendon_grasp_ros.hardware.paths import config_dir, config_file
 from tendon_grasp_ros.hardware.rig_config import RigConfig, load_rig_config
 from tendon_grasp_ros.hardware.telemetry import ChannelStats, TelemetrySample
 

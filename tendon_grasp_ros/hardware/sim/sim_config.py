@@ -10,7 +10,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from tendon_grasp_ros.common.config_loader import Section, load_yaml_mapping
-from tendon_grasp_ros.hardware.paths import config_file
+from tendon_grasp_ros.common.paths import config_file
 
 SIM_FILE = "sim.yaml"
 FRICTION_MODELS = ("none", "uniform", "per_tendon", "per_pulley", "capstan")
