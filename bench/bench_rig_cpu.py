@@ -34,7 +34,7 @@ import json, logging, sys, time, uuid
 from dataclasses import replace
 from tendon_grasp_ros.hardware import load_rig_config, make_motor_array
 from tendon_grasp_ros.hardware.sim import SimRig, load_sim_config
-from tendon_grasp_ros.hardware.sim.demo import demo_fingers
+from tendon_grasp_ros.hardware.sim.demo_fingers import demo_fingers
 case = sys.argv[1]
 factor, settle, span = (float(a) for a in sys.argv[2:5])
 log = logging.getLogger("bench_rig_cpu")

@@ -32,7 +32,7 @@ import numpy as np
 from tendon_grasp_ros.hardware import load_rig_config, make_motor_array
 from tendon_grasp_ros.hardware.sim import SimRig, load_sim_config
 from tendon_grasp_ros.hardware.sim.clock import SimClock
-from tendon_grasp_ros.hardware.sim.demo import demo_fingers
+from tendon_grasp_ros.hardware.sim.demo_fingers import demo_fingers
 
 PHYSICS_STEPS = 20_000
 RIG_STEPS = 10_000

@@ -260,7 +260,7 @@ def ctx(tmp_path) -> Iterator[Context]:
 
     from tendon_grasp_ros.hardware import load_rig_config
     from tendon_grasp_ros.hardware.sim import SimRig, load_sim_config, registry
-    from tendon_grasp_ros.hardware.sim.demo import demo_fingers
+    from tendon_grasp_ros.hardware.sim.demo_fingers import demo_fingers
     from tendon_grasp_ros.nodes import ros_common as rc
 
     rig_yaml = rig_yaml_of_own_channel(tmp_path, "test_np")

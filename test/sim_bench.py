@@ -19,7 +19,7 @@ from tendon_grasp_ros.control import PiConfig, PiController, TensionLoop, Tensio
 from tendon_grasp_ros.design.study import load_study
 from tendon_grasp_ros.hardware import MotorArray, load_rig_config, make_motor_array
 from tendon_grasp_ros.hardware.sim import SimRig, load_sim_config
-from tendon_grasp_ros.hardware.sim.demo import demo_fingers
+from tendon_grasp_ros.hardware.sim.demo_fingers import demo_fingers
 from tendon_grasp_ros.hardware.sim.fingers import sim_fingers
 
 LOG = logging.getLogger("sim_bench")

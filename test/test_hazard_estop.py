@@ -28,7 +28,7 @@ from tendon_grasp_ros.hardware import DriverFaultError, DriverIOError, MotorArra
 from tendon_grasp_ros.hardware.protocol import RigProtocol
 from tendon_grasp_ros.hardware.sim import SimRig, load_sim_config
 from tendon_grasp_ros.hardware.sim.bus import SimBus
-from tendon_grasp_ros.hardware.sim.demo import demo_fingers
+from tendon_grasp_ros.hardware.sim.demo_fingers import demo_fingers
 
 LOG = logging.getLogger("test_hazard_estop")
 WAIT_S = 2.0  # wall-time bound of every wait

@@ -23,7 +23,7 @@ from waits import require  # noqa: E402
 
 from tendon_grasp_ros.hardware import load_rig_config  # noqa: E402
 from tendon_grasp_ros.hardware.sim import SimRig, load_sim_config  # noqa: E402
-from tendon_grasp_ros.hardware.sim.demo import demo_fingers  # noqa: E402
+from tendon_grasp_ros.hardware.sim.demo_fingers import demo_fingers  # noqa: E402
 from tendon_grasp_ros.nodes import ros_common as rc  # noqa: E402
 from tendon_grasp_ros.nodes.jr3_node import Jr3Node  # noqa: E402
 from tendon_grasp_ros.nodes.tension_controller import TensionControllerNode  # noqa: E402

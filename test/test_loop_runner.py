@@ -22,7 +22,7 @@ from tendon_grasp_ros.control import (
 )
 from tendon_grasp_ros.hardware import load_rig_config, make_motor_array
 from tendon_grasp_ros.hardware.sim import SimClock, SimRig, load_sim_config
-from tendon_grasp_ros.hardware.sim.demo import demo_fingers
+from tendon_grasp_ros.hardware.sim.demo_fingers import demo_fingers
 
 PERIOD_S = 0.01
 WAIT_S = 5.0  # wall bound of every wait

@@ -25,7 +25,7 @@ from tendon_grasp_ros.hardware import (
     make_motor_array,
 )
 from tendon_grasp_ros.hardware.sim import SimRig, load_sim_config
-from tendon_grasp_ros.hardware.sim.demo import demo_fingers
+from tendon_grasp_ros.hardware.sim.demo_fingers import demo_fingers
 
 LOG = logging.getLogger("test_motor_array")
 CHUNK_S = 0.01  # simulated time between host watchdog checks

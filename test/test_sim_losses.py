@@ -14,7 +14,7 @@ import pytest
 from trial_config import PHASES, SETTLE_S
 
 from tendon_grasp_ros.hardware.sim import SimFinger, load_sim_config
-from tendon_grasp_ros.hardware.sim.demo import demo_fingers
+from tendon_grasp_ros.hardware.sim.demo_fingers import demo_fingers
 from tendon_grasp_ros.hardware.sim.physics import LoadCells
 from tendon_grasp_ros.hardware.sim.sim_config import (
     FrictionParams,

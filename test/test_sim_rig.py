@@ -26,7 +26,7 @@ from tendon_grasp_ros.hardware.sim import (
     load_sim_config,
 )
 from tendon_grasp_ros.hardware.sim.bus import SimBus
-from tendon_grasp_ros.hardware.sim.demo import demo_fingers
+from tendon_grasp_ros.hardware.sim.demo_fingers import demo_fingers
 from tendon_grasp_ros.hardware.sim.rig import (
     CATCH_UP_RATE,
     CATCH_UP_ROUND_S,
