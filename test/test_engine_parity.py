@@ -97,3 +97,32 @@ def test_both_engines_record_the_same_topics_markers_and_rates(both):
     for topic in bags["lockstep"].topics:
         if topic.startswith("/theory/"):
             assert bags["lockstep"].count(topic) == bags["nodes"].count(topic) == 1, topic
+
+
+def measured_set(bag) -> tuple[list[int], list[list[float]], list[float]]:
+    """The steps of the measured vertices in the order published, the last measured set
+    (rows of 6) and the last running figures of a bag."""
+    import json
+
+    steps = [json.loads(m.data)["step"] for _, m in bag.decode("/experiment/measured_vertex")]
+    last_set = bag.decode("/experiment/measured_set")[-1][1]
+    rows = [list(last_set.data[k : k + 6]) for k in range(0, len(last_set.data), 6)]
+    numbers = list(bag.decode("/experiment/measured_quality")[-1][1].data)
+    return steps, rows, numbers
+
+
+def test_both_engines_publish_the_same_measured_set_ending_at_the_analysis_quality(both):
+    sets = {e: measured_set(read_bag(r["bag"])) for e, r in both.items()}
+    for engine, (steps, rows, numbers) in sets.items():
+        r = both[engine]
+        assert steps == list(range(STEPS)) and len(rows) == STEPS, engine
+        # the last running figures are the analysis's of the bag (the same computation)
+        assert numbers[0] == pytest.approx(r["measured_quality"], rel=1e-9), engine
+        assert numbers[1] == pytest.approx(r["predicted_quality"], rel=1e-9), engine
+        assert numbers[3] == pytest.approx(r["measured_volume"], rel=1e-9), engine
+        assert numbers[6] == STEPS
+    lock, nodes = sets["lockstep"], sets["nodes"]
+    assert nodes[2][1] == lock[2][1]  # the prediction for the pairs measured: one plan
+    assert nodes[2][0] == pytest.approx(lock[2][0], rel=0.02)  # as the quality test's
+    for a, b in zip(lock[1], nodes[1], strict=True):  # each vertex: the same hold's mean
+        assert b[:3] == pytest.approx(a[:3], abs=0.05)

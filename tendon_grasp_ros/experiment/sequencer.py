@@ -207,6 +207,7 @@ class TrialSequencer:
         self.reasons: list[str] = []
         self.rejected_holds: list[dict[str, Any]] = []
         self.accepted_holds: dict[int, int] = {}  # step -> attempt
+        self._accepted_new: list[tuple[int, int]] = []  # (step, attempt), drained by take
         self.excluded_steps: list[int] = []
         self.rig_id: str | None = None
         self._stage_at = 0.0
@@ -374,6 +375,11 @@ class TrialSequencer:
         if self._collecting():
             self._sat_stamps.append(stamp_s)
         return self.rules.saturation_abort_s == 0 and self.stage in SUPERVISED
+
+    def take_accepted(self) -> list[tuple[int, int]]:
+        """The holds accepted since the last call, as (step, attempt), in order."""
+        out, self._accepted_new = self._accepted_new, []
+        return out
 
     def on_enable_result(self, now_s: float, ok: bool, message: str) -> None:
         self._pending.discard("enable")
@@ -823,7 +829,9 @@ class TrialSequencer:
             names=list(self.plan.tendon_names),
         )
         if not reasons:
-            self.accepted_holds.setdefault(h.step, h.attempt)
+            if h.step not in self.accepted_holds:
+                self.accepted_holds[h.step] = h.attempt
+                self._accepted_new.append((h.step, h.attempt))
             return
         entry = {
             "step": h.step,

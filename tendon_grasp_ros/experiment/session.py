@@ -26,6 +26,7 @@ from tendon_grasp_ros.bag.run_info import (
     Prediction,
 )
 from tendon_grasp_ros.design.study import Study, evaluate_design, load_study
+from tendon_grasp_ros.experiment.live_set import LiveMeasuredSet
 from tendon_grasp_ros.experiment.plan import TrialPlan, informative_pairs, plan_from_study
 from tendon_grasp_ros.experiment.request import TrialSettings
 from tendon_grasp_ros.experiment.runner import TrialRunner
@@ -117,6 +118,8 @@ class TrialSession:
         self.planned_quality = planning.planned_quality
         self.runner = TrialRunner(self.plan)
         self.hold_rules = s.hold_rules()
+        #: the measured set as it grows (both engines feed it and publish its updates)
+        self.live = LiveMeasuredSet(self.plan, self.prediction, self.hold_rules.settle_s)
         name = s.bag_name or time.strftime("%Y%m%d_%H%M%S") + f"_{s.grasp}_{design.name}"
         self.bag_dir = Path(s.output_dir) / name
         config = {

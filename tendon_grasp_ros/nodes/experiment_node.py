@@ -31,11 +31,12 @@ from std_msgs.msg import Float64MultiArray, String
 from std_srvs.srv import SetBool, Trigger
 from visualization_msgs.msg import MarkerArray
 
-from tendon_grasp_ros.bag.cdr import header_stamp_s, joint_state_values
+from tendon_grasp_ros.bag.cdr import header_stamp_s, joint_state_values, wrench_stamped_values
 from tendon_grasp_ros.experiment.request import TrialSettings
 from tendon_grasp_ros.experiment.sequencer import SUPERVISED
 from tendon_grasp_ros.experiment.session import TrialSession
 from tendon_grasp_ros.nodes import ros_common as rc
+from tendon_grasp_ros.nodes.measured_set_msgs import MEASURED_TOPICS, measured_updates
 from tendon_grasp_ros.nodes.params import EXPERIMENT_NODE_PARAMS as PARAMS
 
 RATE_HZ = 100.0
@@ -58,6 +59,7 @@ STREAMS = {
     "/sim_rig/state": String,
     "/experiment/phase": String,
     "/experiment/progress": String,
+    **MEASURED_TOPICS,
 }
 #: One publisher each: the rig's streams and states.
 RIG_TOPICS = (
@@ -97,11 +99,15 @@ SIM_STATE_TOPIC = "/sim_rig/state"
 
 
 #: The topics this node publishes, recorded as it publishes them, not through a subscription.
-OWN_TOPICS = ("/tendons/setpoint", "/experiment/phase", "/experiment/progress")
+OWN_TOPICS = ("/tendons/setpoint", "/experiment/phase", "/experiment/progress", *MEASURED_TOPICS)
 
 
 def is_latched(topic: str) -> bool:
-    return topic.startswith("/theory/") or topic in (*STATE_TOPICS, SIM_STATE_TOPIC)
+    return topic.startswith("/theory/") or topic in (
+        *STATE_TOPICS,
+        SIM_STATE_TOPIC,
+        *MEASURED_TOPICS,
+    )
 
 
 #: The QoS of each recorded stream's publisher (the rig nodes', this node's own).
@@ -116,6 +122,8 @@ PUBLISHER_QOS = {
     "/experiment/phase": rc.EVENT_QOS,
     # latched: a late ``ros2 topic echo`` (transient local) gets the last progress, the end
     "/experiment/progress": rc.LATCHED_QOS,
+    # latched: the measured set as it stands reaches a late subscriber
+    **dict.fromkeys(MEASURED_TOPICS, rc.LATCHED_QOS),
 }
 
 
@@ -208,6 +216,21 @@ class ExperimentNode(Node):
         self.pub_progress = self.create_publisher(
             String, "/experiment/progress", PUBLISHER_QOS["/experiment/progress"]
         )
+        latched = rc.LATCHED_QOS  # the measured set as it stands reaches a late subscriber
+        self.pub_measured = {
+            "/experiment/measured_vertex": self.create_publisher(
+                String, "/experiment/measured_vertex", latched
+            ),
+            "/experiment/measured_set": self.create_publisher(
+                Float64MultiArray, "/experiment/measured_set", latched
+            ),
+            "/experiment/measured_quality": self.create_publisher(
+                Float64MultiArray, "/experiment/measured_quality", latched
+            ),
+            "/experiment/measured_set_marker": self.create_publisher(
+                MarkerArray, "/experiment/measured_set_marker", latched
+            ),
+        }
         self.create_service(Trigger, "~/start", self._on_start)
         self.create_service(SetBool, "~/pause", self._on_pause)
         self.create_service(Trigger, "~/abort", self._on_abort)
@@ -272,7 +295,9 @@ class ExperimentNode(Node):
 
     def _on_wrench(self, data: bytes) -> None:
         self.wall_seen["wrench"] = time.monotonic()
-        self.seq.on_wrench(self.now_s(), header_stamp_s(data))
+        stamp = header_stamp_s(data)
+        self.seq.on_wrench(self.now_s(), stamp)
+        self.session.live.on_wrench(stamp, wrench_stamped_values(data))
 
     def _on_saturated(self, data: bytes) -> None:
         self.wall_seen["wrench"] = time.monotonic()
@@ -523,6 +548,8 @@ class ExperimentNode(Node):
         self._publish(self.pub_sp, "/tendons/setpoint", sp, stamp_ns)
         for marker in out.markers:
             self._publish(self.pub_phase, "/experiment/phase", String(data=marker), stamp_ns)
+        for topic, msg in measured_updates(self.session.live, self.seq, out.markers, now):
+            self._publish(self.pub_measured[topic], topic, msg, stamp_ns)
         if out.aborted:
             print("ABORT " + json.dumps({"reasons": list(out.aborted)}), flush=True)
         if progress is not None:

@@ -312,6 +312,35 @@ EXPERIMENT_NODE = NodeInterface(
             "JSON `{progress, state, phase, step, steps}` at 10 Hz and at the end (`state`"
             " `done` or `aborted`)",
         ),
+        _pub(
+            "/experiment/measured_vertex",
+            STRING,
+            "LATCHED_QOS",
+            "JSON `{step, attempt, pair, wrench, samples, frame_id}` of each hold as it is"
+            " accepted: its mean wrench (N, N·m, the JR3 frame), as the analysis takes it",
+        ),
+        _pub(
+            "/experiment/measured_set",
+            ARRAY,
+            "LATCHED_QOS",
+            "the measured vertices so far, k x 6 (N, N·m), in the order accepted",
+        ),
+        _pub(
+            "/experiment/measured_quality",
+            ARRAY,
+            "LATCHED_QOS",
+            "`[measured quality (N), predicted quality of the same pairs (N), ratio, measured"
+            " volume, predicted volume (N^d), ratio, vertices]` after each accepted hold (NaN"
+            " while the vertices span no hull); the last is the analysis's",
+        ),
+        _pub(
+            "/experiment/measured_set_marker",
+            "visualization_msgs/msg/MarkerArray",
+            "LATCHED_QOS",
+            "in `jr3_sensor`: the predicted force portion (ns `predicted`), the measured one"
+            " so far (ns `measured`) and the measured vertices' forces (ns"
+            " `measured_vertices`), for RViz and Foxglove",
+        ),
         _sub("/tendons/tension", JOINT_STATE, "EVENT_QOS", f"supervised and {_RECORDED}"),
         _sub(
             "/tendons/motor_command",

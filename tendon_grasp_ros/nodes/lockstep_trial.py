@@ -37,7 +37,7 @@ from rclpy.signals import SignalHandlerOptions
 from std_msgs.msg import String
 from std_srvs.srv import SetBool, Trigger
 
-from tendon_grasp_ros.bag.cdr import header_stamp_s, joint_state_values
+from tendon_grasp_ros.bag.cdr import header_stamp_s, joint_state_values, wrench_stamped_values
 from tendon_grasp_ros.common.ros_env import ros_environment
 from tendon_grasp_ros.control import SteppedLoop
 from tendon_grasp_ros.design.study import evaluate_design
@@ -53,6 +53,7 @@ from tendon_grasp_ros.nodes.experiment_node import (
     tick_messages,
 )
 from tendon_grasp_ros.nodes.jr3_node import Jr3Node
+from tendon_grasp_ros.nodes.measured_set_msgs import measured_updates
 from tendon_grasp_ros.nodes.params import FRAME_ID, MARKER_SCALE_M_PER_N
 from tendon_grasp_ros.nodes.sim_rig import RigOptions, build_rig
 from tendon_grasp_ros.nodes.tension_controller import TensionControllerNode
@@ -177,6 +178,7 @@ class LockstepTrial:
             seq.on_tension(now, st, effort)
         elif topic == "/jr3/wrench":
             seq.on_wrench(now, header_stamp_s(data))
+            self.session.live.on_wrench(header_stamp_s(data), wrench_stamped_values(data))
         elif topic == "/jr3/wrench_saturated":
             seq.on_saturated(now, header_stamp_s(data))
         elif topic == "/tendons/motor_command":
@@ -254,6 +256,8 @@ class LockstepTrial:
                 ctrl.on_setpoint(sp)
                 for marker in out.markers:
                     self._record("/experiment/phase", String(data=marker))
+                for topic, msg in measured_updates(self.session.live, seq, out.markers, t):
+                    self._record(topic, msg)
                 if out.aborted and progress is not None:
                     progress({"event": "abort", "reasons": list(out.aborted)})
                 if prog is not None:
