@@ -17,8 +17,8 @@ from tendon_grasp_ros.analysis.holds import (
     hold_statistics,
     hold_windows,
 )
-from tendon_grasp_ros.analysis.losses import STREAM_STATES, recording_losses
 from tendon_grasp_ros.analysis.measured import experimental_quality
+from tendon_grasp_ros.analysis.recording_losses import STREAM_STATES, recording_losses
 from tendon_grasp_ros.analysis.records import (
     PlanRecord,
     read_plan,

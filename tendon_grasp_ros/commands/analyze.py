@@ -12,8 +12,8 @@ from pathlib import Path
 from tendon_grasp_ros.analysis.hold_validation import HoldRules
 from tendon_grasp_ros.analysis.holds import DEFAULT_SETTLE_S
 from tendon_grasp_ros.analysis.paper import PAPER, quality_comparison
-from tendon_grasp_ros.analysis.plots import force_slice_plot, parity_plot, parity_points_plot
 from tendon_grasp_ros.analysis.run_analysis import analyze_run, zero_intercept_fit
+from tendon_grasp_ros.analysis.run_plots import force_slice_plot, parity_plot, parity_points_plot
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:

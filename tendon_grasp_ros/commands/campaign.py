@@ -12,8 +12,8 @@ import time
 from pathlib import Path
 
 from tendon_grasp_ros.analysis.paper import comparison_table
-from tendon_grasp_ros.analysis.plots import parity_rows_plot
 from tendon_grasp_ros.analysis.run_analysis import analyze_run
+from tendon_grasp_ros.analysis.run_plots import parity_rows_plot
 from tendon_grasp_ros.commands.analyze import summarize
 from tendon_grasp_ros.commands.demo import add_clock_lag_argument
 from tendon_grasp_ros.common.config_loader import Section, load_yaml_mapping

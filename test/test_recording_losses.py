@@ -5,7 +5,7 @@ import json
 import struct
 from pathlib import Path
 
-from tendon_grasp_ros.analysis.losses import recording_losses
+from tendon_grasp_ros.analysis.recording_losses import recording_losses
 from tendon_grasp_ros.analysis.run_analysis import analyze_bag
 from tendon_grasp_ros.bag.cdr import encode_joint_state
 from tendon_grasp_ros.bag.reader import BagData
