@@ -4,14 +4,14 @@ import json
 
 import numpy as np
 import pytest
-
-from tendon_grasp_ros.cli import main
-from tendon_grasp_ros.design.design_study import (
+from tendon_grasp_ros.design.optimization import (
     ResultsFile,
-    StudySettings,
+    OptimizationSettings,
     evaluate_routings,
     study_fingerprint,
 )
+
+from tendon_grasp_ros.cli import main
 from tendon_grasp_ros.design.study import StudyFitness, load_study
 from tendon_grasp_ros.theory.routings import enumerate_routings
 
@@ -64,7 +64,7 @@ def test_every_optimization_step_keeps_or_raises_fitness(small_run):
 
 def test_interrupted_stage_resumes_to_the_same_result(tmp_path):
     study = load_study()
-    settings = StudySettings()
+    settings = OptimizationSettings()
     fitness = StudyFitness(study)
     fp = study_fingerprint(study, settings)
     seen = []
@@ -88,9 +88,9 @@ def test_interrupted_stage_resumes_to_the_same_result(tmp_path):
 
 def test_other_settings_refuse_to_resume(tmp_path):
     study = load_study()
-    ResultsFile(tmp_path, study_fingerprint(study, StudySettings(seed=1)))
+    ResultsFile(tmp_path, study_fingerprint(study, OptimizationSettings(seed=1)))
     with pytest.raises(ValueError, match="other settings"):
-        ResultsFile(tmp_path, study_fingerprint(study, StudySettings(seed=2)))
+        ResultsFile(tmp_path, study_fingerprint(study, OptimizationSettings(seed=2)))
 
 
 def test_a_rigs_losses_change_the_study_and_refuse_to_resume_without_them(tmp_path):
@@ -113,9 +113,9 @@ def test_a_rigs_losses_change_the_study_and_refuse_to_resume_without_them(tmp_pa
     np.testing.assert_allclose(
         losses.efficiencies(None, R, 0), 0.9 * 0.8 ** (wraps - 1), rtol=1e-12
     )
-    ResultsFile(tmp_path, study_fingerprint(study, StudySettings()))
+    ResultsFile(tmp_path, study_fingerprint(study, OptimizationSettings()))
     with pytest.raises(ValueError, match="other settings"):
-        ResultsFile(tmp_path, study_fingerprint(study, StudySettings(), losses))
+        ResultsFile(tmp_path, study_fingerprint(study, OptimizationSettings(), losses))
 
 
 def test_the_documented_design_study_figures_are_what_reproduce_computes(tmp_path):

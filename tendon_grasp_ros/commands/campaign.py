@@ -14,6 +14,7 @@ from pathlib import Path
 from tendon_grasp_ros.analysis.paper import comparison_table
 from tendon_grasp_ros.analysis.run_analysis import analyze_run
 from tendon_grasp_ros.analysis.run_plots import parity_rows_plot
+from tendon_grasp_ros.analysis.trial_report import REPORT_NAME
 from tendon_grasp_ros.commands.analyze import summarize
 from tendon_grasp_ros.commands.demo import add_clock_lag_argument
 from tendon_grasp_ros.common.config_loader import Section, load_yaml_mapping
@@ -212,7 +213,12 @@ def _still_so(bag: Path, done: Path, row: dict) -> dict:
     the test is valid only if both judgements say so (the result also holds the online
     verdict, which the bag alone does not)."""
     written = done.stat().st_mtime_ns
-    newer = sorted(f.name for f in bag.iterdir() if f != done and f.stat().st_mtime_ns > written)
+    # (the trial's report.html, written after its result, is a view of it, not of the bag)
+    newer = sorted(
+        f.name
+        for f in bag.iterdir()
+        if f != done and f.name != REPORT_NAME and f.stat().st_mtime_ns > written
+    )
     if not newer:
         return row
     again = analyze_run(bag).as_dict()

@@ -9,11 +9,12 @@ import sys
 import time
 from pathlib import Path
 
-from tendon_grasp_ros.design.design_study import (
+from tendon_grasp_ros.design.losses import load_losses
+from tendon_grasp_ros.design.optimization import (
     FAMILIES,
     NAIVE,
     ResultsFile,
-    StudySettings,
+    OptimizationSettings,
     design_targets,
     evaluate_routings,
     markdown_table,
@@ -21,8 +22,7 @@ from tendon_grasp_ros.design.design_study import (
     study_fingerprint,
     summary_rows,
 )
-from tendon_grasp_ros.design.losses import load_losses
-from tendon_grasp_ros.design.plots import write_figures
+from tendon_grasp_ros.design.optimization_plots import write_figures
 from tendon_grasp_ros.design.study import StudyFitness, load_study
 from tendon_grasp_ros.theory.routings import enumerate_routings
 
@@ -47,11 +47,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         " rig builds it",
     )
     p.add_argument("--criterion", default="exact", help="routing null-space criterion")
-    p.add_argument("--mcmc-steps", type=int, default=StudySettings.mcmc_max_steps)
+    p.add_argument("--mcmc-steps", type=int, default=OptimizationSettings.mcmc_max_steps)
     p.add_argument(
         "--mcmc-patience",
         type=int,
-        default=StudySettings.mcmc_max_rejections,
+        default=OptimizationSettings.mcmc_max_rejections,
         help="stop the MCMC after this many rejected steps in a row",
     )
     p.add_argument(
@@ -173,7 +173,7 @@ def run(args: argparse.Namespace) -> int:
 
 def _run(args: argparse.Namespace) -> int:
     study = load_study(args.study)
-    settings = StudySettings(
+    settings = OptimizationSettings(
         seed=args.seed,
         criterion=args.criterion,
         mcmc_max_steps=args.mcmc_steps,

@@ -1,3 +1,4 @@
 """Finger designs and the study around them (above theory/, which it applies): the study
-file and its loader (:mod:`.study`: designs, grasps, fitness), the computational study of
-the paper's Sec. 2.3 (:mod:`.design_study`) and its plots (:mod:`.plots`)."""
+file and its loader (:mod:`.study`: designs, grasps, fitness), a rig's measured losses
+(:mod:`.rig_losses`), the design optimization of the paper's Sec. 2.3, its computational
+study (:mod:`.optimization`), and its figures (:mod:`.optimization_plots`)."""

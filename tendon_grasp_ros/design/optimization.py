@@ -1,4 +1,4 @@
-"""The computational study of the seed paper (Sec. 2.3, 3.1), resumable.
+"""The seed paper's design optimization (Sec. 2.3, 3.1): a resumable computational study.
 
 1. Fitness of every realizable routing with large pulleys and even tensions (60 N per
    finger) in the study's grasps.
@@ -39,7 +39,7 @@ NAIVE = "naive 2N"
 
 
 @dataclass(frozen=True)
-class StudySettings:
+class OptimizationSettings:
     """What makes two runs of the study comparable (stored with the results)."""
 
     seed: int = 0
@@ -82,7 +82,7 @@ class ResultsFile:
 
 
 def study_fingerprint(
-    study: Study, settings: StudySettings, losses: RigLosses | None = None
+    study: Study, settings: OptimizationSettings, losses: RigLosses | None = None
 ) -> dict[str, Any]:
     """What a results file was computed from: the settings, the study, the rig's losses."""
     raw = json.dumps(_jsonable(study.raw), sort_keys=True, default=str)
@@ -112,7 +112,7 @@ def even_tensions(n: int, total_n: float) -> np.ndarray:
 def evaluate_routings(
     fitness: StudyFitness,
     results: ResultsFile,
-    settings: StudySettings,
+    settings: OptimizationSettings,
     progress: Callable[[int], None] | None = None,
 ) -> None:
     """Stage 1: every realizable routing, large pulleys, even tensions."""
@@ -146,7 +146,7 @@ def optimize_design(
     signs: np.ndarray,
     fitness: StudyFitness,
     results: ResultsFile,
-    settings: StudySettings,
+    settings: OptimizationSettings,
     workers: int | None,
     scheduler: str | None,
     pulley_progress: Callable[[int], None] | None = None,
