@@ -34,11 +34,11 @@ from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import numpy as np
-import tendon_grasp_ros.design.optimization as design_study
 import yaml
 from fitness_reference import ReferenceFitness, spread
 
 import tendon_grasp_ros.commands.reproduce as reproduce
+import tendon_grasp_ros.design.optimization as design_study
 from tendon_grasp_ros.cli import main as cli
 from tendon_grasp_ros.common.paths import config_dir
 from tendon_grasp_ros.design.study import StudyFitness, load_study

@@ -4,14 +4,14 @@ import json
 
 import numpy as np
 import pytest
+
+from tendon_grasp_ros.cli import main
 from tendon_grasp_ros.design.optimization import (
-    ResultsFile,
     OptimizationSettings,
+    ResultsFile,
     evaluate_routings,
     study_fingerprint,
 )
-
-from tendon_grasp_ros.cli import main
 from tendon_grasp_ros.design.study import StudyFitness, load_study
 from tendon_grasp_ros.theory.routings import enumerate_routings
 

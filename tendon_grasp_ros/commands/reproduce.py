@@ -13,8 +13,8 @@ from tendon_grasp_ros.design.losses import load_losses
 from tendon_grasp_ros.design.optimization import (
     FAMILIES,
     NAIVE,
-    ResultsFile,
     OptimizationSettings,
+    ResultsFile,
     design_targets,
     evaluate_routings,
     markdown_table,

@@ -1,4 +1,4 @@
-"""Figures of the design optimization (:mod:`.optimization`) in the manner of the seed paper's Fig. 7 and Fig. 8."""
+"""Figures of the design optimization (:mod:`.optimization`), as the seed paper's Fig. 7 and 8."""
 
 from __future__ import annotations
 
