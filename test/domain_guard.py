@@ -35,7 +35,8 @@ Watching the domains
       (``PACKAGE_NODES`` and the names the nodes in ``tendon_grasp_ros/nodes`` give
       themselves) and the node names the test files create (``Node("...")``,
       ``create_node("...")``, ``probe_node("...")`` or the rig watchers' ``RigWatcher("...")``
-      and ``Probe("...")``, read from them); another run's guard (``_test_guard_<pid>``)
+      and ``Probe("...")``, read from them), and those of the benchmarks in ``bench/``
+      (which ``test_benches_quick.py`` runs); another run's guard (``_test_guard_<pid>``)
       probing the domains for free ones of its own sees this run's guard and leaves: it is
       let pass, unless it stays (below);
     * at the end of the module two nodes on its domain have one name: a module stops what
@@ -105,11 +106,13 @@ def candidate_domains(start: int, count: int) -> list[int]:
 
 
 def known_node_names() -> set[str]:
-    """The package's node names and the node names the test files create."""
+    """The package's node names and the node names the test files and the benchmarks (run
+    by test_benches_quick.py) create."""
     names = set(PACKAGE_NODES)
-    for path in (HERE.parent / "tendon_grasp_ros" / "nodes").glob("*.py"):
+    benches = sorted((HERE.parent / "bench").glob("*.py"))
+    for path in [*(HERE.parent / "tendon_grasp_ros" / "nodes").glob("*.py"), *benches]:
         names.update(re.findall(r"super\(\)\.__init__\(\s*[\"'](\w+)[\"']", path.read_text()))
-    for path in HERE.rglob("*.py"):
+    for path in [*HERE.rglob("*.py"), *benches]:
         names.update(
             re.findall(
                 r"(?:\bNode|create_node|probe_node|RigWatcher|Probe)\(\s*[\"'](\w+)[\"']",
