@@ -22,7 +22,7 @@ from tendon_grasp_ros.analysis.calibration import (
 from tendon_grasp_ros.common.config_loader import ConfigError
 from tendon_grasp_ros.common.paths import config_dir
 from tendon_grasp_ros.common.ros_env import ros_environment
-from tendon_grasp_ros.design.losses import RigLosses, load_losses
+from tendon_grasp_ros.design.rig_losses import RigLosses, load_losses
 from tendon_grasp_ros.design.study import evaluate_design, load_study
 
 pytestmark = pytest.mark.rig  # starts ROS processes or joins DDS

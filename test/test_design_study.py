@@ -94,7 +94,7 @@ def test_other_settings_refuse_to_resume(tmp_path):
 
 
 def test_a_rigs_losses_change_the_study_and_refuse_to_resume_without_them(tmp_path):
-    from tendon_grasp_ros.design.losses import RigLosses
+    from tendon_grasp_ros.design.rig_losses import RigLosses
 
     study = load_study()
     plain = StudyFitness(study)

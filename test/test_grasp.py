@@ -208,7 +208,7 @@ def test_batched_study_fitness_matches_the_hull_route(study):
     # StudyFitness evaluates its grasps as one batch; every design here goes through it
     # (or falls back to the hull where a finger set is not 3-D) and is checked against the
     # support over the Qhull sets and the hull's own facets.
-    from tendon_grasp_ros.design.losses import RigLosses
+    from tendon_grasp_ros.design.rig_losses import RigLosses
     from tendon_grasp_ros.design.study import StudyFitness, grasp_models
     from tendon_grasp_ros.theory.force_sets import interior_offsets
     from tendon_grasp_ros.theory.grasp import support_inradius

@@ -113,7 +113,7 @@ def test_recompute_after_a_parameter_change(graph):
 def test_a_losses_file_changes_the_latched_prediction(graph, tmp_path):
     """With a rig's measured losses (a uniform 0.8 here) the node latches the quality that
     rig will measure: 0.8 x the lossless one, the whole set scaled."""
-    from tendon_grasp_ros.design.losses import RigLosses
+    from tendon_grasp_ros.design.rig_losses import RigLosses
 
     theory, probe = graph
     losses = tmp_path / "losses.yaml"

@@ -59,7 +59,7 @@ from tendon_grasp_ros.analysis.run_analysis import (
     tension_samples,
 )
 from tendon_grasp_ros.bag.reader import read_bag
-from tendon_grasp_ros.design.losses import RigLosses
+from tendon_grasp_ros.design.rig_losses import RigLosses
 from tendon_grasp_ros.design.study import Study, grasp_geometry
 from tendon_grasp_ros.hardware.sim.fingers import finger_tendon_names
 

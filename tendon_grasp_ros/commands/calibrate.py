@@ -19,7 +19,7 @@ from tendon_grasp_ros.analysis.calibration import (
     run_data,
 )
 from tendon_grasp_ros.analysis.run_analysis import zero_intercept_fit
-from tendon_grasp_ros.design.losses import load_losses
+from tendon_grasp_ros.design.rig_losses import load_losses
 from tendon_grasp_ros.design.study import evaluate_design, load_study
 
 

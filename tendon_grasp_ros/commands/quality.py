@@ -7,7 +7,7 @@ import json
 import math
 import sys
 
-from tendon_grasp_ros.design.losses import load_losses
+from tendon_grasp_ros.design.rig_losses import load_losses
 from tendon_grasp_ros.design.study import evaluate_design, load_study
 
 

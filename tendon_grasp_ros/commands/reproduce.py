@@ -9,7 +9,6 @@ import sys
 import time
 from pathlib import Path
 
-from tendon_grasp_ros.design.losses import load_losses
 from tendon_grasp_ros.design.optimization import (
     FAMILIES,
     NAIVE,
@@ -23,6 +22,7 @@ from tendon_grasp_ros.design.optimization import (
     summary_rows,
 )
 from tendon_grasp_ros.design.optimization_plots import write_figures
+from tendon_grasp_ros.design.rig_losses import load_losses
 from tendon_grasp_ros.design.study import StudyFitness, load_study
 from tendon_grasp_ros.theory.routings import enumerate_routings
 

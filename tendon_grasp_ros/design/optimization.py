@@ -23,7 +23,7 @@ from typing import Any
 import numpy as np
 
 from tendon_grasp_ros import __version__
-from tendon_grasp_ros.design.losses import RigLosses
+from tendon_grasp_ros.design.rig_losses import RigLosses
 from tendon_grasp_ros.design.study import Study, StudyFitness
 from tendon_grasp_ros.theory.pulley_search import (
     TENSION_SUM_N,

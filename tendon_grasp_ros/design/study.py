@@ -16,7 +16,7 @@ import numpy as np
 
 from tendon_grasp_ros.common.config_loader import ConfigError, Section, load_yaml_mapping
 from tendon_grasp_ros.common.paths import config_dir
-from tendon_grasp_ros.design.losses import RigLosses
+from tendon_grasp_ros.design.rig_losses import RigLosses
 from tendon_grasp_ros.theory import DHLink, FingerContact, GraspEvaluation, fingertip_jacobian
 from tendon_grasp_ros.theory.grasp import ContactGeometry, GraspModel, GraspSet
 from tendon_grasp_ros.theory.kinematics import check_posture

@@ -412,7 +412,7 @@ def _theory_check(values: dict[str, Any], problem: Callable[[str, str], None]) -
             f"is not a grasp of {study.source}; expected one of " + ", ".join(grasps),
         )
     if values.get("losses_file"):
-        from tendon_grasp_ros.design.losses import load_losses
+        from tendon_grasp_ros.design.rig_losses import load_losses
 
         try:
             load_losses(values["losses_file"])

@@ -24,7 +24,7 @@ from std_srvs.srv import Trigger
 from visualization_msgs.msg import MarkerArray
 
 from tendon_grasp_ros.analysis.measured import force_portion_triangles
-from tendon_grasp_ros.design.losses import load_losses
+from tendon_grasp_ros.design.rig_losses import load_losses
 from tendon_grasp_ros.design.study import evaluate_design, load_study
 from tendon_grasp_ros.hardware.sim.fingers import finger_tendon_names
 from tendon_grasp_ros.nodes import ros_common as rc
