@@ -41,7 +41,7 @@ from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 
 from tendon_grasp_ros.common.ros_env import use_free_domain
-from tendon_grasp_ros.control import PiConfig, PiController
+from tendon_grasp_ros.control import PiConfig, PiController, SetpointRefused
 from tendon_grasp_ros.design.study import load_study
 from tendon_grasp_ros.hardware.sim import SimRig, load_sim_config
 from tendon_grasp_ros.hardware.sim.fingers import sim_fingers
@@ -163,7 +163,7 @@ def main(priority: str | None = None, jr3_rate_hz: float = SIM_JR3_RATE_HZ) -> N
 
         def feed() -> None:  # a set-point publisher at 50 Hz
             while not feeder_stop.wait(0.02):
-                ctl.loop.set_setpoints(setpoints, ctl.clock.now_s(), ctl.session)
+                send(ctl, setpoints)
 
         threading.Thread(target=feed, daemon=True).start()
         time.sleep(SETTLE_S)
@@ -191,6 +191,7 @@ def main(priority: str | None = None, jr3_rate_hz: float = SIM_JR3_RATE_HZ) -> N
         print(f"p99 period error ratio loop/timer: {e_loop / e_twin:.2f} (target <= 0.33)")
         print(f"JR3 publish rate achieved: {jr3_rate:.0f} Hz (configured {jr3_rate_hz:.0f} Hz)")
         print(f"hold at {HOLD_N} N, 12 tendons: RMS tracking error {rms:.4f} N")
+        tripped(ctl, "during the timing")
 
         # -- a stall at a set-point step: the step seen after it, or its first output held;
         # beside them the same step without a stall (the peak then is the load cells' noise
@@ -202,10 +203,11 @@ def main(priority: str | None = None, jr3_rate_hz: float = SIM_JR3_RATE_HZ) -> N
             ("the step's first output held through it", stall_after),
         ):
             setpoints.update(dict.fromkeys(names, HOLD_N))
-            ctl.loop.set_setpoints(setpoints, ctl.clock.now_s(), ctl.session)
+            send(ctl, setpoints)
             time.sleep(SETTLE_S)  # back at the hold
             peak = stall_at_step(ctl, rig, samples, setpoints, names, event, where, baseline)
             baseline = peak if baseline is None else baseline
+            tripped(ctl, "at the step")
     finally:
         feeder_stop.set()  # (before the nodes go: it feeds the controller's loop)
         ex.shutdown(timeout_sec=2.0)
@@ -214,6 +216,30 @@ def main(priority: str | None = None, jr3_rate_hz: float = SIM_JR3_RATE_HZ) -> N
         rig.close()
         rclpy.try_shutdown()
         normal_scheduling()  # the next run starts as this one did
+
+
+def send(ctl, setpoints: dict[str, float]) -> None:
+    """The set-points to the loop in its session; none while it is stopped (tripped)."""
+    with contextlib.suppress(SetpointRefused):
+        ctl.loop.set_setpoints(setpoints, ctl.clock.now_s(), ctl.session)
+
+
+def tripped(ctl, when: str) -> None:
+    """If the loop stopped itself (a safety trip: telemetry too old on a loaded machine,
+    say), say so and enable it again, so the next figures are of a running loop."""
+    if ctl.loop.enabled and ctl.loop.fault is None:
+        return
+    fault = ctl.loop.clear_fault() or "disabled"
+    print(f"the loop stopped itself {when} ({fault}): the figures above include it")
+    deadline = time.monotonic() + 5.0
+    while True:
+        try:
+            ctl.session = ctl.loop.enable()
+            return
+        except Exception:  # telemetry not fresh yet: try again shortly
+            if time.monotonic() > deadline:
+                raise
+            time.sleep(0.05)
 
 
 def jr3_published(jr3) -> int:
@@ -231,7 +257,7 @@ def stall_at_step(
     clamped0 = ctl.loop.controller.dt_clamped
     over0 = ctl.runner.timing.snapshot()
     setpoints.update(dict.fromkeys(names, STEP_N))
-    ctl.loop.set_setpoints(setpoints, ctl.clock.now_s(), ctl.session)
+    send(ctl, setpoints)
     n1 = len(samples)
     event.set()
     time.sleep(STEP_S)
