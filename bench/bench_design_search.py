@@ -22,7 +22,7 @@ import time
 import numpy as np
 
 from tendon_grasp_ros.theory.pulley_search import search_pulley_sizes
-from tendon_grasp_ros.theory.routings import NAIVE_2N, enumerate_routings
+from tendon_grasp_ros.theory.routing_enumeration import NAIVE_2N, enumerate_routings
 
 
 def synthetic_fitness(R: np.ndarray, max_tensions_n: np.ndarray, cost_s: float) -> float:

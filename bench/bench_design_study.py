@@ -43,7 +43,7 @@ from tendon_grasp_ros.cli import main as cli
 from tendon_grasp_ros.common.paths import config_dir
 from tendon_grasp_ros.design.study import StudyFitness, load_study
 from tendon_grasp_ros.theory.pulley_search import search_pulley_sizes
-from tendon_grasp_ros.theory.routings import NAIVE_2N, enumerate_routings
+from tendon_grasp_ros.theory.routing_enumeration import NAIVE_2N, enumerate_routings
 from tendon_grasp_ros.theory.tendons import LARGE_PULLEY_M, moment_arm_matrix
 
 #: ``--quick``: the smallest study that runs every stage (:func:`few_routings`, the N+1

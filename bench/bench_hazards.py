@@ -297,8 +297,8 @@ _TRIAL_BAG: list[Path] = []
 
 
 def bag_without_plan(seed: int):
+    from tendon_grasp_ros.bag.bag_repair import _bag_info, _write_mcap, _write_metadata, scan_mcap
     from tendon_grasp_ros.bag.reader import bag_files
-    from tendon_grasp_ros.bag.repair import _bag_info, _write_mcap, _write_metadata, scan_mcap
     from tendon_grasp_ros.bag.run_info import PLAN_RECORD
     from tendon_grasp_ros.cli import main as cli
     from tendon_grasp_ros.experiment.request import TrialRequest

@@ -18,9 +18,9 @@ from mcap.reader import make_reader
 from mcap.records import Message, Metadata
 from mcap.stream_reader import StreamReader, breakup_chunk
 
+from tendon_grasp_ros.bag.bag_repair import REPAIR_RECORD, repair_bag
 from tendon_grasp_ros.bag.reader import bag_files, read_bag
 from tendon_grasp_ros.bag.recorder import BagRecorder
-from tendon_grasp_ros.bag.repair import REPAIR_RECORD, repair_bag
 from tendon_grasp_ros.bag.run_info import PHASE_TOPIC, WRENCH_TOPIC, phase_marker
 from tendon_grasp_ros.experiment.synthetic import string_msg, wrench_msg
 
@@ -181,7 +181,7 @@ def rewrite_bag(
     ``rosbag2`` one, in file order) and ``messages`` to its messages (in file order; a
     message of a topic the bag does not have is refused). No repair record is written:
     the copy reads as an intact bag."""
-    from tendon_grasp_ros.bag.repair import _bag_info, _write_mcap, _write_metadata, scan_mcap
+    from tendon_grasp_ros.bag.bag_repair import _bag_info, _write_mcap, _write_metadata, scan_mcap
 
     (file,) = bag_files(bag)
     scan = scan_mcap(file)

@@ -23,8 +23,8 @@ from damaged_bags import (
     write_listing,
 )
 
+from tendon_grasp_ros.bag.bag_repair import repair_bag, scan_mcap
 from tendon_grasp_ros.bag.reader import bag_files, mcap_file, read_bag
-from tendon_grasp_ros.bag.repair import repair_bag, scan_mcap
 from tendon_grasp_ros.bag.run_info import PHASE_TOPIC
 from tendon_grasp_ros.experiment.synthetic import string_msg
 

@@ -13,7 +13,7 @@ from tendon_grasp_ros.design.optimization import (
     study_fingerprint,
 )
 from tendon_grasp_ros.design.study import StudyFitness, load_study
-from tendon_grasp_ros.theory.routings import enumerate_routings
+from tendon_grasp_ros.theory.routing_enumeration import enumerate_routings
 
 
 @pytest.fixture(scope="module")

@@ -212,7 +212,7 @@ def test_batched_study_fitness_matches_the_hull_route(study):
     from tendon_grasp_ros.design.study import StudyFitness, grasp_models
     from tendon_grasp_ros.theory.force_sets import interior_offsets
     from tendon_grasp_ros.theory.grasp import support_inradius
-    from tendon_grasp_ros.theory.routings import enumerate_routings
+    from tendon_grasp_ros.theory.routing_enumeration import enumerate_routings
 
     rng = np.random.default_rng(44)
     losses = RigLosses(base_efficiency=0.9, per_joint_efficiency=0.8)

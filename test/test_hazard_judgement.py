@@ -28,10 +28,10 @@ from hypothesis import strategies as st
 from tendon_grasp_ros.analysis.hold_validation import HoldRules, check_hold
 from tendon_grasp_ros.analysis.holds import hold_windows
 from tendon_grasp_ros.analysis.run_analysis import analyze_bag, analyze_run, judge_holds
+from tendon_grasp_ros.bag.bag_repair import REPAIR_RECORD, repair_bag
 from tendon_grasp_ros.bag.cdr import encode_joint_state, joint_state_values, string_value
 from tendon_grasp_ros.bag.reader import read_bag
 from tendon_grasp_ros.bag.recorder import RUN_RECORD, BagRecorder
-from tendon_grasp_ros.bag.repair import REPAIR_RECORD, repair_bag
 from tendon_grasp_ros.bag.run_info import (
     PHASE_TOPIC,
     PLAN_RECORD,

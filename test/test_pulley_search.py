@@ -12,7 +12,7 @@ from tendon_grasp_ros.theory.pulley_search import (
     pulley_radii,
     search_pulley_sizes,
 )
-from tendon_grasp_ros.theory.routings import NAIVE_2N
+from tendon_grasp_ros.theory.routing_enumeration import NAIVE_2N
 from tendon_grasp_ros.theory.tendons import LARGE_PULLEY_M, SMALL_PULLEY_M
 
 N_PLUS_1 = np.array([[1, -1, 1, -1], [0, 1, -1, 1], [0, 0, 1, -1]])

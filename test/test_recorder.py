@@ -15,10 +15,10 @@ from mcap.reader import NonSeekingReader, make_reader
 from rosbags.highlevel import AnyReader
 from rosbags.typesys import Stores, get_typestore
 
+from tendon_grasp_ros.bag.bag_repair import repair_bag, scan_mcap
 from tendon_grasp_ros.bag.metadata import read_metadata_yaml
 from tendon_grasp_ros.bag.qos import QosProfile, parse_qos_yaml, qos_profiles_yaml
 from tendon_grasp_ros.bag.recorder import BagRecorder
-from tendon_grasp_ros.bag.repair import repair_bag, scan_mcap
 
 rclpy = pytest.importorskip("rclpy")
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue  # noqa: E402

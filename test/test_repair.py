@@ -1,4 +1,4 @@
-"""Repair of damaged bags (``bag/repair.py``) and the ``tendon-grasp repair`` command: every
+"""Repair of damaged bags (``bag/bag_repair.py``) and the ``tendon-grasp repair`` command: every
 readable message kept in a new file, the damaged one kept beside it, what was skipped
 reported, and never a traceback."""
 
@@ -20,8 +20,8 @@ from damaged_bags import (
     write_listing,
 )
 
+from tendon_grasp_ros.bag.bag_repair import repair_bag, scan_mcap
 from tendon_grasp_ros.bag.reader import read_bag
-from tendon_grasp_ros.bag.repair import repair_bag, scan_mcap
 
 
 def test_split_bag_with_a_cut_file_is_repaired_file_by_file(tmp_path):

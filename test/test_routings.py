@@ -11,7 +11,7 @@ from scipy.linalg import null_space
 from scipy.optimize import linprog
 
 from tendon_grasp_ros.commands import routings as routings_command
-from tendon_grasp_ros.theory import routings as R
+from tendon_grasp_ros.theory import routing_enumeration as R
 
 # Counts of unique routings per criterion. "exact" is the LP test; "projection" (uniform
 # tensions projected onto the null space) is the only criterion found to give the paper's

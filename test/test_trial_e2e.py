@@ -22,8 +22,8 @@ from trial_config import (
 )
 from waits import wait_for
 
+from tendon_grasp_ros.bag.bag_repair import repair_bag
 from tendon_grasp_ros.bag.reader import read_bag
-from tendon_grasp_ros.bag.repair import repair_bag
 from tendon_grasp_ros.common.ros_env import ros_environment
 from tendon_grasp_ros.experiment.request import TrialRequest
 from tendon_grasp_ros.launch.trial import NodeProcess, run_trial

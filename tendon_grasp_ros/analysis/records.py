@@ -8,7 +8,7 @@ or raises ``ValueError`` naming what is wrong, and the analysis makes the run in
 that reason: it never skips a check because the record it needs was not there.
 
 A bag rewritten by ``tendon-grasp repair`` carries the repair's own record
-(:data:`~tendon_grasp_ros.bag.repair.REPAIR_RECORD`): the repaired file reads like an intact
+(:data:`~tendon_grasp_ros.bag.bag_repair.REPAIR_RECORD`): the repaired file reads like an intact
 one, so that record is what says that damaged parts were left out (:func:`repair_notes`).
 """
 
@@ -20,8 +20,8 @@ from dataclasses import dataclass, fields
 from typing import Any
 
 from tendon_grasp_ros.analysis.hold_validation import HoldRules
+from tendon_grasp_ros.bag.bag_repair import REPAIR_RECORD
 from tendon_grasp_ros.bag.reader import BagData
-from tendon_grasp_ros.bag.repair import REPAIR_RECORD
 from tendon_grasp_ros.bag.run_info import (
     PLAN_RECORD,
     PREDICTION_RECORD,

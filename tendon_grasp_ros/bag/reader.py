@@ -14,7 +14,7 @@ split order: the order of ``relative_file_paths`` in ``metadata.yaml``, else by 
   next chunk of its chunk index; what was left unread is listed as corrupt too.
 
 :attr:`BagData.damage` says all of it in sentences a report can quote. :class:`McapScanner`
-is the reader; :func:`read_bag` and :mod:`tendon_grasp_ros.bag.repair` both use it.
+is the reader; :func:`read_bag` and :mod:`tendon_grasp_ros.bag.bag_repair` both use it.
 """
 
 from __future__ import annotations

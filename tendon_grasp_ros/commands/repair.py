@@ -6,7 +6,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from tendon_grasp_ros.bag.repair import repair_bag
+from tendon_grasp_ros.bag.bag_repair import repair_bag
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:

@@ -24,7 +24,7 @@ from tendon_grasp_ros.design.optimization import (
 from tendon_grasp_ros.design.optimization_plots import write_figures
 from tendon_grasp_ros.design.rig_losses import load_losses
 from tendon_grasp_ros.design.study import StudyFitness, load_study
-from tendon_grasp_ros.theory.routings import enumerate_routings
+from tendon_grasp_ros.theory.routing_enumeration import enumerate_routings
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:

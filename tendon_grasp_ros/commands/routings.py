@@ -7,7 +7,7 @@ import json
 
 import numpy as np
 
-from tendon_grasp_ros.theory.routings import BASE_PATTERNS, CRITERIA, enumerate_routings
+from tendon_grasp_ros.theory.routing_enumeration import BASE_PATTERNS, CRITERIA, enumerate_routings
 
 
 def register(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:

@@ -30,7 +30,7 @@ from tendon_grasp_ros.theory.pulley_search import (
     first_best,
     search_pulley_sizes,
 )
-from tendon_grasp_ros.theory.routings import BASE_PATTERNS, NAIVE_2N, enumerate_routings
+from tendon_grasp_ros.theory.routing_enumeration import BASE_PATTERNS, NAIVE_2N, enumerate_routings
 from tendon_grasp_ros.theory.tendons import LARGE_PULLEY_M, SMALL_PULLEY_M, moment_arm_matrix
 from tendon_grasp_ros.theory.tension_search import search_tension_distribution
 
