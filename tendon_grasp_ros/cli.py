@@ -19,6 +19,8 @@ COMMANDS = [
     "calibrate",
     "repair",
     "report",
+    "view",
+    "preflight",
 ]
 
 
