@@ -186,7 +186,7 @@ def test_a_new_session_waits_for_its_first_set_point_then_lapses_on_silence() ->
     """A person calls ``~/enable`` and starts ``ros2 topic pub`` with the token: seconds
     pass before its first set-point, and the session waits for it (up to the start grace);
     once heard, ``session_timeout_s`` of silence ends it."""
-    from tendon_grasp_ros.control.session import SESSION_START_GRACE_S
+    from tendon_grasp_ros.control.setpoint_session import SESSION_START_GRACE_S
 
     bench = LoopBench(noise=False)
     try:

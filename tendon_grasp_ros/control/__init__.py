@@ -31,7 +31,11 @@ from tendon_grasp_ros.control.pi import (
     PiController,
     PiOutput,
 )
-from tendon_grasp_ros.control.session import SESSION_TIMEOUT_S, SetpointRefused, session_of
+from tendon_grasp_ros.control.setpoint_session import (
+    SESSION_TIMEOUT_S,
+    SetpointRefused,
+    session_of,
+)
 from tendon_grasp_ros.control.tension_loop import TensionLoop, TensionSample
 
 __all__ = [

@@ -30,7 +30,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from tendon_grasp_ros.control.pi import PiConfig, PiController
-from tendon_grasp_ros.control.session import (
+from tendon_grasp_ros.control.setpoint_session import (
     SESSION_START_GRACE_S,
     SESSION_TIMEOUT_S,
     SetpointRefused,

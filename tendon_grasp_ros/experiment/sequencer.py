@@ -48,7 +48,7 @@ from tendon_grasp_ros.analysis.hold_validation import (
     reference_rate_hz,
 )
 from tendon_grasp_ros.bag.run_info import phase_marker
-from tendon_grasp_ros.control.session import session_of
+from tendon_grasp_ros.control.setpoint_session import session_of
 from tendon_grasp_ros.experiment.runner import Tick, TrialRunner
 
 STAGES = (

@@ -19,7 +19,7 @@ from typing import Any
 
 from tendon_grasp_ros.common.config_loader import ConfigError
 from tendon_grasp_ros.control.pi import ANTIWINDUP_MODES, PiConfig
-from tendon_grasp_ros.control.session import SESSION_TIMEOUT_S
+from tendon_grasp_ros.control.setpoint_session import SESSION_TIMEOUT_S
 from tendon_grasp_ros.experiment.request import TrialSettings
 from tendon_grasp_ros.experiment.session import SUBSETS
 from tendon_grasp_ros.hardware.factory import JR3S, MOTOR_ARRAYS

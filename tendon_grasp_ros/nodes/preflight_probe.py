@@ -1,0 +1,181 @@
+"""The pre-flight probe: a node that watches the rig's nodes for a window and runs an
+emergency-stop round trip, for :func:`tendon_grasp_ros.experiment.preflight.run_checks`.
+
+It only asks the controller what any operator may: an emergency stop and, after it, the
+clear of the fault it latched. It enables nothing, and it does not stop a controller that
+is enabled (a trial's or an operator's): that check then fails, saying why.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import WrenchStamped
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+from std_msgs.msg import String
+from std_srvs.srv import Trigger
+
+from tendon_grasp_ros.experiment.preflight import (
+    ARRAY_STATUS,
+    EstopTrip,
+    Observation,
+    PreflightRules,
+)
+from tendon_grasp_ros.nodes import ros_common as rc
+
+DISCOVERY_S = 10.0  # the rig's latched states reach a new node within this (s)
+ANSWER_S = 5.0  # a service answer (s)
+ZERO_WAIT_S = 1.0  # motor commands after the e-stop's answer (s)
+
+
+class PreflightProbe(Node):
+    """Subscribes to the rig's states and streams; :meth:`observe` runs the window."""
+
+    def __init__(self, **kwargs) -> None:
+        super().__init__("preflight", **kwargs)
+        self.controller: dict | None = None
+        self.jr3: dict | None = None
+        self.diagnostics: dict[str, tuple[int, str, dict[str, str]]] = {}
+        self.counting = False
+        self.names: list[str] = []
+        self.counts: dict[str, int] = {}
+        self.max_abs: dict[str, float] = {}
+        self.wrenches = self.saturated = 0
+        self.commands: list[tuple[float, list[str], list[float]]] = []
+        self.create_subscription(
+            String, "/tension_controller/state", self._on_controller, rc.LATCHED_QOS
+        )
+        self.create_subscription(String, "/jr3_node/state", self._on_jr3, rc.LATCHED_QOS)
+        self.create_subscription(
+            DiagnosticArray, "/diagnostics", self._on_diagnostics, rc.DIAGNOSTICS_QOS
+        )
+        self.create_subscription(JointState, "/tendons/tension", self._on_tension, rc.STREAM_QOS)
+        self.create_subscription(
+            JointState, "/tendons/motor_command", self._on_command, rc.STREAM_QOS
+        )
+        self.create_subscription(WrenchStamped, "/jr3/wrench", self._on_wrench, rc.STREAM_QOS)
+        self.create_subscription(
+            WrenchStamped, "/jr3/wrench_saturated", self._on_saturated, rc.STREAM_QOS
+        )
+        self.estop = self.create_client(Trigger, "/tension_controller/emergency_stop")
+        self.clear = self.create_client(Trigger, "/tension_controller/clear_fault")
+
+    # -- callbacks --------------------------------------------------------------------------
+    def _on_controller(self, msg: String) -> None:
+        self.controller = _json(msg.data)
+
+    def _on_jr3(self, msg: String) -> None:
+        self.jr3 = _json(msg.data)
+
+    def _on_diagnostics(self, msg: DiagnosticArray) -> None:
+        for s in msg.status:
+            level = s.level if isinstance(s.level, int) else int.from_bytes(s.level, "little")
+            self.diagnostics[s.name] = (level, s.message, {v.key: v.value for v in s.values})
+
+    def _on_tension(self, msg: JointState) -> None:
+        if not self.counting or len(msg.effort) != len(msg.name):
+            return
+        if not self.names:
+            self.names = list(msg.name)
+        for name, value in zip(msg.name, msg.effort, strict=True):
+            self.counts[name] = self.counts.get(name, 0) + 1
+            self.max_abs[name] = max(self.max_abs.get(name, 0.0), abs(float(value)))
+
+    def _on_command(self, msg: JointState) -> None:
+        self.commands.append((time.monotonic(), list(msg.name), list(msg.effort)))
+        del self.commands[:-200]
+
+    def _on_wrench(self, _msg: WrenchStamped) -> None:
+        if self.counting:
+            self.wrenches += 1
+
+    def _on_saturated(self, _msg: WrenchStamped) -> None:
+        if self.counting:
+            self.saturated += 1
+
+    # -- the probe --------------------------------------------------------------------------
+    def spin_until(self, executor, done, timeout_s: float) -> bool:
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            if done():
+                return True
+            executor.spin_once(timeout_sec=0.05)
+        return bool(done())
+
+    def call(self, executor, client, timeout_s: float = ANSWER_S) -> tuple[bool, str] | None:
+        if not client.wait_for_service(timeout_sec=timeout_s):
+            return None
+        future = client.call_async(Trigger.Request())
+        if not self.spin_until(executor, future.done, timeout_s):
+            return None
+        res = future.result()
+        return bool(res.success), str(res.message)
+
+    def observe(self, executor, rules: PreflightRules, estop: bool = True) -> Observation:
+        """Watch the rig for ``rules.window_s``, then (``estop``) run the round trip."""
+        obs = Observation(window_s=rules.window_s)
+        self.spin_until(
+            executor,
+            lambda: self.controller is not None and ARRAY_STATUS in self.diagnostics,
+            DISCOVERY_S,
+        )
+        self.spin_until(executor, lambda: self.jr3 is not None, 1.0)
+        base = self.diagnostics.get(ARRAY_STATUS)
+        obs.diagnostics_at_start = dict(base[2]) if base else None
+        self.counting = True
+        t0 = time.monotonic()
+        self.spin_until(executor, lambda: time.monotonic() - t0 >= rules.window_s, 60.0)
+        self.counting = False
+        obs.window_s = time.monotonic() - t0
+        obs.controller, obs.jr3 = self.controller, self.jr3
+        obs.diagnostics = dict(self.diagnostics)
+        obs.tension_names = list(self.names)
+        obs.tension_counts, obs.tension_max_abs = dict(self.counts), dict(self.max_abs)
+        obs.wrench_count, obs.saturated_count = self.wrenches, self.saturated
+        if estop:
+            obs.estop = self._estop_round_trip(executor)
+        return obs
+
+    def _estop_round_trip(self, executor) -> EstopTrip:
+        trip = EstopTrip()
+        c = self.controller
+        if c is None:
+            return trip
+        if c.get("enabled"):
+            trip.requested = (False, "the controller is enabled (a trial runs): not stopped")
+            return trip
+        trip.requested = self.call(executor, self.estop)
+        if trip.requested is None or not trip.requested[0]:
+            return trip
+        answered = time.monotonic()
+        self.spin_until(
+            executor,
+            lambda: (
+                any(t > answered + 0.05 for t, _, _ in self.commands)
+                and bool((self.controller or {}).get("fault"))
+            ),
+            ZERO_WAIT_S + ANSWER_S,
+        )
+        after = [(names, effort) for t, names, effort in self.commands if t > answered + 0.05]
+        if after:
+            names, effort = after[-1]
+            trip.zero_missing = [n for n, v in zip(names, effort, strict=False) if v != 0.0]
+            if len(effort) != len(names):
+                trip.zero_missing.append("(a command without one value per channel)")
+        trip.latched_fault = (self.controller or {}).get("fault")
+        trip.cleared = self.call(executor, self.clear)
+        if trip.cleared is not None and trip.cleared[0]:
+            self.spin_until(executor, lambda: not (self.controller or {}).get("fault"), ANSWER_S)
+        trip.fault_after_clear = (self.controller or {}).get("fault")
+        return trip
+
+
+def _json(text: str) -> dict | None:
+    try:
+        value = json.loads(text)
+    except ValueError:
+        return None
+    return value if isinstance(value, dict) else None

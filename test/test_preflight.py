@@ -1,0 +1,154 @@
+"""The pre-flight check (experiment/preflight.py, nodes/preflight_probe.py, `tendon-grasp
+preflight`): every check fails closed on what it did not see, each fault fails its own
+check with a fix, and a healthy simulated rig passes all seven, e-stop round trip included."""
+
+from __future__ import annotations
+
+import copy
+import json
+import subprocess
+import sys
+
+import pytest
+from rig_watch import SimRigProcess
+
+from tendon_grasp_ros.experiment.preflight import (
+    ARRAY_STATUS,
+    CHECKS,
+    EstopTrip,
+    Observation,
+    PreflightRules,
+    run_checks,
+)
+
+RULES = PreflightRules(window_s=1.0)
+NAMES = [f"f{f}_t{t}" for f in (1, 2) for t in range(1, 7)]
+
+
+def healthy() -> Observation:
+    """What a healthy rig shows in a 1 s window."""
+    array = {"bus_state": "ACTIVE", "can_error_frames": "0", "frames_lost": "0"}
+    return Observation(
+        window_s=1.0,
+        controller={
+            "lifecycle": "active",
+            "enabled": False,
+            "fault": None,
+            "rate_hz": 100.0,
+            "limits": {
+                "tension_ceiling_n": [28.0] * 12,
+                "absolute": {"tension_ceiling_n": 30.0},
+                "driver_current_limit_a": 3.0,
+                "absolute_from": "config/rig.yaml",
+            },
+        },
+        jr3={"lifecycle": "active", "rate_hz": 250.0},
+        diagnostics={ARRAY_STATUS: (0, "ok", dict(array))},
+        diagnostics_at_start=dict(array),
+        tension_names=list(NAMES),
+        tension_counts=dict.fromkeys(NAMES, 100),
+        tension_max_abs=dict.fromkeys(NAMES, 0.1),
+        wrench_count=250,
+        estop=EstopTrip(
+            (True, "stopped"), [], "emergency stop requested", (True, "cleared"), None
+        ),
+        prediction=(True, "grasp_1, design naive_2n"),
+    )
+
+
+def failing(obs: Observation) -> list[str]:
+    return [c.name for c in run_checks(obs, RULES) if not c.ok]
+
+
+def test_a_healthy_rig_passes_every_check_in_order():
+    checks = run_checks(healthy(), RULES)
+    assert [c.name for c in checks] == list(CHECKS) and all(c.ok for c in checks)
+
+
+def test_nothing_seen_fails_every_check_each_with_a_fix():
+    checks = run_checks(Observation(window_s=1.0), RULES)
+    assert [c.name for c in checks if not c.ok] == list(CHECKS)
+    assert all(c.fix for c in checks)
+
+
+FAULTS = {
+    "can_bus": lambda o: o.diagnostics[ARRAY_STATUS][2].update(bus_state="BUS_OFF"),
+    "telemetry": lambda o: o.tension_counts.update(f1_t3=20),
+    "slack": lambda o: o.tension_max_abs.update(f2_t1=2.5),
+    "jr3": lambda o: setattr(o, "saturated_count", 3),
+    "limits": lambda o: o.controller.update(limits=None),
+    "estop": lambda o: setattr(o.estop, "zero_missing", ["f1_t2"]),
+    "prediction": lambda o: setattr(o, "prediction", (False, "no design 'x'")),
+}
+
+
+@pytest.mark.parametrize("check", CHECKS)
+def test_each_fault_fails_its_own_check_and_no_other(check):
+    obs = copy.deepcopy(healthy())
+    FAULTS[check](obs)
+    assert failing(obs) == [check]
+
+
+def test_error_frames_during_the_window_fail_the_bus_check():
+    obs = healthy()
+    obs.diagnostics[ARRAY_STATUS][2].update(can_error_frames="4")
+    (c,) = [c for c in run_checks(obs, RULES) if not c.ok]
+    assert c.name == "can_bus" and "4 can error frames in the window" in c.detail
+
+
+def test_an_enabled_controller_fails_slack_and_is_not_stopped():
+    obs = healthy()
+    obs.controller["enabled"] = True
+    obs.estop = EstopTrip(requested=(False, "the controller is enabled (a trial runs)"))
+    assert failing(obs) == ["slack", "estop"]
+
+
+def test_an_estop_that_latches_nothing_or_does_not_clear_fails():
+    for change in ({"latched_fault": None}, {"cleared": (False, "still silent")},
+                   {"fault_after_clear": "tendon broken"}, {"zero_missing": None}):  # fmt: skip
+        obs = healthy()
+        for k, v in change.items():
+            setattr(obs.estop, k, v)
+        assert failing(obs) == ["estop"], change
+
+
+def test_bad_rules_are_refused():
+    for kwargs in ({"window_s": 0.1}, {"slack_n": 0.0}, {"min_rate_fraction": 1.5}):
+        with pytest.raises(ValueError):
+            PreflightRules(**kwargs)
+
+
+def preflight(tmp_path) -> tuple[int, dict, str]:
+    out = tmp_path / "checks.json"
+    run = subprocess.run(
+        [sys.executable, "-m", "tendon_grasp_ros.cli", "preflight", "--window", "1",
+         "--json", str(out)],
+        capture_output=True, text=True, timeout=120,
+    )  # fmt: skip
+    assert "Traceback" not in run.stderr, run.stderr
+    return run.returncode, json.loads(out.read_text()), run.stdout
+
+
+@pytest.mark.rig
+def test_the_simulated_rig_passes_then_a_saturated_jr3_fails_its_check(tmp_path):
+    rig = SimRigProcess()
+    try:
+        rig.wait_ready()
+        rc, doc, out = preflight(tmp_path)
+        assert rc == 0 and doc["passed"], out
+        assert [c["name"] for c in doc["checks"]] == list(CHECKS)
+        assert "pre-flight PASSED: 7 of 7" in out
+    finally:
+        assert rig.stop() == 0
+    rig = SimRigProcess(
+        "--ros-args", "-p", "fault_external_wrench:=[0.0, 0.0, 5000.0, 0.0, 0.0, 0.0]"
+    )
+    try:
+        rig.wait_ready()
+        rc, doc, out = preflight(tmp_path)
+        assert rc == 1 and not doc["passed"]
+        failed = {c["name"]: c for c in doc["checks"] if not c["ok"]}
+        assert "jr3" in failed and "saturated" in failed["jr3"]["detail"], out
+        assert failed["jr3"]["fix"]
+    finally:
+        rig.stop()
