@@ -24,7 +24,7 @@ The ROS launch packages are imported where they are used: what this file gives e
 from pathlib import Path
 
 from tendon_grasp_ros.experiment.request import TrialRequest
-from tendon_grasp_ros.experiment.session import plan_trial
+from tendon_grasp_ros.experiment.trial_session import plan_trial
 from tendon_grasp_ros.launch.trial import (
     READY_LINE,
     READY_TIMEOUT_S,

@@ -135,7 +135,7 @@ def test_every_module_is_in_a_layer():
 
 def test_the_graph_is_read_from_real_imports():
     # the test's own reading: a known import of each kind is found
-    assert "tendon_grasp_ros.bag.recorder" in GRAPH["tendon_grasp_ros.experiment.session"]
+    assert "tendon_grasp_ros.bag.recorder" in GRAPH["tendon_grasp_ros.experiment.trial_session"]
     assert "tendon_grasp_ros.theory.grasp" in GRAPH["tendon_grasp_ros.theory"]
     assert "rclpy" in external_roots("tendon_grasp_ros.nodes.ros_common")
 

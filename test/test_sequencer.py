@@ -756,7 +756,7 @@ def test_rules_refuse_values_out_of_range():
 
 def test_a_plan_too_small_to_compare_is_refused(tmp_path):
     from tendon_grasp_ros.experiment.request import TrialSettings
-    from tendon_grasp_ros.experiment.session import TrialSession
+    from tendon_grasp_ros.experiment.trial_session import TrialSession
 
     # 8 informative pairs of grasp 1 leave the origin outside their set: the trial could
     # only measure 0 against a predicted 0

@@ -1,4 +1,4 @@
-"""One trial's session (``experiment/session.py``), in plain Python: what it refuses before
+"""One trial's session (``experiment/trial_session.py``), in plain Python: what it refuses before
 a bag exists, what its bag holds from the start, and how ``finish`` joins the sequencer's
 account with the bag's analysis."""
 
@@ -14,7 +14,7 @@ from tendon_grasp_ros.bag.run_info import PLAN_RECORD, PREDICTION_RECORD, RULES_
 from tendon_grasp_ros.design.study import evaluate_design, load_study
 from tendon_grasp_ros.experiment.plan import TrialPlan
 from tendon_grasp_ros.experiment.request import TrialSettings
-from tendon_grasp_ros.experiment.session import TrialSession
+from tendon_grasp_ros.experiment.trial_session import TrialSession
 
 
 def settings(tmp_path, **kw) -> TrialSettings:

@@ -9,7 +9,7 @@ the running measured quality and volume and, beside them, the prediction for the
 vertex pairs (the paper's Fig. 9 and 10 quantities for the steps measured so far); the last
 update of a trial that ends valid carries the quality the analysis of its bag finds.
 
-Both engines feed one of these (:class:`~tendon_grasp_ros.experiment.session.TrialSession`
+Both engines feed one of these (:class:`~tendon_grasp_ros.experiment.trial_session.TrialSession`
 holds it) and publish what it returns; nothing here touches ROS.
 """
 

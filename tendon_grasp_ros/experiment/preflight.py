@@ -317,7 +317,7 @@ def _prediction(obs: Observation) -> Check:
 def prediction_of(settings) -> tuple[bool, str]:
     """Whether ``settings`` (a :class:`~tendon_grasp_ros.experiment.request.TrialSettings`)
     plan a trial with a prediction: (True, its quality and plan) or (False, why not)."""
-    from tendon_grasp_ros.experiment.session import plan_trial
+    from tendon_grasp_ros.experiment.trial_session import plan_trial
 
     try:
         planning = plan_trial(settings)

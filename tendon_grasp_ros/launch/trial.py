@@ -21,7 +21,7 @@ from typing import Any
 
 from tendon_grasp_ros.common.ros_env import ros_environment
 from tendon_grasp_ros.experiment.request import TrialFailed, TrialRequest
-from tendon_grasp_ros.experiment.session import plan_trial
+from tendon_grasp_ros.experiment.trial_session import plan_trial
 
 READY_LINE = "sim_rig ready"
 READY_TIMEOUT_S = 90.0

@@ -34,7 +34,7 @@ from visualization_msgs.msg import MarkerArray
 from tendon_grasp_ros.bag.cdr import header_stamp_s, joint_state_values, wrench_stamped_values
 from tendon_grasp_ros.experiment.request import TrialSettings
 from tendon_grasp_ros.experiment.sequencer import SUPERVISED
-from tendon_grasp_ros.experiment.session import TrialSession
+from tendon_grasp_ros.experiment.trial_session import TrialSession
 from tendon_grasp_ros.nodes import ros_common as rc
 from tendon_grasp_ros.nodes.measured_set_msgs import MEASURED_TOPICS, measured_updates
 from tendon_grasp_ros.nodes.params import EXPERIMENT_NODE_PARAMS as PARAMS

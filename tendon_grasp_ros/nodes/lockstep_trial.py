@@ -42,7 +42,7 @@ from tendon_grasp_ros.common.ros_env import ros_environment
 from tendon_grasp_ros.control import SteppedLoop
 from tendon_grasp_ros.design.study import evaluate_design
 from tendon_grasp_ros.experiment.request import TrialFailed, TrialRequest
-from tendon_grasp_ros.experiment.session import TrialSession
+from tendon_grasp_ros.experiment.trial_session import TrialSession
 from tendon_grasp_ros.nodes import ros_common as rc
 from tendon_grasp_ros.nodes.experiment_node import (
     RATE_HZ,

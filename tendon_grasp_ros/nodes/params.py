@@ -21,7 +21,7 @@ from tendon_grasp_ros.common.config_loader import ConfigError
 from tendon_grasp_ros.control.pi import ANTIWINDUP_MODES, PiConfig
 from tendon_grasp_ros.control.setpoint_session import SESSION_TIMEOUT_S
 from tendon_grasp_ros.experiment.request import TrialSettings
-from tendon_grasp_ros.experiment.session import SUBSETS
+from tendon_grasp_ros.experiment.trial_session import SUBSETS
 from tendon_grasp_ros.hardware.factory import JR3S, MOTOR_ARRAYS
 from tendon_grasp_ros.hardware.rig_config import BUS_INTERFACES
 from tendon_grasp_ros.hardware.rig_config import PHYSICAL_MAX_CURRENT_A as MAX_A
