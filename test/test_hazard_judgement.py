@@ -45,7 +45,7 @@ from tendon_grasp_ros.bag.run_info import (
 from tendon_grasp_ros.cli import main
 from tendon_grasp_ros.design.study import evaluate_design, load_study
 from tendon_grasp_ros.experiment.plan import informative_pairs, plan_from_study
-from tendon_grasp_ros.experiment.runner import TrialRunner
+from tendon_grasp_ros.experiment.plan_walker import PlanWalker
 from tendon_grasp_ros.experiment.synthetic import predicted_pairs, string_msg, wrench_msg
 
 GRASP = "grasp_1"
@@ -500,21 +500,21 @@ def test_the_markers_of_a_run_with_a_retry_and_a_pause_are_in_sequence():
         study, GRASP, ramp_up_s=RAMP_S, hold_s=HOLD_S, ramp_down_s=RAMP_S,
         pairs=informative_pairs(evaluate_design(study)[GRASP], 6), rest_s=0.1,
     )  # fmt: skip
-    runner = TrialRunner(plan)
-    runner.start(0.0)
+    walker = PlanWalker(plan)
+    walker.start(0.0)
     markers, now, paused, retried = [], 0.0, False, False
-    while runner.state not in ("done", "aborted") and now < 60.0:
-        tick = runner.tick(now)
+    while walker.state not in ("done", "aborted") and now < 60.0:
+        tick = walker.tick(now)
         if tick.marker:
             markers.append((round(now * 1e9), tick.marker))
-        if not paused and runner.slot == 1 and tick.phase == "hold" and tick.marker is None:
-            runner.pause(now)  # in the middle of the hold of step 1
-            markers.append((round(now * 1e9), runner.tick(now).marker))
+        if not paused and walker.slot == 1 and tick.phase == "hold" and tick.marker is None:
+            walker.pause(now)  # in the middle of the hold of step 1
+            markers.append((round(now * 1e9), walker.tick(now).marker))
             now += 1.0
-            runner.resume(now)
+            walker.resume(now)
             paused = True
-        if not retried and runner.slot == 2:
-            runner.retry(2)
+        if not retried and walker.slot == 2:
+            walker.retry(2)
             retried = True
         now += 0.01
     report = hold_windows(markers)

@@ -11,7 +11,7 @@ from tendon_grasp_ros.analysis.hold_validation import HoldRules
 from tendon_grasp_ros.analysis.holds import hold_windows
 from tendon_grasp_ros.analysis.run_analysis import judge_holds
 from tendon_grasp_ros.experiment.plan import PlanStep, TrialPlan
-from tendon_grasp_ros.experiment.runner import TrialRunner
+from tendon_grasp_ros.experiment.plan_walker import PlanWalker
 from tendon_grasp_ros.experiment.sequencer import (
     CLOCK_FAULT_TAIL_WALL_S,
     GRAPH_TAIL_S,
@@ -106,8 +106,8 @@ class ScriptedRig:
             if t < 1000.0 + self.silent_after["cycles"] and k % self.cycle_every(t - 1000.0) == 0:
                 seq.on_controller_cycle(t, t)
             if t < 1000.0 + self.silent_after["tension"] and not self.drop_tension(t - 1000.0):
-                step = seq.runner.order[seq.runner.slot] if 0 <= seq.runner.slot < len(
-                    seq.runner.order
+                step = seq.walker.order[seq.walker.slot] if 0 <= seq.walker.slot < len(
+                    seq.walker.order
                 ) else -1  # fmt: skip
                 err = self.tension_error(t - 1000.0, step)
                 seq.on_tension(t, t, self.setpoints + np.array([err, 0.0]))
@@ -156,7 +156,7 @@ def make(steps: int = 4, **rules) -> tuple[TrialSequencer, ScriptedRig]:
         **{k: rules.pop(k) for k in list(rules) if k in HoldRules.__dataclass_fields__}
     )
     seq = TrialSequencer(
-        TrialRunner(plan(steps)),
+        PlanWalker(plan(steps)),
         hold_rules,
         SupervisionRules(settle_s=0.2, graph_stable_s=0.1, **rules),
         require_rig=True,
@@ -169,7 +169,7 @@ def test_an_undisturbed_trial_runs_every_hold_once_and_is_done():
     rig.run()
     assert seq.stage == "done" and seq.reasons == []
     assert seq.accepted_holds == {0: 1, 1: 1, 2: 1, 3: 1}
-    assert seq.rejected_holds == [] and seq.runner.order == [0, 1, 2, 3]
+    assert seq.rejected_holds == [] and seq.walker.order == [0, 1, 2, 3]
     holds = [m for m in rig.markers if m["phase"] == "hold"]
     assert [m["step"] for m in holds] == [0, 1, 2, 3]
     assert all("t" in m for m in rig.markers)
@@ -608,7 +608,7 @@ def test_a_hold_off_its_setpoint_is_rejected_and_run_again():
 
     def error(t, step):  # the first hold of step 1 only
         if step == 1 and not first:
-            return 2.0 if seq.runner.attempt == 1 else 0.0
+            return 2.0 if seq.walker.attempt == 1 else 0.0
         return 0.0
 
     rig.tension_error = error
@@ -616,7 +616,7 @@ def test_a_hold_off_its_setpoint_is_rejected_and_run_again():
     assert seq.stage == "done" and seq.reasons == []
     assert [(h["step"], h["attempt"]) for h in seq.rejected_holds] == [(1, 1)]
     assert "a 2.000 N" in seq.rejected_holds[0]["reasons"][0]
-    assert seq.runner.order == [0, 1, 1, 2, 3]
+    assert seq.walker.order == [0, 1, 1, 2, 3]
     assert seq.accepted_holds[1] == 2
     assert [m.get("attempt") for m in rig.markers if m["step"] == 1][-1] == 2
 
@@ -625,7 +625,7 @@ def test_a_hold_that_stays_spoiled_is_excluded_after_its_retries():
     seq, rig = make(max_retries=2)
     rig.tension_error = lambda t, step: 2.0 if step == 2 else 0.0
     rig.run()
-    assert seq.runner.order == [0, 1, 2, 2, 2, 3]
+    assert seq.walker.order == [0, 1, 2, 2, 2, 3]
     assert [h["attempt"] for h in seq.rejected_holds] == [1, 2, 3]
     assert seq.excluded_steps == [2] and seq.stage == "done"
 

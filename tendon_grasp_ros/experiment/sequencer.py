@@ -49,7 +49,7 @@ from tendon_grasp_ros.analysis.hold_validation import (
 )
 from tendon_grasp_ros.bag.run_info import phase_marker
 from tendon_grasp_ros.control.setpoint_session import session_of
-from tendon_grasp_ros.experiment.runner import Tick, TrialRunner
+from tendon_grasp_ros.experiment.plan_walker import PlanWalker, Tick
 
 STAGES = (
     "idle",
@@ -172,12 +172,12 @@ class _Hold:
 
 
 class TrialSequencer:
-    """Sequences one trial of ``runner``'s plan; call from one thread.
+    """Sequences one trial of ``walker``'s plan; call from one thread.
 
     Parameters
     ----------
-    runner : TrialRunner
-        The plan's runner (set-points and phase markers in time).
+    walker : PlanWalker
+        The plan's walker (set-points and phase markers in time).
     hold_rules : HoldRules
         When a hold counts, and how often a rejected one is retried.
     rules : SupervisionRules
@@ -190,15 +190,15 @@ class TrialSequencer:
 
     def __init__(
         self,
-        runner: TrialRunner,
+        walker: PlanWalker,
         hold_rules: HoldRules,
         rules: SupervisionRules,
         *,
         require_rig: bool = True,
         logger: logging.Logger | None = None,
     ) -> None:
-        self.runner = runner
-        self.plan = runner.plan
+        self.walker = walker
+        self.plan = walker.plan
         self.hold_rules = hold_rules
         self.rules = rules
         self.require_rig = require_rig
@@ -273,11 +273,11 @@ class TrialSequencer:
 
     def pause(self, now_s: float) -> None:
         self._running_only("pause")
-        self.runner.pause(now_s)
+        self.walker.pause(now_s)
 
     def resume(self, now_s: float) -> None:
         self._running_only("resume")
-        self.runner.resume(now_s)
+        self.walker.resume(now_s)
 
     def _running_only(self, what: str) -> None:
         if self.stage != "running":
@@ -300,8 +300,8 @@ class TrialSequencer:
         if self.stage == "idle":
             self._enter("aborted", now_s)
             return
-        if self.runner.state in ("running", "paused"):
-            self.runner.abort(now_s)
+        if self.walker.state in ("running", "paused"):
+            self.walker.abort(now_s)
         if self._enable_requested and not self._disable_requested and not at_once:
             self._disable_requested = True
             self._requests.append("disable")
@@ -424,7 +424,7 @@ class TrialSequencer:
         self._jr3_filter = (self._jr3 or {}).get("filter_stage")
         tares = (self._jr3 or {}).get("tares")
         self._tares_before = tares if isinstance(tares, int) else None
-        self.runner.start(now_s)
+        self.walker.start(now_s)
         self._running_since = now_s
         self._enter("running", now_s)
 
@@ -472,13 +472,13 @@ class TrialSequencer:
             self._request("tare")
         elif self.stage == "taring" and now_s - self._stage_at > REQUEST_TIMEOUT_S:
             self.abort(now_s, f"no answer to the JR3 tare request in {REQUEST_TIMEOUT_S} s")
-        tick = self.runner.tick(now_s)
+        tick = self.walker.tick(now_s)
         self._follow_holds(now_s, tick)
         self._run_checks(now_s)
         if self.stage == "running" and tick.state in ("done", "aborted"):
             self._enter("tail", now_s)
         finished = False
-        terminal = self.runner.state in ("done", "aborted", "ready")
+        terminal = self.walker.state in ("done", "aborted", "ready")
         if self.stage == "tail" and self._terminal_at is None and terminal:
             self._terminal_at = now_s
         # aborted for the graph (or for a clock that went back, a second rig's /clock): stay
@@ -499,7 +499,7 @@ class TrialSequencer:
             or (self._terminal_at is not None and now_s - self._terminal_at >= tail_s - 1e-9)
         ):
             self._run_checks(now_s, final=True)
-            ok = self.runner.state == "done" and not self.reasons
+            ok = self.walker.state == "done" and not self.reasons
             self._enter("done" if ok else "aborted", now_s)
             if ok and self.setpoint_session is not None and not self._release_requested:
                 # the tendons stay at the pretension, and no later set-point is followed
@@ -525,9 +525,9 @@ class TrialSequencer:
 
     @property
     def state(self) -> str:
-        """The trial's state for progress reports: the stage, or the runner's state."""
+        """The trial's state for progress reports: the stage, or the walker's state."""
         if self.stage in ("running", "tail"):
-            return self.runner.state
+            return self.walker.state
         return self.stage
 
     @property
@@ -541,7 +541,7 @@ class TrialSequencer:
             "abort_reasons": list(self.reasons),
             "rejected_holds": list(self.rejected_holds),
             "excluded_steps": sorted(self.excluded_steps),
-            "retries": sum(1 for a in self.runner.attempts if a > 1),
+            "retries": sum(1 for a in self.walker.attempts if a > 1),
             "rig_id": self.rig_id,
             # the limits in force on the controller, as its last state said (None: never)
             "limits": (self._controller or {}).get("limits"),
@@ -763,10 +763,10 @@ class TrialSequencer:
 
     def _follow_holds(self, now_s: float, tick: Tick) -> None:
         """Open a hold when one begins, close its segment when it is left."""
-        runner = self.runner
+        walker = self.walker
         in_hold = tick.phase == "hold" and tick.step >= 0
         h = self._hold
-        if h is not None and h.segments[-1][1] < 0 and not (in_hold and runner.slot == h.slot):
+        if h is not None and h.segments[-1][1] < 0 and not (in_hold and walker.slot == h.slot):
             h.segments[-1][1] = now_s
             if tick.phase == "paused":
                 pass  # the hold resumes in the same slot
@@ -778,11 +778,11 @@ class TrialSequencer:
                 self._hold = None
         if in_hold:
             h = self._hold
-            if h is None or h.slot != runner.slot:
+            if h is None or h.slot != walker.slot:
                 if not self._checks:
                     self._prune(now_s)
                 self._hold = _Hold(
-                    runner.slot, tick.step, runner.attempt, None, tick.setpoints_n.copy()
+                    walker.slot, tick.step, walker.attempt, None, tick.setpoints_n.copy()
                 )
                 h = self._hold
             if h.segments == [] or h.segments[-1][1] >= 0:
@@ -840,12 +840,12 @@ class TrialSequencer:
             "reasons": reasons,
         }
         self.rejected_holds.append(entry)
-        retry = h.attempt <= self.hold_rules.max_retries and self.runner.state in (
+        retry = h.attempt <= self.hold_rules.max_retries and self.walker.state in (
             "running",
             "paused",
         )
         if retry:
-            self.runner.retry(h.step)
+            self.walker.retry(h.step)
             self.log.warning(
                 "hold of step %d (attempt %d) rejected, running it again: %s",
                 h.step,

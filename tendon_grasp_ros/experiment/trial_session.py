@@ -28,8 +28,8 @@ from tendon_grasp_ros.bag.run_info import (
 from tendon_grasp_ros.design.study import Study, evaluate_design, load_study
 from tendon_grasp_ros.experiment.live_set import LiveMeasuredSet
 from tendon_grasp_ros.experiment.plan import TrialPlan, informative_pairs, plan_from_study
+from tendon_grasp_ros.experiment.plan_walker import PlanWalker
 from tendon_grasp_ros.experiment.request import TrialSettings
-from tendon_grasp_ros.experiment.runner import TrialRunner
 from tendon_grasp_ros.experiment.sequencer import TrialSequencer
 
 SUBSETS = ("informative", "first", "random")
@@ -106,7 +106,7 @@ def plan_trial(settings: TrialSettings) -> TrialPlanning:
 
 
 class TrialSession:
-    """Plan and prediction of a trial, its runner and its bag."""
+    """Plan and prediction of a trial, its plan walker and its bag."""
 
     def __init__(self, settings: TrialSettings) -> None:
         self.settings = s = settings
@@ -116,7 +116,7 @@ class TrialSession:
         self.prediction = planning.prediction
         self.plan: TrialPlan = planning.plan
         self.planned_quality = planning.planned_quality
-        self.runner = TrialRunner(self.plan)
+        self.walker = PlanWalker(self.plan)
         self.hold_rules = s.hold_rules()
         #: the measured set as it grows (both engines feed it and publish its updates)
         self.live = LiveMeasuredSet(self.plan, self.prediction, self.hold_rules.settle_s)
@@ -149,9 +149,9 @@ class TrialSession:
         require_rig: bool,
         logger: logging.Logger | None = None,
     ) -> TrialSequencer:
-        """The trial's sequencer over this session's runner and rules."""
+        """The trial's sequencer over this session's plan walker and rules."""
         return TrialSequencer(
-            self.runner,
+            self.walker,
             self.hold_rules,
             self.settings.supervision_rules(control_rate_hz, tail_s),
             require_rig=require_rig,

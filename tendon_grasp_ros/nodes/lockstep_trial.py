@@ -2,14 +2,14 @@
 
 The rig's physics and motor firmware, the ``tension_controller`` and ``jr3_node`` (the same
 node classes, with ``lockstep``: the real MotorArray and JR3 drivers, CAN frames on the
-python-can virtual bus, the same PI loop and messages), the trial runner of the experiment
+python-can virtual bus, the same PI loop and messages), the plan walker of the experiment
 node and its recorder take turns on one thread:
 
 * every physics step the firmware takes the CAN frames sent since, then the physics and
   firmware advance (telemetry frames go out when due);
-* every control period the runner issues its set-points, the motor array takes the telemetry
-  waiting on the bus, the controller ticks (command frames go out), and the JR3 is read at
-  its own rate; heartbeats and diagnostics keep their periods.
+* every control period the plan walker issues its set-points, the motor array takes the
+  telemetry waiting on the bus, the controller ticks (command frames go out), and the JR3
+  is read at its own rate; heartbeats and diagnostics keep their periods.
 
 No DDS hop and no thread: the simulated time runs as fast as the machine computes it, and
 a run is deterministic for a seed. Each message the nodes publish is recorded as it is
@@ -156,7 +156,7 @@ class LockstepTrial:
         )
         self.seq.rig_id = req.rig_id or LOCKSTEP_RIG_ID
         self.ticks = 0
-        self.tick = None  # the runner's Tick of the last experiment tick
+        self.tick = None  # the plan walker's Tick of the last experiment tick
 
     # -- recording --------------------------------------------------------------------------
     def stamp_ns(self) -> int:
@@ -207,9 +207,10 @@ class LockstepTrial:
 
         ``on_tick(trial, t)``, if given, is called at every experiment tick once its
         messages are recorded, with the tick's time ``t`` on the stamps' base (s) and
-        ``trial.tick`` the runner's :class:`~tendon_grasp_ros.experiment.runner.Tick` (step,
-        phase): e.g. to inject a fault into ``trial.rig.faults`` at a chosen step. What it
-        does acts from this instant on (the controller ticks next, at the same time).
+        ``trial.tick`` the plan walker's
+        :class:`~tendon_grasp_ros.experiment.plan_walker.Tick` (step, phase): e.g. to inject
+        a fault into ``trial.rig.faults`` at a chosen step. What it does acts from this
+        instant on (the controller ticks next, at the same time).
         """
         rig, ctrl, jr3, seq = self.rig, self.ctrl, self.jr3, self.seq
         dt = rig.dt_s

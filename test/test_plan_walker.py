@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from tendon_grasp_ros.experiment.plan import PlanStep, TrialPlan
-from tendon_grasp_ros.experiment.runner import TrialRunner
+from tendon_grasp_ros.experiment.plan_walker import PlanWalker
 
 
 def two_step_plan():
@@ -14,15 +14,15 @@ def two_step_plan():
     return TrialPlan(["a", "b"], steps, 1.0, 1.0, 2.0, 1.0, 0.0, 100.0, [11.0, 11.0])
 
 
-def run(runner, t0, t1, dt=0.01):
+def run(walker, t0, t1, dt=0.01):
     out = []
     for t in np.arange(t0, t1, dt):
-        out.append((t, runner.tick(float(t))))
+        out.append((t, walker.tick(float(t))))
     return out
 
 
 def test_markers_follow_the_plan():
-    r = TrialRunner(two_step_plan())
+    r = PlanWalker(two_step_plan())
     assert r.tick(0.0).marker is None  # nothing before start
     r.start(10.0)
     ticks = run(r, 10.0, 18.2)
@@ -47,7 +47,7 @@ def test_markers_follow_the_plan():
 
 
 def test_pause_freezes_plan_time():
-    r = TrialRunner(two_step_plan())
+    r = PlanWalker(two_step_plan())
     r.start(0.0)
     r.tick(1.5)
     r.pause(1.5)
@@ -61,7 +61,7 @@ def test_pause_freezes_plan_time():
 
 
 def test_abort_ramps_to_pretension():
-    r = TrialRunner(two_step_plan())
+    r = PlanWalker(two_step_plan())
     r.start(0.0)
     r.tick(2.0)
     r.abort(2.0)
@@ -73,7 +73,7 @@ def test_abort_ramps_to_pretension():
 
 
 def test_state_errors():
-    r = TrialRunner(two_step_plan())
+    r = PlanWalker(two_step_plan())
     with pytest.raises(RuntimeError, match="pause"):
         r.pause(0.0)
     r.start(0.0)

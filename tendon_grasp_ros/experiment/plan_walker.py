@@ -1,6 +1,6 @@
-"""The sequencing of a grasp trial, independent of ROS: start, pause, abort, phase markers.
+"""A trial plan walked in time, independent of ROS: start, pause, abort, phase markers.
 
-The experiment node calls :meth:`TrialRunner.tick` at the control rate with the current
+The experiment node calls :meth:`PlanWalker.tick` at the control rate with the current
 time (its ROS clock: simulated when the rig runs faster than real time) and publishes what
 comes back: the tension set-points, a phase marker whenever a phase begins, and progress.
 """
@@ -29,7 +29,7 @@ class Tick:
     state: str
 
 
-class TrialRunner:
+class PlanWalker:
     """Walks a :class:`TrialPlan` in time; thread-compatible (call from one thread).
 
     Paused time does not count: the plan resumes where it stopped. An abort ramps every
