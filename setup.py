@@ -21,6 +21,8 @@ pypi_requires = [
     "matplotlib",
 ]
 ros_wheels = ["ros-jazzy-rclpy[fastrtps]", "ros-jazzy-common-interfaces"]
+# `tendon-grasp view`: the Foxglove SDK's WebSocket server (MIT), on PyPI only.
+view_requires = ["foxglove-sdk>=0.30"]
 
 setup(
     name=package_name,
@@ -31,6 +33,7 @@ setup(
         (f"share/{package_name}", ["package.xml", "LICENSE"]),
         (f"share/{package_name}/config", sorted(glob("config/*"))),
         (f"share/{package_name}/launch", sorted(glob("launch/*.launch.py"))),
+        (f"share/{package_name}/foxglove", sorted(glob("foxglove/*.json"))),
     ],
     install_requires=install_requires,
     extras_require={
@@ -42,10 +45,12 @@ setup(
             "hypothesis",
             "ruff==0.17.8",  # pinned: another release may format the same code otherwise
             "dask[distributed]",
+            "websockets>=12",  # test_view.py's Foxglove WebSocket client
         ],
         "pypi": pypi_requires,
         "ros": ros_wheels,
         "distributed": ["dask[distributed]"],
+        "view": view_requires,
     },
     python_requires=">=3.11",
     zip_safe=True,

@@ -1,4 +1,5 @@
-"""Where the package's data files are: the `config/` directory of YAML and DBC files."""
+"""Where the package's data files are: the `config/` directory of YAML and DBC files, and the
+Foxglove layout."""
 
 from __future__ import annotations
 
@@ -40,3 +41,28 @@ def config_file(name: str | Path) -> Path:
     """Path of ``name`` inside :func:`config_dir`; absolute paths are returned unchanged."""
     path = Path(name)
     return path if path.is_absolute() else config_dir() / path
+
+
+#: The Foxglove / Lichtblick layout of a trial, under the package's `foxglove/` directory.
+LAYOUT_NAME = "grasp_trial_layout.json"
+
+
+def foxglove_layout() -> Path:
+    """The trial's Foxglove layout file (``foxglove/grasp_trial_layout.json``): in the source
+    tree next to the package, else in the share directory (``share/tendon_grasp_ros/foxglove``,
+    where ``colcon build`` and pip put it)."""
+    candidates = [Path(__file__).resolve().parents[2] / "foxglove"]
+    try:
+        from ament_index_python.packages import get_package_share_directory
+
+        candidates.append(Path(get_package_share_directory(PACKAGE)) / "foxglove")
+    except Exception:
+        pass
+    candidates.append(Path(sys.prefix) / "share" / PACKAGE / "foxglove")
+    for path in candidates:
+        if (path / LAYOUT_NAME).is_file():
+            return path / LAYOUT_NAME
+    raise FileNotFoundError(
+        f"cannot find {LAYOUT_NAME} (looked in {', '.join(str(p) for p in candidates)});"
+        " reinstall the package"
+    )
