@@ -36,7 +36,7 @@ from busy import busy_processes
 
 from tendon_grasp_ros.common.ros_env import use_free_domain
 from tendon_grasp_ros.experiment.request import TrialRequest
-from tendon_grasp_ros.launch.trial import run_trial
+from tendon_grasp_ros.trial_processes.trial import run_trial
 
 TICKS_S = os.sysconf("SC_CLK_TCK")
 #: How long the experiment node is watched idling after its result (s): the first

@@ -373,7 +373,7 @@ class Ros:
 
 
 def run_nodes(fault: Fault, run: Run, req, ros: Ros) -> None:
-    from tendon_grasp_ros.launch.trial import run_trial
+    from tendon_grasp_ros.trial_processes.trial import run_trial
 
     step, phase = fault.at
     ros.clock_s = None

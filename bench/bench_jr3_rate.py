@@ -31,7 +31,7 @@ from busy import busy_processes
 from tendon_grasp_ros.bag.reader import read_bag
 from tendon_grasp_ros.common.ros_env import use_free_domain
 from tendon_grasp_ros.experiment.request import TrialRequest
-from tendon_grasp_ros.launch.trial import run_trial
+from tendon_grasp_ros.trial_processes.trial import run_trial
 
 WRENCH_TOPICS = ("/jr3/wrench", "/jr3/wrench_saturated")
 TENSION_TOPIC = "/tendons/tension"

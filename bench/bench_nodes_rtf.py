@@ -39,7 +39,7 @@ os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 from tendon_grasp_ros.bag.reader import read_bag
 from tendon_grasp_ros.common.ros_env import use_free_domain
 from tendon_grasp_ros.experiment.request import TrialRequest
-from tendon_grasp_ros.launch.trial import run_trial
+from tendon_grasp_ros.trial_processes.trial import run_trial
 
 STATE_TOPIC = "/sim_rig/state"
 PROGRESS_TOPIC = "/experiment/progress"

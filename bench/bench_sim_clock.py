@@ -30,7 +30,7 @@ from busy import busy_processes
 from tendon_grasp_ros.bag.reader import read_bag
 from tendon_grasp_ros.common.ros_env import use_free_domain
 from tendon_grasp_ros.experiment.request import TrialRequest
-from tendon_grasp_ros.launch.trial import run_trial
+from tendon_grasp_ros.trial_processes.trial import run_trial
 
 #: The trials' phases (s).
 TRIAL = {"ramp_up_s": 0.3, "hold_s": 0.6, "ramp_down_s": 0.3, "settle_s": 0.3}

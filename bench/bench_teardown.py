@@ -38,7 +38,7 @@ os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 
 from tendon_grasp_ros.common.ros_env import ros_environment, use_free_domain
 from tendon_grasp_ros.experiment.request import TrialRequest
-from tendon_grasp_ros.launch.trial import READY_LINE, run_trial, unclean_exits
+from tendon_grasp_ros.trial_processes.trial import READY_LINE, run_trial, unclean_exits
 
 CRASH_WORDS = ("Fatal Python error", "Traceback", "callbacks remaining", "core dumped")
 EXIT_WITHIN_S = 2.0

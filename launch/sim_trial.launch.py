@@ -5,7 +5,7 @@
         [rig_params_file:=FILE] [theory_params_file:=FILE] [experiment_params_file:=FILE]
 
 The trial ``tendon-grasp demo`` runs, as a ROS launch: the same nodes with the same command
-lines (:func:`tendon_grasp_ros.launch.trial.trial_arguments` makes both), started in the
+lines (:func:`tendon_grasp_ros.trial_processes.trial.trial_arguments` makes both), started in the
 same order, so both write the same bag. First the simulated rig (motor array on a virtual
 CAN bus, the tension controller and JR3 nodes, ``/clock``); once it says it is ready (its
 ``/clock`` runs), the theory node latching the prediction and the experiment node, which
@@ -25,7 +25,7 @@ from pathlib import Path
 
 from tendon_grasp_ros.experiment.request import TrialRequest
 from tendon_grasp_ros.experiment.trial_session import plan_trial
-from tendon_grasp_ros.launch.trial import (
+from tendon_grasp_ros.trial_processes.trial import (
     READY_LINE,
     READY_TIMEOUT_S,
     trial_arguments,
@@ -75,7 +75,7 @@ def trial_request(values: dict[str, str]) -> TrialRequest:
 
 def trial_commands(values: dict[str, str]) -> dict[str, list[str]]:
     """Each node's command line after its executable for the launch arguments ``values``:
-    the demo's (:func:`~tendon_grasp_ros.launch.trial.trial_arguments`) with the params
+    the demo's (:func:`~tendon_grasp_ros.trial_processes.trial.trial_arguments`) with the params
     files read first. A trial that cannot run is refused as the demo refuses it."""
     req = trial_request(values)
     req.check()

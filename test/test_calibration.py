@@ -46,7 +46,7 @@ def known_rig_run(tmp_path_factory):
     """A 40-step lockstep trial on a rig with per-tendon efficiencies, seating errors and a
     turned JR3 (no load-cell gain error: it would be part of each efficiency)."""
     from tendon_grasp_ros.experiment.request import TrialRequest
-    from tendon_grasp_ros.launch.trial import run_trial
+    from tendon_grasp_ros.trial_processes.trial import run_trial
 
     tmp = tmp_path_factory.mktemp("calibration")
     data = yaml.safe_load((config_dir() / "sim.yaml").read_text())

@@ -49,7 +49,7 @@ def campaign(tmp_path_factory):
     """Each test of :data:`TESTS` run on the shipped simulated rig with its seed: (sim
     config, run data) pairs."""
     from tendon_grasp_ros.experiment.request import TrialRequest
-    from tendon_grasp_ros.launch.trial import run_trial
+    from tendon_grasp_ros.trial_processes.trial import run_trial
 
     tmp = tmp_path_factory.mktemp("coverage")
     study = load_study()

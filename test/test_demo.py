@@ -110,7 +110,7 @@ def test_the_rigs_priorities_go_to_its_nodes_as_ros_arguments():
     """``thread_priority`` / ``process_priority`` of a nodes-engine trial: the controller's
     loop on the one and the rig process on the other, the JR3 stream one below the loop; the
     default (0) leaves the rig's nodes their own parameters."""
-    from tendon_grasp_ros.launch.trial import rig_priority_args
+    from tendon_grasp_ros.trial_processes.trial import rig_priority_args
 
     assert rig_priority_args(0, 0) == []
     args = rig_priority_args(50, 10)

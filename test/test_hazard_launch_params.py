@@ -18,8 +18,8 @@ from typing import ClassVar
 import pytest
 
 from tendon_grasp_ros.commands import demo
-from tendon_grasp_ros.launch import trial
-from tendon_grasp_ros.launch.trial import TRIAL_NODES
+from tendon_grasp_ros.trial_processes import trial
+from tendon_grasp_ros.trial_processes.trial import TRIAL_NODES
 
 ROOT = Path(__file__).resolve().parents[1]
 LAUNCH_FILE = ROOT / "launch" / "sim_trial.launch.py"
@@ -43,7 +43,7 @@ def launch_values(module, **given: str) -> dict[str, str]:
 
 
 class FakeProcess:
-    """A :class:`~tendon_grasp_ros.launch.trial.NodeProcess` that records its arguments
+    """A :class:`~tendon_grasp_ros.trial_processes.trial.NodeProcess` that records its arguments
     and says what the real node says: the rig that it is ready, the experiment node its
     result."""
 

@@ -28,7 +28,7 @@ LAYERS = (
     "analysis",  # recorded runs -> validated holds -> measured quality, regressions
     "experiment",  # plans, the one sequencer, the session, the trial request
     "nodes",  # rclpy nodes and the lockstep engine
-    "launch",  # a whole trial as processes (or lockstep)
+    "trial_processes",  # a whole trial as processes (or lockstep)
     "commands",  # the tendon-grasp subcommands
     "cli",  # the entry point
 )

@@ -15,7 +15,7 @@ from trial_config import (
 
 from tendon_grasp_ros.bag.reader import read_bag
 from tendon_grasp_ros.experiment.request import TrialRequest
-from tendon_grasp_ros.launch.trial import run_trial
+from tendon_grasp_ros.trial_processes.trial import run_trial
 
 pytestmark = pytest.mark.rig  # starts ROS processes or joins DDS
 

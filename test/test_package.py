@@ -151,7 +151,7 @@ def test_ament_index_finds_the_package_and_each_executable():
 
 
 def test_unclean_exits_follow_the_documented_statuses():
-    from tendon_grasp_ros.launch.trial import unclean_exits
+    from tendon_grasp_ros.trial_processes.trial import unclean_exits
 
     clean = {"sim_rig": 0, "theory_node": 0}
     assert unclean_exits({"valid": True, "exit_status": {**clean, "experiment_node": 0}}) == {}

@@ -307,7 +307,7 @@ def test_the_rig_process_takes_the_requested_real_time_priorities() -> None:
     import contextlib
     import os
 
-    from tendon_grasp_ros.launch.trial import rig_priority_args
+    from tendon_grasp_ros.trial_processes.trial import rig_priority_args
 
     proc = SimRigProcess("--real-time-factor", "1.0", "--ros-args", *rig_priority_args(50, 10))
     try:

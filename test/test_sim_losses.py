@@ -203,7 +203,7 @@ def test_a_realistic_trial_settles_where_the_static_model_says(tmp_path):
     from tendon_grasp_ros.design.study import load_study
     from tendon_grasp_ros.experiment.request import TrialRequest
     from tendon_grasp_ros.experiment.steady_state import settled_map
-    from tendon_grasp_ros.launch.trial import run_trial
+    from tendon_grasp_ros.trial_processes.trial import run_trial
 
     req = TrialRequest(
         grasp="grasp_1", design="best_2n_optimized", max_steps=16,

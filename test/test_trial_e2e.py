@@ -26,7 +26,7 @@ from tendon_grasp_ros.bag.bag_repair import repair_bag
 from tendon_grasp_ros.bag.reader import read_bag
 from tendon_grasp_ros.common.ros_env import ros_environment
 from tendon_grasp_ros.experiment.request import TrialRequest
-from tendon_grasp_ros.launch.trial import NodeProcess, run_trial
+from tendon_grasp_ros.trial_processes.trial import NodeProcess, run_trial
 
 pytestmark = pytest.mark.rig  # starts ROS processes or joins DDS
 

@@ -24,7 +24,7 @@ from tendon_grasp_ros.common.ros_env import ros_environment
 from tendon_grasp_ros.experiment.request import TrialRequest
 from tendon_grasp_ros.experiment.sequencer import GRAPH_TAIL_S
 from tendon_grasp_ros.hardware.sim.rig import MAX_LAG_WALL_S
-from tendon_grasp_ros.launch.trial import run_trial
+from tendon_grasp_ros.trial_processes.trial import run_trial
 
 rclpy = pytest.importorskip("rclpy")
 

@@ -172,7 +172,7 @@ def test_a_lockstep_trial_writes_its_report_with_every_part(tmp_path):
     import argparse
 
     from tendon_grasp_ros.commands import demo
-    from tendon_grasp_ros.launch.trial import run_trial
+    from tendon_grasp_ros.trial_processes.trial import run_trial
 
     parser = argparse.ArgumentParser()
     demo.register(parser.add_subparsers())

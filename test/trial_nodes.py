@@ -13,7 +13,7 @@ from tendon_grasp_ros.bag.reader import read_bag
 from tendon_grasp_ros.bag.run_info import PHASE_TOPIC, parse_phase_marker
 from tendon_grasp_ros.common.ros_env import ros_environment
 from tendon_grasp_ros.experiment.request import TrialRequest
-from tendon_grasp_ros.launch.trial import NodeProcess
+from tendon_grasp_ros.trial_processes.trial import NodeProcess
 
 STEPS = 12  # the smallest informative plan of grasp 1 whose predicted quality is > 0
 
@@ -39,7 +39,7 @@ def start_extra_rig(tmp_path: Path, name: str) -> NodeProcess:
 def start_experiment(tmp_path: Path, rig_id: str, name: str, **params) -> NodeProcess:
     """An experiment node process of this test's short plan, on simulated time, for the rig
     ``rig_id``, with ``params`` (autostart, exit_when_done, ...) over the plan's."""
-    from tendon_grasp_ros.launch.trial import _param
+    from tendon_grasp_ros.trial_processes.trial import _param
 
     request = TrialRequest(
         max_steps=STEPS, output_dir=str(tmp_path / "runs"), bag_name=name,

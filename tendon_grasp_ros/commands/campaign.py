@@ -21,7 +21,7 @@ from tendon_grasp_ros.common.config_loader import Section, load_yaml_mapping
 from tendon_grasp_ros.common.paths import config_dir
 from tendon_grasp_ros.design.study import Study, load_study
 from tendon_grasp_ros.experiment.request import ENGINES, TrialFailed, TrialRequest
-from tendon_grasp_ros.launch.trial import TerminateAsInterrupt, run_trial
+from tendon_grasp_ros.trial_processes.trial import TerminateAsInterrupt, run_trial
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:

@@ -6,7 +6,7 @@ import argparse
 import sys
 
 from tendon_grasp_ros.experiment.request import ENGINES, TrialFailed, TrialRequest
-from tendon_grasp_ros.launch.trial import run_trial, unclean_exits
+from tendon_grasp_ros.trial_processes.trial import run_trial, unclean_exits
 
 QUICK_STEPS = 24
 
