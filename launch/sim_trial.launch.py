@@ -23,7 +23,7 @@ The ROS launch packages are imported where they are used: what this file gives e
 
 from pathlib import Path
 
-from tendon_grasp_ros.experiment.request import TrialRequest
+from tendon_grasp_ros.experiment.request import QUICK_STEPS, TrialRequest
 from tendon_grasp_ros.experiment.trial_session import plan_trial
 from tendon_grasp_ros.trial_processes.trial import (
     READY_LINE,
@@ -33,14 +33,23 @@ from tendon_grasp_ros.trial_processes.trial import (
 )
 
 PACKAGE = "tendon_grasp_ros"
-#: name, default, description
+R = TrialRequest
+#: name, default, description: each default the trial request's (the demo's, the same trial)
 ARGUMENTS = (
-    ("study", "", "study YAML; empty: the package's config/study.yaml"),
-    ("design", "", "design of the study; empty: the study's selected design"),
-    ("grasp", "grasp_1", "grasp of the study"),
-    ("max_steps", "24", "vertex pairs of a quick subset; 0: every pair (162 s by default)"),
-    ("real_time_factor", "1.0", "simulated s per wall s of the simulated rig"),
-    ("jr3_rate_hz", "100.0", "rate of /jr3/wrench (Hz; the paper's 100 Hz, as the demo)"),
+    ("study", R.study, "study YAML; empty: the package's config/study.yaml"),
+    ("design", R.design, "design of the study; empty: the study's selected design"),
+    ("grasp", R.grasp, "grasp of the study"),
+    (
+        "max_steps",
+        str(QUICK_STEPS),
+        "vertex pairs of a quick subset; 0: every pair (162 s by default)",
+    ),
+    ("real_time_factor", str(R.real_time_factor), "simulated s per wall s of the simulated rig"),
+    (
+        "jr3_rate_hz",
+        str(R.jr3_rate_hz),
+        "rate of /jr3/wrench (Hz; the paper's 100 Hz, as the demo)",
+    ),
     ("rig_params_file", "", "params file of the rig's tension_controller and jr3_node"),
     ("theory_params_file", "", "params file of theory_node"),
     ("experiment_params_file", "", "params file of experiment_node"),

@@ -174,3 +174,53 @@ def test_the_demo_warns_of_a_process_that_did_not_end_cleanly(capsys):
     err = capsys.readouterr().err
     assert "sim_rig did not end cleanly (exit status -6)" in err
     assert "theory_node" not in err and "experiment_node" not in err
+
+
+def _defaults_of(register, command: str) -> argparse.Namespace:
+    parser = argparse.ArgumentParser()
+    register(parser.add_subparsers())
+    return parser.parse_args([command])
+
+
+def test_every_entry_point_defaults_a_trial_setting_as_the_request_does():
+    """One default per setting, the trial request's (``experiment/request.py``): the demo,
+    the launch file, the campaign, the ``sim_rig`` and ``experiment_node`` parameters and the
+    rig the lockstep engine builds ask for the same trial when nothing is given. The
+    exceptions say what they are: the campaign's engine (eighteen trials, lockstep by
+    default) and the simulated rig's telemetry rate (0: its sim config's own)."""
+    import dataclasses
+    import importlib.util
+
+    from tendon_grasp_ros.commands import campaign
+    from tendon_grasp_ros.experiment.request import QUICK_STEPS, TrialSettings
+    from tendon_grasp_ros.nodes.params import EXPERIMENT_NODE_PARAMS, SIM_RIG_SETTINGS
+    from tendon_grasp_ros.nodes.sim_rig import RigOptions
+
+    quick = TrialRequest(max_steps=QUICK_STEPS)
+    assert demo.trial_request(_defaults_of(demo.register, "demo")) == quick
+    path = Path(__file__).resolve().parents[1] / "launch" / "sim_trial.launch.py"
+    spec = importlib.util.spec_from_file_location("sim_trial_launch", path)
+    launch = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(launch)
+    assert launch.trial_request({n: d for n, d, _ in launch.ARGUMENTS}) == quick
+
+    r = TrialRequest()
+    ns = _defaults_of(campaign.register, "campaign")
+    assert (ns.steps, ns.real_time_factor, ns.clock_lag_limit_s, ns.sim_config) == (
+        r.max_steps, r.real_time_factor, r.clock_lag_limit_s, r.sim_config
+    )  # fmt: skip
+    assert tuple(ns.phases) == (r.ramp_up_s, r.hold_s, r.ramp_down_s)
+    assert ns.engine == "lockstep"  # the campaign's own
+
+    fields = {f.name for f in dataclasses.fields(TrialRequest)}
+    rig = {p.name: p.default for p in SIM_RIG_SETTINGS if p.name in fields}
+    assert rig.pop("telemetry_rate_hz") == 0.0  # the sim config's own rate
+    assert rig == {k: getattr(r, k) for k in rig} and "real_time_factor" in rig
+    opts = RigOptions()
+    assert (opts.grasp, opts.real_time_factor) == (r.grasp, r.real_time_factor)
+    assert (opts.study, opts.design, opts.sim_config) == (None, None, None) == (
+        r.study or None, r.design or None, r.sim_config or None
+    )  # fmt: skip
+    settings = {f.name for f in dataclasses.fields(TrialSettings)}
+    node = {p.name: p.default for p in EXPERIMENT_NODE_PARAMS if p.name in settings}
+    assert node == {k: getattr(r, k) for k in settings - {"extra"}}

@@ -39,16 +39,17 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--steps",
         type=int,
-        default=0,
+        default=TrialRequest.max_steps,
         help="limit every test to this many vertex pairs (0: full plans)",
     )
     p.add_argument(
         "--engine",
         choices=ENGINES,
         default="lockstep",
-        help="lockstep (default): each test in one process stepping the rig, the controller "
-        "and JR3 nodes and the recorder in turn, as fast as the machine computes; nodes: the "
-        "rig, theory and experiment nodes as processes over DDS at --real-time-factor",
+        help="lockstep (default, the campaign's own: eighteen trials as fast as the machine"
+        " computes): each test in one process stepping the rig, the controller and JR3 nodes"
+        " and the recorder in turn; nodes: the rig, theory and experiment nodes as processes"
+        " over DDS at --real-time-factor",
     )
     p.add_argument(
         "--jobs",
@@ -59,21 +60,23 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--real-time-factor",
         type=float,
-        default=4.0,
-        help="simulated s per wall s of the nodes engine",
+        default=TrialRequest.real_time_factor,
+        help="simulated s per wall s of the nodes engine (default %(default)s, a trial's)",
     )
     add_clock_lag_argument(p)
     p.add_argument(
         "--phases",
         type=float,
         nargs=3,
-        default=(0.5, 1.0, 0.5),
+        default=(TrialRequest.ramp_up_s, TrialRequest.hold_s, TrialRequest.ramp_down_s),
         metavar=("RAMP_UP", "HOLD", "RAMP_DOWN"),
         help="phase durations (s)",
     )
     p.add_argument("--designs", nargs="+", help="only these designs")
     p.add_argument("--grasps", nargs="+", help="only these grasps")
-    p.add_argument("--sim-config", default="", help="sim YAML (default: config/sim.yaml)")
+    p.add_argument(
+        "--sim-config", default=TrialRequest.sim_config, help="sim YAML (default: config/sim.yaml)"
+    )
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=run)

@@ -5,10 +5,11 @@ from __future__ import annotations
 import argparse
 import sys
 
-from tendon_grasp_ros.experiment.request import ENGINES, TrialFailed, TrialRequest
+from tendon_grasp_ros.experiment.request import ENGINES, QUICK_STEPS, TrialFailed, TrialRequest
 from tendon_grasp_ros.trial_processes.trial import run_trial, unclean_exits
 
-QUICK_STEPS = 24
+#: Every default is the trial request's (:class:`TrialRequest`): one default per setting.
+R = TrialRequest
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -24,14 +25,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--full", action="store_true", help="every vertex pair, not a subset")
     p.add_argument("--steps", type=int, default=QUICK_STEPS, help="steps of the quick subset")
-    p.add_argument("--grasp", default="grasp_1")
-    p.add_argument("--design", default="", help="design name (default: the study's)")
-    p.add_argument("--study", default="", help="study YAML (default: the package's)")
-    p.add_argument("--out", default="runs", help="directory of the bags")
+    p.add_argument("--grasp", default=R.grasp)
+    p.add_argument("--design", default=R.design, help="design name (default: the study's)")
+    p.add_argument("--study", default=R.study, help="study YAML (default: the package's)")
+    p.add_argument("--out", default=R.output_dir, help="directory of the bags")
     p.add_argument(
         "--real-time-factor",
         type=float,
-        default=1.0,
+        default=R.real_time_factor,
         help="simulated seconds per wall second (default %(default)s: the rig's own pace;"
         " faster, a busy machine starves the simulated rig and the trial is aborted)",
     )
@@ -39,20 +40,20 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--engine",
         choices=ENGINES,
-        default="nodes",
+        default=R.engine,
         help="nodes (default): separate processes over DDS; lockstep: one process",
     )
     p.add_argument(
         "--thread-priority",
         type=int,
-        default=0,
+        default=R.thread_priority,
         help="nodes engine: SCHED_FIFO priority of the rig's control loop, 1-99 (the JR3"
         " stream one below); default 0, normal scheduling. Where the system allows it",
     )
     p.add_argument(
         "--process-priority",
         type=int,
-        default=0,
+        default=R.process_priority,
         help="nodes engine: SCHED_FIFO priority of the rig process's other threads, below"
         " --thread-priority (e.g. 50 and 10: on a loaded machine)",
     )
@@ -66,7 +67,7 @@ def add_clock_lag_argument(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--clock-lag-limit-s",
         type=float,
-        default=TrialRequest.clock_lag_limit_s,
+        default=R.clock_lag_limit_s,
         help="nodes engine at a real-time factor <= 1: the lag (wall s) of the simulated"
         " rig's clock behind the wall clock, for over 1 s, that invalidates a trial (default"
         " %(default)s; at most 0.5, beyond which the rig gives the time up: invalid anyway)",

@@ -4,6 +4,11 @@
 the study, grasp, design, phase timing, subset, and the rules that decide whether the result
 can be trusted. :class:`TrialRequest` is a :class:`TrialSettings` plus where it runs: the
 engine, the simulated rig (real-time factor, sim config, rates) and a time limit.
+
+Each field's default here is the one default of that setting: every entry point reads it
+(``tendon-grasp demo`` and ``campaign``, ``launch/sim_trial.launch.py``, the ``sim_rig`` and
+``experiment_node`` parameters, the lockstep engine), and ``test/test_demo.py`` holds them
+to it.
 """
 
 from __future__ import annotations
@@ -19,6 +24,9 @@ from tendon_grasp_ros.experiment.sequencer import SupervisionRules
 #: "nodes": the rig, theory and experiment nodes as processes over DDS; "lockstep": one
 #: process stepping rig, nodes and recorder in turn, as fast as it can.
 ENGINES = ("nodes", "lockstep")
+#: Vertex pairs of a quick trial: ``tendon-grasp demo`` without ``--full`` and
+#: ``launch/sim_trial.launch.py`` (``max_steps:=0`` there: every pair).
+QUICK_STEPS = 24
 
 
 class TrialFailed(RuntimeError):
@@ -147,7 +155,9 @@ class TrialRequest(TrialSettings):
     """One trial (every :class:`TrialSettings` field) and where it runs."""
 
     engine: str = "nodes"
-    real_time_factor: float = 2.0
+    #: the simulated rig's own pace (faster, a busy machine starves the rig and the trial
+    #: is aborted)
+    real_time_factor: float = 1.0
     sim_config: str = ""
     jr3_rate_hz: float = 100.0
     telemetry_rate_hz: float = 100.0

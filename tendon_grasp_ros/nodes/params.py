@@ -20,7 +20,7 @@ from typing import Any
 from tendon_grasp_ros.common.config_loader import ConfigError
 from tendon_grasp_ros.control.pi import ANTIWINDUP_MODES, PiConfig
 from tendon_grasp_ros.control.setpoint_session import SESSION_TIMEOUT_S
-from tendon_grasp_ros.experiment.request import TrialSettings
+from tendon_grasp_ros.experiment.request import TrialRequest, TrialSettings
 from tendon_grasp_ros.experiment.trial_session import SUBSETS
 from tendon_grasp_ros.hardware.factory import JR3S, MOTOR_ARRAYS
 from tendon_grasp_ros.hardware.rig_config import BUS_INTERFACES
@@ -199,14 +199,26 @@ JR3_NODE_PARAMS = (
 
 # --------------------------------------------------------------------------- sim_rig
 
-#: What the simulated rig is built from; read once, at start (read-only).
+#: What the simulated rig is built from; read once, at start (read-only). The defaults of the
+#: settings a trial gives are the trial request's (:class:`TrialRequest`); the telemetry
+#: rate's 0 is the sim config's own (a trial asks for one).
 SIM_RIG_SETTINGS = (
-    Param("study", "", "study YAML path; empty: the package's config/study.yaml"),
-    Param("grasp", "grasp_1", "grasp of the study whose fingers are mounted"),
-    Param("design", "", "design of the study; empty: the study's own design"),
-    Param("sim_config", "", "sim YAML path; empty: the package's config/sim.yaml"),
+    Param("study", TrialRequest.study, "study YAML path; empty: the package's config/study.yaml"),
+    Param("grasp", TrialRequest.grasp, "grasp of the study whose fingers are mounted"),
+    Param("design", TrialRequest.design, "design of the study; empty: the study's own design"),
+    Param(
+        "sim_config",
+        TrialRequest.sim_config,
+        "sim YAML path; empty: the package's config/sim.yaml",
+    ),
     Param("rig_config", "", "rig YAML path; empty: the package's config/rig.yaml"),
-    Param("real_time_factor", 1.0, "simulated s per wall s: 1 real time, > 1 faster", 0.01, 1e3),
+    Param(
+        "real_time_factor",
+        TrialRequest.real_time_factor,
+        "simulated s per wall s: 1 real time, > 1 faster",
+        0.01,
+        1e3,
+    ),
     Param(
         "telemetry_rate_hz",
         0.0,
@@ -216,7 +228,7 @@ SIM_RIG_SETTINGS = (
     ),
     Param(
         "clock_lag_limit_s",
-        0.05,
+        TrialRequest.clock_lag_limit_s,
         "at a real-time factor <= 1, the simulated clock this far (wall s) behind the wall"
         " clock is a lag: diagnostics ERROR, /sim_rig/state lagging; a trial during which it"
         " lasts over a second, or time is given up, is invalid",

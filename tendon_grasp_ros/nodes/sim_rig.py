@@ -56,6 +56,7 @@ from tendon_grasp_ros.bag.cdr import encode_clock
 from tendon_grasp_ros.common.log_throttle import ThrottledLogger
 from tendon_grasp_ros.control import sim_loop_clock
 from tendon_grasp_ros.design.study import load_study
+from tendon_grasp_ros.experiment.request import TrialRequest
 from tendon_grasp_ros.hardware.sim import SimRig, load_sim_config
 from tendon_grasp_ros.hardware.sim.faults import FaultInjector
 from tendon_grasp_ros.hardware.sim.fingers import sim_fingers
@@ -90,11 +91,11 @@ class RigOptions:
     request). Empty or None: the package's default file or the study's own choice."""
 
     study: str | None = None
-    grasp: str = "grasp_1"
+    grasp: str = TrialRequest.grasp
     design: str | None = None
     sim_config: str | None = None
     rig_config: str = ""
-    real_time_factor: float = 1.0
+    real_time_factor: float = TrialRequest.real_time_factor
     telemetry_rate_hz: float = 0.0  # 0: the sim config's
 
 
@@ -260,14 +261,15 @@ def parse_args(argv: list[str]) -> dict:
         " given here it wins over --ros-args.",
     )
     ap.add_argument("--study", help="study YAML (default: the package's config/study.yaml)")
-    ap.add_argument("--grasp", help="grasp of the study (default grasp_1)")
+    ap.add_argument("--grasp", help=f"grasp of the study (default {TrialRequest.grasp})")
     ap.add_argument("--design", help="design of the study (default: the study's design)")
     ap.add_argument("--sim-config", help="sim YAML (default: config/sim.yaml)")
     ap.add_argument("--rig-config", help="rig YAML (default: config/rig.yaml)")
     ap.add_argument(
         "--real-time-factor",
         type=float,
-        help="simulated s per wall s: 1.0 real time, > 1 faster (finite; default 1)",
+        help="simulated s per wall s: 1.0 real time, > 1 faster (finite; default"
+        f" {TrialRequest.real_time_factor:g})",
     )
     ap.add_argument(
         "--telemetry-rate-hz",
