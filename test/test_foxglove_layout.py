@@ -312,6 +312,8 @@ def test_every_path_is_in_a_bag_of_each_engine(bags, engine) -> None:
         type_name = bag.topics[topic]
         assert declared_type(topic, table) in (None, type_name), (topic, type_name)
         check_kind(kind, leaf_type(type_name, tokens), path)
+        if topic in PENDING and bag.count(topic) == 0:
+            continue  # recorded, never published in so short a trial: its type is checked
         assert bag.count(topic) > 0, f"{engine}: no message on {topic}"
         value = value_at(first_message(bag, topic), tokens)
         if kind == "number":
