@@ -7,8 +7,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from tendon_grasp_ros.common.errors import ConfigError
 from tendon_grasp_ros.common.paths import config_dir
-from tendon_grasp_ros.hardware.errors import ConfigError
 from tendon_grasp_ros.hardware.protocol import RigProtocol
 from tendon_grasp_ros.hardware.rig_config import load_rig_config
 

@@ -43,10 +43,13 @@ tracking and the hold-to-hold structure of a real run need not give.
 
 from __future__ import annotations
 
+import json
+import struct
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+import yaml
 from scipy.optimize import least_squares
 from scipy.spatial.transform import Rotation
 
@@ -58,7 +61,9 @@ from tendon_grasp_ros.analysis.run_analysis import (
     analyze_bag,
     tension_samples,
 )
+from tendon_grasp_ros.bag.cdr import string_value
 from tendon_grasp_ros.bag.reader import read_bag
+from tendon_grasp_ros.common.errors import CalibrationError
 from tendon_grasp_ros.design.rig_losses import RigLosses
 from tendon_grasp_ros.design.study import Study, grasp_geometry
 from tendon_grasp_ros.hardware.sim.fingers import finger_tendon_names
@@ -67,6 +72,8 @@ from tendon_grasp_ros.hardware.sim.fingers import finger_tendon_names
 Z95 = 1.959963984540054
 #: Fewest holds per unknown for a fit.
 MIN_HOLDS_PER_UNKNOWN = 1.5
+#: Where the rig's controller reports its ``rig_id`` and rig config (:func:`recorded_rig`).
+CONTROLLER_STATE_TOPIC = "/tension_controller/state"
 
 
 @dataclass
@@ -84,10 +91,10 @@ class RunData:
     moment_arms: list[np.ndarray]
     points_m: list[np.ndarray]
     analysis: RunAnalysis
-
-
-class CalibrationError(ValueError):
-    """A run cannot be calibrated; the message says why and what to do."""
+    #: what the run recorded of the rig it ran on (:func:`recorded_rig`); None: nothing that
+    #: tells it, for the reason in ``rig_unknown``
+    rig: dict | None = None
+    rig_unknown: str = ""
 
 
 def run_data(path: str | Path, study: Study) -> RunData:
@@ -150,6 +157,7 @@ def run_data(path: str | Path, study: Study) -> RunData:
     if not np.all(np.isfinite(tensions)):
         raise CalibrationError(f"{path}: hold-mean tensions that are not finite")
     geometry = grasp_geometry(study, grasps[grasp])
+    rig, rig_unknown = recorded_rig(bag)
     return RunData(
         Path(path),
         grasp,
@@ -162,7 +170,50 @@ def run_data(path: str | Path, study: Study) -> RunData:
         [d.moment_arms for _ in geometry],
         [np.asarray(g.point_m, dtype=float) for g in geometry],
         run,
+        rig,
+        rig_unknown,
     )
+
+
+def recorded_rig(bag) -> tuple[dict | None, str]:
+    """What a bag recorded of the rig its run ran on, and, when that is nothing that tells
+    one rig from another, why.
+
+    A simulated rig's run records its configuration (the trial config's ``extra.rig``:
+    :func:`~tendon_grasp_ros.hardware.sim.sim_config.rig_record`, a digest of the whole
+    sim config with its seed): runs of equal records ran on one rig, mounted alike. A real
+    rig's run records the ``rig_id`` its nodes reported and the rig config they loaded
+    (``/tension_controller/state``): the operator's word for which rig it was. A simulated
+    run without its configuration (the lockstep engine's ``rig_id`` is the same for every
+    rig it builds, the nodes engine's one per process) tells nothing."""
+    try:
+        config = yaml.safe_load(bag.metadata["tendon_grasp_ros"]["config_yaml"]) or {}
+    except (KeyError, TypeError, yaml.YAMLError):
+        config = {}
+    extra = config.get("extra") if isinstance(config, dict) else None
+    extra = extra if isinstance(extra, dict) else {}
+    if isinstance(extra.get("rig"), dict):
+        return dict(extra["rig"]), ""
+    state = None
+    for _, data in bag.messages.get(CONTROLLER_STATE_TOPIC, []):
+        try:
+            st = json.loads(string_value(data))
+        except (ValueError, struct.error, UnicodeDecodeError):
+            continue
+        if isinstance(st, dict) and isinstance(st.get("rig_id"), str):
+            state = st
+    simulated = extra.get("engine") == "lockstep" or (
+        state is not None and state["rig_id"].startswith(("sim-", "lockstep"))
+    )
+    if simulated:
+        return None, (
+            "a simulated rig's run that does not record the rig's configuration (runs recorded"
+            " before the trial config held it, or by the nodes engine)"
+        )
+    if state is None:
+        return None, f"no {CONTROLLER_STATE_TOPIC} with a rig_id in the bag"
+    limits = state.get("limits") if isinstance(state.get("limits"), dict) else {}
+    return {"rig_id": state["rig_id"], "rig_config": limits.get("absolute_from")}, ""
 
 
 @dataclass(frozen=True)
@@ -235,6 +286,10 @@ class RunCalibration:
     joint_entries: list[tuple[str, int]] | None = None  # (tendon name, joint row) of each
     bootstrap_refits: int = 0
     notes: list[str] | None = None
+    #: with :func:`calibrate_joint`: every run of the fit (the JR3's rotation theirs), and the
+    #: runs of this run's mounting (its efficiencies and contact offsets theirs); None alone
+    fitted_with: list[str] | None = None
+    mounting_runs: list[str] | None = None
 
     def as_dict(self) -> dict:
         d = self.data
@@ -255,6 +310,9 @@ class RunCalibration:
             "rms_residual_n": self.rms_residual_n,
             "bootstrap_refits": self.bootstrap_refits,
             "notes": list(self.notes or []),
+            "joint": None
+            if self.fitted_with is None
+            else {"runs": self.fitted_with, "same_mounting": self.mounting_runs},
             "predicted_quality": self.predicted_quality,
             "calibrated_quality": self.calibrated_quality,
             "measured_quality": self.measured_quality,
@@ -389,29 +447,97 @@ BOOTSTRAP_REFITS = 200
 BOOTSTRAP_SEED = 0
 
 
-class _Fit:
-    """Weighted least squares of a :class:`RigModel` over some holds, with unknowns held at
-    fixed values (those that are not identifiable)."""
+class _Layout:
+    """Where the unknowns of each run's :class:`RigModel` sit in the vector of one fit over
+    several runs (:func:`calibrate_joint`; one run: the model's own order).
 
-    def __init__(self, model: RigModel, tensions, wrenches, free: np.ndarray) -> None:
-        self.model, self.free = model, free
-        self.tensions = np.asarray(tensions, dtype=float)
-        self.target = _scaled(wrenches, model.L)
-        self.scale = np.array([1.0] * 3 + [1.0 / model.L] * 3)
-        self.weight = np.ones(6)  # per wrench component, 1 / its residual scale
+    The runs of one mounting (``group``: the same design in the same grasp on the same rig)
+    share their efficiencies and contact offsets, every run shares the JR3's rotation (one
+    JR3 bolted on one rig), and each run has its own JR3 zero (its own tare). In order: each
+    group's efficiencies and contact offsets, the rotation, then each run's zero."""
+
+    def __init__(self, models: list[RigModel], groups: list[int]) -> None:
+        self.models, self.groups = models, list(groups)
+        self.group_count = max(self.groups) + 1
+        #: the first run of each group (whose model names its unknowns)
+        self.first = [self.groups.index(g) for g in range(self.group_count)]
+        self.block = []  # start of each group's efficiencies and offsets
+        pos = 0
+        for g in range(self.group_count):
+            m = models[self.first[g]]
+            self.block.append(pos)
+            pos += m.entries + 3 * m.fingers
+        self.rotation = pos
+        pos += 3
+        self.zero = [pos + 6 * r for r in range(len(models))]
+        self.unknowns = pos + 6 * len(models)
+        #: each run's unknowns (its model's order) as indices of the joint vector
+        self.index = []
+        for r, m in enumerate(models):
+            b = self.block[self.groups[r]]
+            self.index.append(
+                np.concatenate(
+                    [
+                        np.arange(b, b + m.entries + 3 * m.fingers),
+                        self.rotation + np.arange(3),
+                        self.zero[r] + np.arange(6),
+                    ]
+                )
+            )
+
+    def start(self) -> np.ndarray:
+        x = np.zeros(self.unknowns)
+        for r, m in enumerate(self.models):
+            x[self.index[r]] = m.start()
+        return x
+
+    def projection(self, g: int) -> np.ndarray:
+        """Group ``g``'s tendon efficiencies as a linear map of the joint vector."""
+        m = self.models[self.first[g]]
+        T = np.zeros((m.n, self.unknowns))
+        T[:, self.block[g] : self.block[g] + m.entries] = m.projection
+        return T
+
+
+class _Fit:
+    """Weighted least squares of the runs of a :class:`_Layout` over their holds, with
+    unknowns held at fixed values (those that are not identifiable). Each run's six wrench
+    components have their own weight (1 / their residual scale in that run)."""
+
+    def __init__(self, layout: _Layout, datas: list[RunData], free: np.ndarray) -> None:
+        self.layout, self.datas, self.free = layout, datas, free
+        self.tensions = [np.asarray(d.tensions_n, dtype=float) for d in datas]
+        self.targets = [_scaled(d.wrenches, m.L) for d, m in zip(datas, layout.models)]
+        self.scales = [np.array([1.0] * 3 + [1.0 / m.L] * 3) for m in layout.models]
+        self.weights = [np.ones(6) for _ in datas]
+        self.holds = [len(t) for t in self.tensions]
 
     def full(self, z: np.ndarray, x0: np.ndarray) -> np.ndarray:
         x = np.array(x0, dtype=float, copy=True)
         x[self.free] = z
         return x
 
+    def run_residuals(self, x: np.ndarray) -> list[np.ndarray]:
+        """Each run's weighted residuals (k, 6)."""
+        out = []
+        for r, m in enumerate(self.layout.models):
+            w = m.wrenches(x[self.layout.index[r]], self.tensions[r]) * self.scales[r]
+            out.append((w - self.targets[r]) * self.weights[r])
+        return out
+
     def residual(self, x: np.ndarray) -> np.ndarray:
-        w = self.model.wrenches(x, self.tensions) * self.scale
-        return ((w - self.target) * self.weight).ravel()
+        return np.concatenate([r.ravel() for r in self.run_residuals(x)])
 
     def jac(self, x: np.ndarray) -> np.ndarray:
-        J = self.model.jacobian(x, self.tensions) * (self.scale * self.weight)[None, :, None]
-        return J.reshape(-1, self.model.unknowns)[:, self.free]
+        L = self.layout
+        out = np.zeros((6 * sum(self.holds), L.unknowns))
+        row = 0
+        for r, m in enumerate(L.models):
+            Jr = m.jacobian(x[L.index[r]], self.tensions[r])
+            Jr = (Jr * (self.scales[r] * self.weights[r])[None, :, None]).reshape(-1, m.unknowns)
+            out[row : row + len(Jr), L.index[r]] = Jr
+            row += len(Jr)
+        return out[:, self.free]
 
     def solve(self, x0: np.ndarray, max_nfev: int | None = None):
         fit = least_squares(
@@ -438,6 +564,25 @@ def _names(model: RigModel, data: RunData) -> list[str]:
     return out
 
 
+def _joint_names(layout: _Layout, datas: list[RunData]) -> list[str]:
+    """:func:`_names` of the joint vector: a group's unknowns named with its test when
+    there are several, each zero with its run when there are several runs."""
+    out = [""] * layout.unknowns
+    several = layout.group_count > 1
+    for r, (m, d) in enumerate(zip(layout.models, datas)):
+        names = _names(m, d)
+        shared = m.entries + 3 * m.fingers
+        for p, i in enumerate(layout.index[r]):
+            if p < shared:
+                name = f"{names[p]} ({d.design} in {d.grasp})" if several else names[p]
+            elif p >= m.unknowns - 6 and len(datas) > 1:
+                name = f"{names[p]} of {d.path.name}"
+            else:
+                name = names[p]
+            out[i] = name
+    return out
+
+
 def calibrate_run(
     data: RunData, bootstrap: int = BOOTSTRAP_REFITS, seed: int = BOOTSTRAP_SEED
 ) -> RunCalibration:
@@ -448,42 +593,124 @@ def calibrate_run(
     converge, or gives a value or a prediction that is not a finite number, is a
     :class:`CalibrationError` saying so, not numbers to print: the same for any error of
     the fit itself."""
+    return _guarded([data], [0], bootstrap, seed)[0]
+
+
+def mounting_groups(datas: list[RunData]) -> list[int]:
+    """The mounting of each run for :func:`calibrate_joint`: runs of one design in one grasp
+    share a mounting (numbered in the order given); a :class:`CalibrationError` saying why
+    when the runs do not share a rig (:func:`recorded_rig`), when one records no rig, or
+    when two hold the same measurements (a simulated rerun replays its noise: counted
+    twice, they would narrow the intervals for nothing)."""
+    if len(datas) < 2:
+        raise CalibrationError("a joint fit is of several runs of one rig: give at least two")
+    unknown = [f"{d.path} ({d.rig_unknown})" for d in datas if d.rig is None]
+    if unknown:
+        raise CalibrationError(
+            "cannot tell that the runs share a mounting: "
+            + "; ".join(unknown)
+            + ". Calibrate them one by one (without --joint)"
+        )
+    rigs: dict[str, list[str]] = {}
+    for d in datas:
+        rigs.setdefault(json.dumps(d.rig, sort_keys=True), []).append(d.path.name)
+    if len(rigs) > 1:
+        raise CalibrationError(
+            "the runs were recorded on different rigs, so they share no mounting (not the"
+            " JR3's, not the fingers'): "
+            + "; ".join(f"{', '.join(paths)}: rig {rig}" for rig, paths in rigs.items())
+            + ". Give --joint the runs of one rig, or calibrate them one by one"
+        )
+    keys: list[tuple[str, str]] = []
+    groups = []
+    for d in datas:
+        key = (d.design, d.grasp)
+        if key not in keys:
+            keys.append(key)
+        groups.append(keys.index(key))
+    for i in range(len(datas)):
+        for j in range(i):
+            a, b = datas[i], datas[j]
+            if (
+                groups[i] == groups[j]
+                and a.tensions_n.shape == b.tensions_n.shape
+                and np.array_equal(a.tensions_n, b.tensions_n)
+                and np.array_equal(a.wrenches, b.wrenches)
+            ):
+                raise CalibrationError(
+                    f"{b.path} and {a.path} hold the same measurements (the same run twice,"
+                    " or a simulated rerun that replayed the same noise at the same holds):"
+                    " fitted together they would count one run's noise twice"
+                )
+    return groups
+
+
+def calibrate_joint(
+    datas: list[RunData], bootstrap: int = BOOTSTRAP_REFITS, seed: int = BOOTSTRAP_SEED
+) -> list[RunCalibration]:
+    """Fit runs of one rig together: one least squares over all their holds.
+
+    What the runs share is one unknown (:class:`_Layout`): the JR3's rotation for every run
+    (one JR3 on one rig); each tendon's efficiency at each joint and each finger's contact
+    offset for the runs of one mounting (:func:`mounting_groups`: the same design in the
+    same grasp); each run keeps its own JR3 zero (its own tare). Each run's holds are drawn
+    from its own in the bootstrap. One :class:`RunCalibration` per run, in order: a shared
+    quantity has one value and one interval in each of them, the fit's (narrower than a run
+    alone gives, by about the square root of the runs that share it). Runs that do not share
+    a rig are a :class:`CalibrationError` saying so."""
+    groups = mounting_groups(datas)
+    return _guarded(list(datas), groups, bootstrap, seed)
+
+
+def _guarded(datas, groups, bootstrap, seed) -> list[RunCalibration]:
     try:
-        return _calibrate_run(data, bootstrap, seed)
+        return _calibrate(datas, groups, bootstrap, seed)
     except CalibrationError:
         raise
     except Exception as err:  # the fit's libraries raise their own types
+        what = datas[0].path if len(datas) == 1 else f"the joint fit of {len(datas)} runs"
         raise CalibrationError(
-            f"{data.path}: the calibration failed ({type(err).__name__}: {err})"
+            f"{what}: the calibration failed ({type(err).__name__}: {err})"
         ) from err
 
 
-def _calibrate_run(data: RunData, bootstrap: int, seed: int) -> RunCalibration:
-    model = RigModel(data)
-    k = len(data.tensions_n)
-    if k * 6 < MIN_HOLDS_PER_UNKNOWN * model.unknowns:
+def _calibrate(
+    datas: list[RunData], groups: list[int], bootstrap: int, seed: int
+) -> list[RunCalibration]:
+    models = [RigModel(d) for d in datas]
+    layout = _Layout(models, groups)
+    holds = [len(d.tensions_n) for d in datas]
+    k = sum(holds)
+    what = datas[0].path if len(datas) == 1 else f"the joint fit of {len(datas)} runs"
+    if k * 6 < MIN_HOLDS_PER_UNKNOWN * layout.unknowns:
         raise CalibrationError(
-            f"{data.path}: {k} holds cannot fit {model.unknowns} unknowns; calibrate from a"
-            f" run of at least {int(np.ceil(MIN_HOLDS_PER_UNKNOWN * model.unknowns / 6))}"
+            f"{what}: {k} holds cannot fit {layout.unknowns} unknowns; calibrate from a"
+            f" run of at least {int(np.ceil(MIN_HOLDS_PER_UNKNOWN * layout.unknowns / 6))}"
             " steps (a full plan is best)"
         )
-    names = _names(model, data)
-    why: list[str | None] = [None] * model.unknowns
-    # a tendon the plan never loads above the pretension: nothing of it reaches the JR3
-    loaded = np.abs(data.plan_tensions_n).max(axis=0) > 0
-    for e, j in enumerate(model.tendon):
-        if not loaded[j]:
-            why[e] = "the plan never loads the tendon above the pretension"
-    x = model.start()
-    fit = None
-    for _ in range(model.unknowns):  # each round fixes at least one more unknown
+    names = _joint_names(layout, datas)
+    why: list[str | None] = [None] * layout.unknowns
+    # a tendon no plan of its mounting loads above the pretension: nothing of it reaches
+    # the JR3
+    for g in range(layout.group_count):
+        runs = [r for r in range(len(datas)) if groups[r] == g]
+        loaded = np.any([np.abs(datas[r].plan_tensions_n).max(axis=0) > 0 for r in runs], axis=0)
+        m = models[layout.first[g]]
+        for e, j in enumerate(m.tendon):
+            if not loaded[j]:
+                why[layout.block[g] + e] = "the plan never loads the tendon above the pretension"
+    fit = solver = J = None
+    x = layout.start()
+    for _ in range(layout.unknowns):  # each round fixes at least one more unknown
         free = np.array([w is None for w in why])
-        solver = _Fit(model, data.tensions_n, data.wrenches, free)
-        x, fit = solver.solve(model.start())
-        res = solver.residual(x).reshape(-1, 6)
-        # each wrench component weighed by its own residual scale, then the fit again
-        rms = np.sqrt(np.mean(res**2, axis=0) * res.size / max(1, res.size - free.sum()))
-        solver.weight = 1.0 / np.maximum(rms, 1e-12 * max(1e-300, rms.max()))
+        solver = _Fit(layout, datas, free)
+        x, fit = solver.solve(layout.start())
+        # each wrench component of each run weighed by its own residual scale, then the
+        # fit again
+        dof_share = max(1, 6 * k - int(free.sum())) / (6 * k)
+        for r, res in enumerate(solver.run_residuals(x)):
+            rms = np.sqrt(np.mean(res**2, axis=0) / dof_share)
+            solver.weights[r] = 1.0 / np.maximum(rms, 1e-12 * max(1e-300, rms.max()))
         x, fit = solver.solve(x)
         J = solver.jac(x)
         norms = np.linalg.norm(J, axis=0)
@@ -508,33 +735,38 @@ def _calibrate_run(data: RunData, bootstrap: int, seed: int) -> RunCalibration:
             break
     if not fit.success or not np.all(np.isfinite(x)) or not np.all(np.isfinite(fit.fun)):
         raise CalibrationError(
-            f"{data.path}: the fit of {model.unknowns} unknowns over {k} holds did not"
+            f"{what}: the fit of {layout.unknowns} unknowns over {k} holds did not"
             f" converge ({fit.message}): no calibration from this run"
         )
     free = solver.free  # the unknowns of the last fit (and of J)
     dof = max(1, fit.fun.size - int(free.sum()))
     s2 = float(fit.fun @ fit.fun) / dof
     cov_free = np.linalg.pinv(J.T @ J) * s2
-    cov = np.zeros((model.unknowns, model.unknowns))
+    cov = np.zeros((layout.unknowns, layout.unknowns))
     cov[np.ix_(free, free)] = cov_free
     # each tendon's efficiency: a linear map of its joints'
-    T = np.zeros((model.n, model.unknowns))
-    T[:, : model.entries] = model.projection
+    Ts = [layout.projection(g) for g in range(layout.group_count)]
     half = Z95 * np.sqrt(np.clip(np.diag(cov), 0.0, None))
-    half_e = Z95 * np.sqrt(np.clip(np.einsum("ij,jk,ik->i", T, cov, T), 0.0, None))
+    half_e = [Z95 * np.sqrt(np.clip(np.einsum("ij,jk,ik->i", T, cov, T), 0.0, None)) for T in Ts]
     notes = []
     if bootstrap > 0:
         # one Gauss-Newton step from the estimate per draw of the holds (the one-step
         # bootstrap: the model is near linear over an interval's width, and the step of
-        # each draw is a sum of its holds' normal equations, computed once)
+        # each draw is a sum of its holds' normal equations, computed once). Of several
+        # runs, the k-th holds of all of them are drawn together: what their holds share
+        # at the same place of their plans (on the simulated rig, the same noise: its
+        # trials replay their seed's noise at the same times) stays together in a draw,
+        # and the intervals keep what it does not average out.
         r = fit.fun.reshape(k, 6)
         Jh = J.reshape(k, 6, -1)
         H = np.einsum("kip,kiq->kpq", Jh, Jh)
         g = np.einsum("kip,ki->kp", Jh, r)
         rng = np.random.default_rng(seed)
-        counts = np.stack(
-            [np.bincount(rng.integers(0, k, k), minlength=k) for _ in range(bootstrap)]
-        )
+        slots = max(holds)
+        counts = []
+        for _ in range(bootstrap):
+            drawn = np.bincount(rng.integers(0, slots, slots), minlength=slots)
+            counts.append(np.concatenate([drawn[:n] for n in holds]))
         draws = []
         for n in counts:
             step, *_ = np.linalg.lstsq(np.tensordot(n, H, 1), -(n @ g), rcond=None)
@@ -544,60 +776,83 @@ def _calibrate_run(data: RunData, bootstrap: int, seed: int) -> RunCalibration:
         X = np.asarray(draws)
         if np.all(np.isfinite(X)):
             half = np.maximum(half, Z95 * X.std(axis=0, ddof=1))
-            half_e = np.maximum(half_e, Z95 * (X @ T.T).std(axis=0, ddof=1))
+            half_e = [
+                np.maximum(h, Z95 * (X @ T.T).std(axis=0, ddof=1)) for h, T in zip(half_e, Ts)
+            ]
         else:
             notes.append(
                 "the bootstrap's steps are not finite: the intervals are the linearised ones alone"
             )
     whys = np.asarray(why, dtype=object)
-    a, c, rpy, b = model.split(x)
-    ha, hc, hr, hb = model.split(half)
-    wa, wc, wr, wb = model.split(whys)
-    e = model.projection @ a
-    we = np.full(model.n, None, dtype=object)
-    for j in range(model.n):
-        parts = [w for w in wa[model.tendon == j] if w is not None]
-        if parts:
-            we[j] = parts[0]
+    # each group's tendon efficiencies and why any is not identifiable
     low, high = EFFICIENCY_RANGE
-    for j in range(model.n):
-        if we[j] is None and not (e[j] - half_e[j] > low and e[j] + half_e[j] <= high):
-            we[j] = (
-                f"the holds load it too little: its 95 % interval (±{half_e[j]:.3g}) reaches"
-                f" beyond the efficiencies a tendon can have ({low:g} to {high:g})"
-            )
-    pred = data.analysis.prediction
-    d = pred.dimension
-    cal = experimental_quality(
-        model.wrenches(x, data.plan_tensions_n, zero=False), pred.basis, pred.torque_scale_m
-    )
-    run = data.analysis
-    if not (np.isfinite(cal.quality) and np.isfinite(cal.volume) and cal.volume >= 0):
-        raise CalibrationError(
-            f"{data.path}: the calibrated model predicts quality {cal.quality}, volume"
-            f" {cal.volume}: not a prediction"
+    group_e = []
+    for gi in range(layout.group_count):
+        m = models[layout.first[gi]]
+        e = Ts[gi] @ x
+        wa = whys[layout.block[gi] : layout.block[gi] + m.entries]
+        we = np.full(m.n, None, dtype=object)
+        for j in range(m.n):
+            parts = [w for w in wa[m.tendon == j] if w is not None]
+            if parts:
+                we[j] = parts[0]
+        he = half_e[gi]
+        for j in range(m.n):
+            if we[j] is None and not (e[j] - he[j] > low and e[j] + he[j] <= high):
+                we[j] = (
+                    f"the holds load it too little: its 95 % interval (±{he[j]:.3g}) reaches"
+                    f" beyond the efficiencies a tendon can have ({low:g} to {high:g})"
+                )
+        group_e.append(Estimate(e, he, we))
+    out = []
+    fitted_with = [str(d.path) for d in datas] if len(datas) > 1 else None
+    for ri, (data, model) in enumerate(zip(datas, models)):
+        idx = layout.index[ri]
+        xr = x[idx]
+        a, c, rpy, b = model.split(xr)
+        ha, hc, hr, hb = model.split(half[idx])
+        wa, wc, wr, wb = model.split(whys[idx])
+        pred = data.analysis.prediction
+        d = pred.dimension
+        cal = experimental_quality(
+            model.wrenches(xr, data.plan_tensions_n, zero=False),
+            pred.basis,
+            pred.torque_scale_m,
         )
-    res = model.wrenches(x, data.tensions_n) * np.array([1.0] * 3 + [1.0 / model.L] * 3)
-    res = res - _scaled(data.wrenches, model.L)
-    return RunCalibration(
-        data,
-        Estimate(e, half_e, we),
-        Estimate(c, hc, wc),
-        Estimate(rpy, hr, wr),
-        Estimate(b, hb, wb),
-        float(np.sqrt(np.mean(res**2))),
-        k,
-        float(run.reference_quality),
-        float(run.volume_root(False)),
-        cal.quality,
-        cal.volume ** (1.0 / d),
-        float(run.measured_quality),
-        float(run.volume_root(True)),
-        Estimate(a, ha, wa),
-        [(data.tendon_names[j], int(q)) for j, q in zip(model.tendon, model.joint)],
-        bootstrap,
-        notes,
-    )
+        run = data.analysis
+        if not (np.isfinite(cal.quality) and np.isfinite(cal.volume) and cal.volume >= 0):
+            raise CalibrationError(
+                f"{data.path}: the calibrated model predicts quality {cal.quality}, volume"
+                f" {cal.volume}: not a prediction"
+            )
+        res = model.wrenches(xr, data.tensions_n) * np.array([1.0] * 3 + [1.0 / model.L] * 3)
+        res = res - _scaled(data.wrenches, model.L)
+        out.append(
+            RunCalibration(
+                data,
+                group_e[groups[ri]],
+                Estimate(c, hc, wc),
+                Estimate(rpy, hr, wr),
+                Estimate(b, hb, wb),
+                float(np.sqrt(np.mean(res**2))),
+                len(data.tensions_n),
+                float(run.reference_quality),
+                float(run.volume_root(False)),
+                cal.quality,
+                cal.volume ** (1.0 / d),
+                float(run.measured_quality),
+                float(run.volume_root(True)),
+                Estimate(a, ha, wa),
+                [(data.tendon_names[j], int(q)) for j, q in zip(model.tendon, model.joint)],
+                bootstrap,
+                list(notes),
+                fitted_with,
+                [str(datas[o].path) for o in range(len(datas)) if groups[o] == groups[ri]]
+                if fitted_with
+                else None,
+            )
+        )
+    return out
 
 
 def _weighted_mean(values: list[np.ndarray], halves: list[np.ndarray]) -> np.ndarray:

@@ -32,6 +32,7 @@ from typing import Any
 from tendon_grasp_ros.bag.msg_definitions import message_definition, normalize_type_name
 from tendon_grasp_ros.bag.qos import parse_qos_yaml
 from tendon_grasp_ros.bag.reader import BagData
+from tendon_grasp_ros.common.errors import TendonGraspError
 
 #: Every server listens on this host only.
 HOST = "127.0.0.1"
@@ -49,7 +50,7 @@ TIME_HZ = 30.0
 MIN_RATE, MAX_RATE = 0.01, 100.0
 
 
-class ViewUnavailable(RuntimeError):
+class ViewUnavailable(TendonGraspError, RuntimeError):
     """foxglove-sdk is not installed (the ``view`` extra)."""
 
 

@@ -37,6 +37,8 @@ from mcap.exceptions import McapError
 from mcap.opcode import Opcode
 from mcap.records import Attachment, Channel, ChunkIndex, Header, Metadata, Schema
 
+from tendon_grasp_ros.common.errors import TendonGraspError
+
 MAGIC = b"\x89MCAP0\r\n"
 #: Footer record (opcode, length, summary start, summary offset start, CRC) and closing magic.
 _TAIL = 9 + 20 + 8
@@ -50,7 +52,7 @@ _RECORD_NAMES = {op.value: op.name.lower().replace("_", " ") for op in Opcode}
 _PARSE_ERRORS = (struct.error, ValueError, McapError, EOFError, IndexError)
 
 
-class _Damaged(ValueError):
+class _Damaged(TendonGraspError, ValueError):
     """The body of a record is damaged (its framing holds)."""
 
 

@@ -14,6 +14,7 @@ from tendon_grasp_ros.analysis.calibration import (
     BOOTSTRAP_REFITS,
     CalibrationError,
     RunCalibration,
+    calibrate_joint,
     calibrate_run,
     combine,
     run_data,
@@ -36,7 +37,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "why, and given no number; then predict each run's grasp quality and volume with "
         "the calibrated model beside the uncalibrated prediction and the measurement. "
         "--out writes the losses for `quality --losses`, `reproduce --losses` and the "
-        "theory node's losses_file parameter.",
+        "theory node's losses_file parameter. --joint fits runs of one rig together.",
     )
     p.add_argument("runs", nargs="+", help="bag directories or .mcap files of valid runs")
     p.add_argument("--study", help="the study YAML the runs used (default: the package's)")
@@ -47,6 +48,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         default=BOOTSTRAP_REFITS,
         help="refits per run over holds drawn with replacement, for the intervals (seeded:"
         f" the same on every call; 0: the linearised intervals alone; default {BOOTSTRAP_REFITS})",
+    )
+    p.add_argument(
+        "--joint",
+        action="store_true",
+        help="fit the runs together, for tighter intervals of what they share: the JR3's"
+        " rotation (every run), each tendon's efficiencies and each finger's contact offset"
+        " (the runs of one design in one grasp); each run keeps its JR3 zero. Refused, with"
+        " why, when the runs do not record one rig",
     )
     p.add_argument("--json", action="store_true", help="print JSON")
     p.set_defaults(func=run)
@@ -73,6 +82,40 @@ def _unknowns(est, labels: list[str]) -> list[str]:
 def _print_run(c: RunCalibration, calibrated_theory: float | None) -> None:
     d = c.data
     print(f"{d.path}  ({d.design} in {d.grasp}, {c.holds} holds, rms {c.rms_residual_n:.4f} N)")
+    _print_mounting(c)
+    _print_rotation(c)
+    _print_own(c, calibrated_theory)
+
+
+def _print_joint(done: list[RunCalibration], theory: dict) -> None:
+    """A joint fit: what each mounting's runs share once, the JR3's rotation once, then
+    each run's own (its zero, its residual and its predictions)."""
+    mountings = []
+    for c in done:
+        if c.mounting_runs not in mountings:
+            mountings.append(c.mounting_runs)
+    print(
+        f"joint fit of {len(done)} runs of one rig: the JR3's rotation is theirs;"
+        " efficiencies and contact offsets are each mounting's (the runs of one design in"
+        " one grasp); each run has its own JR3 zero"
+    )
+    for runs in mountings:
+        c = next(c for c in done if c.mounting_runs == runs)
+        print(f"mounting {c.data.design} in {c.data.grasp}: {len(runs)} run(s), {', '.join(runs)}")
+        _print_mounting(c)
+    print("every run:")
+    _print_rotation(done[0])
+    for c in done:
+        d = c.data
+        print(
+            f"{d.path}  ({d.design} in {d.grasp}, {c.holds} holds, rms {c.rms_residual_n:.4f} N)"
+        )
+        _print_own(c, theory[(d.design, d.grasp)])
+
+
+def _print_mounting(c: RunCalibration) -> None:
+    """The efficiencies and contact offsets of ``c``."""
+    d = c.data
     je, entries = c.joint_efficiencies, c.joint_entries or []
     joints = ("abduction", "MCP", "PIP")
     for j, name in enumerate(d.tendon_names):
@@ -94,9 +137,16 @@ def _print_run(c: RunCalibration, calibrated_theory: float | None) -> None:
         print(f"  contact offset, finger {k + 1} (mm): {_fmt(row, 1e3, 2)}")
         for line in _unknowns(row, [f"{ax}" for ax in "xyz"]):
             print(line)
+
+
+def _print_rotation(c: RunCalibration) -> None:
     print(f"  JR3 rotation (deg, roll pitch yaw): {_fmt(c.jr3_rotation_deg, 1.0, 2)}")
     for line in _unknowns(c.jr3_rotation_deg, ["roll", "pitch", "yaw"]):
         print(line)
+
+
+def _print_own(c: RunCalibration, calibrated_theory: float | None) -> None:
+    """What is each run's own: its JR3 zero, its predictions and notes."""
     print(f"  JR3 zero (N, N m): {_fmt(c.zero_wrench, 1.0, 4)}")
     for line in _unknowns(c.zero_wrench, ["Fx", "Fy", "Fz", "Tx", "Ty", "Tz"]):
         print(line)
@@ -158,22 +208,54 @@ def regressions(done: list[RunCalibration]) -> dict | None:
     return out
 
 
+def _joint_summary(done: list[RunCalibration]) -> dict:
+    """What a joint fit shared: its runs, the JR3 rotation (every run's), and each
+    mounting's runs (efficiencies and contact offsets theirs)."""
+    mountings = []
+    for c in done:
+        row = {"design": c.data.design, "grasp": c.data.grasp, "runs": c.mounting_runs}
+        if row not in mountings:
+            mountings.append(row)
+    return {
+        "runs": [str(c.data.path) for c in done],
+        "jr3_rotation_deg": done[0].jr3_rotation_deg.as_dict(),
+        "mountings": mountings,
+        "rig": done[0].data.rig,
+    }
+
+
 def run(args: argparse.Namespace) -> int:
     """Calibrate every run given; each run that cannot be used is named with its reason
     (and the exit status is 1); no number is printed for it, and no losses are written
     from nothing or from numbers that are not a calibration."""
     study = load_study(args.study)
     done, failed = [], []
+    datas = []
     for path in args.runs:
         if not Path(path).exists():
             failed.append(f"{path}: no such bag")
             continue
         try:
-            done.append(calibrate_run(run_data(path, study), bootstrap=args.bootstrap))
+            data = run_data(path, study)
+            if args.joint:
+                datas.append(data)
+            else:
+                done.append(calibrate_run(data, bootstrap=args.bootstrap))
         except CalibrationError as err:
             failed.append(str(err))
         except Exception as err:  # a run the calibration fails on is named, not a traceback
             failed.append(f"{path}: the calibration failed ({type(err).__name__}: {err})")
+    if args.joint:
+        if failed:  # a joint fit of fewer runs than asked shares what was not asked
+            failed.append(
+                f"no joint fit: {len(failed)} of the {len(args.runs)} runs could not be read"
+                " for it; give --joint runs that calibrate"
+            )
+        else:
+            try:
+                done = calibrate_joint(datas, bootstrap=args.bootstrap)
+            except CalibrationError as err:
+                failed.append(f"no joint fit: {err}")
     for msg in failed:
         print(f"tendon-grasp calibrate: {msg}", file=sys.stderr)
     if not done:
@@ -205,11 +287,14 @@ def run(args: argparse.Namespace) -> int:
                     "failed": failed,
                     "losses": json.loads(json.dumps(losses.__dict__, default=list)),
                     "regression": regressions(done),
+                    "joint": _joint_summary(done) if args.joint else None,
                     "out": args.out,
                 },
                 indent=2,
             )
         )
+    elif args.joint:
+        _print_joint(done, theory)
     else:
         for c in done:
             _print_run(c, theory[(c.data.design, c.data.grasp)])

@@ -14,7 +14,8 @@ Every configuration file (``study.yaml`` and the files it names, ``rig.yaml``, `
 - a missing key is an error unless the reader gives a default.
 
 Every error is a :class:`ConfigError` naming the file, the dotted key, what is wrong (with
-the value) and what is expected. This module imports nothing of the package, so every layer
+the value) and what is expected (:mod:`tendon_grasp_ros.common.errors`, the package's one
+exception family). This module imports nothing else of the package, so every layer
 (theory, hardware, commands, nodes) can use it.
 """
 
@@ -30,6 +31,8 @@ from typing import Any
 import yaml
 from yaml.nodes import MappingNode, Node, ScalarNode, SequenceNode
 
+from tendon_grasp_ros.common.errors import ConfigError
+
 __all__ = [
     "ConfigError",
     "NumberLoader",
@@ -41,33 +44,6 @@ __all__ = [
 ]
 
 _MISSING = object()
-
-
-class ConfigError(ValueError):
-    """A configuration file is invalid: one line naming the file, key, value and fix.
-
-    Parameters
-    ----------
-    file : str
-        The file (or other source) that holds the bad value.
-    key : str
-        Dotted key path of the bad value, e.g. ``motor.telemetry_timeout_s`` or
-        ``grasps.grasp_1.fingers[0].posture_deg``; ``<file>`` for the file as a whole.
-    problem : str
-        What is wrong, with the value found (``expected ..., got ...``).
-    expected : str, optional
-        What is expected instead, when ``problem`` does not say it.
-    """
-
-    def __init__(self, file: str, key: str, problem: str, expected: str | None = None) -> None:
-        message = f"{file}: key '{key}': {problem}"
-        if expected:
-            message += f"; expected {expected}"
-        super().__init__(message)
-        self.file = str(file)
-        self.key = key
-        self.problem = problem
-        self.expected = expected
 
 
 # --------------------------------------------------------------------------- the loader

@@ -49,14 +49,10 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from tendon_grasp_ros.common.errors import PiConfigError
 from tendon_grasp_ros.hardware.rig_config import RigLimits
 
 ANTIWINDUP_MODES = ("back_calculation", "conditional_integration", "none")
-
-
-class PiConfigError(ValueError):
-    """A controller setting that is refused: the message names the parameter, the value and
-    the limit (one line, fit for ``ros2 param set`` and for a node that cannot start)."""
 
 
 def _finite(name: str, value: object, problems: list[str]) -> bool:

@@ -3,13 +3,25 @@
 The controller's ``~/enable`` opens a session and answers with its token; every set-point
 of the sender carries the token as its ``header.frame_id``. A set-point without it (a
 replayed bag, a tool, a second experiment on the graph) is refused. The experiment
-sequencer reads the token from the enable answer with :func:`session_of`.
+sequencer reads the token from the enable answer with :func:`session_of`. A set-point
+refused is a :class:`~tendon_grasp_ros.common.errors.SetpointRefused`.
 """
 
 from __future__ import annotations
 
 import re
 import secrets
+
+from tendon_grasp_ros.common.errors import SetpointRefused
+
+__all__ = [
+    "SESSION_PREFIX",
+    "SESSION_START_GRACE_S",
+    "SESSION_TIMEOUT_S",
+    "SetpointRefused",
+    "new_session_token",
+    "session_of",
+]
 
 #: What a session token looks like: the enable answer carries it, set-points carry it as
 #: their ``header.frame_id``.
@@ -31,14 +43,3 @@ def session_of(message: str) -> str | None:
     """The session token an enable answer carries, or None."""
     m = _SESSION_RE.search(message or "")
     return m.group(0) if m else None
-
-
-class SetpointRefused(ValueError):
-    """A set-point not of the session that enabled the loop (nothing is applied).
-
-    ``late``: it carries the session that ended last (its sender's messages still in flight
-    after a release): refused all the same, nothing to warn about."""
-
-    def __init__(self, message: str, late: bool = False) -> None:
-        super().__init__(message)
-        self.late = late

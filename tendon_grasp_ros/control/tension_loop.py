@@ -29,6 +29,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from tendon_grasp_ros.common.errors import DriverError, DriverFaultError
 from tendon_grasp_ros.control.pi import PiConfig, PiController
 from tendon_grasp_ros.control.setpoint_session import (
     SESSION_START_GRACE_S,
@@ -36,7 +37,6 @@ from tendon_grasp_ros.control.setpoint_session import (
     SetpointRefused,
     new_session_token,
 )
-from tendon_grasp_ros.hardware.errors import DriverError, DriverFaultError
 from tendon_grasp_ros.hardware.motor_array import MotorArray, name_tendons, stale_telemetry
 
 

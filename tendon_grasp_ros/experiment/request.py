@@ -19,6 +19,7 @@ from dataclasses import dataclass, field
 from typing import Any, ClassVar
 
 from tendon_grasp_ros.analysis.hold_validation import HoldRules
+from tendon_grasp_ros.common.errors import TrialFailed as TrialFailed  # offered here too
 from tendon_grasp_ros.experiment.sequencer import SupervisionRules
 
 #: "nodes": the rig, theory and experiment nodes as processes over DDS; "lockstep": one
@@ -27,10 +28,6 @@ ENGINES = ("nodes", "lockstep")
 #: Vertex pairs of a quick trial: ``tendon-grasp demo`` without ``--full`` and
 #: ``launch/sim_trial.launch.py`` (``max_steps:=0`` there: every pair).
 QUICK_STEPS = 24
-
-
-class TrialFailed(RuntimeError):
-    """A trial's processes failed; the message carries the last lines of their output."""
 
 
 @dataclass

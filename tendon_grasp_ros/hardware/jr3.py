@@ -15,7 +15,7 @@ from typing import Self
 
 import numpy as np
 
-from tendon_grasp_ros.hardware.errors import DriverError
+from tendon_grasp_ros.common.errors import DriverError
 
 FILTER_STAGES = 7
 #: Cut-off (Hz) of each JR3 low-pass stage; stage 0 is unfiltered.

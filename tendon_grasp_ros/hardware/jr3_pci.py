@@ -29,7 +29,7 @@ from typing import Protocol
 
 import numpy as np
 
-from tendon_grasp_ros.hardware.errors import DriverIOError
+from tendon_grasp_ros.common.errors import DriverIOError
 from tendon_grasp_ros.hardware.jr3 import Jr3
 from tendon_grasp_ros.hardware.rig_config import Jr3Config
 

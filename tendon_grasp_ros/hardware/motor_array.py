@@ -33,15 +33,15 @@ from typing import Self
 import can
 import numpy as np
 
-from tendon_grasp_ros.common.log_throttle import ThrottledLogger
-from tendon_grasp_ros.common.realtime import check_priority, raise_thread_priority
-from tendon_grasp_ros.hardware.can_errors import read_error_frame
-from tendon_grasp_ros.hardware.errors import (
+from tendon_grasp_ros.common.errors import (
     DriverError,
     DriverFaultError,
     DriverIOError,
     DriverTimeoutError,
 )
+from tendon_grasp_ros.common.log_throttle import ThrottledLogger
+from tendon_grasp_ros.common.realtime import check_priority, raise_thread_priority
+from tendon_grasp_ros.hardware.can_errors import read_error_frame
 from tendon_grasp_ros.hardware.protocol import RigProtocol
 from tendon_grasp_ros.hardware.rig_config import RigConfig
 from tendon_grasp_ros.hardware.telemetry import ChannelMonitor, ChannelStats, TelemetrySample

@@ -33,8 +33,8 @@ import can
 import cantools
 import numpy as np
 
+from tendon_grasp_ros.common.errors import ConfigError
 from tendon_grasp_ros.hardware.bitcodec import IntelBatchCodec, IntelCodec
-from tendon_grasp_ros.hardware.errors import ConfigError
 
 COMMAND_PATTERN = "MotorCommand_{channel:02d}"
 TELEMETRY_PATTERN = "MotorTelemetry_{channel:02d}"

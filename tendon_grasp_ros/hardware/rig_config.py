@@ -7,8 +7,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from tendon_grasp_ros.common.config_loader import Section, load_yaml_mapping
+from tendon_grasp_ros.common.errors import ConfigError
 from tendon_grasp_ros.common.paths import config_file
-from tendon_grasp_ros.hardware.errors import ConfigError
 
 RIG_FILE = "rig.yaml"
 BUS_INTERFACES = ("socketcan", "virtual", "pcan", "kvaser", "slcan", "vector", "gs_usb")

@@ -26,6 +26,7 @@ from typing import Any
 import yaml
 
 from tendon_grasp_ros.common.config_loader import ConfigError, load_yaml_mapping
+from tendon_grasp_ros.common.errors import TendonGraspError
 from tendon_grasp_ros.nodes.params import (
     NODE_TABLES,
     STANDARD_PARAMS,
@@ -49,7 +50,7 @@ __all__ = [
 ]
 
 
-class _Refused(Exception):
+class _Refused(TendonGraspError):
     """A node check refused ``(param, message)``."""
 
 

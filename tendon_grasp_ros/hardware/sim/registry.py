@@ -5,7 +5,7 @@ from __future__ import annotations
 import threading
 from typing import Any
 
-from tendon_grasp_ros.hardware.errors import DriverError
+from tendon_grasp_ros.common.errors import DriverError
 
 _rigs: dict[str, Any] = {}
 _lock = threading.Lock()

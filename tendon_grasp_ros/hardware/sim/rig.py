@@ -19,8 +19,8 @@ from typing import Self
 import can
 import numpy as np
 
+from tendon_grasp_ros.common.errors import DriverIOError
 from tendon_grasp_ros.hardware.can_errors import CONTROLLER, NO_ACK, TX_PASSIVE, error_frame
-from tendon_grasp_ros.hardware.errors import DriverIOError
 from tendon_grasp_ros.hardware.protocol import RigProtocol
 from tendon_grasp_ros.hardware.rig_config import RigConfig
 from tendon_grasp_ros.hardware.sim.bus import SimBus

@@ -5,6 +5,9 @@ Every motor/tendon/load-cell value applies to all tendons alike. Units are in th
 
 from __future__ import annotations
 
+import dataclasses
+import hashlib
+import json
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -151,6 +154,20 @@ def load_sim_config(path: Path | str | None = None) -> SimConfig:
     """
     path = Path(path) if path is not None else config_file(SIM_FILE)
     return sim_config_from_mapping(load_yaml_mapping(path), str(path))
+
+
+def rig_record(sim: SimConfig) -> dict:
+    """What a run records of the simulated rig it ran on (the trial config's ``extra.rig``):
+    the seed and a digest of every value of ``sim``. Two runs of one record ran on one rig
+    mounted alike: the same JR3 mounting and load cells, and per design and grasp the same
+    seating (:func:`~tendon_grasp_ros.hardware.sim.statics.contact_offsets`), which is what
+    ``tendon-grasp calibrate --joint`` asks of the runs it fits together."""
+    text = json.dumps(dataclasses.asdict(sim), sort_keys=True, default=list)
+    return {
+        "simulated": True,
+        "seed": int(sim.seed),
+        "config_sha256": hashlib.sha256(text.encode()).hexdigest(),
+    }
 
 
 def sim_config_from_mapping(data: dict, file: str) -> SimConfig:
