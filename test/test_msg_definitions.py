@@ -94,3 +94,43 @@ def test_type_names_are_checked_and_normalized():
         split_type_name("JointState")
     with pytest.raises(LookupError, match="no_such_msgs"):
         message_definition("no_such_msgs/msg/Thing")
+
+
+def test_without_an_ament_prefix_the_interpreters_own_is_searched(monkeypatch):
+    """A process started without the environment script (no ``AMENT_PREFIX_PATH``) finds the
+    message packages where the venv's ROS wheels put them, ``<sys.prefix>/share``; one that
+    is nowhere is refused in one line naming the fix."""
+    import sys
+
+    from tendon_grasp_ros.bag.msg_definitions import ament_prefixes, share_directory
+
+    monkeypatch.delenv("AMENT_PREFIX_PATH", raising=False)
+    assert ament_prefixes() == [Path(sys.prefix)]
+    assert share_directory("sensor_msgs") == Path(sys.prefix) / "share" / "sensor_msgs"
+    with pytest.raises(LookupError) as err:
+        share_directory("no_such_msgs")
+    assert "\n" not in str(err.value) and "scripts/env.sh" in str(err.value)
+    assert str(Path(sys.prefix)) in str(err.value)
+
+
+@pytest.mark.rig
+def test_a_node_started_without_the_environment_script_runs(tmp_path):
+    """``python -m tendon_grasp_ros.nodes.experiment_node`` from a plain venv, with
+    ``AMENT_PREFIX_PATH`` unset: the node records its bag (every schema found under the
+    venv's prefix) and ends its trial (no rig: aborted), without a traceback."""
+    import os
+    import subprocess
+    import sys
+
+    env = {k: v for k, v in os.environ.items() if k != "AMENT_PREFIX_PATH"}
+    done = subprocess.run(
+        [sys.executable, "-m", "tendon_grasp_ros.nodes.experiment_node", "--ros-args",
+         "-p", "autostart:=true", "-p", "exit_when_done:=true", "-p", "rig_wait_s:=0.5",
+         "-p", f"output_dir:={tmp_path}"],
+        env=env, capture_output=True, text=True, timeout=90,
+    )  # fmt: skip
+    out = done.stdout + done.stderr
+    assert "Traceback" not in out and "not installed in any ament prefix" not in out, out
+    assert done.returncode == 1, out  # the trial ran and was aborted: no rig
+    (bag,) = tmp_path.iterdir()
+    assert (bag / "metadata.yaml").is_file() and list(bag.glob("*.mcap")), sorted(bag.iterdir())

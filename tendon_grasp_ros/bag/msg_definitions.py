@@ -21,6 +21,7 @@ from __future__ import annotations
 import json
 import os
 import re
+import sys
 from functools import lru_cache
 from pathlib import Path
 
@@ -45,26 +46,40 @@ def split_type_name(type_name: str) -> tuple[str, str]:
     return match.group(1), match.group(2)
 
 
-def share_directory(package: str) -> Path:
-    """The ament share directory of ``package`` (ament_index, else ``$AMENT_PREFIX_PATH``)."""
-    try:
-        from ament_index_python.packages import get_package_share_directory
+def ament_prefixes() -> list[Path]:
+    """Where message packages are looked for: each prefix of ``$AMENT_PREFIX_PATH``, then
+    this interpreter's own prefix (``sys.prefix``: the ROS wheels of a venv install their
+    ``share/`` there), so a node started without the environment script finds them too."""
+    prefixes = [Path(p) for p in os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep) if p]
+    own = Path(sys.prefix)
+    return prefixes if own in prefixes else [*prefixes, own]
 
-        return Path(get_package_share_directory(package))
-    except ImportError:
-        pass
-    except Exception as err:  # PackageNotFoundError and friends
-        raise LookupError(
-            f"message package '{package}' is not installed in any ament prefix; install it or "
-            "source the ROS environment (AMENT_PREFIX_PATH)"
-        ) from err
-    for prefix in os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep):
-        path = Path(prefix) / "share" / package
-        if prefix and path.is_dir():
+
+def share_directory(package: str) -> Path:
+    """The ament share directory of ``package``: ``<prefix>/share/<package>`` of the first of
+    :func:`ament_prefixes` that has it (what ament_index finds, and the venv's own).
+
+    Raises
+    ------
+    LookupError
+        One line naming the prefixes looked in and the fix.
+    """
+    if os.environ.get("AMENT_PREFIX_PATH"):
+        try:
+            from ament_index_python.packages import get_package_share_directory
+
+            return Path(get_package_share_directory(package))
+        except Exception:  # not importable, or PackageNotFoundError: the prefixes below
+            pass
+    prefixes = ament_prefixes()
+    for prefix in prefixes:
+        path = prefix / "share" / package
+        if path.is_dir():
             return path
     raise LookupError(
-        f"message package '{package}' not found under AMENT_PREFIX_PATH; set it to the ROS "
-        "install prefix"
+        f"message package '{package}' is not installed in any ament prefix (looked in "
+        f"{', '.join(map(str, prefixes))}); install it, or source the ROS environment "
+        "(AMENT_PREFIX_PATH: scripts/env.sh in a checkout)"
     )
 
 
