@@ -34,6 +34,8 @@ experiment_node:
     saturation_abort_s: 0.0        # [0, 60] s saturated; 0: the first saturated sample
     rig_wait_s: 60.0               # [0, 3600] s for the rig to come up after the start
     liveness_wall_s: 0.5           # [0.05, 60] s of wall time without a rig sample
+    preflight: true                # check the rig before enabling (tendon-grasp preflight)
+    preflight_override: false      # run on a failed pre-flight (recorded; result invalid)
     # the node
     autostart: false               # start by itself (as ~/start)
     exit_when_done: false          # exit after the trial

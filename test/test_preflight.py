@@ -8,8 +8,10 @@ import copy
 import json
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
+import yaml
 from rig_watch import SimRigProcess
 
 from tendon_grasp_ros.experiment.preflight import (
@@ -152,3 +154,56 @@ def test_the_simulated_rig_passes_then_a_saturated_jr3_fails_its_check(tmp_path)
         assert failed["jr3"]["fix"]
     finally:
         rig.stop()
+
+
+def offset_cells_config(tmp_path) -> str:
+    """The simulator with every load cell reading 1.2 N with its tendon slack."""
+    from trial_config import sim_config
+
+    path = Path(sim_config(tmp_path, "offset"))
+    data = yaml.safe_load(path.read_text())
+    data["load_cell"]["offset_n"] = 1.2
+    path.write_text(yaml.safe_dump(data))
+    return str(path)
+
+
+def trial(tmp_path, name: str, **kwargs) -> dict:
+    from trial_config import CLOCK_LAG_LIMIT_S, PHASES, REAL_TIME_FACTOR, SETTLE_S
+
+    from tendon_grasp_ros.experiment.request import TrialRequest
+    from tendon_grasp_ros.trial_processes.trial import run_trial
+
+    return run_trial(
+        TrialRequest(
+            engine="nodes", max_steps=12, real_time_factor=REAL_TIME_FACTOR,
+            clock_lag_limit_s=CLOCK_LAG_LIMIT_S, output_dir=str(tmp_path / "runs"),
+            bag_name=name, sim_config=offset_cells_config(tmp_path), ramp_up_s=PHASES[0],
+            hold_s=PHASES[1], ramp_down_s=PHASES[2], settle_s=SETTLE_S, timeout_s=240.0,
+            **kwargs,
+        )
+    )  # fmt: skip
+
+
+@pytest.mark.rig
+def test_a_trial_on_a_failed_preflight_is_refused_before_any_motor_moves(tmp_path):
+    from tendon_grasp_ros.bag.reader import read_bag
+    from tendon_grasp_ros.bag.run_info import PREFLIGHT_RECORD
+
+    result = trial(tmp_path, "refused")
+    assert result["valid"] is False
+    assert result["reasons"][0].startswith("start refused: the pre-flight failed (slack:")
+    assert result["preflight"]["passed"] is False and result["preflight"]["override"] is False
+    bag = read_bag(result["bag"])
+    record = json.loads(bag.metadata[PREFLIGHT_RECORD]["json"])
+    assert record == result["preflight"]
+    commands = [m.effort for _, m in bag.decode("/tendons/motor_command")]
+    assert commands and all(v == 0.0 for c in commands for v in c)  # never enabled
+
+
+@pytest.mark.rig
+def test_the_operators_override_runs_the_trial_and_makes_it_invalid(tmp_path):
+    result = trial(tmp_path, "overridden", preflight_override=True)
+    assert result["state"] == "done" and result["valid"] is False
+    assert result["preflight"] == {**result["preflight"], "passed": False, "override": True}
+    assert any(r.startswith("the pre-flight failed and the operator overrode it (slack:")
+               for r in result["reasons"]), result["reasons"]  # fmt: skip

@@ -68,6 +68,8 @@ class ScriptedRig:
         #: the engine's wall clock at simulated time t (None: not given, as the lockstep
         #: engine gives none); by default the rig runs in real time
         self.wall = lambda t: t
+        #: the pre-flight's checks, answered to a pre-flight request (None: never answered)
+        self.preflight_checks: list[dict] | None = [{"name": "can_bus", "ok": True}]
 
     def state(self, t: float) -> None:
         self.seq.on_controller_state(
@@ -125,6 +127,10 @@ class ScriptedRig:
                     self.enabled = False
                     seq.on_disable_result(t, True, "disabled")
                     self.state(t)
+                if what == "preflight":
+                    if self.preflight_checks is not None:
+                        seq.on_preflight_result(t, self.preflight_checks)
+                    continue
                 if what == "enable" and self.enable_ok is None:
                     continue  # never answered
                 if what == "enable":
@@ -151,7 +157,7 @@ class ScriptedRig:
         raise AssertionError("the trial did not finish")
 
 
-def make(steps: int = 4, **rules) -> tuple[TrialSequencer, ScriptedRig]:
+def make(steps: int = 4, preflight=False, override=False, **rules):
     hold_rules = HoldRules(
         **{k: rules.pop(k) for k in list(rules) if k in HoldRules.__dataclass_fields__}
     )
@@ -160,6 +166,8 @@ def make(steps: int = 4, **rules) -> tuple[TrialSequencer, ScriptedRig]:
         hold_rules,
         SupervisionRules(settle_s=0.2, graph_stable_s=0.1, **rules),
         require_rig=True,
+        preflight=preflight,
+        preflight_override=override,
     )
     return seq, ScriptedRig(seq)
 
@@ -775,3 +783,61 @@ def test_the_jump_bound_covers_the_simulated_rigs_catch_up():
     from tendon_grasp_ros.hardware.sim.rig import CATCH_UP_RATE
 
     assert CLOCK_AHEAD_RATE >= CATCH_UP_RATE
+
+
+FAILED_SLACK = [
+    {"name": "can_bus", "ok": True, "detail": "bus ACTIVE"},
+    {"name": "slack", "ok": False, "detail": "f1_t1 1.20 N", "fix": "slacken it"},
+]
+
+
+def test_the_preflight_comes_before_the_enable_and_a_pass_runs_the_trial():
+    seq, rig = make(preflight=True)
+    rig.run()
+    assert seq.stage == "done" and seq.reasons == []
+    assert [w for _, w in rig.requests] == ["preflight", "enable", "tare", "release"]
+    assert seq.summary()["preflight"] == {
+        "passed": True, "override": False, "checks": rig.preflight_checks
+    }  # fmt: skip
+
+
+def test_a_failed_preflight_refuses_the_start_and_enables_nothing():
+    seq, rig = make(preflight=True)
+    rig.preflight_checks = FAILED_SLACK
+    rig.run()
+    assert seq.stage == "aborted" and not rig.enabled
+    assert [w for _, w in rig.requests] == ["preflight"]
+    assert seq.reasons == ["start refused: the pre-flight failed (slack: f1_t1 1.20 N)"]
+    assert seq.summary()["preflight"]["passed"] is False
+    assert seq.accepted_holds == {}
+
+
+@pytest.mark.parametrize("checks", [[], None])
+def test_no_check_or_no_answer_is_no_pass(checks):
+    seq, rig = make(preflight=True)
+    rig.preflight_checks = checks
+    rig.run(t_end=120.0)
+    assert seq.stage == "aborted" and not rig.enabled
+    assert "pre-flight" in seq.reasons[0]
+
+
+def test_an_override_runs_a_failed_preflight_and_records_it():
+    seq, rig = make(preflight=True, override=True)
+    rig.preflight_checks = FAILED_SLACK
+    rig.run()
+    assert seq.stage == "done" and "enable" in [w for _, w in rig.requests]
+    assert seq.summary()["preflight"] == {
+        "passed": False, "override": True, "checks": FAILED_SLACK
+    }  # fmt: skip
+
+
+def test_the_preflight_e_stop_cleared_late_in_the_state_does_not_refuse_the_start():
+    """The controller state showing the pre-flight's e-stop a moment after its clear."""
+    seq, rig = make(preflight=True)
+
+    rig.preflight_checks = None
+    events = [(0.5, lambda r, t: (setattr(r, "fault", "emergency stop requested"), r.state(t),
+                                   seq.on_preflight_result(t, FAILED_SLACK[:1]))),
+              (0.8, lambda r, t: (setattr(r, "fault", None), r.state(t)))]  # fmt: skip
+    rig.run(events=events)
+    assert seq.stage == "done", seq.reasons

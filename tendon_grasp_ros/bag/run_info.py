@@ -33,6 +33,8 @@ PREDICTION_RECORD = "tendon_grasp_ros.prediction"
 PLAN_RECORD = "tendon_grasp_ros.plan"
 RESULT_RECORD = "tendon_grasp_ros.result"
 RULES_RECORD = "tendon_grasp_ros.hold_rules"
+#: The rig's pre-flight before the motors were enabled (JSON: passed, override, checks).
+PREFLIGHT_RECORD = "tendon_grasp_ros.preflight"
 PHASE_TOPIC = "/experiment/phase"
 WRENCH_TOPIC = "/jr3/wrench"
 SATURATED_TOPIC = "/jr3/wrench_saturated"

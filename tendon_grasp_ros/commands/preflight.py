@@ -7,12 +7,7 @@ import json
 import os
 import sys
 
-from tendon_grasp_ros.experiment.preflight import (
-    CHECKS,
-    PreflightRules,
-    prediction_of,
-    run_checks,
-)
+from tendon_grasp_ros.experiment.preflight import CHECKS, PreflightRules
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -48,27 +43,10 @@ def preflight(args: argparse.Namespace) -> list:
     env = ros_environment()
     for key in ("ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_DOMAIN_ID", "AMENT_PREFIX_PATH"):
         os.environ[key] = env[key]
-    import rclpy
-    from rclpy.executors import SingleThreadedExecutor
+    from tendon_grasp_ros.nodes.preflight_probe import preflight_checks
 
-    from tendon_grasp_ros.nodes.preflight_probe import PreflightProbe
-
-    context = rclpy.Context()
-    rclpy.init(context=context)
-    try:
-        probe = PreflightProbe(context=context)
-        executor = SingleThreadedExecutor(context=context)
-        executor.add_node(probe)
-        try:
-            obs = probe.observe(executor, rules)
-        finally:
-            executor.remove_node(probe)
-            probe.destroy_node()
-    finally:
-        rclpy.try_shutdown(context=context)
     settings = TrialSettings(study=args.study, grasp=args.grasp, design=args.design)
-    obs.prediction = prediction_of(settings)
-    return run_checks(obs, rules)
+    return preflight_checks(settings, rules)
 
 
 def run(args: argparse.Namespace) -> int:

@@ -28,6 +28,8 @@ import math
 from dataclasses import dataclass, field
 from typing import Any
 
+from tendon_grasp_ros.experiment.sequencer import SupervisionRules
+
 #: The check names, in the order they are made and printed.
 CHECKS = ("can_bus", "telemetry", "slack", "jr3", "limits", "estop", "prediction")
 
@@ -35,11 +37,14 @@ CHECKS = ("can_bus", "telemetry", "slack", "jr3", "limits", "estop", "prediction
 @dataclass(frozen=True)
 class PreflightRules:
     """Thresholds of the checks: ``window_s`` watched (s), ``slack_n`` the largest load-cell
-    reading with slack tendons (N), ``min_rate_fraction`` of the streams' rates."""
+    reading with slack tendons (N), ``min_rate_fraction`` of the streams' rates (on their
+    own stamps). A half, as the trial's supervision takes it (``SupervisionRules``): below
+    half its rate a stream is starved or failing; above it, a loaded machine drops samples
+    a trial's hold checks still judge."""
 
     window_s: float = 2.0
     slack_n: float = 0.5
-    min_rate_fraction: float = 0.8
+    min_rate_fraction: float = SupervisionRules.min_controller_rate_fraction
 
     def __post_init__(self) -> None:
         if not 0.5 <= self.window_s <= 60.0:
@@ -76,7 +81,11 @@ class Observation:
     tension_names: list[str] = field(default_factory=list)
     tension_counts: dict[str, int] = field(default_factory=dict)  # samples of each tendon
     tension_max_abs: dict[str, float] = field(default_factory=dict)
+    #: the span of the samples' header stamps (s of the rig's time: a simulated rig may run
+    #: faster or slower than the wall clock); 0: the window's
+    tension_span_s: float = 0.0
     wrench_count: int = 0
+    wrench_span_s: float = 0.0
     saturated_count: int = 0
     estop: EstopTrip | None = None
     prediction: tuple[bool, str] | None = None  # (found, what or why not)
@@ -166,7 +175,8 @@ def _telemetry(obs: Observation, rules: PreflightRules) -> Check:
             "ros2 lifecycle set /tension_controller configure, then activate",
         )
     rate = float(c.get("rate_hz") or 0.0)
-    need = rules.min_rate_fraction * rate * obs.window_s
+    span = obs.tension_span_s or obs.window_s
+    need = rules.min_rate_fraction * rate * span
     names = obs.tension_names
     if not names:
         return Check("telemetry", False, "no /tendons/tension sample in the window", START_THE_RIG)
@@ -177,11 +187,11 @@ def _telemetry(obs: Observation, rules: PreflightRules) -> Check:
             "telemetry",
             False,
             f"{len(slow)} of {len(names)} channels below {need:.0f} samples in"
-            f" {obs.window_s:.1f} s ({got})",
+            f" {span:.1f} s ({got})",
             "a silent channel: check its driver's power and CAN node id (config/rig.yaml);"
             " a slow one: the rig PC is overloaded",
         )
-    low = min(obs.tension_counts[n] for n in names) / obs.window_s
+    low = min(obs.tension_counts[n] for n in names) / span
     return Check("telemetry", True, f"{len(names)} channels, at least {low:.0f} Hz each")
 
 
@@ -225,7 +235,8 @@ def _jr3(obs: Observation, rules: PreflightRules) -> Check:
             "ros2 lifecycle set /jr3_node configure, then activate",
         )
     rate = float(j.get("rate_hz") or 0.0)
-    got = obs.wrench_count / obs.window_s if obs.window_s > 0 else 0.0
+    span = obs.wrench_span_s or obs.window_s
+    got = obs.wrench_count / span if span > 0 else 0.0
     problems = []
     if not got >= rules.min_rate_fraction * rate:
         problems.append(f"{got:.0f} Hz of its {rate:.0f} Hz")

@@ -61,6 +61,11 @@ class TrialSettings:
     min_controller_rate_fraction: float = SupervisionRules.min_controller_rate_fraction
     saturation_abort_s: float = SupervisionRules.saturation_abort_s
     rig_wait_s: float = SupervisionRules.rig_wait_s
+    #: the rig's pre-flight before the motors are enabled (nodes engine: the rig is on the
+    #: graph; the lockstep engine builds its own and runs none), and the operator's override
+    #: of a failed one (the trial then runs, and its result is invalid, naming the checks)
+    preflight: bool = True
+    preflight_override: bool = False
     extra: dict[str, Any] = field(default_factory=dict)
 
     #: What each setting is (the experiment node's parameter descriptions).
@@ -91,6 +96,10 @@ class TrialSettings:
         "saturation_abort_s": "JR3 saturated this long aborts (s; 0: the first saturated"
         " sample; shorter: the hold is rejected)",
         "rig_wait_s": "the rig must come up within this long after the start (s)",
+        "preflight": "check the rig (tendon-grasp preflight's checks) before enabling the"
+        " motors; a failed check refuses the start",
+        "preflight_override": "run on a failed pre-flight: the operator's override, recorded"
+        " in the bag; the result is then invalid",
     }
     #: (low, high) of each numeric setting, inclusive: the rules' own ranges where a setting
     #: is one of their rules, else what a trial can physically be (100 N: the load cells').

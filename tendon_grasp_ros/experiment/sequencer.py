@@ -72,6 +72,12 @@ SESSION_STATE_GRACE_S = 1.0
 TARE_CLOCK_SLACK_S = 0.5
 #: Enable and tare requests unanswered for this long (s) abort the trial.
 REQUEST_TIMEOUT_S = 10.0
+#: The rig's pre-flight (its window and e-stop round trip) unanswered for this long (s of the
+#: rig's time) aborts the trial.
+PREFLIGHT_TIMEOUT_S = 60.0
+#: After a pre-flight, how long (s) the controller's state may still show the fault its
+#: e-stop latched (and cleared) before the start is refused for it.
+PREFLIGHT_CLEAR_S = 2.0
 #: Graph problems that refuse a start at once (others may resolve as nodes come up).
 FATAL_GRAPH_PROBLEMS = ("more than one", "rig id")
 #: The tail of a trial aborted for its graph (s): time for discovery to identify the other
@@ -195,9 +201,17 @@ class TrialSequencer:
         rules: SupervisionRules,
         *,
         require_rig: bool = True,
+        preflight: bool = False,
+        preflight_override: bool = False,
         logger: logging.Logger | None = None,
     ) -> None:
         self.walker = walker
+        #: whether the rig's pre-flight must pass before the motors are enabled (the nodes
+        #: engine; :meth:`on_preflight_result`), and whether the operator overrode a failed
+        #: one (then the trial runs, and its result is invalid, saying why)
+        self.require_preflight = preflight
+        self.preflight_override = preflight_override
+        self.preflight: dict[str, Any] | None = None
         self.plan = walker.plan
         self.hold_rules = hold_rules
         self.rules = rules
@@ -381,6 +395,31 @@ class TrialSequencer:
         out, self._accepted_new = self._accepted_new, []
         return out
 
+    def on_preflight_result(self, now_s: float, checks: list[dict[str, Any]]) -> None:
+        """The rig's pre-flight (each check a dict with ``name``, ``ok``, ``detail``,
+        ``fix``): the motors are enabled when every check passed, or when the operator
+        overrode the failure (then the result is invalid, naming the failed checks);
+        otherwise the start is refused."""
+        if self.stage != "preflight":
+            return
+        failed = (
+            [c for c in checks if not c.get("ok")]
+            if checks
+            else [{"name": "preflight", "detail": "no check was made"}]
+        )
+        self.preflight = {
+            "passed": not failed,
+            "override": bool(failed) and self.preflight_override,
+            "checks": list(checks),
+        }
+        if failed and not self.preflight_override:
+            what = "; ".join(f"{c.get('name')}: {c.get('detail')}" for c in failed)
+            self.abort(now_s, f"start refused: the pre-flight failed ({what})")
+            return
+        # back to the rig's checks: the enable follows once the controller's state shows the
+        # pre-flight's e-stop cleared (see :data:`PREFLIGHT_CLEAR_S`)
+        self._enter("waiting", now_s)
+
     def on_enable_result(self, now_s: float, ok: bool, message: str) -> None:
         self._pending.discard("enable")
         if self.stage != "enabling":
@@ -464,6 +503,8 @@ class TrialSequencer:
             graph = "; ".join(self._graph)
             if not any(graph in r for r in self.reasons):
                 self.reasons.append("rig graph: " + graph)
+        if self.stage == "preflight" and now_s - self._stage_at > PREFLIGHT_TIMEOUT_S:
+            self.abort(now_s, f"no pre-flight result in {PREFLIGHT_TIMEOUT_S:.0f} s")
         if self.stage == "enabling":
             if now_s - self._stage_at > REQUEST_TIMEOUT_S:
                 self.abort(now_s, f"no answer to the enable request in {REQUEST_TIMEOUT_S} s")
@@ -545,6 +586,8 @@ class TrialSequencer:
             "rig_id": self.rig_id,
             # the limits in force on the controller, as its last state said (None: never)
             "limits": (self._controller or {}).get("limits"),
+            # the rig's pre-flight before the enable (None: not run, as on the lockstep engine)
+            "preflight": self.preflight,
         }
 
     def _jr3_problem(self) -> str | None:
@@ -613,8 +656,14 @@ class TrialSequencer:
         )
         if not problems and stable and alive and self._controller is not None:
             fault = self._controller.get("fault")
+            if fault and self.preflight is not None and now_s - self._stage_at < PREFLIGHT_CLEAR_S:
+                return  # the pre-flight's e-stop, cleared: its state on the way
             if fault:
                 self.abort(now_s, f"start refused: the controller has a latched fault: {fault}")
+                return
+            if self.require_preflight and self.preflight is None:
+                self._enter("preflight", now_s)
+                self._request("preflight")
                 return
             self._enter("enabling", now_s)
             self._request("enable")

@@ -22,6 +22,7 @@ from tendon_grasp_ros.bag.recorder import BagRecorder
 from tendon_grasp_ros.bag.run_info import (
     PLAN_RECORD,
     PREDICTION_RECORD,
+    PREFLIGHT_RECORD,
     RULES_RECORD,
     Prediction,
 )
@@ -155,6 +156,9 @@ class TrialSession:
             self.hold_rules,
             self.settings.supervision_rules(control_rate_hz, tail_s),
             require_rig=require_rig,
+            # the pre-flight checks the rig on the graph: none on the lockstep engine
+            preflight=require_rig and self.settings.preflight,
+            preflight_override=self.settings.preflight_override,
             logger=logger,
         )
 
@@ -165,6 +169,10 @@ class TrialSession:
         written to ``result.json`` in the bag directory."""
         from tendon_grasp_ros.analysis.run_analysis import analyze_run
 
+        preflight = sequence.get("preflight")
+        if preflight is not None and not self.recorder.closed:
+            # the bag keeps the rig's pre-flight, and the operator's override of a failed one
+            self.recorder.add_metadata(PREFLIGHT_RECORD, {"json": json.dumps(preflight)})
         self.recorder.close()
         run = analyze_run(self.bag_dir)
         result = run.as_dict()
@@ -172,6 +180,11 @@ class TrialSession:
         if sequence.get("state") != "done" and not reasons:
             reasons.append(f"the trial ended {sequence.get('state')}")
         reasons += [r for r in result["reasons"] if r not in reasons]
+        if preflight is not None:
+            failed = [c for c in preflight.get("checks", []) if not c.get("ok")]
+            if preflight.get("override"):
+                what = "; ".join(f"{c.get('name')}: {c.get('detail')}" for c in failed)
+                reasons.append(f"the pre-flight failed and the operator overrode it ({what})")
         result.update(
             valid=not reasons and run.valid,
             reasons=reasons,
@@ -182,6 +195,7 @@ class TrialSession:
             retries=sequence.get("retries", 0),
             rig_id=sequence.get("rig_id"),
             limits=sequence.get("limits"),
+            preflight=preflight,
         )
         (self.bag_dir / "result.json").write_text(json.dumps(result, indent=1))
         write_report(self.bag_dir, result)

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import threading
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray
@@ -32,14 +33,19 @@ from std_srvs.srv import SetBool, Trigger
 from visualization_msgs.msg import MarkerArray
 
 from tendon_grasp_ros.bag.cdr import header_stamp_s, joint_state_values, wrench_stamped_values
+from tendon_grasp_ros.experiment.preflight import PreflightRules
 from tendon_grasp_ros.experiment.request import TrialSettings
 from tendon_grasp_ros.experiment.sequencer import SUPERVISED
 from tendon_grasp_ros.experiment.trial_session import TrialSession
 from tendon_grasp_ros.nodes import ros_common as rc
 from tendon_grasp_ros.nodes.measured_set_msgs import MEASURED_TOPICS, measured_updates
 from tendon_grasp_ros.nodes.params import EXPERIMENT_NODE_PARAMS as PARAMS
+from tendon_grasp_ros.nodes.preflight_probe import preflight_checks
 
 RATE_HZ = 100.0
+#: A trial's pre-flight: a shorter window than the command's (the rig is watched throughout
+#: the trial anyway).
+PREFLIGHT = PreflightRules(window_s=1.0)
 TAIL_S = 0.3  # recording goes on this long after the last phase
 WATCHDOG_PERIOD_S = 0.1  # the wall-clock liveness check's period (steady clock)
 #: Latched topics of the rig: the last state reaches a late subscriber.
@@ -232,6 +238,8 @@ class ExperimentNode(Node):
             ),
         }
         self.create_service(Trigger, "~/start", self._on_start)
+        self.create_service(Trigger, "~/preflight", self._on_preflight)
+        self._preflight_checks: list[dict] | None = None
         self.create_service(SetBool, "~/pause", self._on_pause)
         self.create_service(Trigger, "~/abort", self._on_abort)
         self.enable = self.create_client(SetBool, "/tension_controller/enable")
@@ -504,6 +512,9 @@ class ExperimentNode(Node):
         return res
 
     def _request(self, what: str) -> None:
+        if what == "preflight":
+            self._start_preflight()
+            return
         client, request, report = {
             "enable": (self.enable, SetBool.Request(data=True), self.seq.on_enable_result),
             "tare": (self.tare, Trigger.Request(), self.seq.on_tare_result),
@@ -518,10 +529,45 @@ class ExperimentNode(Node):
 
         client.call_async(request).add_done_callback(done)
 
+    def _start_preflight(self) -> None:
+        """The rig's pre-flight, in a thread with a probe node of its own (its window and
+        e-stop round trip take seconds; this node keeps ticking); the checks reach the
+        sequencer at the next tick."""
+
+        def run() -> None:
+            try:
+                checks = [c.__dict__ for c in preflight_checks(self.session.settings, PREFLIGHT)]
+            except Exception as err:  # no check made: a failed pre-flight, saying why
+                why = f"the pre-flight could not run: {type(err).__name__}: {err}"
+                checks = [{"name": "preflight", "ok": False, "fix": "", "detail": why}]
+            self._preflight_checks = checks
+
+        self._preflight_checks = None
+        threading.Thread(target=run, name="preflight", daemon=True).start()
+
+    def _on_preflight(self, _req, res):
+        """``~/preflight``: the pre-flight of the rig now, outside a trial (a trial runs its
+        own before it enables the motors)."""
+        if self.seq.stage != "idle":
+            res.success, res.message = False, f"the trial is {self.seq.stage}: no pre-flight now"
+            return res
+        checks = preflight_checks(self.session.settings, PREFLIGHT)
+        res.success = all(c.ok for c in checks)
+        res.message = "\n".join(c.line() for c in checks)
+        return res
+
     # -- the tick ---------------------------------------------------------------------------
     def _tick(self) -> None:
         if self.finished is not None:
             return
+        if self._preflight_checks is not None:
+            checks, self._preflight_checks = self._preflight_checks, None
+            self.seq.on_preflight_result(self.now_s(), checks)
+            for c in checks:  # (rclpy: one severity per call site)
+                if c["ok"]:
+                    self.get_logger().info(f"pre-flight PASS {c['name']}: {c['detail']}")
+                else:
+                    self.get_logger().error(f"pre-flight FAIL {c['name']}: {c['detail']}")
         wd = self._watchdog_at
         overdue = wd is not None and time.monotonic() - wd > self.opts["liveness_wall_s"]
         if overdue and self._watchdog():  # this node stood still: its verdict comes first

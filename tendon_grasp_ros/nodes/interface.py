@@ -386,6 +386,14 @@ EXPERIMENT_NODE = NodeInterface(
             " the first tick)",
         ),
         _srv(
+            "/experiment_node/preflight",
+            TRIGGER,
+            "services default",
+            "the rig's pre-flight now (`tendon-grasp preflight`'s seven checks, one line each"
+            " in the answer; success only when every check passes); refused while a trial"
+            " runs, which runs its own before it enables the motors",
+        ),
+        _srv(
             "/experiment_node/pause",
             SET_BOOL,
             "services default",

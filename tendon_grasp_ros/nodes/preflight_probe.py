@@ -44,6 +44,7 @@ class PreflightProbe(Node):
         self.counts: dict[str, int] = {}
         self.max_abs: dict[str, float] = {}
         self.wrenches = self.saturated = 0
+        self.spans: dict[str, list[float]] = {}  # stream -> [first, last] header stamp (s)
         self.commands: list[tuple[float, list[str], list[float]]] = []
         self.create_subscription(
             String, "/tension_controller/state", self._on_controller, rc.LATCHED_QOS
@@ -75,9 +76,15 @@ class PreflightProbe(Node):
             level = s.level if isinstance(s.level, int) else int.from_bytes(s.level, "little")
             self.diagnostics[s.name] = (level, s.message, {v.key: v.value for v in s.values})
 
+    def _span(self, stream: str, header) -> None:
+        t = header.stamp.sec + 1e-9 * header.stamp.nanosec
+        span = self.spans.setdefault(stream, [t, t])
+        span[0], span[1] = min(span[0], t), max(span[1], t)
+
     def _on_tension(self, msg: JointState) -> None:
         if not self.counting or len(msg.effort) != len(msg.name):
             return
+        self._span("tension", msg.header)
         if not self.names:
             self.names = list(msg.name)
         for name, value in zip(msg.name, msg.effort, strict=True):
@@ -88,9 +95,10 @@ class PreflightProbe(Node):
         self.commands.append((time.monotonic(), list(msg.name), list(msg.effort)))
         del self.commands[:-200]
 
-    def _on_wrench(self, _msg: WrenchStamped) -> None:
+    def _on_wrench(self, msg: WrenchStamped) -> None:
         if self.counting:
             self.wrenches += 1
+            self._span("wrench", msg.header)
 
     def _on_saturated(self, _msg: WrenchStamped) -> None:
         if self.counting:
@@ -135,6 +143,14 @@ class PreflightProbe(Node):
         obs.tension_names = list(self.names)
         obs.tension_counts, obs.tension_max_abs = dict(self.counts), dict(self.max_abs)
         obs.wrench_count, obs.saturated_count = self.wrenches, self.saturated
+        # the rates on the samples' own time (one sample more than the spans between)
+        for stream, attr, count in (
+            ("tension", "tension_span_s", max(self.counts.values(), default=0)),
+            ("wrench", "wrench_span_s", self.wrenches),
+        ):
+            first, last = self.spans.get(stream, (0.0, 0.0))
+            if count > 1 and last > first:
+                setattr(obs, attr, (last - first) * count / (count - 1))
         if estop:
             obs.estop = self._estop_round_trip(executor)
         return obs
@@ -179,3 +195,35 @@ def _json(text: str) -> dict | None:
     except ValueError:
         return None
     return value if isinstance(value, dict) else None
+
+
+def observe_rig(rules: PreflightRules, estop: bool = True) -> Observation:
+    """Watch the rig on this process's ROS domain with a probe of its own (its own context
+    and executor: callable from any thread, beside a node that spins elsewhere)."""
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    try:
+        probe = PreflightProbe(context=context)
+        executor = SingleThreadedExecutor(context=context)
+        executor.add_node(probe)
+        try:
+            return probe.observe(executor, rules, estop)
+        finally:
+            executor.remove_node(probe)
+            probe.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=context)
+
+
+def preflight_checks(settings, rules: PreflightRules) -> list:
+    """The pre-flight of the rig on this domain for a trial of ``settings`` (a
+    :class:`~tendon_grasp_ros.experiment.request.TrialSettings`): every check, in order."""
+    from tendon_grasp_ros.experiment.preflight import prediction_of, run_checks
+
+    obs = observe_rig(rules)
+    obs.prediction = prediction_of(settings)
+    return run_checks(obs, rules)
+
