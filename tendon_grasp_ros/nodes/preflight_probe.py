@@ -226,4 +226,3 @@ def preflight_checks(settings, rules: PreflightRules) -> list:
     obs = observe_rig(rules)
     obs.prediction = prediction_of(settings)
     return run_checks(obs, rules)
-
