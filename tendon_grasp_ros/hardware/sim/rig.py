@@ -258,9 +258,10 @@ class SimRig:
         """Step for ``duration_s`` simulated seconds (rounded to whole steps)."""
         return self.step(max(1, round(duration_s / self.dt_s)))
 
-    def start(self, real_time_factor: float = 1.0) -> None:
+    def start(self, real_time_factor: float) -> None:
         """Run the physics in a background thread at ``real_time_factor`` x real time
-        (``math.inf``: as fast as possible)."""
+        (``math.inf``: as fast as possible). No default here: a trial's is its request's
+        (``TrialRequest.real_time_factor``), which ``sim_rig`` passes."""
         if not real_time_factor > 0:
             raise ValueError(f"real_time_factor must be > 0, got {real_time_factor}")
         if self._thread is not None:
