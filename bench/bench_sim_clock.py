@@ -50,8 +50,10 @@ def trial_lag(out: Path, tag: str, steps: int) -> dict:
     states = [(t, json.loads(m.data)) for t, m in bag.decode("/sim_rig/state")]
     # over the plan (first phase marker to the last): the lag the trial ran through
     during = [s for t, s in states if marks and marks[0] <= t <= marks[-1]]
-    if len(during) < 2:
-        raise RuntimeError(f"{tag}: no /sim_rig/state during the plan")
+    if len(during) < 2:  # a trial aborted at once (the machine too slow): its states from then
+        during = [s for t, s in states if not marks or t >= marks[0]] or [s for _, s in states]
+    if not during:
+        raise RuntimeError(f"{tag}: no /sim_rig/state in the bag")
     return {
         "valid": bool(result.get("valid")),
         "reasons": result.get("reasons", []),
