@@ -3,7 +3,7 @@
 Each mutation changes one line of the grasp-quality computation (the statics, the friction
 pyramid, the kinematics, the quality and its regression) the way a slip of the pen would.
 The package is copied to a temporary directory, the mutation applied there, and the
-theory and analysis tests run against the copy (``PYTHONPATH``); a mutation is *killed*
+unit tier of the suite runs against the copy (``PYTHONPATH``); a mutation is *killed*
 when some test fails. The unmutated copy must pass first. Prints a table and the kill
 rate; exits 1 if a mutation survives, 2 if a mutation no longer matches the code (the line
 it changes was rewritten: update the mutation here).
@@ -24,18 +24,9 @@ from dataclasses import dataclass
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
-#: The tests that guard the theory core (fast: no ROS processes).
-TESTS = [
-    "test/test_kinematics.py",
-    "test/test_friction.py",
-    "test/test_force_sets.py",
-    "test/test_grasp.py",
-    "test/test_study.py",
-    "test/test_analysis.py",
-    "test/test_sim_losses.py",
-    "test/test_pi_controller.py",
-    "test/test_safety_limits.py",
-]
+#: The tests run against each mutation: the unit tier (no ROS process), stopping at the
+#: first failure (a killed mutation costs seconds, a surviving one the whole tier).
+TESTS = ["-m", "not rig", "-p", "no:randomly", "test"]
 
 
 @dataclass(frozen=True)
@@ -47,6 +38,24 @@ class Mutation:
 
 
 MUTATIONS = [
+    Mutation(
+        "R^2 of the zero-intercept fit taken about zero",
+        "tendon_grasp_ros/analysis/run_analysis.py",
+        "ss_tot = float(np.sum((y - y.mean()) ** 2))",
+        "ss_tot = float(np.sum(y**2))",
+    ),
+    Mutation(
+        "hold reference rate over 200 samples, not 400",
+        "tendon_grasp_ros/analysis/hold_validation.py",
+        "RATE_SAMPLES = 400\n",
+        "RATE_SAMPLES = 200\n",
+    ),
+    Mutation(
+        "hold sample count without its one-sample slack",
+        "tendon_grasp_ros/analysis/hold_validation.py",
+        "count < rules.min_sample_fraction * window * rate - 1:",
+        "count < rules.min_sample_fraction * window * rate:",
+    ),
     Mutation(
         "fingertip force J^-T -> J^-1",
         "tendon_grasp_ros/theory/tendons.py",
@@ -122,11 +131,20 @@ MUTATIONS = [
 ]
 
 
+#: What the copy leaves out: version control, the environment, runs and build output.
+NOT_COPIED = {".git", ".venv", "runs", "build", "install", "log", ".pytest_cache"}
+
+
 def copy_tree(dest: Path) -> None:
-    for name in ("tendon_grasp_ros", "test", "config"):
-        shutil.copytree(
-            ROOT / name, dest / name, ignore=shutil.ignore_patterns("__pycache__", "*.pyc")
-        )
+    """The repository (what the unit tier reads: package, tests, configs, docs, benches)."""
+    ignore = shutil.ignore_patterns("__pycache__", "*.pyc", "*.egg-info")
+    for path in ROOT.iterdir():
+        if path.name in NOT_COPIED or path.name.endswith(".egg-info"):
+            continue
+        if path.is_dir():
+            shutil.copytree(path, dest / path.name, ignore=ignore, symlinks=True)
+        else:
+            shutil.copy2(path, dest / path.name)
 
 
 def run_tests(tree: Path, tests: list[str]) -> tuple[bool, str, float]:
@@ -144,7 +162,8 @@ def run_tests(tree: Path, tests: list[str]) -> tuple[bool, str, float]:
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--only", help="run only the mutations whose name contains this")
-    ap.add_argument("--tests", nargs="+", default=TESTS, help="test files to run")
+    ap.add_argument("--tests", nargs="+", default=TESTS,
+                    help="pytest arguments (default: the unit tier)")  # fmt: skip
     args = ap.parse_args()
     chosen = [m for m in MUTATIONS if not args.only or args.only in m.name]
     with tempfile.TemporaryDirectory(prefix="mutation_") as tmp:

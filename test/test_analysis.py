@@ -80,6 +80,34 @@ def test_a_hold_is_counted_against_the_rate_before_it():
     assert reference_rate_hz(stamps, 0.03) is None  # 2 samples before it: no rate
 
 
+def test_the_reference_rate_is_that_of_exactly_the_400_samples_before_the_hold():
+    """Irregular stamps: the rate of the last 400 before the hold differs from that of the
+    last 399 or 401 (or 200), so the count is the rule's and no other."""
+    rng = np.random.default_rng(11)
+    stamps = np.cumsum(rng.uniform(0.002, 0.018, 1000))
+    start = stamps[-1] + 0.01
+    last = stamps[-400:]
+    assert reference_rate_hz(stamps, start) == pytest.approx(399 / (last[-1] - last[0]), 1e-12)
+    for n in (200, 399, 401):
+        other = stamps[-n:]
+        assert (n - 1) / (other[-1] - other[0]) != pytest.approx(399 / (last[-1] - last[0]))
+
+
+@pytest.mark.parametrize(("kept", "counts"), [(34, True), (33, False)])
+def test_a_hold_is_allowed_one_sample_short_of_its_share(kept, counts):
+    """At 100 Hz over the 0.7 s analysed, half the promised samples is 35; the rule allows
+    one fewer (a window edge falls between two samples), so 34 count and 33 do not."""
+    rules = HoldRules(settle_s=0.3)
+    t = np.round(np.arange(0.0, 1.0, 0.01), 6)
+    inside = np.flatnonzero(t >= 0.3)[:kept]
+    stamps = np.concatenate([t[t < 0.3], t[inside]])
+    reasons = check_hold(
+        [(0.0, 1.0)], [2.0, 2.0], stamps, np.full((stamps.size, 2), 2.0), t, np.array([]),
+        rules, tension_rate_hz=100.0, wrench_rate_hz=100.0,
+    )  # fmt: skip
+    assert (reasons == []) is counts, reasons
+
+
 @pytest.mark.parametrize(("keep_every", "counts"), [(1, True), (2, True), (3, False)])
 def test_a_hold_needs_half_the_samples_its_stream_promises(keep_every, counts):
     """A tension stream of 100 Hz that beats (every other sample missing) over a hold still
@@ -187,6 +215,12 @@ def test_hold_windows_and_statistics_by_hand():
 def test_zero_intercept_fit_by_hand():
     slope, r2 = zero_intercept_fit([1, 2, 3], [0.7, 1.4, 2.1])
     assert slope == pytest.approx(0.7) and r2 == pytest.approx(1.0)
+    # y = 1, 2, 4 on x = 1, 2, 3: b = 17/14, residuals -3/14, -6/14, 5/14 (sum of squares
+    # 5/14); about the mean 7/3 the total is 14/3: R^2 = 1 - 15/196 = 181/196 (centred, as
+    # the paper's regressions are reported; uncentred, about zero, it would be 289/294)
+    slope, r2 = zero_intercept_fit([1, 2, 3], [1, 2, 4])
+    assert slope == pytest.approx(17 / 14, rel=1e-12)
+    assert r2 == pytest.approx(181 / 196, rel=1e-12)
     slope, _ = zero_intercept_fit([1, 1], [0, 2])
     assert slope == pytest.approx(1.0)
     with pytest.raises(ValueError, match="at least 2"):

@@ -124,11 +124,15 @@ def assert_invalid_with_readable_bag(r: dict, *words: str) -> None:
 
 
 def fault_to_abort_s(bag_dir: str) -> float:
-    """From the first controller state with a fault reaching the experiment node (its log
-    time, on the node's clock) to the abort it decided (the 'aborted' marker's time)."""
+    """From the first controller state with a fault reaching the experiment node during the
+    trial (its log time, on the node's clock; the pre-flight's e-stop before the trial's
+    first step is not one) to the abort it decided (the 'aborted' marker's time)."""
     bag = read_bag(bag_dir, ["/tension_controller/state", PHASE_TOPIC])
+    begun_ns = min(t for t, m in bag.decode(PHASE_TOPIC) if json.loads(m.data)["step"] >= 0)
     fault_ns = min(
-        t for t, m in bag.decode("/tension_controller/state") if json.loads(m.data)["fault"]
+        t
+        for t, m in bag.decode("/tension_controller/state")
+        if json.loads(m.data)["fault"] and t >= begun_ns
     )
     abort_t = min(m["t"] for _, m in markers(bag_dir) if m["phase"] == "aborted")
     return abort_t - fault_ns * 1e-9
