@@ -1,7 +1,8 @@
 """The package's house plan, read from its imports: every folder is a layer, a module
 imports only from its own layer or the layers below it, and no modules import each other in
-a circle (imports inside functions included). Only ``nodes/`` imports rclpy or message
-packages.
+a circle (imports inside functions and ``importlib`` imports included; neither do the files
+of one layer), and no two modules share a file name. Only ``nodes/`` imports rclpy or
+message packages.
 
 The layers, bottom to top (docs/architecture.md draws the same map):
 """
@@ -21,7 +22,7 @@ LAYERS = (
     "<package>",  # tendon_grasp_ros/__init__.py: the version
     "common",  # strict YAML loader, paths, throttled logs, the ROS process environment
     "theory",  # the paper's model: kinematics, force sets, grasp quality, searches
-    "design",  # the study file, the computational study, its plots
+    "design",  # the study, a rig's losses, the design optimization and its figures
     "hardware",  # drivers (motor array, JR3) and hardware/sim, the simulated rig
     "control",  # PI controller and the fixed-rate loop
     "bag",  # rosbag2 MCAP: writer, reader, repair, CDR, QoS, run records
@@ -126,6 +127,18 @@ def external_roots(module: str) -> set[str]:
 
 
 GRAPH = {m: imports_of(m) for m in MODULES}
+
+
+def test_no_two_modules_share_a_file_name():
+    """One name, one meaning: a module's file name says what it holds across the package
+    (``analysis/recording_losses.py`` beside ``design/rig_losses.py``, not two
+    ``losses.py``), so a name in a traceback, a log or a test map is never two modules."""
+    by_name: dict[str, list[str]] = {}
+    for path in MODULES.values():
+        if path.name != "__init__.py":
+            by_name.setdefault(path.name, []).append(str(path.relative_to(PACKAGE)))
+    shared = {name: paths for name, paths in sorted(by_name.items()) if len(paths) > 1}
+    assert not shared, f"modules sharing a file name (rename one to say what it is): {shared}"
 
 
 def test_every_module_is_in_a_layer():

@@ -1,4 +1,4 @@
-"""The pre-flight check (experiment/preflight.py, nodes/preflight_probe.py, `tendon-grasp
+"""The pre-flight check (experiment/preflight_checks.py, nodes/preflight_probe.py, `tendon-grasp
 preflight`): every check fails closed on what it did not see, each fault fails its own
 check with a fix, and a healthy simulated rig passes all seven, e-stop round trip included."""
 
@@ -14,7 +14,7 @@ import pytest
 import yaml
 from rig_watch import SimRigProcess
 
-from tendon_grasp_ros.experiment.preflight import (
+from tendon_grasp_ros.experiment.preflight_checks import (
     ARRAY_STATUS,
     CHECKS,
     EstopTrip,

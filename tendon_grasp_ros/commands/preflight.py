@@ -7,7 +7,7 @@ import json
 import os
 import sys
 
-from tendon_grasp_ros.experiment.preflight import CHECKS, PreflightRules
+from tendon_grasp_ros.experiment.preflight_checks import CHECKS, PreflightRules
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:

@@ -33,7 +33,7 @@ from std_srvs.srv import SetBool, Trigger
 from visualization_msgs.msg import MarkerArray
 
 from tendon_grasp_ros.bag.cdr import header_stamp_s, joint_state_values, wrench_stamped_values
-from tendon_grasp_ros.experiment.preflight import PreflightRules
+from tendon_grasp_ros.experiment.preflight_checks import PreflightRules
 from tendon_grasp_ros.experiment.request import TrialSettings
 from tendon_grasp_ros.experiment.sequencer import SUPERVISED
 from tendon_grasp_ros.experiment.trial_session import TrialSession

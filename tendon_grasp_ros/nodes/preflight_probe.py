@@ -1,5 +1,5 @@
 """The pre-flight probe: a node that watches the rig's nodes for a window and runs an
-emergency-stop round trip, for :func:`tendon_grasp_ros.experiment.preflight.run_checks`.
+emergency-stop round trip, for :func:`tendon_grasp_ros.experiment.preflight_checks.run_checks`.
 
 It only asks the controller what any operator may: an emergency stop and, after it, the
 clear of the fault it latched. It enables nothing, and it does not stop a controller that
@@ -18,7 +18,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
-from tendon_grasp_ros.experiment.preflight import (
+from tendon_grasp_ros.experiment.preflight_checks import (
     ARRAY_STATUS,
     EstopTrip,
     Observation,
@@ -221,7 +221,7 @@ def observe_rig(rules: PreflightRules, estop: bool = True) -> Observation:
 def preflight_checks(settings, rules: PreflightRules) -> list:
     """The pre-flight of the rig on this domain for a trial of ``settings`` (a
     :class:`~tendon_grasp_ros.experiment.request.TrialSettings`): every check, in order."""
-    from tendon_grasp_ros.experiment.preflight import prediction_of, run_checks
+    from tendon_grasp_ros.experiment.preflight_checks import prediction_of, run_checks
 
     obs = observe_rig(rules)
     obs.prediction = prediction_of(settings)
