@@ -804,6 +804,14 @@ def _calibrate(
                     f" beyond the efficiencies a tendon can have ({low:g} to {high:g})"
                 )
         group_e.append(Estimate(e, he, we))
+        # an efficiency at one joint whose interval reaches beyond them is no number
+        # either (a tendon's own may still be: its projection weighs that joint little)
+        for p in range(layout.block[gi], layout.block[gi] + m.entries):
+            if whys[p] is None and not (x[p] - half[p] > low and x[p] + half[p] <= high):
+                whys[p] = (
+                    f"the holds load it too little: its 95 % interval (±{half[p]:.3g})"
+                    f" reaches beyond the efficiencies a joint can have ({low:g} to {high:g})"
+                )
     out = []
     fitted_with = [str(d.path) for d in datas] if len(datas) > 1 else None
     for ri, (data, model) in enumerate(zip(datas, models)):

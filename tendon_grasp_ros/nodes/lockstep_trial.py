@@ -43,6 +43,7 @@ from tendon_grasp_ros.control import SteppedLoop
 from tendon_grasp_ros.design.study import evaluate_design
 from tendon_grasp_ros.experiment.request import TrialFailed, TrialRequest
 from tendon_grasp_ros.experiment.trial_session import TrialSession
+from tendon_grasp_ros.hardware.sim.sim_config import load_sim_config, rig_record
 from tendon_grasp_ros.nodes import ros_common as rc
 from tendon_grasp_ros.nodes.experiment_node import (
     RATE_HZ,
@@ -95,7 +96,10 @@ class LockstepTrial:
     """One trial; :meth:`run` steps it to the end and returns the result."""
 
     def __init__(self, req: TrialRequest) -> None:
-        settings = dataclasses.replace(req.settings(), extra={"engine": "lockstep"})
+        # the rig it runs on, recorded with the trial: runs of one record share a mounting
+        # (what `calibrate --joint` checks)
+        rig = rig_record(load_sim_config(req.sim_config or None))
+        settings = dataclasses.replace(req.settings(), extra={"engine": "lockstep", "rig": rig})
         opts = RigOptions(
             study=req.study or None,
             design=req.design or None,
