@@ -33,12 +33,21 @@ from a first unweighted fit. A quantity the holds cannot determine is said so, w
 given no number: a tendon the plan never loads; parameters whose columns of the Jacobian are
 linearly dependent (a singular value of the column-normalised Jacobian below
 :data:`CONFOUNDED_BELOW` of the largest: a direction the grasp does not excite, or two
-quantities that move the wrench alike), held at their start and named; an efficiency whose
-interval reaches beyond :data:`EFFICIENCY_RANGE`. The 95 % intervals are the larger of the
-Gauss-Newton one, ``s^2 (J^T J)^{-1}``, and a seeded bootstrap over the holds (holds drawn
-with replacement, each draw refitted by one Gauss-Newton step from the estimate): the
-linearised interval assumes independent residuals of one variance, which the controller's
-tracking and the hold-to-hold structure of a real run need not give.
+quantities that move the wrench alike), held at their start and named; an efficiency (a
+tendon's, or one at a joint) whose interval reaches beyond :data:`EFFICIENCY_RANGE`. The 95 %
+intervals are the larger of the Gauss-Newton one, ``s^2 (J^T J)^{-1}``, and a seeded
+bootstrap over the holds (holds drawn with replacement, each draw refitted by one
+Gauss-Newton step from the estimate). The linearised interval weighs each wrench component
+alone; a hold's load-cell error moves all six of its components together (each tension is
+a regressor read with noise), which only the bootstrap, drawing a hold's six together, keeps:
+the linearised intervals alone are too narrow for the contact offsets and the JR3's rotation.
+
+:func:`calibrate_joint` fits several runs of one rig in one least squares
+(:class:`_Layout`): the JR3's rotation is every run's, the efficiencies and contact offsets
+each mounting's (the runs of one design in one grasp), the zero each run's own. Its
+bootstrap draws the k-th holds of all the runs together: the simulated rig draws its noise
+step by step from its seed alike in every trial, so the tests of one sim config see the same
+noise at the same place of their plans, which a draw must not split.
 """
 
 from __future__ import annotations
