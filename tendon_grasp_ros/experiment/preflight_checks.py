@@ -163,17 +163,25 @@ def _can_bus(obs: Observation) -> Check:
     return Check("can_bus", True, detail)
 
 
+def _not_active(check: str, state: dict | None, what: str, node: str) -> Check | None:
+    """The failed ``check`` when a managed node's ``state`` is missing or not active."""
+    if state is None:
+        return Check(check, False, f"no {what} state seen", START_THE_RIG)
+    if state.get("lifecycle") != "active":
+        return Check(
+            check,
+            False,
+            f"the {what} is {state.get('lifecycle')}, not active",
+            f"ros2 lifecycle set /{node} configure, then activate",
+        )
+    return None
+
+
 def _telemetry(obs: Observation, rules: PreflightRules) -> Check:
     c = obs.controller
-    if c is None:
-        return Check("telemetry", False, "no controller state seen", START_THE_RIG)
-    if c.get("lifecycle") != "active":
-        return Check(
-            "telemetry",
-            False,
-            f"the controller is {c.get('lifecycle')}, not active",
-            "ros2 lifecycle set /tension_controller configure, then activate",
-        )
+    inactive = _not_active("telemetry", c, "controller", "tension_controller")
+    if inactive is not None:
+        return inactive
     rate = float(c.get("rate_hz") or 0.0)
     span = obs.tension_span_s or obs.window_s
     need = rules.min_rate_fraction * rate * span
@@ -225,15 +233,9 @@ def _slack(obs: Observation, rules: PreflightRules) -> Check:
 
 def _jr3(obs: Observation, rules: PreflightRules) -> Check:
     j = obs.jr3
-    if j is None:
-        return Check("jr3", False, "no JR3 state seen", START_THE_RIG)
-    if j.get("lifecycle") != "active":
-        return Check(
-            "jr3",
-            False,
-            f"the JR3 node is {j.get('lifecycle')}, not active",
-            "ros2 lifecycle set /jr3_node configure, then activate",
-        )
+    inactive = _not_active("jr3", j, "JR3 node", "jr3_node")
+    if inactive is not None:
+        return inactive
     rate = float(j.get("rate_hz") or 0.0)
     span = obs.wrench_span_s or obs.window_s
     got = obs.wrench_count / span if span > 0 else 0.0
