@@ -59,6 +59,7 @@ from pathlib import Path
 
 import numpy as np
 import yaml
+from scipy.linalg import LinAlgError, cho_factor, cho_solve
 from scipy.optimize import least_squares
 from scipy.spatial.transform import Rotation
 
@@ -605,6 +606,30 @@ def calibrate_run(
     return _guarded([data], [0], bootstrap, seed)[0]
 
 
+def _solve_normal(A: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """The step of normal equations ``A step = b`` (``A`` symmetric, positive semidefinite),
+    scaled to a unit diagonal (the unknowns' units differ by orders): by Cholesky, or where a
+    draw of the bootstrap leaves a direction (nearly) without holds, the least-squares step
+    with the singular values below :data:`NORMAL_RCOND` of the largest cut."""
+    d = np.sqrt(np.clip(np.diag(A), 0.0, None))
+    d[d == 0] = 1.0
+    As, bs = A / d[:, None] / d[None, :], b / d
+    try:
+        factor = cho_factor(As)
+        if np.min(np.abs(np.diag(factor[0]))) ** 2 > NORMAL_RCOND:
+            step = cho_solve(factor, bs)
+            if np.all(np.isfinite(step)):
+                return step / d
+    except LinAlgError:
+        pass
+    return np.linalg.lstsq(As, bs, rcond=NORMAL_RCOND)[0] / d
+
+
+#: The condition a bootstrap draw's scaled normal equations are solved to (their singular
+#: values below this fraction of the largest are directions the draw's holds do not tell).
+NORMAL_RCOND = 1e-12
+
+
 def mounting_groups(datas: list[RunData]) -> list[int]:
     """The mounting of each run for :func:`calibrate_joint`: runs of one design in one grasp
     share a mounting (numbered in the order given); a :class:`CalibrationError` saying why
@@ -766,19 +791,31 @@ def _calibrate(
         # at the same place of their plans (on the simulated rig, the same noise: its
         # trials replay their seed's noise at the same times) stays together in a draw,
         # and the intervals keep what it does not average out.
-        r = fit.fun.reshape(k, 6)
-        Jh = J.reshape(k, 6, -1)
-        H = np.einsum("kip,kiq->kpq", Jh, Jh)
-        g = np.einsum("kip,ki->kp", Jh, r)
+        # each run's holds touch only its own unknowns: their normal equations are kept
+        # on those columns alone (a joint fit of many runs has hundreds of unknowns)
+        position = np.full(layout.unknowns, -1)
+        position[free] = np.arange(int(free.sum()))
+        blocks, row = [], 0
+        for ri, n in enumerate(holds):
+            cols = position[layout.index[ri]]
+            cols = cols[cols >= 0]
+            Jr = J[row : row + 6 * n][:, cols].reshape(n, 6, len(cols))
+            rr = fit.fun[row : row + 6 * n].reshape(n, 6)
+            row += 6 * n
+            blocks.append(
+                (cols, np.einsum("kip,kiq->kpq", Jr, Jr), np.einsum("kip,ki->kp", Jr, rr))
+            )
         rng = np.random.default_rng(seed)
         slots = max(holds)
-        counts = []
+        draws = []
         for _ in range(bootstrap):
             drawn = np.bincount(rng.integers(0, slots, slots), minlength=slots)
-            counts.append(np.concatenate([drawn[:n] for n in holds]))
-        draws = []
-        for n in counts:
-            step, *_ = np.linalg.lstsq(np.tensordot(n, H, 1), -(n @ g), rcond=None)
+            A = np.zeros((len(position[free]), len(position[free])))
+            b = np.zeros(len(A))
+            for (cols, H, g), n in zip(blocks, holds):
+                A[np.ix_(cols, cols)] += np.tensordot(drawn[:n], H, 1)
+                b[cols] += drawn[:n] @ g
+            step = _solve_normal(A, -b)
             xb = np.array(x, copy=True)
             xb[free] += step
             draws.append(xb)
