@@ -7,7 +7,8 @@ markers), analyses them, and prints messages per second and the time the 18-test
 whole campaign analysed in under 30 s. With ``--bags DIR`` it also analyses the bags of a
 real campaign run.
 
-Usage: python bench/bench_analysis.py [--steps 81 441] [--bags runs/campaign] [--quick]
+Usage: python bench/bench_analysis.py [--steps 81 441] [--bags runs/campaign] [--json FILE]
+[--quick]
 (``--quick``: one bag of 6 steps, and it analysed again as the recorded bags)
 """
 
@@ -20,6 +21,7 @@ from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
+from results import Results, add_option
 
 from tendon_grasp_ros.analysis.hold_validation import HoldRules
 from tendon_grasp_ros.analysis.run_analysis import analyze_run
@@ -90,7 +92,9 @@ def write_bag(path: Path, steps: int) -> int:
 
 
 def main() -> None:
+    results = Results(__file__)
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    add_option(parser)
     parser.add_argument("--steps", type=int, nargs="+", default=[81, 441])
     parser.add_argument("--bags", help="directory of a real campaign's bags")
     parser.add_argument(
@@ -121,6 +125,14 @@ def main() -> None:
             f" {campaign_msgs:,.0f} messages) would take {campaign_msgs / rate:.1f} s"
             " (target < 30 s)"
         )
+        steps = " and ".join(map(str, args.steps))
+        results.add(f"offline analysis of synthetic trial bags ({steps} steps)", "msg/s", rate)
+        results.add(
+            f"the 18-test campaign's analysis ({CAMPAIGN_STEPS} steps) at that rate",
+            "s",
+            campaign_msgs / rate,
+            target="< 30 s",
+        )
         if bags_dir:
             bags = sorted(p for p in Path(bags_dir).iterdir() if (p / "metadata.yaml").exists())
             t0 = time.perf_counter()
@@ -129,6 +141,12 @@ def main() -> None:
                 f"{len(runs)} recorded bags in {args.bags or 'the scratch directory'} analysed"
                 f" in {time.perf_counter() - t0:.1f} s"
             )
+            if args.bags:
+                results.add(
+                    f"analysis of the {len(runs)} recorded bags given", "s",
+                    time.perf_counter() - t0,
+                )  # fmt: skip
+    results.write(args.json_out)
 
 
 if __name__ == "__main__":

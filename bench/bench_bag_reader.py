@@ -7,7 +7,7 @@ second (min / median / max) and the ratio of the medians. Both readers must coun
 message; the scanner also checks every chunk's CRC, which StreamReader does not by default
 (``validate_crcs=False``), so the comparison is of the scanner doing more work.
 
-Usage: python bench/bench_bag_reader.py [--messages N] [--repeats K] [--quick]
+Usage: python bench/bench_bag_reader.py [--messages N] [--repeats K] [--json FILE] [--quick]
 """
 
 from __future__ import annotations
@@ -21,6 +21,7 @@ from pathlib import Path
 
 from mcap.records import Message
 from mcap.stream_reader import StreamReader
+from results import Results, add_option
 
 from tendon_grasp_ros.bag.reader import read_bag
 from tendon_grasp_ros.bag.recorder import BagRecorder
@@ -55,7 +56,9 @@ def stream_reader(file: Path) -> int:
 
 
 def main() -> None:
+    results = Results(__file__)
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    add_option(ap)
     ap.add_argument("--messages", type=int, default=200_000)
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--quick", action="store_true", help="seconds: 2,000 messages, 1 repeat")
@@ -78,6 +81,12 @@ def main() -> None:
         )
     ratio = statistics.median(rates["scanner"]) / statistics.median(rates["StreamReader"])
     print(f"  scanner / StreamReader (medians): x{ratio:.2f}")
+    results.add(
+        f"bag reader's MCAP chunk scanner (CRCs checked), {args.messages} messages, lz4",
+        "msg/s", rates["scanner"], baseline=rates["StreamReader"],
+        baseline_label="mcap StreamReader (no CRC checks)",
+    )  # fmt: skip
+    results.write(args.json_out)
 
 
 if __name__ == "__main__":

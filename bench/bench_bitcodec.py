@@ -8,7 +8,7 @@ of ``--frames`` frames) and what cantools would cost at the rig's frame rate (12
 commands at 100 Hz and telemetry at 100 Hz: 2,400 frames/s, each encoded once and decoded
 once).
 
-Usage: python bench/bench_bitcodec.py [--frames N] [--repeats K] [--quick]
+Usage: python bench/bench_bitcodec.py [--frames N] [--repeats K] [--json FILE] [--quick]
 """
 
 from __future__ import annotations
@@ -18,6 +18,8 @@ import statistics
 import sys
 import time
 
+from results import Results, add_option
+
 from tendon_grasp_ros.common.paths import config_file
 from tendon_grasp_ros.hardware.bitcodec import IntelCodec
 from tendon_grasp_ros.hardware.protocol import RigProtocol
@@ -25,18 +27,28 @@ from tendon_grasp_ros.hardware.protocol import RigProtocol
 FRAMES_PER_S = 2400  # 12 channels x (100 Hz commands + 100 Hz telemetry)
 
 
-def per_frame_us(fn, frames: int, repeats: int) -> tuple[float, float, float]:
+class Spread(tuple):
+    """(min, median, max) of the runs, which it keeps too."""
+
+    runs: list[float]
+
+
+def per_frame_us(fn, frames: int, repeats: int) -> Spread:
     runs = []
     for _ in range(repeats):
         t0 = time.perf_counter()
         for _ in range(frames):
             fn()
         runs.append((time.perf_counter() - t0) / frames * 1e6)
-    return min(runs), statistics.median(runs), max(runs)
+    out = Spread((min(runs), statistics.median(runs), max(runs)))
+    out.runs = runs
+    return out
 
 
 def main() -> None:
+    results = Results(__file__)
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    add_option(ap)
     ap.add_argument("--frames", type=int, default=20000)
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--quick", action="store_true", help="seconds: 200 frames, 1 repeat")
@@ -91,6 +103,18 @@ def main() -> None:
         f"at {FRAMES_PER_S} frames/s (encode + decode each): ours {ours * FRAMES_PER_S / 1e4:.2f}"
         f" % of a core, cantools {theirs * FRAMES_PER_S / 1e4:.2f} % of a core"
     )
+    for name, n, enc, enc_ref, dec, dec_ref in rows:
+        for what, mine, ref in (("encode", enc, enc_ref), ("decode", dec, dec_ref)):
+            results.add(
+                f"{what} {name} ({n} signals), IntelCodec", "µs per frame", mine.runs,
+                baseline=ref.runs, baseline_label="cantools",
+            )  # fmt: skip
+    results.add(
+        f"the codec at the rig's {FRAMES_PER_S} frames/s (encode + decode each, medians)",
+        "% of a core", ours * FRAMES_PER_S / 1e4, baseline=theirs * FRAMES_PER_S / 1e4,
+        baseline_label="cantools",
+    )  # fmt: skip
+    results.write(args.json_out)
 
 
 if __name__ == "__main__":

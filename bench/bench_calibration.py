@@ -16,12 +16,22 @@ over all, the values whose 95 % interval holds the simulated truth
 (:func:`~tendon_grasp_ros.analysis.calibration.simulated_truth`) out of those the runs
 identify, and how many they do not identify. The target: at least 90 % per quantity and
 95 % over all. (The JR3 zero has no truth to compare with: it is each run's tare error.)
+The simulator draws its noise step by step from its seed, alike in every trial: the tests of
+one campaign see the same noise at the same place of their plans, so their errors go
+together and a campaign's column is nearly one draw of the noise (a 95 % interval that
+misses in one test tends to miss in the others); judge the intervals by the column of all
+campaigns, each seed another draw.
+
+``--joint``: each campaign's tests also fitted together (``calibrate --joint``: the JR3's
+rotation one unknown for all of them, each test's efficiencies and contact offsets its own),
+timed, and a second coverage table of those fits. A bag that does not record its rig is
+given the record of its campaign's ``--sim-config``.
 
 ``--quick`` without DIR: seconds, a campaign of two 12-step tests (``tendon-grasp campaign``,
 the lockstep engine: it joins DDS on a free ROS domain) calibrated once, 20 bootstrap refits.
 
 Usage: python bench/bench_calibration.py DIR [DIR ...] [--sim-config FILE ...] [--repeats K]
-       [--quick]
+       [--bootstrap N] [--joint] [--json FILE] [--quick]
 """
 
 from __future__ import annotations
@@ -37,12 +47,15 @@ import subprocess  # noqa: E402
 import sys  # noqa: E402
 import tempfile  # noqa: E402
 import time  # noqa: E402
+from dataclasses import replace  # noqa: E402
 from pathlib import Path  # noqa: E402
 
 import numpy as np  # noqa: E402
+from results import Results, add_option  # noqa: E402
 
 from tendon_grasp_ros.analysis.calibration import (  # noqa: E402
     BOOTSTRAP_REFITS,
+    calibrate_joint,
     calibrate_run,
     combine,
     coverage,
@@ -52,7 +65,7 @@ from tendon_grasp_ros.analysis.calibration import (  # noqa: E402
 from tendon_grasp_ros.analysis.run_analysis import zero_intercept_fit  # noqa: E402
 from tendon_grasp_ros.common.ros_env import use_free_domain  # noqa: E402
 from tendon_grasp_ros.design.study import load_study  # noqa: E402
-from tendon_grasp_ros.hardware.sim.sim_config import load_sim_config  # noqa: E402
+from tendon_grasp_ros.hardware.sim.sim_config import load_sim_config, rig_record  # noqa: E402
 
 #: The rows of the coverage table: (label, quantity, which of its values).
 ROWS = (
@@ -67,15 +80,19 @@ ROWS = (
 )
 
 
-def coverage_counts(calibrations, sim) -> dict[str, tuple[int, int, int, float]]:
+def coverage_counts(
+    calibrations, sim, joint: bool = False
+) -> dict[str, tuple[int, int, int, float]]:
     """Per row of :data:`ROWS`: values covered, values identifiable, values not identifiable
     and the largest error in units of the half-width, over ``calibrations`` of runs of the
-    simulated rig ``sim``."""
+    simulated rig ``sim`` (of one joint fit: its one JR3 rotation counted once)."""
     out = {label: [0, 0, 0, 0.0] for label, _, _ in ROWS}
-    for c in calibrations:
+    for i, c in enumerate(calibrations):
         truth = simulated_truth(c.data, sim)
         cov = coverage(c, truth)
         for label, name, pick in ROWS:
+            if joint and i and name == "jr3_rotation_deg":
+                continue
             ok, hit = cov[name]
             est = getattr(c, name)
             err = np.abs(est.value - truth[name]) / est.ci95
@@ -108,14 +125,21 @@ def quick_campaign(out: Path) -> Path:
     return out
 
 
+RESULTS = Results(__file__)
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    add_option(ap)
     ap.add_argument("campaigns", nargs="*", help="campaigns' output directories")
     ap.add_argument(
         "--sim-config", nargs="+", help="the sim YAML of each campaign (default: the package's)"
     )
     ap.add_argument("--repeats", type=int, default=3, help="whole calibrations timed")
     ap.add_argument("--bootstrap", type=int, default=BOOTSTRAP_REFITS, help="refits per run")
+    ap.add_argument(
+        "--joint", action="store_true", help="also each campaign's tests fitted together"
+    )
     ap.add_argument(
         "--quick", action="store_true", help="seconds: once; without DIR a 2-test campaign"
     )
@@ -127,8 +151,11 @@ def main() -> int:
             ap.error("give campaign directories (or --quick, which runs a small campaign)")
         with tempfile.TemporaryDirectory() as tmp:
             args.campaigns = [str(quick_campaign(Path(tmp) / "campaign"))]
-            return calibrate(args)
-    return calibrate(args)
+            status = calibrate(args)
+    else:
+        status = calibrate(args)
+    RESULTS.write(args.json_out)
+    return status
 
 
 def calibrate(args) -> int:
@@ -137,7 +164,7 @@ def calibrate(args) -> int:
         print("give one --sim-config per campaign, in order", file=sys.stderr)
         return 2
     study = load_study()
-    tables = []
+    tables, joint_tables = [], []
     for campaign, sim_path in zip(args.campaigns, sims):
         bags = sorted(
             p for p in Path(campaign).iterdir() if p.is_dir() and (p / "result.json").exists()
@@ -159,18 +186,45 @@ def calibrate(args) -> int:
             totals.append(time.perf_counter() - t0)
             if rep == 0:
                 cs = [c for c, _ in runs]
-                _table(runs)
+                _table(runs, f"{Path(campaign).name} (seed {sim.seed})")
                 tables.append((f"seed {sim.seed}", coverage_counts(cs, sim)))
         print(
             f"calibration of {len(bags)} tests on one core: min / median / max"
             f" {min(totals):.1f} / {statistics.median(totals):.1f} / {max(totals):.1f} s"
             f" over {args.repeats} runs (target < 30 s)"
         )
+        RESULTS.add(
+            f"calibration of {Path(campaign).name} (sim seed {sim.seed}, {len(bags)} tests,"
+            f" {args.bootstrap} bootstrap refits) on one core", "s", totals, target="< 30 s",
+        )  # fmt: skip
+        if args.joint and len(cs) >= 2:
+            rig = rig_record(sim)
+            datas = [c.data if c.data.rig else replace(c.data, rig=rig) for c in cs]
+            t0 = time.perf_counter()
+            joint = calibrate_joint(datas, bootstrap=args.bootstrap)
+            took = time.perf_counter() - t0
+            rot = joint[0].jr3_rotation_deg
+            print(
+                f"joint fit of the {len(cs)} tests: {took:.1f} s; JR3 rotation (deg)"
+                + "".join(f" {v:.3f}±{h:.3f}" for v, h in zip(rot.value, rot.ci95))
+                + " (alone: median ±"
+                + " ±".join(
+                    f"{np.median([c.jr3_rotation_deg.ci95[i] for c in cs]):.3f}" for i in range(3)
+                )
+                + f"; truth {' '.join(f'{v:g}' for v in sim.mounting.jr3_rotation_deg)})"
+            )
+            RESULTS.add(
+                f"joint calibration of {Path(campaign).name} ({len(cs)} tests) on one core",
+                "s", took,
+            )  # fmt: skip
+            joint_tables.append((f"seed {sim.seed}", coverage_counts(joint, sim, joint=True)))
     _coverage_table(tables)
+    if joint_tables:
+        _coverage_table(joint_tables, "each campaign's tests fitted together (--joint)")
     return 0
 
 
-def _table(runs) -> None:
+def _table(runs, campaign: str) -> None:
     print(f"{'test':<36} {'holds':>5} {'s':>5} {'pred Q':>7} {'cal Q':>7} {'meas Q':>7}")
     for c, s in runs:
         print(
@@ -186,12 +240,19 @@ def _table(runs) -> None:
             f"measured on predicted quality: slope {raw:.3f} (R² {r2:.3f}); on calibrated"
             f" prediction: slope {cal:.3f} (R² {r2c:.3f})"
         )
+        RESULTS.add(
+            f"{campaign}: slope of measured on calibrated-predicted quality", "", cal,
+            baseline=raw, baseline_label="on the uncalibrated prediction",
+        )  # fmt: skip
+        RESULTS.add(f"{campaign}: R² of that fit", "", r2c)
 
 
-def _coverage_table(tables) -> None:
+def _coverage_table(tables, fit: str = "each test alone") -> None:
     """Covered / identifiable per quantity and campaign, and over all (target >= 90 % each,
     >= 95 % over all), then the values not identified and the worst error / half-width."""
-    print("\ncoverage of the simulated truth by the 95 % intervals (covered / identifiable):")
+    print(
+        f"\ncoverage of the simulated truth by the 95 % intervals, {fit} (covered / identifiable):"
+    )
     heads = [name for name, _ in tables]
     print(
         f"{'quantity':<26} " + " ".join(f"{h:>16}" for h in heads) + f" {'all':>16}  unid.  worst"
@@ -205,11 +266,21 @@ def _coverage_table(tables) -> None:
             hit, n, unid, worst = hit + h, n + k, unid + u, max(worst, w)
         total[0] += hit
         total[1] += n
+        if n:
+            RESULTS.add(
+                f"coverage of the simulated truth by the 95 % intervals, {fit}: {label}", "%",
+                100.0 * hit / n, target=">= 90 %",
+            )  # fmt: skip
         print(
             f"{label:<26} " + " ".join(f"{c:>16}" for c in cells) + f" {_pct(hit, n):>16}"
             f"  {unid:>5}  {worst:.2f}"
         )
     print(f"{'over all':<26} {_pct(*total)} (targets: >= 90 % per quantity, >= 95 % over all)")
+    if total[1]:
+        RESULTS.add(
+            f"coverage of the simulated truth by the 95 % intervals, {fit}: over all", "%",
+            100.0 * total[0] / total[1], target=">= 95 %",
+        )  # fmt: skip
 
 
 if __name__ == "__main__":

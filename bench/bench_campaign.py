@@ -14,7 +14,7 @@ limit it: at x2-x3 real time the whole campaign takes an hour).
 of 12 steps, phases 0.2 / 0.5 / 0.2 s.
 
 Usage: python bench/bench_campaign.py [--engine lockstep|nodes] [--designs ...]
-[--grasps ...] [--steps N] [--jobs N] [--real-time-factor F] [--quick]
+[--grasps ...] [--steps N] [--jobs N] [--real-time-factor F] [--json FILE] [--quick]
 """
 
 import argparse
@@ -25,6 +25,8 @@ import tempfile
 import time
 from pathlib import Path
 
+from results import Results, add_option
+
 from tendon_grasp_ros.common.ros_env import use_free_domain
 
 PHASES = (0.5, 1.0, 0.5)
@@ -33,7 +35,9 @@ STREAMS = ("/tendons/setpoint", "/tendons/tension", "/tendons/motor_command", "/
 
 
 def main() -> None:
+    results = Results(__file__)
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    add_option(parser)
     parser.add_argument("--engine", choices=("lockstep", "nodes"), default="lockstep")
     parser.add_argument("--designs", nargs="+", help="default: every campaign design")
     parser.add_argument("--grasps", nargs="+")
@@ -94,6 +98,19 @@ def main() -> None:
         f" {complete}; quality slope {summary.get('quality_slope', float('nan')):.3f},"
         f" volume^(1/d) slope {summary.get('volume_slope', float('nan')):.3f}"
     )
+    what = f"{len(rows)} tests, {args.engine} engine"
+    results.add(f"campaign wall time ({what}, start-up and analysis included)", "s", wall,
+                target="< 600 s")  # fmt: skip
+    results.add(f"campaign speed ({what})", "x real time", sim / wall)
+    results.add(f"messages recorded ({what})", "messages", messages)
+    results.add(f"recording rate ({what})", "msg/s", messages / wall)
+    results.add(f"every bag complete ({what})", "1 = yes", 1.0 if complete else 0.0, target="1")
+    results.add(
+        f"tests valid ({what})", f"of {len(rows)}", sum(bool(r.get("valid")) for r in rows)
+    )
+    for key, name in (("quality_slope", "quality slope"), ("volume_slope", "volume^(1/d) slope")):
+        results.add(f"{name} of measured on predicted ({what})", "", summary.get(key))
+    results.write(args.json_out)
 
 
 if __name__ == "__main__":

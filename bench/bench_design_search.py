@@ -5,7 +5,7 @@ default) with a synthetic fitness that spins for a set time per call, for each w
 count, and prints evaluations/s and the speed-up over one worker. ``--fitness
 module:function`` swaps in any picklable ``fitness(R, max_tensions_n) -> float``.
 
-    python bench/bench_design_search.py --cost-ms 0.5 --workers 1 2
+    python bench/bench_design_search.py --cost-ms 0.5 --workers 1 2 [--json FILE]
     python bench/bench_design_search.py --quick
 """
 
@@ -20,6 +20,7 @@ import sys
 import time
 
 import numpy as np
+from results import Results, add_option
 
 from tendon_grasp_ros.theory.pulley_search import search_pulley_sizes
 from tendon_grasp_ros.theory.routing_enumeration import NAIVE_2N, enumerate_routings
@@ -47,7 +48,9 @@ def _routing(name: str) -> np.ndarray:
 
 
 def main(argv: list[str] | None = None) -> int:
+    results = Results(__file__, None if argv is None else [__file__, *argv])
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    add_option(parser)
     parser.add_argument("--routing", default="naive-2N", help="naive-2N, N+1, N+2 or 2N")
     parser.add_argument("--cost-ms", type=float, default=0.5, help="synthetic cost per call")
     parser.add_argument("--fitness", help="module:function to benchmark instead")
@@ -86,11 +89,12 @@ def main(argv: list[str] | None = None) -> int:
             )
             label = f"dask local x{args.local_dask}"
             backends.append((label, {"scheduler": cluster.scheduler_address}))
-        _time_backends(S, fitness, total, backends, args)
+        _time_backends(S, fitness, total, backends, args, results)
+    results.write(args.json_out)
     return 0
 
 
-def _time_backends(S, fitness, total, backends, args) -> None:
+def _time_backends(S, fitness, total, backends, args, results) -> None:
     baseline = None
     for label, kwargs in backends:
         bar = None
@@ -105,6 +109,11 @@ def _time_backends(S, fitness, total, backends, args) -> None:
         if bar is not None:
             bar.close()
         rate = total / elapsed
+        cost = f"{args.cost_ms:g} ms synthetic fitness" if args.fitness is None else args.fitness
+        results.add(
+            f"pulley search, {args.routing} ({total} evaluations, {cost}), {label}",
+            "eval/s", rate, baseline=baseline, baseline_label=baseline and "serial",
+        )  # fmt: skip
         baseline = baseline or rate
         print(
             f"{label:>24}: {elapsed:7.3f} s  {rate:10.1f} eval/s  x{rate / baseline:4.2f}"

@@ -18,7 +18,8 @@ larger study's throughput; each beside the previous fitness pipeline in the same
 
 ``--quick``: seconds, every section (``--large`` too) at its smallest, once.
 
-Usage: python bench/bench_design_study.py [--repeats R] [--skip-study] [--large] [--quick]
+Usage: python bench/bench_design_study.py [--repeats R] [--skip-study] [--large] [--json FILE]
+[--quick]
 """
 
 import argparse
@@ -36,6 +37,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 from fitness_reference import ReferenceFitness, spread
+from results import Results, add_option
 
 import tendon_grasp_ros.commands.reproduce as reproduce
 import tendon_grasp_ros.design.optimization as design_study
@@ -53,6 +55,7 @@ QUICK_STUDY_ARGS = ["--families", "N+1", "--no-naive", "--mcmc-steps", "5"]
 #: A realizable N+1 routing of 6 moment arms (64 pulley assignments; its fitness > 0).
 QUICK_ROUTING = np.array([[-1, 0, 0, 1], [-1, 0, 1, 0], [-1, 1, 0, 0]])
 QUICK = False
+RESULTS = Results(__file__)
 
 
 @contextlib.contextmanager
@@ -164,6 +167,12 @@ def whole_study(repeats: int) -> None:
     ) + f", other (imports, saves, tables) {new[-1] - sum(spent.values()):.1f} s")  # fmt: skip
     verdict = "met" if np.median(new) <= 15.0 else "MISSED"
     print(f"  target: at most 15 s on 2 cores: {verdict}")
+    RESULTS.add(
+        f"the whole design study (`tendon-grasp reproduce`, {n} evaluations), wall time",
+        "s", new, baseline=old, baseline_label="previous pipeline",
+        target="<= 15 s on 2 cores",
+    )  # fmt: skip
+    RESULTS.add("both pipelines chose the same designs", "1 = yes", 1.0 if same else 0.0)
 
 
 def spin(n: int) -> int:
@@ -173,7 +182,7 @@ def spin(n: int) -> int:
     return total
 
 
-def parallel_check(n: int | None = None) -> str:
+def parallel_check(n: int | None = None, where: str = "") -> str:
     """How much of a second core this machine gives now: two pure-Python loops at once
     against one (x2.0 on an idle 2-core machine; less when another load shares it)."""
     n = n or (200_000 if QUICK else 5_000_000)
@@ -185,6 +194,7 @@ def parallel_check(n: int | None = None) -> str:
         t0 = time.perf_counter()
         list(pool.map(spin, [n, n]))
         two = time.perf_counter() - t0
+    RESULTS.add(f"machine check{where}: two busy loops at once against one", "x", 2 * one / two)
     return f"machine check: two busy loops at once x{2 * one / two:.2f} of one"
 
 
@@ -193,6 +203,7 @@ def pulley_scaling(repeats: int) -> None:
     evaluations = 2 ** int(np.count_nonzero(S))
     print(f"\n{label} pulley search, {evaluations} evaluations, eval/s (min / median / max)")
     study = load_study()
+    got = {}
     for name, fitness in (
         ("prepared", StudyFitness(study)),
         ("previous", ReferenceFitness(study)),
@@ -207,7 +218,14 @@ def pulley_scaling(repeats: int) -> None:
             f"  {name:<9} 1 worker {spread(rates[1])}, 2 workers {spread(rates[2])},"
             f" scaling x{np.median(rates[2]) / np.median(rates[1]):.2f}"
         )
-    print(f"  {parallel_check()}")
+        got[name] = rates
+    for workers in (1, 2):
+        RESULTS.add(
+            f"{label} pulley search ({evaluations} evaluations), {workers} worker(s)",
+            "eval/s", got["prepared"][workers], baseline=got["previous"][workers],
+            baseline_label="previous pipeline",
+        )  # fmt: skip
+    print(f"  {parallel_check(where=' (pulley search)')}")
 
 
 def large_study_file(directory: Path, seed: int) -> Path:
@@ -295,12 +313,21 @@ def large_study(repeats: int, seed: int, passes: int) -> None:
             f"  {label}: prepared {spread(rates[a])}, previous {spread(rates[b])},"
             f" ratio x{np.median(rates[a]) / np.median(rates[b]):.1f}"
         )
+    for label, a, b in (("one core", "new1", "old1"), ("two cores", "new2", "old2")):
+        RESULTS.add(
+            f"larger study ({len(study.grasps)} grasps, 16-face pyramids, {len(designs)}"
+            f" routings), {label}", "eval/s", rates[a], baseline=rates[b],
+            baseline_label="previous pipeline",
+        )  # fmt: skip
     gain = np.median(rates["new2"]) / np.median(rates["new1"])
-    print(f"  two cores / one core: prepared x{gain:.2f}; {parallel_check()}")
+    print(
+        f"  two cores / one core: prepared x{gain:.2f}; {parallel_check(where=' (larger study)')}"
+    )
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    add_option(parser)
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--skip-study", action="store_true", help="no whole-study runs")
     parser.add_argument("--skip-pulleys", action="store_true", help="no pulley-search scaling")
@@ -321,6 +348,7 @@ def main() -> None:
         pulley_scaling(args.repeats)
     if args.large:
         large_study(args.repeats, args.seed, args.passes)
+    RESULTS.write(args.json_out)
 
 
 if __name__ == "__main__":

@@ -16,7 +16,7 @@ no gain either.
 per trial, one trial per executor with phases of 0.1 / 0.3 / 0.1 s, watched 2.5 s after it.
 
 Usage: python bench/bench_experiment_cpu.py [--repeats K] [--steps N] [--executors events]
-       [--busy B] [--quick]
+       [--busy B] [--json FILE] [--quick]
 """
 
 from __future__ import annotations
@@ -33,6 +33,7 @@ from pathlib import Path
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 
 from busy import busy_processes
+from results import Results, add_option
 
 from tendon_grasp_ros.common.ros_env import use_free_domain
 from tendon_grasp_ros.experiment.request import TrialRequest
@@ -129,7 +130,9 @@ def one_trial(out: Path, tag: str, executor: str, steps: int) -> tuple:
 
 
 def main() -> None:
+    results = Results(__file__)
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    add_option(ap)
     ap.add_argument("--repeats", type=int, default=2)
     ap.add_argument("--steps", type=int, default=12)
     ap.add_argument(
@@ -145,12 +148,16 @@ def main() -> None:
         AFTER_S, SETTLE_S = 2.5, 1.0
         TRIAL.update(QUICK_TRIAL)
     shares: dict[str, list[tuple[float, ...]]] = {e: [] for e in args.executors}
+    valids: dict[str, list[bool]] = {e: [] for e in args.executors}
+    lost: dict[str, int] = dict.fromkeys(args.executors, 0)
     with tempfile.TemporaryDirectory() as tmp, busy_processes(args.busy):
         for k in range(args.repeats):
             for executor in shares:
                 tag = f"cpu_{executor}_{k}"
                 *share, valid, losses = one_trial(Path(tmp), tag, executor, args.steps)
                 shares[executor].append(tuple(share))
+                valids[executor].append(valid)
+                lost[executor] += sum(p - r for p, r in losses.values())
                 gaps = ", ".join(f"{t} {p - r} of {p}" for t, (p, r) in losses.items()) or "-"
                 print(
                     f"{tag}: experiment node {100 * share[0]:.1f} % of a core during the trial,"
@@ -165,6 +172,31 @@ def main() -> None:
                 f"{executor:6} {what:8}: median {statistics.median(v):.1f} % of a core "
                 f"(min {min(v):.1f}, max {max(v):.1f}, {len(v)} trials)"
             )
+    main_kind = "events" if "events" in shares else next(iter(shares))
+    other = next((e for e in shares if e != main_kind), None)
+    label = {"events": "EventsExecutor", "single": "SingleThreadedExecutor"}
+    busy = f", beside {args.busy} busy processes" if args.busy else ""
+    windows = {
+        "during": (f"during a {args.steps}-step trial at real time", "<= 15 %"),
+        "settling": (f"in the {SETTLE_S:g} s after its result", None),
+        "after": (f"idle, from {SETTLE_S:g} s to {AFTER_S:g} s after its result", "< 2 %"),
+    }
+    for k, (text, target) in enumerate(windows.values()):
+        results.add(
+            f"experiment node's CPU {text}, {label[main_kind]}{busy}", "% of a core",
+            [100 * x[k] for x in shares[main_kind]],
+            baseline=other and [100 * x[k] for x in shares[other]],
+            baseline_label=other and label[other], target=target,
+        )  # fmt: skip
+    for e in shares:
+        results.add(
+            f"trials valid, {label[e]}", f"of {len(valids[e])}", sum(valids[e]),
+        )  # fmt: skip
+        results.add(
+            f"messages of the rig's streams not recorded, {label[e]} ({len(valids[e])}"
+            " trials)", "messages", lost[e], target="0",
+        )  # fmt: skip
+    results.write(args.json_out)
 
 
 if __name__ == "__main__":

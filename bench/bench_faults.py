@@ -43,8 +43,8 @@ call, a message: :data:`QUICK_NODES_FAULTS`), whose time to zero (one trial over
 machine's load of the moment) the exit status leaves out.
 
 Usage: python bench/bench_faults.py [--repeats N] [--engines lockstep nodes]
-[--faults ...] [--steps N] [--phases U H D] [--real-time-factor F] [--out DIR] [--json]
-[--quick]
+[--faults ...] [--steps N] [--phases U H D] [--real-time-factor F] [--out DIR] [--runs]
+[--json FILE] [--quick]
 """
 
 from __future__ import annotations
@@ -521,8 +521,43 @@ def table(runs: list[Run], ceiling_n: float, limit_n: float) -> tuple[list[str],
     return lines, ok
 
 
+def add_figures(results, runs: list[Run], ceiling_n: float) -> None:
+    """Per fault and engine the time to zero; over all the counts and the highest tension."""
+    rows: dict[tuple[str, str], list[Run]] = {}
+    for r in runs:
+        rows.setdefault((r.fault, r.engine), []).append(r)
+    for (fault, engine), rs in rows.items():
+        zeros = [r.zero_periods for r in rs if r.zero_periods is not None]
+        never = len(rs) - len(zeros)
+        results.add(
+            f"{fault}, {engine} engine: fault to motors at zero"
+            + (f" ({never} of {len(rs)} never)" if never else ""), "control periods", zeros,
+            target=f"<= {ZERO_WITHIN_PERIODS:g} periods",
+        )  # fmt: skip
+    for engine in dict.fromkeys(r.engine for r in runs):
+        rs = [r for r in runs if r.engine == engine]
+        for name, pred in (
+            ("aborted", lambda r: r.aborted),
+            ("invalid", lambda r: r.invalid),
+            ("bags readable", lambda r: r.readable),
+        ):
+            results.add(
+                f"{engine} engine, every fault: trials {name}", f"of {len(rs)}",
+                sum(1 for r in rs if pred(r)), target=f"{len(rs)} of {len(rs)}",
+            )  # fmt: skip
+        highest = [r.highest_n for r in rs if r.highest_n is not None]
+        results.add(
+            f"{engine} engine, every fault: highest tension, recorded or true", "N",
+            max(highest) if highest else None, target=f"<= {ceiling_n:g} N",
+        )  # fmt: skip
+
+
 def main() -> int:
+    from results import Results, add_option  # (bench/ is on the path when run as a script)
+
+    results = Results(__file__)
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    add_option(parser)
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--engines", nargs="+", choices=("lockstep", "nodes"),
                         default=["lockstep", "nodes"])  # fmt: skip
@@ -532,7 +567,7 @@ def main() -> int:
                         metavar=("UP", "HOLD", "DOWN"), help="phase durations (s)")  # fmt: skip
     parser.add_argument("--real-time-factor", type=float, default=1.0, help="nodes engine")
     parser.add_argument("--out", help="keep the bags here (default: a scratch directory)")
-    parser.add_argument("--json", action="store_true", help="print every run as JSON too")
+    parser.add_argument("--runs", action="store_true", help="print every run as JSON too")
     parser.add_argument(
         "--quick", action="store_true", help="seconds a trial: 1 repeat, 2 faults on nodes"
     )
@@ -562,8 +597,10 @@ def main() -> int:
         for r in runs:
             if r.error or (r.analyze_invalid is None and r.bag):
                 print(f"{r.fault} / {r.engine} #{r.repeat}: {r.error or 'no analyze verdict'}")
-        if args.json:
+        if args.runs:
             print(json.dumps([{**r.__dict__, "invalid": r.invalid} for r in runs], indent=1))
+    add_figures(results, runs, ceiling_n)
+    results.write(args.json_out)
     missed = [k for k, v in ok.items() if not v]
     print(
         "targets: "

@@ -8,7 +8,7 @@ a whole ``design_fitness`` (which also builds the grasp geometry and the sets) a
 Qhull hull that also gives the volume. Target: median at most 1 ms for the prepared
 fitness, its value equal to the reference's.
 
-Usage: python bench/bench_fitness.py [--repeats R] [--evaluations N] [--quick]
+Usage: python bench/bench_fitness.py [--repeats R] [--evaluations N] [--json FILE] [--quick]
 """
 
 import argparse
@@ -17,6 +17,7 @@ import time
 
 import numpy as np
 from fitness_reference import ReferenceFitness, spread
+from results import Results, add_option
 
 from tendon_grasp_ros.design.study import StudyFitness, design_fitness, evaluate_design, load_study
 
@@ -32,7 +33,9 @@ def median_ms(fn, n: int) -> float:
 
 
 def main() -> None:
+    results = Results(__file__)
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    add_option(parser)
     parser.add_argument("--repeats", type=int, default=7)
     parser.add_argument("--evaluations", type=int, default=300, help="per repeat")
     parser.add_argument("--quick", action="store_true", help="seconds: 1 repeat of 20")
@@ -71,6 +74,14 @@ def main() -> None:
     print(f"  with the Qhull hull (volume)          {spread(hull)}")
     verdict = "met" if np.median(new) <= 1.0 else "MISSED"
     print(f"target: median at most 1 ms for the prepared fitness: {verdict}")
+    results.add(
+        f"one fitness evaluation, naive 2N, both grasps (StudyFitness; median of {n} per"
+        " repeat)", "ms", new,
+        baseline=old, baseline_label="previous pipeline", target="median <= 1 ms",
+    )  # fmt: skip
+    results.add("one design_fitness (grasp geometry and sets; median per repeat)", "ms", whole)
+    results.add("one evaluation with the Qhull hull and volume (median per repeat)", "ms", hull)
+    results.write(args.json_out)
 
 
 if __name__ == "__main__":

@@ -28,7 +28,7 @@ a source without the session; the current's rise at most the step limit; every b
 refused in under a second and a few hundred MB; the bag without plan invalid, exit 1. Exit
 status 1 if one is missed.
 
-Usage: python bench/bench_hazards.py [--repeats N] [--quick]
+Usage: python bench/bench_hazards.py [--repeats N] [--json FILE] [--quick]
 """
 
 from __future__ import annotations
@@ -62,6 +62,12 @@ LOG = logging.getLogger("bench_hazards")
 PERIOD_S = 0.01
 PRETENSION_N = 1.0
 CEILING_N = 15.0
+#: Figures of a scenario beside its time to safe: name -> {(figure, unit, target): values}.
+MEASURED: dict[str, dict[tuple[str, str, str], list[float]]] = {}
+
+
+def measured(scenario: str, figure: str, unit: str, target: str, value: float) -> None:
+    MEASURED.setdefault(scenario, {}).setdefault((figure, unit, target), []).append(value)
 
 
 class Rig:
@@ -191,7 +197,7 @@ def bus_refuses_all(seed: int):
         rig.close()
 
 
-def _foreign(session_of):
+def _foreign(session_of, name: str):
     def run(seed: int):
         rig = Rig(seed)
         try:
@@ -203,6 +209,8 @@ def _foreign(session_of):
             peak = max(float(s.tension_n.max()) for s in rig.samples[start:])
             refused = rig.loop.refused_setpoints
             ok = peak < 2 * PRETENSION_N and refused >= 99
+            measured(name, "peak tension", "N", f"< {2 * PRETENSION_N:g} N", peak)
+            measured(name, "set-points refused", "of 100", ">= 99", refused)
             return f"{refused} refused, peak {peak:.2f} N", None, ok
         finally:
             rig.close()
@@ -246,6 +254,7 @@ def enable_onto_15n(seed: int):
         currents = np.array([s.current_a for s in rig.samples[start:]])
         rise = float(np.diff(currents, axis=0).max())
         step = rig.loop.controller.config.max_output_step_a
+        measured("enable_onto_15n", "largest rise of the current", "A", f"<= {step:g} A", rise)
         return f"largest rise {rise:.3f} A (limit {step} A)", None, rise <= step + 1e-9
     finally:
         rig.close()
@@ -288,6 +297,7 @@ def chunk_bomb(seed: int):
         took = time.perf_counter() - t0
         _, peak = tracemalloc.get_traced_memory()
         ok = took < 1.0 and peak < 256 * 2**20
+        measured("chunk_bomb", "memory peak", "MiB", "< 256 MiB", peak / 2**20)
         return f"refused, {len(bomb):,} B in, peak {peak / 2**20:.0f} MiB", took, ok
     finally:
         tracemalloc.stop()
@@ -324,16 +334,20 @@ def bag_without_plan(seed: int):
     with contextlib.redirect_stdout(io.StringIO()) as said:
         status = cli(["analyze", str(dest)])
     verdict = "invalid" if "INVALID" in said.getvalue().upper() else "valid"
+    measured("bag_without_plan", "analyze's exit status", "", "1 (invalid)", status)
     return f"{verdict}, exit {status}", None, verdict == "invalid" and status == 1
 
 
 SCENARIOS = {
     "estop_frame_refused": ("MotorArray.emergency_stop -> CAN", estop_frame_refused),
     "bus_refuses_all": ("heartbeat withheld -> drivers' watchdog", bus_refuses_all),
-    "replayed_setpoints": ("replay / ros2 bag play -> /tendons/setpoint", _foreign(_ended)),
+    "replayed_setpoints": (
+        "replay / ros2 bag play -> /tendons/setpoint",
+        _foreign(_ended, "replayed_setpoints"),
+    ),
     "setpoints_without_session": (
         "ros2 topic pub -> /tendons/setpoint",
-        _foreign(lambda rig, own: ""),
+        _foreign(lambda rig, own: "", "setpoints_without_session"),
     ),
     "sender_stops": ("experiment node gone mid-trial", sender_stops),
     "enable_onto_15n": ("~/enable with a set-point waiting", enable_onto_15n),
@@ -343,8 +357,22 @@ SCENARIOS = {
 }
 
 
+#: The target of each scenario's time to safe.
+TIME_TARGETS = {
+    "estop_frame_refused": f"<= {2 * PERIOD_S:g} s (2 periods)",
+    "bus_refuses_all": "<= the drivers' heartbeat timeout + 3 periods",
+    "sender_stops": "<= the set-point timeout + 2 periods",
+    "yaml_alias_bomb": "< 1 s",
+    "chunk_bomb": "< 1 s",
+}
+
+
 def main() -> int:
+    from results import Results, add_option  # (bench/ is on the path when run as a script)
+
+    results = Results(__file__)
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    add_option(parser)
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--quick", action="store_true", help="one repeat of each")
     parser.add_argument("--only", nargs="+", choices=list(SCENARIOS), default=list(SCENARIOS))
@@ -368,10 +396,23 @@ def main() -> int:
             spread = "-"
         missed += met < repeats
         rows.append((name, route, outcomes[-1], spread, f"{met}/{repeats}"))
+        if times:
+            what = "to the safe state" if unit == "s sim" else "to refuse it"
+            results.add(
+                f"{name}: time {what} ({unit.split()[1]} clock)", "s", times,
+                target=TIME_TARGETS.get(name),
+            )  # fmt: skip
+        for (figure, unit_, target), values in MEASURED.get(name, {}).items():
+            results.add(f"{name}: {figure}", unit_, values, target=target)
     widths = [max(len(r[i]) for r in [*rows, HEADER]) for i in range(5)]
     for row in [HEADER, *rows]:
         print("  ".join(c.ljust(w) for c, w in zip(row, widths)))
     print(f"targets met in every repeat: {len(rows) - missed} of {len(rows)} hazards")
+    results.add(
+        f"hazards whose targets were met in every repeat ({repeats})", f"of {len(rows)}",
+        len(rows) - missed, target=f"{len(rows)} of {len(rows)}",
+    )  # fmt: skip
+    results.write(args.json_out)
     return 1 if missed else 0
 
 

@@ -12,7 +12,8 @@ alternate, their order swapped each round; medians over the rounds with the spre
 
 ``--quick``: seconds, one round of 8 s beside one busy process.
 
-Usage: python bench/bench_host_backlog.py [--rounds 3] [--seconds 20] [--busy 2] [--quick]
+Usage: python bench/bench_host_backlog.py [--rounds 3] [--seconds 20] [--busy 2] [--json FILE]
+[--quick]
 """
 
 from __future__ import annotations
@@ -29,6 +30,7 @@ import time
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 
 from busy import busy_processes
+from results import Results, add_option
 
 from tendon_grasp_ros.common.ros_env import use_free_domain
 
@@ -108,7 +110,9 @@ def spread(values: list[float], fmt: str = "{:.1f}") -> str:
 
 
 def main() -> None:
+    out = Results(__file__)
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    add_option(ap)
     ap.add_argument("--rounds", type=int, default=3)
     ap.add_argument("--seconds", type=float, default=20.0)
     ap.add_argument("--busy", type=int, default=2, help="busy processes beside each run")
@@ -136,6 +140,22 @@ def main() -> None:
             f" {[r['ticks'] for r in rs]}; host backlog max {[r['backlog_max'] for r in rs]}"
             f" frames; physics held {spread([r['host_wait_s'] for r in rs], '{:.3f}')} s"
         )
+    w, wo = results["with"], results["without"]
+    span = f"{args.seconds:g} s at real time beside {args.busy} busy processes"
+    for key, name, unit, target in (
+        ("backlog_max", "frames waiting for the host's driver, most", "frames", None),
+        ("age_p99_ms", "the loop's oldest telemetry at a tick, p99", "ms", None),
+        ("age_max_ms", "the loop's oldest telemetry at a tick, max", "ms", "< 50 ms"),
+        ("stale", "ticks with telemetry older than 50 ms", "ticks", "0"),
+    ):
+        out.add(
+            f"{name} ({span})", unit, [r[key] for r in w], baseline=[r[key] for r in wo],
+            baseline_label="physics not waiting for the host", target=target,
+        )  # fmt: skip
+    out.add(
+        f"physics held for the host ({span})", "s", [r["host_wait_s"] for r in w],
+    )  # fmt: skip
+    out.write(args.json_out)
 
 
 if __name__ == "__main__":

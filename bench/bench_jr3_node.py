@@ -14,7 +14,7 @@ two publications (the publish times are taken in the process itself, so nothing 
 a subscriber), and the process's CPU (all its threads) in % of a core.
 
 Usage: python bench/bench_jr3_node.py [--rates 1000 500 250] [--seconds 10] [--rounds 2]
-[--busy N] [--priorities 0 49/10] [--baseline DIR] (``49/10``: the stream's thread on
+[--busy N] [--priorities 0 49/10] [--baseline DIR] [--json FILE] (``49/10``: the stream's thread on
 SCHED_FIFO 49, the process's other threads on 10, the trial's setting beside a controller on
 50; ``--baseline DIR``: the node of another checkout of the package, e.g. a ``git worktree``
 of an earlier commit, run too, alternating; ``--quick``: seconds, one round of 1 s at 250 Hz,
@@ -35,6 +35,7 @@ os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 
 import numpy as np
 from busy import busy_processes
+from results import Results, add_option
 
 #: Seconds of each run left out at its start (discovery, the loop's first periods).
 WARM_S = 1.0
@@ -219,7 +220,9 @@ def run_child(
 
 
 def main() -> None:
+    results = Results(__file__)
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    add_option(ap)
     ap.add_argument("--rates", type=float, nargs="+", default=[1000.0, 250.0])
     ap.add_argument("--seconds", type=float, default=10.0)
     ap.add_argument("--rounds", type=int, default=2)
@@ -242,12 +245,13 @@ def main() -> None:
     from tendon_grasp_ros.common.ros_env import use_free_domain
 
     use_free_domain(71)  # before any rclpy: LOCALHOST, a domain no other graph is on
+    reads: dict[str, list[float]] = {}
     for _ in range(1 if args.quick else 2):
         kinds = ["read", "base-read"] if args.baseline else ["read"]
-        costs = [
-            f"{run_child(kind, 0, 0, '0', args.baseline, args.quick)['read_us']:.1f}"
-            for kind in kinds
-        ]
+        got = [run_child(kind, 0, 0, "0", args.baseline, args.quick)["read_us"] for kind in kinds]
+        for kind, us in zip(kinds, got):
+            reads.setdefault(kind, []).append(us)
+        costs = [f"{us:.1f}" for us in got]
         print(
             "the driver's read() on the synthetic card: "
             + costs[0]
@@ -255,6 +259,10 @@ def main() -> None:
             + (f" (the baseline's {costs[1]} µs)" if args.baseline else ""),
             flush=True,
         )
+    results.add(
+        "the pci driver's read() on the synthetic card, least of its runs", "µs of CPU",
+        reads["read"], baseline=reads.get("base-read"), baseline_label="--baseline DIR",
+    )  # fmt: skip
     rows: dict[tuple, list[dict]] = {}
     with busy_processes(args.busy):
         for k in range(args.rounds):
@@ -286,6 +294,24 @@ def main() -> None:
                     f" CPU {min(c):.1f}-{max(c):.1f} %"
                 )
             print(f"  {rate:6.0f} Hz priority {prio:>5}: " + "; ".join(parts))
+            how = f"{rate:g} Hz, priority {prio}, beside {args.busy} busy processes"
+            node, timer = rows[rate, prio, "node"], rows[rate, prio, "timer"]
+            for key, name, unit, target in (
+                ("achieved", "publications a second", "% of the rate", ">= 99 %"),
+                ("p99_error_ms", "p99 period error", "ms", None),
+                ("max_gap_ms", "longest gap", "ms", None),
+                ("cpu_pct", "the process's CPU", "% of a core", None),
+            ):
+
+                def pick(r, key=key, rate=rate):
+                    return 100 * r["achieved_hz"] / rate if key == "achieved" else r[key]
+
+                results.add(
+                    f"JR3 node ({how}, {args.seconds:g} s): {name}", unit,
+                    [pick(r) for r in node], baseline=[pick(r) for r in timer],
+                    baseline_label="plain rclpy timer", target=target,
+                )  # fmt: skip
+    results.write(args.json_out)
 
 
 if __name__ == "__main__":

@@ -10,9 +10,9 @@ tension rate and its longest gap (the controller's 50 ms stale-telemetry limit i
 long gap would trip), and whether the trial was valid.
 
 Usage: python bench/bench_jr3_rate.py [--rates 1000 500 250 100] [--repeats K] [--busy N]
-[--priorities 0 50/10] [--quick] (``50/10``: the rig's control loop on SCHED_FIFO 50, the JR3
-stream on 49, the rig process's other threads on 10; ``--quick``: seconds a trial, one trial
-at 250 Hz with phases of 0.1 / 0.3 / 0.1 s)
+[--priorities 0 50/10] [--json FILE] [--quick] (``50/10``: the rig's control loop on
+SCHED_FIFO 50, the JR3 stream on 49, the rig process's other threads on 10; ``--quick``:
+seconds a trial, one trial at 250 Hz with phases of 0.1 / 0.3 / 0.1 s)
 """
 
 from __future__ import annotations
@@ -27,6 +27,7 @@ os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 
 import numpy as np
 from busy import busy_processes
+from results import Results, add_option
 
 from tendon_grasp_ros.bag.reader import read_bag
 from tendon_grasp_ros.common.ros_env import use_free_domain
@@ -91,7 +92,9 @@ def one_trial(out: Path, tag: str, rate_hz: float, steps: int, priority: str = "
 
 
 def main() -> None:
+    results = Results(__file__)
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    add_option(ap)
     ap.add_argument("--rates", type=float, nargs="+", default=[1000.0, 500.0, 250.0, 100.0])
     ap.add_argument("--repeats", type=int, default=2)
     ap.add_argument("--steps", type=int, default=12)
@@ -135,6 +138,14 @@ def main() -> None:
             f"  {rate:6.0f} Hz, priority {prio:>5}: {min(f):5.1f}-{max(f):5.1f} % of the rate;"
             f" tension gap up to {max(g):.1f} ms; {sum(r['valid'] for r in rs)}/{len(rs)} valid"
         )
+        how = f"JR3 at {rate:g} Hz, priority {prio}, beside {args.busy} busy processes"
+        results.add(
+            f"JR3 stream achieved in {args.steps}-step trials ({how})", "% of the rate", f,
+            target=">= 99 %",
+        )  # fmt: skip
+        results.add(f"longest gap of the 100 Hz tensions ({how})", "ms", g, target="< 50 ms")
+        results.add(f"trials valid ({how})", f"of {len(rs)}", sum(r["valid"] for r in rs))
+    results.write(args.json_out)
 
 
 if __name__ == "__main__":

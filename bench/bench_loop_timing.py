@@ -15,7 +15,8 @@ plain rclpy timer at 100 Hz does the same work (read the tensions, a PI step, pu
    load cells' noise and calibration errors alone put the true or measured peak of the 12
    tendons a few percent over the set-point).
 
-Run: ``python bench/bench_loop_timing.py [--busy N] [--thread-priorities 0 50 50/10]``
+Run: ``python bench/bench_loop_timing.py [--busy N] [--thread-priorities 0 50 50/10]
+[--json FILE]``
 (sets LOCALHOST discovery and a free domain itself; ``--busy 2``: beside two processes that
 spin a core each; ``--thread-priorities``: one run per setting, 0 is normal scheduling,
 ``50/10`` the loops on 50 and every other thread of the process on 10; ``--quick``: seconds,
@@ -38,6 +39,7 @@ import rclpy
 from rclpy.executors import MultiThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from results import Results, add_option
 from sensor_msgs.msg import JointState
 
 from tendon_grasp_ros.common.ros_env import use_free_domain
@@ -59,6 +61,7 @@ STEP_N = 8.0
 STALL_S = 0.05
 SPIKE_LIMIT = 0.05  # tension may not exceed the set-point by more than 5 %
 LOG = logging.getLogger("bench_loop_timing")
+RESULTS = Results(__file__)
 
 
 class TimerTwin(Node):
@@ -105,8 +108,9 @@ def priority_params(priority: str | None, below: int = 0) -> list[Parameter]:
     return out + ([Parameter("process_priority", value=int(process))] if process else [])
 
 
-def main(priority: str | None = None, jr3_rate_hz: float = SIM_JR3_RATE_HZ) -> None:
-    """One run; ``priority``: see :func:`priority_params` (None: the nodes' defaults)."""
+def main(priority: str | None = None, jr3_rate_hz: float = SIM_JR3_RATE_HZ, how: str = "") -> None:
+    """One run; ``priority``: see :func:`priority_params` (None: the nodes' defaults);
+    ``how``: the run's setting, as its figures name it."""
     logging.basicConfig(level=logging.WARNING)
     prio, jr3_prio = priority_params(priority), priority_params(priority, below=1)
     rclpy.init(args=["bench", "--ros-args", *rc.rig_params_files()])
@@ -192,6 +196,24 @@ def main(priority: str | None = None, jr3_rate_hz: float = SIM_JR3_RATE_HZ) -> N
         print(f"JR3 publish rate achieved: {jr3_rate:.0f} Hz (configured {jr3_rate_hz:.0f} Hz)")
         print(f"hold at {HOLD_N} N, 12 tendons: RMS tracking error {rms:.4f} N")
         tripped(ctl, "during the timing")
+        timed = f"{TIMING_S:g} s at {RATE_HZ:.0f} Hz{how}"
+        for name, a, b in (
+            ("p99 period error", e_loop, e_twin),
+            ("period max", np.diff(loop_t).max(), np.diff(twin_t).max()),
+        ):
+            RESULTS.add(
+                f"tension loop {name} ({timed})", "ms", 1e3 * a, baseline=1e3 * b,
+                baseline_label="plain rclpy timer",
+            )  # fmt: skip
+        RESULTS.add(
+            f"tension loop / timer p99 period error ({timed})", "ratio", e_loop / e_twin,
+            target="<= 0.33",
+        )  # fmt: skip
+        RESULTS.add(
+            f"JR3 publish rate in the same process ({timed})", "Hz", jr3_rate,
+            target=f">= {0.99 * jr3_rate_hz:g} Hz (99 % of {jr3_rate_hz:g} Hz)",
+        )  # fmt: skip
+        RESULTS.add(f"RMS tracking error at a {HOLD_N:g} N hold ({timed})", "N", rms)
 
         # -- a stall at a set-point step: the step seen after it, or its first output held;
         # beside them the same step without a stall (the peak then is the load cells' noise
@@ -206,6 +228,13 @@ def main(priority: str | None = None, jr3_rate_hz: float = SIM_JR3_RATE_HZ) -> N
             send(ctl, setpoints)
             time.sleep(SETTLE_S)  # back at the hold
             peak = stall_at_step(ctl, rig, samples, setpoints, names, event, where, baseline)
+            if baseline is not None:
+                RESULTS.add(
+                    f"peak tension at a {HOLD_N:g} -> {STEP_N:g} N step with a"
+                    f" {1e3 * STALL_S:.0f} ms stall, {where}{how}", "% over the set-point",
+                    peak, baseline=baseline, baseline_label="the same step, no stall",
+                    target=f"<= +{100 * SPIKE_LIMIT:.0f} %",
+                )  # fmt: skip
             baseline = peak if baseline is None else baseline
             tripped(ctl, "at the step")
     finally:
@@ -306,13 +335,16 @@ def with_busy(count: int, priorities: list[str | None], jr3_rate_hz: float) -> N
         for priority in priorities:
             how = "the nodes' default" if priority is None else priority
             print(f"== beside {count} busy processes, loop thread priority {how} ==")
-            main(priority, jr3_rate_hz)
+            beside = f"beside {count} busy processes" if count else "quiet"
+            prio = "the nodes' default priority" if priority is None else f"priority {priority}"
+            main(priority, jr3_rate_hz, f"; {beside}, {prio}")
 
 
 if __name__ == "__main__":
     import argparse
 
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    add_option(ap)
     ap.add_argument("--busy", type=int, default=0, help="processes spinning a core each")
     ap.add_argument("--jr3-rate-hz", type=float, default=SIM_JR3_RATE_HZ)
     ap.add_argument(
@@ -327,3 +359,4 @@ if __name__ == "__main__":
         TIMING_S, SETTLE_S, STEP_S = 1.0, 0.5, 0.4
     use_free_domain(65)  # before any rclpy: LOCALHOST, a domain no other graph is on
     with_busy(args.busy, args.thread_priorities or [None], args.jr3_rate_hz)
+    RESULTS.write(args.json_out)

@@ -15,7 +15,7 @@ A whole campaign on the rig path (``tendon-grasp campaign``) is what
 ``docs/operator-guide.md`` reports (the simulated rig's losses); this bench shows why its
 figures are what they are, and how much each cause moves them.
 
-Usage: python bench/bench_loss_model.py [--seeds N] [--sim-config FILE] [--quick]
+Usage: python bench/bench_loss_model.py [--seeds N] [--sim-config FILE] [--json FILE] [--quick]
 """
 
 from __future__ import annotations
@@ -25,6 +25,8 @@ import statistics
 import sys
 import time
 from dataclasses import replace
+
+from results import Results, add_option
 
 from tendon_grasp_ros.analysis.paper import PAPER, QUALITY_COMPARISON
 from tendon_grasp_ros.commands.campaign import load_campaign
@@ -55,7 +57,9 @@ def row(label: str, f: dict) -> str:
 
 
 def main() -> None:
+    results = Results(__file__)
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    add_option(ap)
     ap.add_argument("--seeds", type=int, default=8, help="seeds of the spread (default 8)")
     ap.add_argument("--sim-config", help="sim YAML (default: config/sim.yaml)")
     ap.add_argument(
@@ -103,8 +107,10 @@ def main() -> None:
         f"{'paper':<34} {PAPER['quality_slope']:>7.3f} {'-':>6} {PAPER['volume_slope']:>7.3f}"
         f" {'-':>6} {PAPER['best_2n_optimized_vs_naive_2n_grasp_1'] - 1:>+7.0%}"
     )
+    got = {}
     for label, cfg in cases:
-        print(row(label, figures(cfg, study, designs, grasps)))
+        got[label] = figures(cfg, study, designs, grasps)
+        print(row(label, got[label]))
     spread = [figures(replace(sim, seed=s), study, designs, grasps) for s in range(args.seeds)]
     print(f"all causes over seeds 0..{args.seeds - 1} (min / median / max):")
     for k in KEYS:
@@ -116,6 +122,24 @@ def main() -> None:
             text = " / ".join(f"{v:.3f}" for v in (min(vals), statistics.median(vals), max(vals)))
         print(f"  {k:<14} {text}")
     print(f"({time.perf_counter() - t0:.0f} s)")
+    tests = f"{len(designs) * len(grasps)} tests, steady-state model"
+    shipped, old = got[cases[-1][0]], got[cases[1][0]]
+    names = {
+        "quality_slope": ("quality slope", "0.70 ± 0.03"),
+        "volume_slope": ("volume^(1/5) slope", "0.91 ± 0.03"),
+        "ratio": ("best 2N optimized / naive 2N grasp-1 quality", None),
+    }
+    for k, (name, target) in names.items():
+        results.add(
+            f"{name}, every loss of sim.yaml (seed {sim.seed}; {tests})", "", shipped[k],
+            baseline=old[k], baseline_label="uniform 0.7 (the old default)", target=target,
+        )  # fmt: skip
+    for k, (name, _) in names.items():
+        results.add(
+            f"{name}, every loss, over seeds 0..{args.seeds - 1}", "", [f[k] for f in spread]
+        )
+    results.add("the bench's own time", "s", time.perf_counter() - t0)
+    results.write(args.json_out)
 
 
 if __name__ == "__main__":

@@ -18,7 +18,7 @@ medians are printed side by side.
 ``--quick``: seconds, one 12-step trial at x4 (with ``--baseline``: one round).
 
 Usage: python bench/bench_nodes_rtf.py [--factors 2 4 8] [--steps 24]
-       [--baseline DIR --rounds 3] [--quick]
+       [--baseline DIR --rounds 3] [--json FILE] [--quick]
 """
 
 from __future__ import annotations
@@ -36,6 +36,8 @@ from pathlib import Path
 
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 
+from results import Results, add_option
+
 from tendon_grasp_ros.bag.reader import read_bag
 from tendon_grasp_ros.common.ros_env import use_free_domain
 from tendon_grasp_ros.experiment.request import TrialRequest
@@ -49,6 +51,30 @@ MORE: dict = {}
 
 #: The node processes whose CPU is counted: the simulated rig and the experiment node.
 PROCESSES = {"rig": "tendon_grasp_ros.nodes.sim_rig", "experiment": "nodes.experiment_node"}
+RESULTS = Results(__file__)
+
+
+def add_figures(steps: int, factor: float, mine: list[dict], base: list[dict] | None) -> None:
+    """The figures of the trials asked for ``factor``: this code's, beside the baseline's."""
+    where = f"{steps}-step trial over DDS asked for x{factor:g}"
+
+    def pick(rs, f):
+        return None if rs is None else [f(r) for r in rs]
+
+    for name, unit, f in (
+        ("real-time factor achieved", "x", lambda r: r["achieved"]),
+        ("plan's wall time", "s", lambda r: r["plan_s"]),
+        ("rig process's CPU", "ms per simulated s",
+         lambda r: r["cpu_ms_per_sim_s"].get("rig", math.nan)),
+        ("experiment node's CPU", "ms per simulated s",
+         lambda r: r["cpu_ms_per_sim_s"].get("experiment", math.nan)),
+    ):  # fmt: skip
+        RESULTS.add(
+            f"nodes engine, {where}: {name}", unit, pick(mine, f), baseline=pick(base, f),
+            baseline_label="--baseline DIR",
+        )  # fmt: skip
+    RESULTS.add(f"nodes engine, {where}: trials valid", f"of {len(mine)}",
+                sum(r["valid"] for r in mine))  # fmt: skip
 
 
 def _children() -> dict[str, int]:
@@ -171,10 +197,12 @@ def _compare(args) -> None:
                 f" {exp[-1]:.0f} ms",
                 flush=True,
             )
+        add_figures(args.steps, factor, runs[("this code", factor)], runs[("baseline", factor)])
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    add_option(ap)
     ap.add_argument("--factors", type=float, nargs="+", default=[2.0, 4.0, 8.0])
     ap.add_argument("--steps", type=int, default=24)
     ap.add_argument("--baseline", help="a tree of the package to run beside this code")
@@ -187,7 +215,9 @@ def main() -> None:
     if args.quick:
         MORE["pretension_settle_s"] = 0.2
     if args.baseline:
-        return _compare(args)
+        _compare(args)
+        RESULTS.write(args.json_out)
+        return None
     with tempfile.TemporaryDirectory() as tmp:
         if args.one is not None:
             print(json.dumps(one_trial(Path(tmp), args.one, args.steps)), flush=True)
@@ -195,6 +225,8 @@ def main() -> None:
         for factor in args.factors:
             r = one_trial(Path(tmp), factor, args.steps)
             print(_line("this code", factor, r), flush=True)
+            add_figures(args.steps, factor, [r], None)
+    RESULTS.write(args.json_out)
     return None
 
 

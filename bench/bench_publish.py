@@ -6,8 +6,8 @@ For each stream (the 12-tendon JointState, the controller's 5 x 12 state array, 
 WrenchStamped): 5,000 publications of each kind, alternating, three rounds; the median and the
 spread of the CPU time per publication (``time.process_time``).
 
-Run: ``. scripts/env.sh && python bench/bench_publish.py [--quick]`` (``--quick``: 200
-publications of each kind, one round)
+Run: ``. scripts/env.sh && python bench/bench_publish.py [--json FILE] [--quick]``
+(``--quick``: 200 publications of each kind, one round)
 """
 
 from __future__ import annotations
@@ -16,13 +16,15 @@ import argparse
 import statistics
 import time
 
+from results import Results, add_option
+
 from tendon_grasp_ros.common.ros_env import use_free_domain
 
 N = 5000
 ROUNDS = 3
 
 
-def main() -> None:
+def main(results: Results) -> None:
     import numpy as np
     import rclpy
     from geometry_msgs.msg import WrenchStamped
@@ -85,14 +87,22 @@ def main() -> None:
             f" ({b[0]:.1f}-{b[-1]:.1f})",
             flush=True,
         )
+        results.add(
+            f"{label}: one publication as CDR bytes ({N} per round)", "µs of CPU", a,
+            baseline=b, baseline_label="message object",
+        )  # fmt: skip
     node.destroy_node()
     rclpy.shutdown()
 
 
 if __name__ == "__main__":
+    results = Results(__file__)
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    add_option(ap)
     ap.add_argument("--quick", action="store_true", help="seconds: 200 publications, 1 round")
-    if ap.parse_args().quick:
+    args = ap.parse_args()
+    if args.quick:
         N, ROUNDS = 200, 1
     use_free_domain(67)  # before any rclpy: LOCALHOST, a domain no other graph is on
-    main()
+    main(results)
+    results.write(args.json_out)

@@ -5,8 +5,8 @@ WrenchStamped-sized one, interleaved as on the rig), from one thread and from fo
 chunks and with none; then the bag is read back with rosbags and every message counted, so
 "zero dropped" is measured, not assumed. No ROS graph is needed.
 
-Run: ``python bench/bench_recorder.py [--messages N] [--quick]`` (``--quick``: 2,000
-messages)
+Run: ``python bench/bench_recorder.py [--messages N] [--json FILE] [--quick]``
+(``--quick``: 2,000 messages)
 """
 
 from __future__ import annotations
@@ -18,6 +18,7 @@ import threading
 import time
 from pathlib import Path
 
+from results import Results, add_option
 from rosbags.highlevel import AnyReader
 
 from tendon_grasp_ros.bag.recorder import BagRecorder
@@ -62,7 +63,9 @@ def run(
 
 
 def main() -> None:
+    results = Results(__file__)
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    add_option(ap)
     ap.add_argument("--messages", type=int, default=MESSAGES)
     ap.add_argument("--quick", action="store_true", help="seconds: 2,000 messages")
     if "--quick" in sys.argv[1:]:
@@ -80,6 +83,14 @@ def main() -> None:
                     f"{bps / 1e6:6.1f} MB/s payload, {read} read back (0 dropped), "
                     f"bag {size / 1e6:.1f} MB"
                 )
+                results.add(
+                    f"recorder write rate, {'lz4' if compression == 'lz4' else 'uncompressed'}"
+                    f" chunks, {threads} writer thread{'s' if threads > 1 else ''}, {messages}"
+                    " messages, every one read back",
+                    "msg/s",
+                    rate,
+                )
+    results.write(args.json_out)
 
 
 if __name__ == "__main__":

@@ -11,7 +11,8 @@ swapped each round; the medians and spreads are printed side by side.
 
 ``--quick``: seconds, one round of 0.3 s after 0.2 s of settling.
 
-Usage: python bench/bench_rig_cpu.py [--rounds 3] [--factor 1.0] [--baseline DIR] [--quick]
+Usage: python bench/bench_rig_cpu.py [--rounds 3] [--factor 1.0] [--baseline DIR] [--json FILE]
+[--quick]
 """
 
 from __future__ import annotations
@@ -23,6 +24,8 @@ import statistics
 import subprocess
 import sys
 from pathlib import Path
+
+from results import Results, add_option
 
 SETTLE_S = 2.0
 SPAN_S = 10.0
@@ -68,7 +71,9 @@ def spread(values: list[float]) -> str:
 
 
 def main() -> None:
+    out = Results(__file__)
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    add_option(ap)
     ap.add_argument("--rounds", type=int, default=3)
     ap.add_argument("--factor", type=float, default=1.0)
     ap.add_argument("--baseline", type=Path, help="tree of the code to compare with")
@@ -105,6 +110,19 @@ def main() -> None:
                 f"  {case:5s} {label:9s}: {spread([r['cpu_ms'] for r in rs])} ms of CPU per"
                 f" simulated s, achieved x{min(factors):.3f}-{max(factors):.3f}"
             )
+        what = {"alone": "alone", "host": "with the host's driver reading it"}[case]
+        base = results.get(("baseline", case))
+        for key, name, unit in (
+            ("cpu_ms", "CPU", "ms of CPU per simulated s"),
+            ("factor", "real-time factor achieved", "x"),
+        ):
+            out.add(
+                f"simulated rig at x{args.factor:g} without ROS, {what}: {name}", unit,
+                [r[key] for r in results[("this code", case)]],
+                baseline=base and [r[key] for r in base],
+                baseline_label="--baseline DIR",
+            )  # fmt: skip
+    out.write(args.json_out)
 
 
 if __name__ == "__main__":

@@ -12,8 +12,9 @@
    the rig's clock did before (one condition variable, ``notify_all``); alternating, three
    rounds, the median printed with the spread.
 
-Run: ``python bench/bench_sim.py [--quick]`` (``--quick``: seconds, every figure from a
-few hundred steps, 20 round trips and one round of 0.2 simulated s per clock and factor)
+Run: ``python bench/bench_sim.py [--json FILE] [--quick]`` (``--quick``: seconds, every
+figure from a few hundred steps, 20 round trips and one round of 0.2 simulated s per clock
+and factor)
 """
 
 from __future__ import annotations
@@ -28,6 +29,7 @@ import uuid
 from dataclasses import replace
 
 import numpy as np
+from results import Results, add_option
 
 from tendon_grasp_ros.hardware import load_rig_config, make_motor_array
 from tendon_grasp_ros.hardware.sim import SimRig, load_sim_config
@@ -157,9 +159,12 @@ def bench_clock_waiters(clock: SimClock, factor: float) -> float:
 
 def main() -> None:
     global PHYSICS_STEPS, RIG_STEPS, ROUND_TRIPS, CLOCK_ROUNDS, CLOCK_SIM_S
+    results = Results(__file__)
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    add_option(ap)
     ap.add_argument("--quick", action="store_true", help="seconds: the smallest runs")
-    if ap.parse_args().quick:
+    args = ap.parse_args()
+    if args.quick:
         PHYSICS_STEPS, RIG_STEPS, ROUND_TRIPS, CLOCK_ROUNDS, CLOCK_SIM_S = 500, 500, 20, 1, 0.2
     cfg = replace(load_rig_config(), sim_bus_channel=f"bench_{uuid.uuid4().hex}")
     with SimRig(load_sim_config(), cfg, demo_fingers(), LOG) as rig:
@@ -173,6 +178,16 @@ def main() -> None:
         f"{lat.size}/{ROUND_TRIPS} trips: p50 {1e3 * np.percentile(lat, 50):.2f} ms, "
         f"p99 {1e3 * np.percentile(lat, 99):.2f} ms (telemetry period 5 ms)"
     )
+    results.add(
+        f"physics, 12 tendons at 1 kHz ({PHYSICS_STEPS} steps)", "x real time", physics,
+        target=">= 50x",
+    )  # fmt: skip
+    results.add(f"rig step with 200 Hz CAN telemetry ({RIG_STEPS} steps)", "x real time", whole)
+    for q in (50, 99):
+        results.add(
+            f"CAN round trip command -> reflecting telemetry, p{q} of {lat.size} trips",
+            "ms", 1e3 * np.percentile(lat, q) if lat.size else None,
+        )  # fmt: skip
     work = 1e3 * (STEP_WORK_S / 0.001 + sum(WAKE_WORK_S / p for _, p in WAITERS))
     print(f"waiters on the simulated clock ({work:.0f} ms of work per simulated s):")
     for factor in (1.0, 2.0, 8.0):
@@ -188,6 +203,12 @@ def main() -> None:
             f" ({a[0]:.0f}-{a[-1]:.0f}), broadcast baseline {statistics.median(b):.0f} ms"
             f" ({b[0]:.0f}-{b[-1]:.0f})"
         )
+        results.add(
+            f"three waiters on the simulated clock ({work:.0f} ms of work per simulated s)"
+            f" at x{factor:g}, SimClock", "ms of CPU per simulated s", a, baseline=b,
+            baseline_label="broadcast clock (the former one)",
+        )  # fmt: skip
+    results.write(args.json_out)
 
 
 if __name__ == "__main__":

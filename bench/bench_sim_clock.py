@@ -10,7 +10,8 @@ time was given up must be invalid: the benchmark says so when one is not.
 ``--quick``: seconds a trial, one quiet and one loaded (one busy process) trial of 12 steps,
 phases 0.1 / 0.3 / 0.1 s.
 
-Usage: python bench/bench_sim_clock.py [--repeats K] [--steps N] [--busy B] [--quick]
+Usage: python bench/bench_sim_clock.py [--repeats K] [--steps N] [--busy B] [--json FILE]
+[--quick]
 """
 
 from __future__ import annotations
@@ -26,6 +27,7 @@ from pathlib import Path
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 
 from busy import busy_processes
+from results import Results, add_option
 
 from tendon_grasp_ros.bag.reader import read_bag
 from tendon_grasp_ros.common.ros_env import use_free_domain
@@ -64,7 +66,9 @@ def trial_lag(out: Path, tag: str, steps: int) -> dict:
 
 
 def main() -> None:
+    results = Results(__file__)
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    add_option(ap)
     ap.add_argument("--repeats", type=int, default=2)
     # (the demo's quick subset: fewer pairs may not span the grasp wrench set, and the
     # trial planner refuses a plan it cannot compare with its prediction)
@@ -101,7 +105,20 @@ def main() -> None:
             f" {sum(r['given_up_s'] > 0 for r in rs)}, {sum(r['valid'] for r in rs)}/{len(rs)}"
             " valid"
         )
+        beside = "quiet" if case == "quiet" else f"beside {args.busy} busy processes"
+        results.add(
+            f"simulated clock behind the wall clock at most, {args.steps}-step real-time"
+            f" trial, {beside}", "ms", lags,
+            target="within 50 ms, or said and the trial invalid",
+        )  # fmt: skip
+        results.add(
+            f"time given up during the plan, {beside}", "ms",
+            [1e3 * r["given_up_s"] for r in rs],
+        )  # fmt: skip
+        results.add(f"trials valid, {beside}", f"of {len(rs)}", sum(r["valid"] for r in rs))
     print(f"time given up during the plan yet valid: {silent} (must be 0)")
+    results.add("trials that gave time up yet were valid", "trials", silent, target="0")
+    results.write(args.json_out)
 
 
 if __name__ == "__main__":

@@ -19,7 +19,8 @@ counts per executor (``--executors events single`` side by side).
 ``--quick``: one trial (phases 0.1 / 0.2 / 0.1 s) and two signals (SIGINT to a ``sim_rig``
 and to an experiment node) per executor.
 
-Usage: python bench/bench_teardown.py [--trials K] [--signals M] [--executors ...] [--quick]
+Usage: python bench/bench_teardown.py [--trials K] [--signals M] [--executors ...] [--json FILE]
+[--quick]
 """
 
 from __future__ import annotations
@@ -35,6 +36,8 @@ import time
 from pathlib import Path
 
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+
+from results import Results, add_option
 
 from tendon_grasp_ros.common.ros_env import ros_environment, use_free_domain
 from tendon_grasp_ros.experiment.request import TrialRequest
@@ -114,7 +117,9 @@ def one_signal(out: Path, tag: str, node: str, sig: int, rng: random.Random) -> 
 
 
 def main() -> None:
+    results = Results(__file__)
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    add_option(ap)
     ap.add_argument("--trials", type=int, default=6)
     ap.add_argument("--signals", type=int, default=12)
     ap.add_argument("--executors", nargs="+", default=["events", "single"])
@@ -151,6 +156,11 @@ def main() -> None:
                     print(f"{executor:6} {k:3d} {what:26} {problem or 'clean'}", flush=True)
     for executor, (runs, unclean) in tally.items():
         print(f"{executor:6}: {unclean} unclean exits of {runs} runs")
+        results.add(
+            f"unclean exits, {executor} executor ({args.trials} trials, {args.signals}"
+            " signals)", f"of {runs} runs", unclean, target="0",
+        )  # fmt: skip
+    results.write(args.json_out)
 
 
 if __name__ == "__main__":
