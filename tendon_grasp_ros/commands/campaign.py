@@ -8,6 +8,7 @@ import json
 import os
 import signal
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -19,8 +20,10 @@ from tendon_grasp_ros.commands.analyze import summarize
 from tendon_grasp_ros.commands.demo import add_clock_lag_argument
 from tendon_grasp_ros.common.config_loader import Section, load_yaml_mapping
 from tendon_grasp_ros.common.paths import config_dir
+from tendon_grasp_ros.common.ros_env import ros_environment
 from tendon_grasp_ros.design.study import Study, load_study
 from tendon_grasp_ros.experiment.request import ENGINES, TrialFailed, TrialRequest
+from tendon_grasp_ros.theory.pulley_search import DASK_CONNECT_TIMEOUT_S
 from tendon_grasp_ros.trial_processes.trial import TerminateAsInterrupt, run_trial
 
 
@@ -58,6 +61,23 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="lockstep tests run at once (default: one per CPU core)",
     )
     p.add_argument(
+        "--scheduler",
+        metavar="ADDRESS",
+        help="run the lockstep tests on the workers of this Dask scheduler (tcp://host:port)"
+        " instead of --jobs local processes: each worker writes its test's bag into --out,"
+        " which must then be a directory every worker can write at the same path (on one"
+        " machine it is; across machines, a shared file system); a worker process runs one"
+        " test at a time",
+    )
+    p.add_argument(
+        "--scheduler-timeout",
+        type=float,
+        default=DASK_CONNECT_TIMEOUT_S,
+        metavar="S",
+        help="wait this long for the scheduler to answer and for its first worker"
+        " (default %(default)g s)",
+    )
+    p.add_argument(
         "--real-time-factor",
         type=float,
         default=TrialRequest.real_time_factor,
@@ -86,35 +106,51 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 WORKER_STARTED = "\0worker"
 
 
+class _StepsBar:
+    """A bar of the steps done across the tests (each test counts once it starts)."""
+
+    def __init__(self, show: bool) -> None:
+        from tqdm import tqdm
+
+        self.bar = tqdm(
+            total=0, unit="step", desc="campaign", disable=not show, file=sys.stderr,
+            bar_format="{desc}: {n_fmt}/{total_fmt} steps |{bar}| {elapsed}<{remaining}",
+        )  # fmt: skip
+        self.done_steps: dict[str, tuple[int, int]] = {}
+        self.lock = threading.Lock()
+
+    def update(self, name: str, done: int, steps: int) -> None:
+        with self.lock:  # never backwards: a late report of a finished test changes nothing
+            self.done_steps[name] = (max(done, self.done_steps.get(name, (0, 0))[0]), steps)
+            self.bar.total = sum(n for _, n in self.done_steps.values())
+            self.bar.n = sum(k for k, _ in self.done_steps.values())
+            self.bar.refresh()
+
+    def finished(self, report, k: int, name: str, result: dict, seconds: float) -> None:
+        """A test ended: its steps all done, and ``report`` of it printed above the bar."""
+        if "steps_planned" in result:
+            self.update(name, result["steps_planned"], result["steps_planned"])
+        with self.bar.external_write_mode(file=sys.stderr):
+            report(k, name, result, seconds)
+
+    def close(self) -> None:
+        self.bar.close()
+
+
 def _run_parallel(todo, jobs: int, report, show_progress: bool) -> None:
     """Run lockstep tests on ``jobs`` worker processes, reporting each as it finishes, with
     a bar of the steps done across the tests (each test counts once it starts)."""
     import multiprocessing as mp
-    import threading
     from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
-
-    from tqdm import tqdm
 
     if jobs < 1:
         raise ValueError(f"--jobs must be >= 1, got {jobs}")
     ctx = mp.get_context("spawn")
     queue = ctx.Queue()
     stopping = ctx.Event()  # set on an interrupt: the tests queued to a worker do not start
-    bar = tqdm(
-        total=0, unit="step", desc="campaign", disable=not show_progress, file=sys.stderr,
-        bar_format="{desc}: {n_fmt}/{total_fmt} steps |{bar}| {elapsed}<{remaining}",
-    )  # fmt: skip
-    done_steps: dict[str, tuple[int, int]] = {}
+    bar = _StepsBar(show_progress)
     workers: set[int] = set()  # pids, each worker reports its own as it starts
     stop = threading.Event()
-    lock = threading.Lock()
-
-    def update(name: str, done: int, steps: int) -> None:
-        with lock:  # never backwards: a late report of a finished test changes nothing
-            done_steps[name] = (max(done, done_steps.get(name, (0, 0))[0]), steps)
-            bar.total = sum(n for _, n in done_steps.values())
-            bar.n = sum(k for k, _ in done_steps.values())
-            bar.refresh()
 
     def follow() -> None:
         import queue as q
@@ -127,16 +163,10 @@ def _run_parallel(todo, jobs: int, report, show_progress: bool) -> None:
             if item[0] == WORKER_STARTED:
                 workers.add(item[1])
             else:
-                update(*item)
+                bar.update(*item)
 
     follower = threading.Thread(target=follow, name="campaign-progress", daemon=True)
     follower.start()
-
-    def finished(k, name, result, seconds) -> None:
-        if "steps_planned" in result:
-            update(name, result["steps_planned"], result["steps_planned"])
-        with bar.external_write_mode(file=sys.stderr):
-            report(k, name, result, seconds)
 
     try:
         with ProcessPoolExecutor(
@@ -152,7 +182,7 @@ def _run_parallel(todo, jobs: int, report, show_progress: bool) -> None:
                             outcome = f.result()
                         except Exception as err:  # its worker died (BrokenProcessPool, ...)
                             outcome = ({"failed": f"{type(err).__name__}: {err}"}, 0.0)
-                        finished(*started[f], *outcome)
+                        bar.finished(report, *started[f], *outcome)
             except BaseException:
                 stopping.set()
                 for f in pending:
@@ -168,6 +198,155 @@ def _run_parallel(todo, jobs: int, report, show_progress: bool) -> None:
         follower.join(timeout=1.0)
         bar.close()
         queue.close()
+
+
+#: How long an interrupted campaign waits for the tests running on a Dask cluster to stop
+#: at their next step and close their bags (s).
+CLUSTER_STOP_WAIT_S = 60.0
+
+
+def _connect(address: str, timeout_s: float):
+    """A Dask client of the scheduler at ``address`` once it has a worker.
+
+    Raises
+    ------
+    ValueError
+        ``address`` is not a scheduler's (``tcp://host:port``), nothing answers there
+        within ``timeout_s``, or no worker joined the scheduler within it: the command
+        line's one-line error.
+    """
+    import socket
+
+    from dask.distributed import Client
+    from distributed.comm import get_address_host_port
+
+    if not timeout_s > 0:
+        raise ValueError(f"--scheduler-timeout must be > 0 s, got {timeout_s:g}")
+    try:
+        host, port = get_address_host_port(address)
+    except ValueError as err:
+        raise ValueError(f"--scheduler {address!r} is not a scheduler's address: {err}") from None
+    # Reached first over TCP: a client that fails to connect leaves an error of its own
+    # for the interpreter's exit.
+    deadline = time.monotonic() + timeout_s
+    while True:
+        try:
+            socket.create_connection(
+                (host, port), timeout=max(0.1, deadline - time.monotonic())
+            ).close()
+            break
+        except OSError as err:
+            if time.monotonic() >= deadline:
+                raise ValueError(
+                    f"no Dask scheduler answers at --scheduler {address} (waited"
+                    f" {timeout_s:g} s: {err.strerror or err})"
+                ) from None
+            time.sleep(0.2)
+    try:
+        client = Client(address, timeout=timeout_s, set_as_default=False)
+    except (OSError, TimeoutError, ValueError, TypeError) as err:
+        raise ValueError(f"no Dask scheduler at --scheduler {address}: {err}") from None
+    try:
+        client.wait_for_workers(1, timeout=timeout_s)
+    except (OSError, TimeoutError):
+        client.close()
+        raise ValueError(
+            f"the Dask scheduler at {address} has no worker (none joined within {timeout_s:g} s)"
+        ) from None
+    return client
+
+
+def _run_on_cluster(client, todo, report, show_progress: bool) -> None:
+    """Run lockstep tests on the workers of a Dask cluster, each as :func:`_run_one` runs
+    it on a local worker, reporting each as it finishes, with the same bar of steps. On an
+    interrupt the running tests stop at their next step (their bags closed) and the queued
+    ones do not start; this waits for them (at most :data:`CLUSTER_STOP_WAIT_S`)."""
+    import uuid
+
+    from dask.distributed import Event, as_completed
+
+    tag = f"tendon-grasp-campaign-{uuid.uuid4().hex}"
+    stop = Event(f"{tag}-stop", client=client)
+    bar = _StepsBar(show_progress)
+    client.subscribe_topic(tag, lambda event: bar.update(*event[1]))
+    # the campaign's domain, as a local worker inherits it (the lockstep trial's nodes
+    # join DDS): a worker's own environment need not have it
+    domain = ros_environment()["ROS_DOMAIN_ID"]
+    try:
+        futures = {
+            client.submit(
+                _run_on_worker, req, name, domain, tag, key=f"{tag}-{name}", pure=False
+            ): (k, name)
+            for k, name, req in todo
+        }
+        try:
+            for f in as_completed(list(futures), loop=client.loop):
+                try:
+                    outcome = f.result()
+                except Exception as err:  # its worker died (KilledWorker, ...)
+                    outcome = ({"failed": f"{type(err).__name__}: {err}"}, 0.0)
+                bar.finished(report, *futures[f], *outcome)
+        except BaseException:
+            with contextlib.suppress(Exception):
+                stop.set()
+                deadline = time.monotonic() + CLUSTER_STOP_WAIT_S
+                while not all(f.done() for f in futures) and time.monotonic() < deadline:
+                    time.sleep(0.2)
+            raise
+    finally:
+        with contextlib.suppress(Exception):
+            client.unsubscribe_topic(tag)
+        bar.close()
+
+
+class CampaignStopped(Exception):
+    """The campaign a test of a Dask worker belongs to was interrupted."""
+
+
+class _ClusterLink:
+    """A Dask worker's line to its campaign, in place of a local worker's queue and stop
+    event: each new step is an event of the campaign's topic (its bar), and once the
+    campaign's stop event is set, the test stops at its next step (its bag closed, as a
+    local worker's on SIGINT), and a queued one does not start."""
+
+    def __init__(self, tag: str) -> None:
+        from dask.distributed import Event, get_worker
+
+        self.worker = get_worker()
+        self.tag = tag
+        self.stop = Event(f"{tag}-stop")
+
+    def is_set(self) -> bool:
+        return self.stop.is_set()
+
+    def put_nowait(self, item: tuple) -> None:
+        self.worker.log_event(self.tag, list(item))
+        if self.stop.is_set():
+            raise CampaignStopped("the campaign was interrupted")
+
+
+#: One test at a time in a worker process: the lockstep trial's rclpy context and the
+#: environment it reads (ROS_DOMAIN_ID) are the process's, whatever its threads.
+_WORKER_TRIAL = threading.Lock()
+
+
+def _run_on_worker(req: TrialRequest, name: str, ros_domain: str, tag: str):
+    """One test on a Dask worker, :func:`_run_one` as a local worker runs it, on the
+    campaign's ROS domain with the network rule (the worker's environment as it was
+    afterwards); its (result, wall s)."""
+    ours = {"ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST", "ROS_DOMAIN_ID": ros_domain}
+    with _WORKER_TRIAL:
+        before = {k: os.environ.get(k) for k in ours}
+        os.environ.update(ours)
+        try:
+            link = _ClusterLink(tag)
+            return _run_one(req, name, link, link)
+        finally:
+            for k, v in before.items():
+                if v is None:
+                    os.environ.pop(k, None)
+                else:
+                    os.environ[k] = v
 
 
 def load_campaign(path: str | None, study: Study | None = None) -> tuple[list[str], list[str]]:
@@ -282,10 +461,14 @@ def _init_worker(progress_queue, stopping) -> None:
     progress_queue.put((WORKER_STARTED, os.getpid(), 0))
 
 
-def _run_one(req: TrialRequest, name: str = "") -> tuple[dict, float]:
+def _run_one(req: TrialRequest, name: str = "", queue=None, stopping=None) -> tuple[dict, float]:
     """One test (in a worker process for lockstep tests) and its wall time (s); TrialFailed
-    as a result entry. Each new step goes to the parent's progress queue, if there is one."""
-    queue, last = _progress_queue, [None]
+    as a result entry. Each new step goes to ``queue`` (default: the parent's progress
+    queue, if there is one); a set ``stopping`` (default: the parent's stop event) keeps
+    the test from starting."""
+    queue = _progress_queue if queue is None else queue
+    stopping = _stopping if stopping is None else stopping
+    last = [None]
 
     def progress(info: dict) -> None:
         # steps under way; the idle before and after the plan reads as step -1
@@ -296,7 +479,7 @@ def _run_one(req: TrialRequest, name: str = "") -> tuple[dict, float]:
             queue.put_nowait((name, info["step"], info["steps"]))
 
     t0 = time.perf_counter()
-    if _stopping is not None and _stopping.is_set():
+    if stopping is not None and stopping.is_set():
         return {"failed": "not run: the campaign was interrupted"}, 0.0
     try:
         result = run_trial(req, progress)
@@ -309,9 +492,27 @@ def _run_one(req: TrialRequest, name: str = "") -> tuple[dict, float]:
 
 def run(args: argparse.Namespace) -> int:
     designs, grasps = load_campaign(args.campaign)
+    if args.scheduler is None:
+        return _campaign(args, designs, grasps, None)
+    if args.engine != "lockstep":
+        raise ValueError("--scheduler runs lockstep tests (--engine lockstep) only")
+    client = _connect(args.scheduler, args.scheduler_timeout)
+    try:
+        return _campaign(args, designs, grasps, client)
+    finally:
+        client.close()
+
+
+def _campaign(args: argparse.Namespace, designs, grasps, client) -> int:
+    """The campaign, its tests run on the workers of ``client``'s cluster (or locally)."""
     designs = args.designs or designs
     grasps = args.grasps or grasps
     out = Path(args.out)
+    # a worker's working directory is not this one: it is given the paths from here
+    where = out.absolute() if client is not None else out
+    sim = args.sim_config
+    if client is not None and sim:
+        sim = str(Path(sim).absolute())
     tests = [(d, g) for d in designs for g in grasps]
     t0 = time.perf_counter()
     todo: list[tuple[int, str, TrialRequest]] = []
@@ -340,12 +541,12 @@ def run(args: argparse.Namespace) -> int:
                     max_steps=args.steps,
                     real_time_factor=args.real_time_factor,
                     clock_lag_limit_s=args.clock_lag_limit_s,
-                    output_dir=str(out),
+                    output_dir=str(where),
                     bag_name=name,
                     ramp_up_s=args.phases[0],
                     hold_s=args.phases[1],
                     ramp_down_s=args.phases[2],
-                    sim_config=args.sim_config,
+                    sim_config=sim,
                     engine=args.engine,
                 ),
             )
@@ -373,7 +574,10 @@ def run(args: argparse.Namespace) -> int:
         )
 
     try:
-        if args.engine == "lockstep" and todo:
+        if client is not None and todo:
+            with TerminateAsInterrupt():
+                _run_on_cluster(client, todo, report, not args.no_progress)
+        elif args.engine == "lockstep" and todo:
             with TerminateAsInterrupt():
                 _run_parallel(todo, args.jobs or os.cpu_count() or 1, report, not args.no_progress)
         else:
