@@ -131,6 +131,34 @@ def preflight(tmp_path) -> tuple[int, dict, str]:
     return run.returncode, json.loads(out.read_text()), run.stdout
 
 
+def enable_and_release() -> None:
+    """Enable the rig's controller and release the session it opened, as a trial that ends
+    done leaves it: enabled, holding the pretension, no session."""
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from std_srvs.srv import SetBool, Trigger
+
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    node = rclpy.create_node("preflight_enabler", context=context)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(node)
+    try:
+        for srv, name, req in (
+            (SetBool, "/tension_controller/enable", SetBool.Request(data=True)),
+            (Trigger, "/tension_controller/release", Trigger.Request()),
+        ):
+            client = node.create_client(srv, name)
+            assert client.wait_for_service(timeout_sec=20.0), name
+            future = client.call_async(req)
+            executor.spin_until_future_complete(future, timeout_sec=20.0)
+            assert future.result() is not None and future.result().success, name
+    finally:
+        executor.remove_node(node)
+        node.destroy_node()
+        rclpy.try_shutdown(context=context)
+
+
 @pytest.mark.rig
 def test_the_simulated_rig_passes_then_a_saturated_jr3_fails_its_check(tmp_path):
     rig = SimRigProcess()
@@ -140,6 +168,13 @@ def test_the_simulated_rig_passes_then_a_saturated_jr3_fails_its_check(tmp_path)
         assert rc == 0 and doc["passed"], out
         assert [c["name"] for c in doc["checks"]] == list(CHECKS)
         assert "pre-flight PASSED: 7 of 7" in out
+        # a controller left enabled at the pretension with no session (a trial that ended
+        # done releases its session) is disabled first, and the rig passes
+        enable_and_release()
+        rc, doc, out = preflight(tmp_path)
+        assert rc == 0, out
+        slack = next(c for c in doc["checks"] if c["name"] == "slack")
+        assert "disabled first" in slack["detail"], out
     finally:
         assert rig.stop() == 0
     rig = SimRigProcess(

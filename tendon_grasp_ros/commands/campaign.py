@@ -19,6 +19,7 @@ from tendon_grasp_ros.analysis.trial_report import REPORT_NAME
 from tendon_grasp_ros.commands.analyze import summarize
 from tendon_grasp_ros.commands.demo import add_clock_lag_argument
 from tendon_grasp_ros.common.config_loader import Section, load_yaml_mapping
+from tendon_grasp_ros.common.errors import TendonGraspError
 from tendon_grasp_ros.common.paths import config_dir
 from tendon_grasp_ros.common.ros_env import ros_environment
 from tendon_grasp_ros.design.study import Study, load_study
@@ -299,7 +300,7 @@ def _run_on_cluster(client, todo, report, show_progress: bool) -> None:
         bar.close()
 
 
-class CampaignStopped(Exception):
+class CampaignStopped(TendonGraspError):
     """The campaign a test of a Dask worker belongs to was interrupted."""
 
 

@@ -88,6 +88,9 @@ class Observation:
     wrench_span_s: float = 0.0
     saturated_count: int = 0
     estop: EstopTrip | None = None
+    #: the answer to the disable of a controller found enabled without a set-point session
+    #: (None: it was not; see ``nodes/preflight_probe.py``)
+    disabled_first: tuple[bool, str] | None = None
     prediction: tuple[bool, str] | None = None  # (found, what or why not)
 
 
@@ -207,6 +210,14 @@ def _slack(obs: Observation, rules: PreflightRules) -> Check:
     c = obs.controller
     if c is None or not obs.tension_max_abs:
         return Check("slack", False, "no tensions seen", START_THE_RIG)
+    if obs.disabled_first is not None and not obs.disabled_first[0]:
+        return Check(
+            "slack",
+            False,
+            f"the controller, enabled with no session, refused the disable:"
+            f" {obs.disabled_first[1]}",
+            "ros2 service call /tension_controller/enable std_srvs/srv/SetBool '{data: false}'",
+        )
     if c.get("enabled"):
         return Check(
             "slack",
@@ -228,7 +239,8 @@ def _slack(obs: Observation, rules: PreflightRules) -> Check:
             "slacken those tendons by hand; a cell that reads with its tendon slack needs"
             " its offset recalibrated (config/rig.yaml) or is faulty",
         )
-    return Check("slack", True, f"every load cell within {value:.2f} N of zero ({worst})")
+    first = ", disabled first (it held the pretension, no session)" if obs.disabled_first else ""
+    return Check("slack", True, f"every load cell within {value:.2f} N of zero ({worst}){first}")
 
 
 def _jr3(obs: Observation, rules: PreflightRules) -> Check:

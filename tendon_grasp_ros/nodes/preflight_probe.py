@@ -2,8 +2,10 @@
 emergency-stop round trip, for :func:`tendon_grasp_ros.experiment.preflight_checks.run_checks`.
 
 It only asks the controller what any operator may: an emergency stop and, after it, the
-clear of the fault it latched. It enables nothing, and it does not stop a controller that
-is enabled (a trial's or an operator's): that check then fails, saying why.
+clear of the fault it latched, and a disable of a controller enabled with no set-point
+session (a trial that ended leaves it holding the pretension, commanded by nobody). It
+enables nothing, and it leaves a controller whose session is open (a trial's or an
+operator's) as it is: the checks that need it disabled then fail, saying why.
 """
 
 from __future__ import annotations
@@ -16,7 +18,7 @@ from geometry_msgs.msg import WrenchStamped
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
-from std_srvs.srv import Trigger
+from std_srvs.srv import SetBool, Trigger
 
 from tendon_grasp_ros.experiment.preflight_checks import (
     ARRAY_STATUS,
@@ -29,6 +31,7 @@ from tendon_grasp_ros.nodes import ros_common as rc
 DISCOVERY_S = 10.0  # the rig's latched states reach a new node within this (s)
 ANSWER_S = 5.0  # a service answer (s)
 ZERO_WAIT_S = 1.0  # motor commands after the e-stop's answer (s)
+SLACKEN_S = 0.5  # after a disable, for the tendons to go slack (s)
 
 
 class PreflightProbe(Node):
@@ -62,6 +65,7 @@ class PreflightProbe(Node):
             WrenchStamped, "/jr3/wrench_saturated", self._on_saturated, rc.STREAM_QOS
         )
         self.estop = self.create_client(Trigger, "/tension_controller/emergency_stop")
+        self.enable = self.create_client(SetBool, "/tension_controller/enable")
         self.clear = self.create_client(Trigger, "/tension_controller/clear_fault")
 
     # -- callbacks --------------------------------------------------------------------------
@@ -113,10 +117,15 @@ class PreflightProbe(Node):
             executor.spin_once(timeout_sec=0.05)
         return bool(done())
 
-    def call(self, executor, client, timeout_s: float = ANSWER_S) -> tuple[bool, str] | None:
+    def call_bool(self, executor, client, data: bool) -> tuple[bool, str] | None:
+        return self.call(executor, client, request=SetBool.Request(data=data))
+
+    def call(
+        self, executor, client, timeout_s: float = ANSWER_S, request=None
+    ) -> tuple[bool, str] | None:
         if not client.wait_for_service(timeout_sec=timeout_s):
             return None
-        future = client.call_async(Trigger.Request())
+        future = client.call_async(request if request is not None else Trigger.Request())
         if not self.spin_until(executor, future.done, timeout_s):
             return None
         res = future.result()
@@ -131,6 +140,14 @@ class PreflightProbe(Node):
             DISCOVERY_S,
         )
         self.spin_until(executor, lambda: self.jr3 is not None, 1.0)
+        c = self.controller or {}
+        if c.get("enabled") and not c.get("session_open"):
+            # enabled with no session: a trial that ended holds the pretension, nobody
+            # commands it; disabled (every motor at zero) so the cells can be checked slack
+            obs.disabled_first = self.call_bool(executor, self.enable, False)
+            self.spin_until(executor, lambda: not (self.controller or {}).get("enabled"), ANSWER_S)
+            t_off = time.monotonic()
+            self.spin_until(executor, lambda: time.monotonic() - t_off >= SLACKEN_S, 5.0)
         base = self.diagnostics.get(ARRAY_STATUS)
         obs.diagnostics_at_start = dict(base[2]) if base else None
         self.counting = True
