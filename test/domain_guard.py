@@ -89,6 +89,9 @@ PACKAGE_NODES = (
     "experiment_node",
     "theory_node",
     "replay_node",
+    # the package's probe of a domain for a free one (common/ros_env.py): a visitor that
+    # leaves within its window (one that stays is caught by the rules above)
+    "domain_probe",
 )
 HERE = Path(__file__).resolve().parent
 
