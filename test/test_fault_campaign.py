@@ -35,7 +35,7 @@ def campaign(tmp_path_factory):
     out = tmp_path_factory.mktemp("fault_campaign")
     args = argparse.Namespace(
         engines=["lockstep"], faults=FAULTS, repeats=1, steps=bench.STEPS,
-        phases=bench.PHASES, real_time_factor=1.0,
+        phases=bench.PHASES, real_time_factor=1.0, quick=False,
     )  # fmt: skip
     runs = bench.campaign(args, out, lambda line: None)
     return {r.fault: r for r in runs}
