@@ -37,9 +37,11 @@ quantities that move the wrench alike), held at their start and named; an effici
 tendon's, or one at a joint) whose interval reaches beyond :data:`EFFICIENCY_RANGE`. The 95 %
 intervals are the larger of the Gauss-Newton one, ``s^2 (J^T J)^{-1}``, and a seeded
 bootstrap over the holds (holds drawn with replacement, each draw refitted by one
-Gauss-Newton step from the estimate). The linearised interval weighs each wrench component
-alone; a hold's load-cell error moves all six of its components together (each tension is
-a regressor read with noise), which only the bootstrap, drawing a hold's six together, keeps:
+Gauss-Newton step from the estimate; the draws' variance scaled by ``rows / (rows -
+unknowns)``, as ``s^2`` is, for they resample the fit's residuals, smaller than the errors
+by what the fit absorbed). The linearised interval weighs each wrench component alone; a
+hold's load-cell error moves all six of its components together (each tension is a
+regressor read with noise), which only the bootstrap, drawing a hold's six together, keeps:
 the linearised intervals alone are too narrow for the contact offsets and the JR3's rotation.
 
 :func:`calibrate_joint` fits several runs of one rig in one least squares
@@ -821,9 +823,12 @@ def _calibrate(
             draws.append(xb)
         X = np.asarray(draws)
         if np.all(np.isfinite(X)):
-            half = np.maximum(half, Z95 * X.std(axis=0, ddof=1))
+            # the draws resample the fit's residuals, which are smaller than the errors by
+            # what the fit absorbed: their spread is scaled as s^2 is, by rows / (rows - p)
+            spread = Z95 * np.sqrt(fit.fun.size / dof)
+            half = np.maximum(half, spread * X.std(axis=0, ddof=1))
             half_e = [
-                np.maximum(h, Z95 * (X @ T.T).std(axis=0, ddof=1)) for h, T in zip(half_e, Ts)
+                np.maximum(h, spread * (X @ T.T).std(axis=0, ddof=1)) for h, T in zip(half_e, Ts)
             ]
         else:
             notes.append(
