@@ -31,7 +31,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         description="From the hold phases of recorded runs (simulated or real), estimate by "
         "least squares each tendon's transmission efficiency (load-cell tension to fingertip "
         "force, through the JR3; at each joint it wraps, and in one number), each finger's "
-        "contact offset and the JR3's rotation, with 95 %% confidence intervals (the larger of "
+        "contact offset and the JR3's rotation, with 95 % confidence intervals (the larger of "
         "the linearised one and a bootstrap over the holds); a quantity the run cannot "
         "determine (a tendon never loaded, quantities the holds confound) is said so, with "
         "why, and given no number; then predict each run's grasp quality and volume with "
