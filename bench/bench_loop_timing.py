@@ -62,6 +62,8 @@ STALL_S = 0.05
 SPIKE_LIMIT = 0.05  # tension may not exceed the set-point by more than 5 %
 LOG = logging.getLogger("bench_loop_timing")
 RESULTS = Results(__file__)
+#: The loop's safety trips of each run (its figures include them), by where they came.
+TRIPS: list[str] = []
 
 
 class TimerTwin(Node):
@@ -237,6 +239,11 @@ def main(priority: str | None = None, jr3_rate_hz: float = SIM_JR3_RATE_HZ, how:
                 )  # fmt: skip
             baseline = peak if baseline is None else baseline
             tripped(ctl, "at the step")
+        RESULTS.add(
+            f"the loop's safety trips during the run (stale telemetry, ...){how}", "trips",
+            len(TRIPS), target="0",
+        )  # fmt: skip
+        TRIPS.clear()
     finally:
         feeder_stop.set()  # (before the nodes go: it feeds the controller's loop)
         ex.shutdown(timeout_sec=2.0)
@@ -260,6 +267,7 @@ def tripped(ctl, when: str) -> None:
         return
     fault = ctl.loop.clear_fault() or "disabled"
     print(f"the loop stopped itself {when} ({fault}): the figures above include it")
+    TRIPS.append(when)
     deadline = time.monotonic() + 5.0
     while True:
         try:

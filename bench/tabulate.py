@@ -71,12 +71,13 @@ def number(x) -> str:
 
 
 def spread(d: dict, unit: str) -> str:
+    """min / median / max with the unit; one value where the three read the same."""
     values = [d.get("min"), d.get("median"), d.get("max")]
-    text = (
-        number(values[0])
-        if values[0] is not None and values[0] == values[1] == values[2]
-        else " / ".join(number(v) for v in values)
-    )
+    if unit == "1 = yes":  # a figure that is a yes or a no
+        texts, unit = [{1: "yes", 0: "no"}.get(v, number(v)) for v in values], ""
+    else:
+        texts = [number(v) for v in values]
+    text = texts[0] if values[0] is not None and len(set(texts)) == 1 else " / ".join(texts)
     return f"{text} {unit}".strip()
 
 
