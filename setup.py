@@ -42,6 +42,7 @@ setup(
             "pytest",
             "pytest-timeout",
             "pytest-random-order",
+            "pytest-xdist",  # the unit tier over every core (scripts/test.sh -m "not rig")
             "hypothesis",
             "ruff==0.17.8",  # pinned: another release may format the same code otherwise
             "dask[distributed]",

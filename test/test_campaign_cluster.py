@@ -115,10 +115,13 @@ def _closed_port() -> int:
     [
         ("no-port", "is not a scheduler's address"),
         ("udp://127.0.0.1:8786", "is not a scheduler's address"),
-        (f"tcp://127.0.0.1:{_closed_port()}", "no Dask scheduler answers at"),
+        ("tcp://127.0.0.1:CLOSED", "no Dask scheduler answers at"),
     ],
 )
 def test_a_scheduler_that_is_not_there_is_said_in_one_line(tmp_path, address, said):
+    # (the closed port is taken when the test runs: the test's id is the same in every
+    # process that collects it)
+    address = address.replace("CLOSED", str(_closed_port()))
     out = tmp_path / "campaign"
     cmd = [
         sys.executable, "-m", "tendon_grasp_ros.cli", "campaign", "--out", str(out),
