@@ -24,9 +24,10 @@ from dataclasses import dataclass
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
-#: The tests run against each mutation: the unit tier (no ROS process), stopping at the
-#: first failure (a killed mutation costs seconds, a surviving one the whole tier).
-TESTS = ["-m", "not rig", "-p", "no:randomly", "test"]
+#: The tests run against each mutation: the unit tier (no ROS process) over every core,
+#: stopping at the first failure (a killed mutation costs seconds, a surviving one the
+#: whole tier).
+TESTS = ["-m", "not rig", "-n", "auto", "test"]
 
 
 @dataclass(frozen=True)

@@ -2,7 +2,7 @@
 
 Each result file is what a bench writes with ``--json FILE`` (``bench/results.py`` describes
 its fields). The page is one table, a row per figure, benches in the order of their names.
-``test/test_benchmarks_doc.py`` checks the page is what this makes of the files.
+``test/project/test_benchmarks_doc.py`` checks the page is what this makes of the files.
 
 Usage: python bench/tabulate.py [--check]  (``--check``: exit 1 if the page differs)
 """
@@ -24,7 +24,7 @@ INTRO = """\
 
 The latest figures of every benchmark in `bench/`, one row a figure. The page is made by
 `python bench/tabulate.py` from the result files in `bench/results/`, one per benchmark;
-`test/test_benchmarks_doc.py` checks that it is what the script makes of them, that every
+`test/project/test_benchmarks_doc.py` checks that it is what the script makes of them, that every
 benchmark has a result file and that every result file names a benchmark.
 
 To reproduce a row, run its command from the repository's root with the project's
@@ -32,7 +32,7 @@ environment (`. scripts/env.sh`); add `--json bench/results/<benchmark>.json` an
 benchmark writes its result file again (`bench/results.py` describes the fields), then
 `python bench/tabulate.py` remakes this page. [bench/README.md](../bench/README.md) has
 every benchmark's full and quick command and what it measures. The test suite runs every
-benchmark with `--quick` (`test/test_benches_quick.py`): that they run, not their figures.
+benchmark with `--quick` (`test/project/test_benches_quick.py`): that they run, not their figures.
 
 The columns: min / median / max over the benchmark's runs of the figure, their number in
 brackets (one value where they are equal); the baseline, the comparison the benchmark

@@ -18,7 +18,8 @@ argument, too few steps) is refused here, before any node starts. ``ros2 launch 
 --show-args`` lists the arguments.
 
 The ROS launch packages are imported where they are used: what this file gives each node
-(:func:`trial_commands`) is read without them (``test/test_hazard_launch_params.py``).
+(:func:`trial_commands`) is read without them
+(``test/trial_processes/test_hazard_launch_params.py``).
 """
 
 from pathlib import Path

@@ -14,7 +14,7 @@ The layout is the classic exported layout JSON both apps import (Layouts > Impor
 
 A user script ``trial_phase`` turns each phase marker (JSON in ``/experiment/phase``) into
 its phase name, so that a phase is one state however many steps go through it.
-``test/test_foxglove_layout.py`` checks that the file is what this script makes and that
+``test/project/test_foxglove_layout.py`` checks that the file is what this script makes and that
 every topic and message path in it is in a recorded trial.
 
 Usage: python scripts/gen_foxglove_layout.py [--check]

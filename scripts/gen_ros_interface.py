@@ -2,7 +2,7 @@
 
 The parameters come from each node's parameter table (what the node declares and what
 params files are checked against), the topics and services from the nodes' interface table
-(``tendon_grasp_ros/nodes/interface.py``, which ``test/test_ros_interface_doc.py`` holds to
+(``tendon_grasp_ros/nodes/interface.py``, which ``test/nodes/test_ros_interface_doc.py`` holds to
 the nodes' own calls), the QoS from the profiles the nodes use
 (``tendon_grasp_ros/nodes/ros_common.py``). Nothing is started: no ROS graph is needed.
 
@@ -193,7 +193,7 @@ Every node of the package: what it publishes and subscribes to, the services it 
 calls, and its parameters. `{command}` writes this page from the nodes' parameter tables
 (`tendon_grasp_ros/nodes/params.py`, `node_tables()`), their interface table
 (`tendon_grasp_ros/nodes/interface.py`) and the QoS profiles of
-`tendon_grasp_ros/nodes/ros_common.py`; `test/test_ros_interface_doc.py` fails when the page
+`tendon_grasp_ros/nodes/ros_common.py`; `test/nodes/test_ros_interface_doc.py` fails when the page
 is not what the code makes, and when the interface table is not what the nodes create.
 
 SI units throughout; stamps are the sample times. `~/name` is a name under the node's own:

@@ -12,7 +12,7 @@ decode: its definitions are generated from the parsed types, the ``.msg`` text w
 comments (12 characters for ``std_msgs/msg/String`` where rosbag2 writes the file's 263),
 so a bag would carry schemas no rosbag2 recording has; and its store knows only the
 message packages it bundles, where the installed files cover any package on the ament
-path. Its hashes are the check: ``test/test_msg_definitions.py`` compares every recorded
+path. Its hashes are the check: ``test/bag/test_msg_definitions.py`` compares every recorded
 type's hash with rosbags' and the schemas with those of a bag rosbag2 wrote.
 """
 

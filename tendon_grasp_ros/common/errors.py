@@ -25,7 +25,7 @@ An error that only one module raises stays with it, in the family all the same:
 ``bag.foxglove_view.ViewUnavailable`` (RuntimeError: foxglove-sdk is not installed), and the
 private ``nodes.params_check._Refused`` (a node's check refusing a parameter, turned into a
 :class:`ConfigError`) and ``bag.reader._Damaged`` (ValueError: a damaged record body,
-skipped and listed). ``test/test_errors.py`` holds every exception class the package
+skipped and listed). ``test/common/test_errors.py`` holds every exception class the package
 defines to the family, and this tree to the classes.
 """
 

@@ -7,7 +7,7 @@ engine, the simulated rig (real-time factor, sim config, rates) and a time limit
 
 Each field's default here is the one default of that setting: every entry point reads it
 (``tendon-grasp demo`` and ``campaign``, ``launch/sim_trial.launch.py``, the ``sim_rig`` and
-``experiment_node`` parameters, the lockstep engine), and ``test/test_demo.py`` holds them
+``experiment_node`` parameters, the lockstep engine), and ``test/commands/test_demo.py`` holds them
 to it.
 """
 

@@ -3,7 +3,7 @@ each with its type, QoS profile and content.
 
 The nodes create these endpoints in their constructors; this table says the same in one
 place, for ``docs/ros-interface.md`` (``scripts/gen_ros_interface.py`` renders it with each
-node's parameter table). ``test/test_ros_interface_doc.py`` holds the table to the nodes'
+node's parameter table). ``test/nodes/test_ros_interface_doc.py`` holds the table to the nodes'
 own ``create_publisher`` / ``create_subscription`` / ``create_service`` / ``create_client``
 calls, so a node that gains, loses or changes an endpoint fails there until this table says
 so. Pure data: importing it starts nothing and needs no ROS.

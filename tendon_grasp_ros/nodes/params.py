@@ -6,7 +6,7 @@ Each node declares its table (:func:`~tendon_grasp_ros.nodes.ros_common.declare`
 :mod:`~tendon_grasp_ros.nodes.params_check` holds params files and ``-p`` arguments to every
 table before rclpy reads them: a process checks the sections of every node of the package,
 not only its own, so the tables are here, below the nodes, where any node's process reads
-them without importing another node (``test/test_layers.py`` keeps the nodes free of import
+them without importing another node (``test/project/test_layers.py`` keeps the nodes free of import
 circles). ``docs/ros-interface.md`` lists them (``scripts/gen_ros_interface.py``).
 """
 

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import pytest
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 RESULTS = ROOT / "bench" / "results"
 BENCHES = sorted(p.name for p in (ROOT / "bench").glob("bench_*.py"))
 FILES = sorted(RESULTS.glob("*.json"))

@@ -11,7 +11,7 @@ import pytest
 
 pytestmark = pytest.mark.rig  # the bench starts rclpy (its replay and session hazards)
 
-BENCH = Path(__file__).resolve().parents[1] / "bench" / "bench_hazards.py"
+BENCH = Path(__file__).resolve().parents[2] / "bench" / "bench_hazards.py"
 
 
 def test_every_hazard_of_the_bench_meets_its_target_in_quick_mode() -> None:

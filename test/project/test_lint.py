@@ -11,7 +11,7 @@ import pytest
 
 pytest.importorskip("ruff", reason="ruff is in the test extra: pip install -e .[test]")
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 #: Every folder of Python code (README code blocks are prose, not checked here).
 PYTHON = ["tendon_grasp_ros", "test", "bench", "launch", "scripts", "setup.py"]
 

@@ -198,7 +198,7 @@ def test_every_entry_point_defaults_a_trial_setting_as_the_request_does():
 
     quick = TrialRequest(max_steps=QUICK_STEPS)
     assert demo.trial_request(_defaults_of(demo.register, "demo")) == quick
-    path = Path(__file__).resolve().parents[1] / "launch" / "sim_trial.launch.py"
+    path = Path(__file__).resolve().parents[2] / "launch" / "sim_trial.launch.py"
     spec = importlib.util.spec_from_file_location("sim_trial_launch", path)
     launch = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(launch)

@@ -18,7 +18,7 @@ from pathlib import Path
 
 import pytest
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 LAYOUT = ROOT / "foxglove" / "grasp_trial_layout.json"
 #: Topics of the layout that the package may not declare yet, with their types.
 PENDING = {

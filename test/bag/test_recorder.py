@@ -27,7 +27,7 @@ from rclpy.serialization import serialize_message  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension, String  # noqa: E402
 
-REFERENCE = Path(__file__).parent / "data" / "rosbag2_only_topics.mcap"
+REFERENCE = Path(__file__).resolve().parents[1] / "data" / "rosbag2_only_topics.mcap"
 TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
 
 

@@ -15,7 +15,7 @@ import pytest
 from tendon_grasp_ros.common import errors
 from tendon_grasp_ros.common.errors import TendonGraspError
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 PACKAGE = ROOT / "tendon_grasp_ros"
 
 

@@ -21,7 +21,7 @@ from tendon_grasp_ros.bag.msg_definitions import (
 )
 from tendon_grasp_ros.nodes.experiment_node import STREAMS, theory_topics
 
-REFERENCE = Path(__file__).parent / "data" / "rosbag2_only_topics.mcap"
+REFERENCE = Path(__file__).resolve().parents[1] / "data" / "rosbag2_only_topics.mcap"
 
 
 def recorded_types() -> list[str]:

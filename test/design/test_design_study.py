@@ -126,7 +126,7 @@ def test_the_documented_design_study_figures_are_what_reproduce_computes(tmp_pat
     import re
     from pathlib import Path
 
-    page = (Path(__file__).resolve().parents[1] / "docs" / "theory.md").read_text()
+    page = (Path(__file__).resolve().parents[2] / "docs" / "theory.md").read_text()
     section = page.split("## The design study", 1)[1].split("\n## ", 1)[0]
     rows = {
         m[0]: [float(x) for x in m[1:4]] + [float(m[4])]

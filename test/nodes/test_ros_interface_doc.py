@@ -12,7 +12,7 @@ import importlib
 import importlib.util
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 CALLS = {
     "create_publisher": "publishes",
     "create_subscription": "subscribes",

@@ -21,7 +21,7 @@ import pytest
 
 from tendon_grasp_ros.common.ros_env import DOMAIN_CHECKED_ENV
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 BENCHES = sorted((ROOT / "bench").glob("bench_*.py"))
 #: Run by another test file, with a stronger check.
 ELSEWHERE = {"bench_hazards.py": "test_bench_hazards.py"}
@@ -50,7 +50,7 @@ def test_the_benches_are_found_and_those_run_elsewhere_exist():
     names = {b.name for b in BENCHES}
     assert len(names) > 20, sorted(names)
     assert set(ELSEWHERE) <= names
-    assert all((ROOT / "test" / t).is_file() for t in ELSEWHERE.values())
+    assert all(len(list((ROOT / "test").rglob(t))) == 1 for t in ELSEWHERE.values())
 
 
 @pytest.mark.parametrize("bench", list(_params()))

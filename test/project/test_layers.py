@@ -14,7 +14,7 @@ from pathlib import Path
 
 import pytest
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 PACKAGE = ROOT / "tendon_grasp_ros"
 
 #: bottom to top; a module of layer k may import from layers 0..k
@@ -132,7 +132,7 @@ GRAPH = {m: imports_of(m) for m in MODULES}
 def test_no_two_modules_share_a_file_name():
     """One name, one meaning: a module's file name says what it holds across the package
     (``analysis/recording_losses.py`` beside ``design/rig_losses.py``, not two
-    ``losses.py``), so a name in a traceback, a log or a test map is never two modules."""
+    ``losses.py``), so a name in a traceback, or a log is never two modules."""
     by_name: dict[str, list[str]] = {}
     for path in MODULES.values():
         if path.name != "__init__.py":

@@ -6,7 +6,7 @@ from __future__ import annotations
 import re
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 SAFETY = ROOT / "docs" / "SAFETY.md"
 REF = re.compile(r"`(?:(test_\w+\.py))?::(test_\w+)")
 
@@ -31,7 +31,9 @@ def test_every_hazard_names_tests_that_exist() -> None:
         for named, test in refs:
             file = named or file
             assert file, f"{row_id}: {test} without its file"
-            source = (ROOT / "test" / file).read_text()
+            found = sorted((ROOT / "test").rglob(file))
+            assert len(found) == 1, f"{row_id}: {file} is not a test file of the suite"
+            source = found[0].read_text()
             assert re.search(rf"^(?:def|    def) {test}\b|^{test} = ", source, re.M), (
                 f"{row_id}: {file}::{test} is not a test of the suite"
             )

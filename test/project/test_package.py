@@ -13,7 +13,7 @@ import tendon_grasp_ros
 from tendon_grasp_ros.cli import main
 from tendon_grasp_ros.common.paths import config_dir
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 PKG = ROOT / "tendon_grasp_ros"
 
 
@@ -106,7 +106,7 @@ def test_no_code_reaches_outside_the_repository():
     path of a development machine or a folder beside the repository."""
     import re
 
-    root = Path(__file__).resolve().parents[1]
+    root = Path(__file__).resolve().parents[2]
     pattern = re.compile(r"""["'](/work/|/farm/|/home/|/root/)|\.\./shared""")
     offenders = []
     for folder in ("test", "bench", "tendon_grasp_ros", "scripts"):
@@ -163,21 +163,27 @@ def test_unclean_exits_follow_the_documented_statuses():
     assert unclean_exits({"valid": False, "exit_status": {"sim_rig": None}}) == {"sim_rig": None}
 
 
-def test_the_test_map_names_every_module_and_every_test_file():
-    """test/README.md: one row per module of the package, each naming test files that exist,
-    and every test file named somewhere in it (where a new test belongs is written down)."""
+def test_the_tests_mirror_the_package_and_the_readme_names_every_folder():
+    """Every test file is in a folder named after a layer of the package (or ``safety/``,
+    ``project/``), every layer has its folder, none is at the top of ``test/``, and
+    test/README.md names every folder: where a new test belongs needs no map."""
+    package = ROOT / "tendon_grasp_ros"
+    layers = {p.name for p in package.iterdir() if (p / "__init__.py").is_file()}
+    folders = layers | {"safety", "project"}
+    tests = sorted((ROOT / "test").rglob("test_*.py"))
+    assert len(tests) > 50
+    misplaced = [
+        str(t.relative_to(ROOT))
+        for t in tests
+        if len(t.relative_to(ROOT / "test").parts) != 2 or t.parent.name not in folders
+    ]
+    assert misplaced == []
+    have = {t.parent.name for t in tests}
+    assert layers <= have, f"no test folder for {sorted(layers - have)}"
+    assert have <= folders
     text = (ROOT / "test" / "README.md").read_text()
-    rows = re.findall(r"^\| `([\w/]+\.py)` \| (.+) \|$", text, re.M)
-    modules = sorted(
-        str(p.relative_to(ROOT / "tendon_grasp_ros"))
-        for p in (ROOT / "tendon_grasp_ros").rglob("*.py")
-        if p.name != "__init__.py"
-    )
-    named = [m for m, _ in rows]
-    assert sorted(named) == modules, set(named) ^ set(modules)
-    tests = {p.name for p in (ROOT / "test").glob("test_*.py")}
-    for module, cells in rows:
-        files = re.findall(r"`(test_\w+\.py)`", cells)
-        assert files and set(files) <= tests, (module, set(files) - tests)
-    mentioned = set(re.findall(r"`(test_\w+\.py)`", text))
-    assert tests <= mentioned, tests - mentioned
+    for folder in sorted(have):
+        assert f"`{folder}/`" in text, f"test/README.md does not name {folder}/"
+    # one name, one file: the suite imports test modules by their file name
+    names = [t.name for t in tests]
+    assert len(names) == len(set(names))

@@ -15,7 +15,7 @@ import pytest
 
 pytestmark = pytest.mark.rig  # starts ROS processes or joins DDS
 
-BENCH = Path(__file__).resolve().parents[1] / "bench" / "bench_faults.py"
+BENCH = Path(__file__).resolve().parents[2] / "bench" / "bench_faults.py"
 
 
 def _load_bench():

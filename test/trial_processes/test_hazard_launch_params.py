@@ -21,7 +21,7 @@ from tendon_grasp_ros.commands import demo
 from tendon_grasp_ros.trial_processes import trial
 from tendon_grasp_ros.trial_processes.trial import TRIAL_NODES
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 LAUNCH_FILE = ROOT / "launch" / "sim_trial.launch.py"
 STAMP = "20260101_000000"
 
