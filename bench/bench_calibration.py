@@ -16,11 +16,10 @@ over all, the values whose 95 % interval holds the simulated truth
 (:func:`~tendon_grasp_ros.analysis.calibration.simulated_truth`) out of those the runs
 identify, and how many they do not identify. The target: at least 90 % per quantity and
 95 % over all. (The JR3 zero has no truth to compare with: it is each run's tare error.)
-The simulator draws its noise step by step from its seed, alike in every trial: the tests of
-one campaign see the same noise at the same place of their plans, so their errors go
-together and a campaign's column is nearly one draw of the noise (a 95 % interval that
-misses in one test tends to miss in the others); judge the intervals by the column of all
-campaigns, each seed another draw.
+Each test of a campaign sees noise of its own (the simulator's seed and the test's fingers,
+``statics.noise_seed``), so a campaign's column counts independent draws; its mountings
+(the contact offsets per design and grasp, the JR3's mounting, the load cells' gains) are
+one draw of the seed, which the column of all campaigns varies.
 
 ``--joint``: each campaign's tests also fitted together (``calibrate --joint``: the JR3's
 rotation one unknown for all of them, each test's efficiencies and contact offsets its own),

@@ -5,7 +5,7 @@
 # comment (a key without "default" is required); an unknown key is refused.
 
 physics_rate_hz: 1000.0     # [100, 100000] Hz; fixed physics step rate
-seed: 0                     # [0, 4294967295], default 0; seed of all noise and frame drops
+seed: 0                     # [0, 4294967295], default 0; seed of the rig (gains, mountings) and, with each test's fingers, of its noise
 
 motor:                      # DC motor + current-controlled driver, values at the spool shaft
   torque_constant_nm_per_a: 0.06      # (0, 10] N m/A; shaft torque per ampere (gear included)

@@ -47,9 +47,10 @@ the linearised intervals alone are too narrow for the contact offsets and the JR
 :func:`calibrate_joint` fits several runs of one rig in one least squares
 (:class:`_Layout`): the JR3's rotation is every run's, the efficiencies and contact offsets
 each mounting's (the runs of one design in one grasp), the zero each run's own. Its
-bootstrap draws the k-th holds of all the runs together: the simulated rig draws its noise
-step by step from its seed alike in every trial, so the tests of one sim config see the same
-noise at the same place of their plans, which a draw must not split.
+bootstrap draws the k-th holds of all the runs together: what the runs share at the same
+place of their plans (a drift of the rig with the plan's time; on the simulated rig, a rerun
+of one test replays that test's noise) stays together in a draw, which a draw must not
+split.
 """
 
 from __future__ import annotations
@@ -86,6 +87,7 @@ Z95 = 1.959963984540054
 MIN_HOLDS_PER_UNKNOWN = 1.5
 #: Where the rig's controller reports its ``rig_id`` and rig config (:func:`recorded_rig`).
 CONTROLLER_STATE_TOPIC = "/tension_controller/state"
+SIM_STATE_TOPIC = "/sim_rig/state"
 
 
 @dataclass
@@ -191,13 +193,15 @@ def recorded_rig(bag) -> tuple[dict | None, str]:
     """What a bag recorded of the rig its run ran on, and, when that is nothing that tells
     one rig from another, why.
 
-    A simulated rig's run records its configuration (the trial config's ``extra.rig``:
-    :func:`~tendon_grasp_ros.hardware.sim.sim_config.rig_record`, a digest of the whole
-    sim config with its seed): runs of equal records ran on one rig, mounted alike. A real
-    rig's run records the ``rig_id`` its nodes reported and the rig config they loaded
-    (``/tension_controller/state``): the operator's word for which rig it was. A simulated
-    run without its configuration (the lockstep engine's ``rig_id`` is the same for every
-    rig it builds, the nodes engine's one per process) tells nothing."""
+    A simulated rig's run records its configuration
+    (:func:`~tendon_grasp_ros.hardware.sim.sim_config.rig_record`, a digest of the whole
+    sim config with its seed): the lockstep engine in the trial config's ``extra.rig``, the
+    nodes engine's ``sim_rig`` in its ``/sim_rig/state`` (``rig``, of the rig whose
+    ``rig_id`` the tension controller reported). Runs of equal records ran on one rig,
+    mounted alike. A real rig's run records the ``rig_id`` its nodes reported and the rig
+    config they loaded (``/tension_controller/state``): the operator's word for which rig it
+    was. A simulated run without its configuration (the lockstep engine's ``rig_id`` is the
+    same for every rig it builds, the nodes engine's one per process) tells nothing."""
     try:
         config = yaml.safe_load(bag.metadata["tendon_grasp_ros"]["config_yaml"]) or {}
     except (KeyError, TypeError, yaml.YAMLError):
@@ -214,13 +218,27 @@ def recorded_rig(bag) -> tuple[dict | None, str]:
             continue
         if isinstance(st, dict) and isinstance(st.get("rig_id"), str):
             state = st
+    if state is not None:
+        records = []
+        for _, data in bag.messages.get(SIM_STATE_TOPIC, []):
+            try:
+                st = json.loads(string_value(data))
+            except (ValueError, struct.error, UnicodeDecodeError):
+                continue
+            if isinstance(st, dict) and st.get("rig_id") == state["rig_id"]:
+                records.append(st.get("rig"))
+        # every state of the rig the trial ran on names one record (a rig is built once)
+        if records and all(isinstance(r, dict) for r in records):
+            if all(r == records[0] for r in records):
+                return dict(records[0]), ""
+            return None, f"{SIM_STATE_TOPIC} of rig {state['rig_id']} names two rig records"
     simulated = extra.get("engine") == "lockstep" or (
         state is not None and state["rig_id"].startswith(("sim-", "lockstep"))
     )
     if simulated:
         return None, (
-            "a simulated rig's run that does not record the rig's configuration (runs recorded"
-            " before the trial config held it, or by the nodes engine)"
+            "a simulated rig's run that does not record the rig's configuration (a run"
+            " recorded before its trial config or its /sim_rig/state held it)"
         )
     if state is None:
         return None, f"no {CONTROLLER_STATE_TOPIC} with a rig_id in the bag"
@@ -790,8 +808,8 @@ def _calibrate(
         # bootstrap: the model is near linear over an interval's width, and the step of
         # each draw is a sum of its holds' normal equations, computed once). Of several
         # runs, the k-th holds of all of them are drawn together: what their holds share
-        # at the same place of their plans (on the simulated rig, the same noise: its
-        # trials replay their seed's noise at the same times) stays together in a draw,
+        # at the same place of their plans (on the simulated rig, a rerun of one test
+        # replays its noise at the same times) stays together in a draw,
         # and the intervals keep what it does not average out.
         # each run's holds touch only its own unknowns: their normal equations are kept
         # on those columns alone (a joint fit of many runs has hundreds of unknowns)

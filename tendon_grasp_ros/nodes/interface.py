@@ -453,7 +453,8 @@ SIM_RIG = NodeInterface(
             "LATCHED_QOS",
             "JSON `{rig_id, real_time_factor, behind_s, max_behind_s, given_up_s,"
             " achieved_factor, host_wait_s, recent_given_up_s, clock_lag_limit_s, lagging,"
-            " faults, faults_changed_s}`, 4 Hz of wall time and at once when an injected"
+            " faults, faults_changed_s, rig}` (`rig`: the simulated rig's record, its seed and"
+            " a digest of its sim config), 4 Hz of wall time and at once when an injected"
             " fault changes",
         ),
         _pub(

@@ -43,7 +43,6 @@ from tendon_grasp_ros.control import SteppedLoop
 from tendon_grasp_ros.design.study import evaluate_design
 from tendon_grasp_ros.experiment.request import TrialFailed, TrialRequest
 from tendon_grasp_ros.experiment.trial_session import TrialSession
-from tendon_grasp_ros.hardware.sim.sim_config import load_sim_config, rig_record
 from tendon_grasp_ros.nodes import ros_common as rc
 from tendon_grasp_ros.nodes.experiment_node import (
     RATE_HZ,
@@ -96,10 +95,6 @@ class LockstepTrial:
     """One trial; :meth:`run` steps it to the end and returns the result."""
 
     def __init__(self, req: TrialRequest) -> None:
-        # the rig it runs on, recorded with the trial: runs of one record share a mounting
-        # (what `calibrate --joint` checks)
-        rig = rig_record(load_sim_config(req.sim_config or None))
-        settings = dataclasses.replace(req.settings(), extra={"engine": "lockstep", "rig": rig})
         opts = RigOptions(
             study=req.study or None,
             design=req.design or None,
@@ -107,7 +102,10 @@ class LockstepTrial:
             sim_config=req.sim_config or None,
             telemetry_rate_hz=req.telemetry_rate_hz,
         )
-        self.rig, names = build_rig(opts)
+        # the rig it runs on, recorded with the trial: runs of one record share a mounting
+        # (what `calibrate --joint` checks)
+        self.rig, names, rig = build_rig(opts)
+        settings = dataclasses.replace(req.settings(), extra={"engine": "lockstep", "rig": rig})
         self.session = None
         self.nodes: list = []
         try:

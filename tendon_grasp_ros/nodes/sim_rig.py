@@ -60,6 +60,7 @@ from tendon_grasp_ros.experiment.request import TrialRequest
 from tendon_grasp_ros.hardware.sim import SimRig, load_sim_config
 from tendon_grasp_ros.hardware.sim.faults import FaultInjector
 from tendon_grasp_ros.hardware.sim.fingers import sim_fingers
+from tendon_grasp_ros.hardware.sim.sim_config import rig_record
 from tendon_grasp_ros.nodes import ros_common as rc
 from tendon_grasp_ros.nodes.jr3_node import Jr3Node
 from tendon_grasp_ros.nodes.params import SIM_RIG_SETTINGS
@@ -139,6 +140,10 @@ class SimRigNode(FaultParameters, Node):
         self.faults_changed_s: float | None = None
         self._now_s: Callable[[], float] | None = None
         self.pub_state = None
+        #: what a run records of this rig (``sim_config.rig_record``; set once it is built):
+        #: in ``/sim_rig/state`` as ``rig``, so a bag of the nodes engine says which
+        #: simulated rig, mounted how, it ran on (``calibrate --joint``)
+        self.record: dict | None = None
         self.rig_id = (
             self.declare_parameter(
                 "rig_id",
@@ -209,6 +214,7 @@ class SimRigNode(FaultParameters, Node):
             "lagging": factor <= 1.0 and (pace.get("behind_s", 0.0) > limit or recent > 0),
             "faults": self.active(),
             "faults_changed_s": self.faults_changed_s,
+            "rig": self.record,
         }
 
     def publish_state(self) -> None:
@@ -244,7 +250,7 @@ class SimRigNode(FaultParameters, Node):
                 f" since ready; the physics waited {st.get('host_wait_s', 0.0):.3f} s for the"
                 " host's driver to read its frames"
             )
-        values = {k: v for k, v in st.items() if k not in ("rig_id", "faults")}
+        values = {k: v for k, v in st.items() if k not in ("rig_id", "faults", "rig")}
         msg = DiagnosticArray()
         msg.header.stamp = self.get_clock().now().to_msg()
         msg.status = [rc.diag_status("sim_rig: clock", level, text, self.rig_id, values)]
@@ -304,10 +310,12 @@ def rig_timeout_s(ns: RigOptions) -> float:
     return rc.rig_config(ns.rig_config).motor.telemetry_timeout_s
 
 
-def build_rig(ns: RigOptions) -> tuple[SimRig, list[str]]:
-    """The simulated rig of the study grasp and design, and its tendon names. Its firmware
-    takes the frames sent to it at each physics step, as in the lockstep engine (a receive
-    thread would wake for every frame: 1,200 command frames a simulated second)."""
+def build_rig(ns: RigOptions) -> tuple[SimRig, list[str], dict]:
+    """The simulated rig of the study grasp and design, its tendon names and its record
+    (``rig_record`` of the sim config as loaded, as the lockstep engine records it: the
+    heartbeat scaled to the real-time factor below is of the process, not of the rig). Its
+    firmware takes the frames sent to it at each physics step, as in the lockstep engine (a
+    receive thread would wake for every frame: 1,200 command frames a simulated second)."""
     study = load_study(ns.study, ns.design)
     fingers = sim_fingers(study, ns.grasp)
     names = [n for f in fingers for n in f.tendon_names]
@@ -329,7 +337,7 @@ def build_rig(ns: RigOptions) -> tuple[SimRig, list[str]]:
         logging.getLogger("tendon_grasp_ros.sim_rig"),
         receive_thread=False,
     )
-    return rig, names
+    return rig, names, rig_record(sim)
 
 
 def ros_arguments(argv: list[str]) -> list[str]:
@@ -363,7 +371,7 @@ def main(args: list[str] | None = None) -> None:
             parameter_overrides=[Parameter(k, value=v) for k, v in given.items()]
         )
         ns = rig_options(rig_node.settings)
-        rig, names = build_rig(ns)
+        rig, names, rig_node.record = build_rig(ns)
         try:
             rig_node.attach(rig.faults)  # the fault parameters given at start, checked, applied
         except ValueError:

@@ -113,11 +113,17 @@ def test_the_joint_fit_is_narrower_than_each_run_and_holds_the_truth(pair):
             else:
                 assert np.mean(ratio < 1.0) >= 0.9, (name, ratio)
             assert np.median(ratio) < 0.85, (name, ratio)
-    # and the truth within it: the rotation and every contact offset, 90 % of the rest
-    ok, hit = coverage(joint[0], truth)["jr3_rotation_deg"]
-    assert np.all(hit[ok]) and ok.all()
-    ok, hit = coverage(joint[0], truth)["contact_offsets_m"]
-    assert np.all(hit[ok]) and ok.all()
+    # and the truth within it. A 95 % interval misses now and then (one of six values in a
+    # quarter of the draws of the noise), so: the rotation's three and at least five of the
+    # six offsets inside, and none of them off by more than twice its half-width (one in
+    # 10^4 per value for an honest interval; one half as wide as it should be fails one
+    # draw in three); 90 % of the efficiencies inside
+    for name, least in (("jr3_rotation_deg", 3), ("contact_offsets_m", 5)):
+        ok, hit = coverage(joint[0], truth)[name]
+        est = getattr(joint[0], name)
+        off = np.abs(est.value - truth[name]) / est.ci95
+        print(f"{name}: error / half-width {np.round(off.ravel(), 2).tolist()}")
+        assert ok.all() and hit.sum() >= least and np.all(off <= 2.0), (name, off)
     for name in ("efficiencies", "joint_efficiencies"):
         ok, hit = coverage(joint[0], truth)[name]
         assert hit.sum() >= 0.9 * ok.sum(), (name, hit.sum(), ok.sum())

@@ -126,3 +126,15 @@ def test_both_engines_publish_the_same_measured_set_ending_at_the_analysis_quali
     assert nodes[2][0] == pytest.approx(lock[2][0], rel=0.02)  # as the quality test's
     for a, b in zip(lock[1], nodes[1], strict=True):  # each vertex: the same hold's mean
         assert b[:3] == pytest.approx(a[:3], abs=0.05)
+
+
+def test_both_engines_record_the_rig_they_ran_on(both, tmp_path):
+    """A bag of either engine names its simulated rig (``calibrate --joint`` fits only runs
+    of one rig): the record of the sim config the trial asked for, the same for both."""
+    from tendon_grasp_ros.analysis.calibration import recorded_rig
+    from tendon_grasp_ros.hardware.sim.sim_config import load_sim_config, rig_record
+
+    records = {e: recorded_rig(read_bag(r["bag"])) for e, r in both.items()}
+    # (the fixture's sim config, written again here: the record digests its values)
+    want = rig_record(load_sim_config(uniform_loss_config(tmp_path)))
+    assert records["lockstep"] == records["nodes"] == (want, "")

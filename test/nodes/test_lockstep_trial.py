@@ -57,7 +57,8 @@ def test_lockstep_serializes_the_node_messages_readably():
 def _rig(telemetry_rate_hz):
     from tendon_grasp_ros.nodes.sim_rig import RigOptions, build_rig
 
-    return build_rig(RigOptions(telemetry_rate_hz=telemetry_rate_hz))
+    rig, names, _ = build_rig(RigOptions(telemetry_rate_hz=telemetry_rate_hz))
+    return rig, names
 
 
 @pytest.mark.parametrize("rate_hz", [100.0, 250.0])

@@ -31,10 +31,13 @@ from tendon_grasp_ros.hardware.sim.physics import LoadCells, TendonDrives
 from tendon_grasp_ros.hardware.sim.registry import register_rig, unregister_rig
 from tendon_grasp_ros.hardware.sim.sim_config import SimConfig
 from tendon_grasp_ros.hardware.sim.sim_jr3 import SimJr3
-from tendon_grasp_ros.hardware.sim.statics import SimFinger, rig_statics
+from tendon_grasp_ros.hardware.sim.statics import SimFinger, noise_seed, rig_statics
 
-#: Index of the seed the load cells' calibration errors are drawn from (of the
-#: simulator's seed's children: 0 load-cell noise, 1 JR3 noise, 2 firmware).
+#: Index of the seed the load cells' calibration errors are drawn from, of the simulator's
+#: seed's children: a property of the rig's load cells, the same in every test. The noise
+#: (0 load cells, 1 JR3, 2 firmware) comes from the test's own seed
+#: (:func:`~tendon_grasp_ros.hardware.sim.statics.noise_seed`): each test of a campaign
+#: sees noise of its own, as each trial on a rig does.
 CALIBRATION_SEED = 3
 #: Most physics steps run in one batch by the background thread.
 MAX_BATCH_STEPS = 5
@@ -152,14 +155,15 @@ class SimRig:
         self.channels = tuple(rig_config.channels[n] for n in names)
         self.dt_s = sim_config.dt_s
         self.clock = SimClock()
-        seeds = np.random.SeedSequence(sim_config.seed).spawn(CALIBRATION_SEED + 1)
+        calibration = np.random.SeedSequence(sim_config.seed).spawn(CALIBRATION_SEED + 1)
+        seeds = noise_seed(sim_config.seed, self.fingers).spawn(3)
         n = len(names)
         self.drives = TendonDrives(n, sim_config.motor, sim_config.tendon, self.dt_s)
         self.load_cells = LoadCells(
             n,
             sim_config.load_cell,
             np.random.default_rng(seeds[0]),
-            calibration_rng=np.random.default_rng(seeds[CALIBRATION_SEED]),
+            calibration_rng=np.random.default_rng(calibration[CALIBRATION_SEED]),
         )
         statics = rig_statics(sim_config, self.fingers)
         self.efficiencies = statics.efficiencies

@@ -164,10 +164,22 @@ def sensor_transform(rotation_deg: Sequence[float], origin_m: Sequence[float]) -
     return T
 
 
+def _finger_key(finger: SimFinger) -> str:
+    """A finger's name, design (its moment arms) and placement (its contact point)."""
+    return f"{finger.name}|{np.round(finger.R, 9).tolist()}|{np.round(finger.point_m, 9).tolist()}"
+
+
 def mounting_seed(seed: int, finger: SimFinger) -> np.random.SeedSequence:
     """The seed of one finger's mounting: the simulator's seed, the finger's name, design
-    (its moment arms) and placement (its contact point), so each test mounts anew."""
-    key = f"{finger.name}|{np.round(finger.R, 9).tolist()}|{np.round(finger.point_m, 9).tolist()}"
+    and placement (:func:`_finger_key`), so each test mounts anew."""
+    return np.random.SeedSequence([int(seed), zlib.crc32(_finger_key(finger).encode())])
+
+
+def noise_seed(seed: int, fingers: Sequence[SimFinger]) -> np.random.SeedSequence:
+    """The seed of a test's noise (load cells, JR3, firmware): the simulator's seed and
+    every finger's design and placement, so two tests of one campaign (another design or
+    grasp) see independent noise, and a rerun of a test the same."""
+    key = "noise|" + "|".join(_finger_key(f) for f in fingers)
     return np.random.SeedSequence([int(seed), zlib.crc32(key.encode())])
 
 
