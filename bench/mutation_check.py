@@ -174,7 +174,7 @@ def main() -> int:
         if not ok:
             print(f"the unmutated code fails its tests ({first}); fix that first")
             return 1
-        print(f"baseline: {len(args.tests)} test files pass in {seconds:.0f} s")
+        print(f"baseline: the unmutated tree passes its tests in {seconds:.0f} s")
         killed = survived = stale = 0
         for m in chosen:
             path = tree / m.file

@@ -482,3 +482,32 @@ def test_fingers_are_validated() -> None:
     cfg = replace(load_rig_config(), channels={"f1_t1": 0})
     with pytest.raises(ValueError, match="no motor channel"):
         SimRig(load_sim_config(), cfg, fingers, LOG)
+
+
+def test_each_test_draws_noise_of_its_own_and_shares_the_rigs_calibration() -> None:
+    """Two tests of one sim config (the same rig: seed, load cells, JR3 mounting) but other
+    fingers (another design or grasp) read independent noise; a rerun of one test reads the
+    same; the load cells' calibration errors are the rig's, the same in every test."""
+    fingers = demo_fingers()
+    moved = [replace(fingers[0], point_m=fingers[0].point_m + 0.01), *fingers[1:]]
+
+    def noise(fs) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        cfg = replace(load_rig_config(), sim_bus_channel=f"sim_{uuid.uuid4().hex}")
+        with SimRig(load_sim_config(), cfg, fs, LOG, receive_thread=False) as rig:
+            cells = []
+            for _ in range(400):  # slack tendons: each reading is offset and noise
+                rig.step(1)
+                cells.append(rig.load_cells.reading_n.copy())
+            return np.array(cells), rig.load_cells.gain.copy(), rig.load_cells.offset_n.copy()
+
+    a, gain_a, offset_a = noise(fingers)
+    again, _, _ = noise(fingers)
+    b, gain_b, offset_b = noise(moved)
+    np.testing.assert_array_equal(a, again)
+    np.testing.assert_array_equal(gain_a, gain_b)
+    np.testing.assert_array_equal(offset_a, offset_b)
+    da, db = (x - x.mean(axis=0) for x in (a, b))
+    assert np.all(da.std(axis=0) > 0)
+    # independent draws: correlations of 400 samples within a few 1/sqrt(400) of zero
+    r = [np.corrcoef(da[:, k], db[:, k])[0, 1] for k in range(a.shape[1])]
+    assert np.all(np.abs(r) < 0.25), r
