@@ -94,6 +94,89 @@ class Observation:
     prediction: tuple[bool, str] | None = None  # (found, what or why not)
 
 
+class Watch:
+    """What a pre-flight sees of the rig, message by message: the latest states and
+    diagnostics, and while :attr:`counting` the samples of each stream on their own stamps
+    (s), and the last motor commands with the watcher's time of each. One judgement of the
+    messages for both engines: the probe node (``nodes/preflight_probe.py``) feeds it from
+    its subscriptions on the wall clock, the lockstep engine from the messages its rig's
+    nodes publish, on the rig's clock."""
+
+    def __init__(self) -> None:
+        self.controller: dict[str, Any] | None = None
+        self.jr3: dict[str, Any] | None = None
+        self.diagnostics: dict[str, tuple[int, str, dict[str, str]]] = {}
+        self.counting = False
+        self.names: list[str] = []
+        self.counts: dict[str, int] = {}
+        self.max_abs: dict[str, float] = {}
+        self.wrenches = self.saturated = 0
+        self.spans: dict[str, list[float]] = {}  # stream -> [first, last] stamp (s)
+        self.commands: list[tuple[float, list[str], list[float]]] = []
+
+    def on_status(self, name: str, level: int, message: str, values: dict[str, str]) -> None:
+        self.diagnostics[name] = (level, message, values)
+
+    def _span(self, stream: str, stamp_s: float) -> None:
+        span = self.spans.setdefault(stream, [stamp_s, stamp_s])
+        span[0], span[1] = min(span[0], stamp_s), max(span[1], stamp_s)
+
+    def on_tension(self, stamp_s: float, names: list[str], effort: list[float]) -> None:
+        if not self.counting or len(effort) != len(names):
+            return
+        self._span("tension", stamp_s)
+        if not self.names:
+            self.names = list(names)
+        for name, value in zip(names, effort, strict=True):
+            self.counts[name] = self.counts.get(name, 0) + 1
+            self.max_abs[name] = max(self.max_abs.get(name, 0.0), abs(float(value)))
+
+    def on_command(self, now_s: float, names: list[str], effort: list[float]) -> None:
+        self.commands.append((now_s, list(names), list(effort)))
+        del self.commands[:-200]
+
+    def on_wrench(self, stamp_s: float) -> None:
+        if self.counting:
+            self.wrenches += 1
+            self._span("wrench", stamp_s)
+
+    def on_saturated(self) -> None:
+        if self.counting:
+            self.saturated += 1
+
+    def commands_after(self, t_s: float) -> list[tuple[list[str], list[float]]]:
+        return [(names, effort) for t, names, effort in self.commands if t > t_s]
+
+    def fill(self, obs: Observation, window_s: float) -> None:
+        """``obs`` with what was seen over a window of ``window_s`` (s)."""
+        obs.window_s = window_s
+        obs.controller, obs.jr3 = self.controller, self.jr3
+        obs.diagnostics = dict(self.diagnostics)
+        obs.tension_names = list(self.names)
+        obs.tension_counts, obs.tension_max_abs = dict(self.counts), dict(self.max_abs)
+        obs.wrench_count, obs.saturated_count = self.wrenches, self.saturated
+        # the rates on the samples' own time (one sample more than the spans between)
+        for stream, attr, count in (
+            ("tension", "tension_span_s", max(self.counts.values(), default=0)),
+            ("wrench", "wrench_span_s", self.wrenches),
+        ):
+            first, last = self.spans.get(stream, (0.0, 0.0))
+            if count > 1 and last > first:
+                setattr(obs, attr, (last - first) * count / (count - 1))
+
+
+def zero_missing(commands: list[tuple[list[str], list[float]]]) -> list[str] | None:
+    """The channels not at zero in the last of ``commands`` (those after an e-stop), and a
+    command without one value per channel; None when there is none."""
+    if not commands:
+        return None
+    names, effort = commands[-1]
+    missing = [n for n, v in zip(names, effort, strict=False) if v != 0.0]
+    if len(effort) != len(names):
+        missing.append("(a command without one value per channel)")
+    return missing
+
+
 @dataclass(frozen=True)
 class Check:
     """One check: its name, whether it passed, what was seen, and the fix when it failed."""

@@ -156,8 +156,9 @@ class TrialSession:
             self.hold_rules,
             self.settings.supervision_rules(control_rate_hz, tail_s),
             require_rig=require_rig,
-            # the pre-flight checks the rig on the graph: none on the lockstep engine
-            preflight=require_rig and self.settings.preflight,
+            # the pre-flight checks the rig before its motors are enabled: on the graph
+            # (the experiment node's probe) or in the process (the lockstep engine's)
+            preflight=self.settings.preflight,
             preflight_override=self.settings.preflight_override,
             logger=logger,
         )

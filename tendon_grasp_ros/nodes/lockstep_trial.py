@@ -45,6 +45,7 @@ from tendon_grasp_ros.experiment.request import TrialFailed, TrialRequest
 from tendon_grasp_ros.experiment.trial_session import TrialSession
 from tendon_grasp_ros.nodes import ros_common as rc
 from tendon_grasp_ros.nodes.experiment_node import (
+    PREFLIGHT,
     RATE_HZ,
     STREAMS,
     TAIL_S,
@@ -53,6 +54,7 @@ from tendon_grasp_ros.nodes.experiment_node import (
     tick_messages,
 )
 from tendon_grasp_ros.nodes.jr3_node import Jr3Node
+from tendon_grasp_ros.nodes.lockstep_preflight import SteppedPreflight
 from tendon_grasp_ros.nodes.measured_set_msgs import measured_updates
 from tendon_grasp_ros.nodes.params import FRAME_ID, MARKER_SCALE_M_PER_N
 from tendon_grasp_ros.nodes.sim_rig import RigOptions, build_rig
@@ -159,6 +161,8 @@ class LockstepTrial:
         self.seq.rig_id = req.rig_id or LOCKSTEP_RIG_ID
         self.ticks = 0
         self.tick = None  # the plan walker's Tick of the last experiment tick
+        #: the rig's pre-flight while it runs (the sequencer asked for it)
+        self.preflight: SteppedPreflight | None = None
 
     # -- recording --------------------------------------------------------------------------
     def stamp_ns(self) -> int:
@@ -175,6 +179,8 @@ class LockstepTrial:
         self.session.recorder.write(topic, data, stamp_ns)
         # what the experiment node would learn from the same message, read as it reads it
         now = stamp_ns * 1e-9
+        if self.preflight is not None:  # and its pre-flight probe
+            self.preflight.on_message(topic, msg, data, now)
         if topic == "/tendons/tension":
             st, _, effort = joint_state_values(data)
             seq.on_tension(now, st, effort)
@@ -241,6 +247,11 @@ class LockstepTrial:
             now = rig.clock.now_s()
             t = epoch + now  # the stamps' time base (the ROS time of the trial)
             if k % per_exp == 0:
+                if self.preflight is not None:
+                    checks = self.preflight.step(t)
+                    if checks is not None:
+                        self.preflight = None
+                        seq.on_preflight_result(t, checks)
                 out = seq.tick(t)
                 for what in out.requests:
                     self._carry_out(t, what)
@@ -298,6 +309,8 @@ class LockstepTrial:
         elif what == "release":
             res = self.ctrl.on_release(Trigger.Request(), Trigger.Response())
             self.seq.on_release_result(t, res.success, res.message)
+        elif what == "preflight":
+            self.preflight = SteppedPreflight(self.ctrl, self.session.settings, PREFLIGHT, t)
         elif what == "tare":
             res = self.jr3.on_bias(Trigger.Request(), Trigger.Response())
             self.seq.on_tare_result(t, res.success, res.message)

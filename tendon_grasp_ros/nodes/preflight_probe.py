@@ -25,6 +25,8 @@ from tendon_grasp_ros.experiment.preflight_checks import (
     EstopTrip,
     Observation,
     PreflightRules,
+    Watch,
+    zero_missing,
 )
 from tendon_grasp_ros.nodes import ros_common as rc
 
@@ -35,20 +37,13 @@ SLACKEN_S = 0.5  # after a disable, for the tendons to go slack (s)
 
 
 class PreflightProbe(Node):
-    """Subscribes to the rig's states and streams; :meth:`observe` runs the window."""
+    """Subscribes to the rig's states and streams, into a
+    :class:`~tendon_grasp_ros.experiment.preflight_checks.Watch`; :meth:`observe` runs
+    the window."""
 
     def __init__(self, **kwargs) -> None:
         super().__init__("preflight", **kwargs)
-        self.controller: dict | None = None
-        self.jr3: dict | None = None
-        self.diagnostics: dict[str, tuple[int, str, dict[str, str]]] = {}
-        self.counting = False
-        self.names: list[str] = []
-        self.counts: dict[str, int] = {}
-        self.max_abs: dict[str, float] = {}
-        self.wrenches = self.saturated = 0
-        self.spans: dict[str, list[float]] = {}  # stream -> [first, last] header stamp (s)
-        self.commands: list[tuple[float, list[str], list[float]]] = []
+        self.watch = Watch()
         self.create_subscription(
             String, "/tension_controller/state", self._on_controller, rc.LATCHED_QOS
         )
@@ -68,45 +63,41 @@ class PreflightProbe(Node):
         self.enable = self.create_client(SetBool, "/tension_controller/enable")
         self.clear = self.create_client(Trigger, "/tension_controller/clear_fault")
 
+    @property
+    def controller(self) -> dict | None:
+        return self.watch.controller
+
+    @property
+    def jr3(self) -> dict | None:
+        return self.watch.jr3
+
+    @property
+    def diagnostics(self) -> dict:
+        return self.watch.diagnostics
+
     # -- callbacks --------------------------------------------------------------------------
     def _on_controller(self, msg: String) -> None:
-        self.controller = _json(msg.data)
+        self.watch.controller = _json(msg.data)
 
     def _on_jr3(self, msg: String) -> None:
-        self.jr3 = _json(msg.data)
+        self.watch.jr3 = _json(msg.data)
 
     def _on_diagnostics(self, msg: DiagnosticArray) -> None:
         for s in msg.status:
             level = s.level if isinstance(s.level, int) else int.from_bytes(s.level, "little")
-            self.diagnostics[s.name] = (level, s.message, {v.key: v.value for v in s.values})
-
-    def _span(self, stream: str, header) -> None:
-        t = header.stamp.sec + 1e-9 * header.stamp.nanosec
-        span = self.spans.setdefault(stream, [t, t])
-        span[0], span[1] = min(span[0], t), max(span[1], t)
+            self.watch.on_status(s.name, level, s.message, {v.key: v.value for v in s.values})
 
     def _on_tension(self, msg: JointState) -> None:
-        if not self.counting or len(msg.effort) != len(msg.name):
-            return
-        self._span("tension", msg.header)
-        if not self.names:
-            self.names = list(msg.name)
-        for name, value in zip(msg.name, msg.effort, strict=True):
-            self.counts[name] = self.counts.get(name, 0) + 1
-            self.max_abs[name] = max(self.max_abs.get(name, 0.0), abs(float(value)))
+        self.watch.on_tension(_stamp_s(msg.header), msg.name, msg.effort)
 
     def _on_command(self, msg: JointState) -> None:
-        self.commands.append((time.monotonic(), list(msg.name), list(msg.effort)))
-        del self.commands[:-200]
+        self.watch.on_command(time.monotonic(), msg.name, msg.effort)
 
     def _on_wrench(self, msg: WrenchStamped) -> None:
-        if self.counting:
-            self.wrenches += 1
-            self._span("wrench", msg.header)
+        self.watch.on_wrench(_stamp_s(msg.header))
 
     def _on_saturated(self, _msg: WrenchStamped) -> None:
-        if self.counting:
-            self.saturated += 1
+        self.watch.on_saturated()
 
     # -- the probe --------------------------------------------------------------------------
     def spin_until(self, executor, done, timeout_s: float) -> bool:
@@ -150,24 +141,11 @@ class PreflightProbe(Node):
             self.spin_until(executor, lambda: time.monotonic() - t_off >= SLACKEN_S, 5.0)
         base = self.diagnostics.get(ARRAY_STATUS)
         obs.diagnostics_at_start = dict(base[2]) if base else None
-        self.counting = True
+        self.watch.counting = True
         t0 = time.monotonic()
         self.spin_until(executor, lambda: time.monotonic() - t0 >= rules.window_s, 60.0)
-        self.counting = False
-        obs.window_s = time.monotonic() - t0
-        obs.controller, obs.jr3 = self.controller, self.jr3
-        obs.diagnostics = dict(self.diagnostics)
-        obs.tension_names = list(self.names)
-        obs.tension_counts, obs.tension_max_abs = dict(self.counts), dict(self.max_abs)
-        obs.wrench_count, obs.saturated_count = self.wrenches, self.saturated
-        # the rates on the samples' own time (one sample more than the spans between)
-        for stream, attr, count in (
-            ("tension", "tension_span_s", max(self.counts.values(), default=0)),
-            ("wrench", "wrench_span_s", self.wrenches),
-        ):
-            first, last = self.spans.get(stream, (0.0, 0.0))
-            if count > 1 and last > first:
-                setattr(obs, attr, (last - first) * count / (count - 1))
+        self.watch.counting = False
+        self.watch.fill(obs, time.monotonic() - t0)
         if estop:
             obs.estop = self._estop_round_trip(executor)
         return obs
@@ -187,23 +165,22 @@ class PreflightProbe(Node):
         self.spin_until(
             executor,
             lambda: (
-                any(t > answered + 0.05 for t, _, _ in self.commands)
+                bool(self.watch.commands_after(answered + 0.05))
                 and bool((self.controller or {}).get("fault"))
             ),
             ZERO_WAIT_S + ANSWER_S,
         )
-        after = [(names, effort) for t, names, effort in self.commands if t > answered + 0.05]
-        if after:
-            names, effort = after[-1]
-            trip.zero_missing = [n for n, v in zip(names, effort, strict=False) if v != 0.0]
-            if len(effort) != len(names):
-                trip.zero_missing.append("(a command without one value per channel)")
+        trip.zero_missing = zero_missing(self.watch.commands_after(answered + 0.05))
         trip.latched_fault = (self.controller or {}).get("fault")
         trip.cleared = self.call(executor, self.clear)
         if trip.cleared is not None and trip.cleared[0]:
             self.spin_until(executor, lambda: not (self.controller or {}).get("fault"), ANSWER_S)
         trip.fault_after_clear = (self.controller or {}).get("fault")
         return trip
+
+
+def _stamp_s(header) -> float:
+    return header.stamp.sec + 1e-9 * header.stamp.nanosec
 
 
 def _json(text: str) -> dict | None:

@@ -202,7 +202,7 @@ def offset_cells_config(tmp_path) -> str:
     return str(path)
 
 
-def trial(tmp_path, name: str, **kwargs) -> dict:
+def trial(tmp_path, name: str, engine: str, **kwargs) -> dict:
     from trial_config import CLOCK_LAG_LIMIT_S, PHASES, REAL_TIME_FACTOR, SETTLE_S
 
     from tendon_grasp_ros.experiment.request import TrialRequest
@@ -210,7 +210,7 @@ def trial(tmp_path, name: str, **kwargs) -> dict:
 
     return run_trial(
         TrialRequest(
-            engine="nodes", max_steps=12, real_time_factor=REAL_TIME_FACTOR,
+            engine=engine, max_steps=12, real_time_factor=REAL_TIME_FACTOR,
             clock_lag_limit_s=CLOCK_LAG_LIMIT_S, output_dir=str(tmp_path / "runs"),
             bag_name=name, sim_config=offset_cells_config(tmp_path), ramp_up_s=PHASES[0],
             hold_s=PHASES[1], ramp_down_s=PHASES[2], settle_s=SETTLE_S, timeout_s=240.0,
@@ -219,15 +219,24 @@ def trial(tmp_path, name: str, **kwargs) -> dict:
     )  # fmt: skip
 
 
+#: Both engines check the rig before its motors are enabled: the experiment node with its
+#: probe over DDS, the lockstep engine on its in-process rig (nodes/lockstep_preflight.py).
+ENGINES = pytest.mark.parametrize("engine", ["nodes", "lockstep"])
+
+
 @pytest.mark.rig
-def test_a_trial_on_a_failed_preflight_is_refused_before_any_motor_moves(tmp_path):
+@ENGINES
+def test_a_trial_on_a_failed_preflight_is_refused_before_any_motor_moves(tmp_path, engine):
     from tendon_grasp_ros.bag.reader import read_bag
     from tendon_grasp_ros.bag.run_info import PREFLIGHT_RECORD
 
-    result = trial(tmp_path, "refused")
+    result = trial(tmp_path, "refused", engine)
     assert result["valid"] is False
     assert result["reasons"][0].startswith("start refused: the pre-flight failed (slack:")
     assert result["preflight"]["passed"] is False and result["preflight"]["override"] is False
+    checks = result["preflight"]["checks"]
+    assert [c["name"] for c in checks] == list(CHECKS)
+    assert [c["name"] for c in checks if not c["ok"]] == ["slack"]  # that fault, nothing else
     bag = read_bag(result["bag"])
     record = json.loads(bag.metadata[PREFLIGHT_RECORD]["json"])
     assert record == result["preflight"]
@@ -236,8 +245,9 @@ def test_a_trial_on_a_failed_preflight_is_refused_before_any_motor_moves(tmp_pat
 
 
 @pytest.mark.rig
-def test_the_operators_override_runs_the_trial_and_makes_it_invalid(tmp_path):
-    result = trial(tmp_path, "overridden", preflight_override=True)
+@ENGINES
+def test_the_operators_override_runs_the_trial_and_makes_it_invalid(tmp_path, engine):
+    result = trial(tmp_path, "overridden", engine, preflight_override=True)
     assert result["state"] == "done" and result["valid"] is False
     assert result["preflight"] == {**result["preflight"], "passed": False, "override": True}
     assert any(r.startswith("the pre-flight failed and the operator overrode it (slack:")

@@ -138,3 +138,20 @@ def test_both_engines_record_the_rig_they_ran_on(both, tmp_path):
     # (the fixture's sim config, written again here: the record digests its values)
     want = rig_record(load_sim_config(uniform_loss_config(tmp_path)))
     assert records["lockstep"] == records["nodes"] == (want, "")
+
+
+def test_both_engines_check_the_rig_before_its_motors_are_enabled(both):
+    """The pre-flight on both engines: the same seven checks, in order, each passed, and
+    the bag's record of them the result's."""
+    import json
+
+    from tendon_grasp_ros.bag.run_info import PREFLIGHT_RECORD
+    from tendon_grasp_ros.experiment.preflight_checks import CHECKS
+
+    for engine, r in both.items():
+        pre = r["preflight"]
+        assert pre["passed"] and not pre["override"], (engine, pre)
+        assert [c["name"] for c in pre["checks"]] == list(CHECKS), engine
+        assert all(c["ok"] for c in pre["checks"]), (engine, pre)
+        record = json.loads(read_bag(r["bag"]).metadata[PREFLIGHT_RECORD]["json"])
+        assert record == pre, engine
