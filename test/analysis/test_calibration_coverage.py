@@ -4,9 +4,10 @@ the rig applied, and what a run cannot determine is said so, with no number.
 A small seeded campaign (lockstep trials of the shipped rig: capstan friction, load-cell
 gain errors, seating errors, a turned and shifted JR3; each trial its own seed) is
 calibrated; the truth of each run is rebuilt from the simulator's parts
-(:func:`simulated_truth`), and the intervals must cover it for at least 90 % of the values
-of each quantity and 95 % of all. Identifiability is checked on runs whose truth is set
-here: a tendon never loaded and two tendons always pulled together."""
+(:func:`simulated_truth`), and the intervals must cover it, for each quantity and over all,
+as often as honest 95 % intervals do in 99 draws of 100 (the 90 % per quantity and 95 % over
+all of a whole campaign are ``bench/bench_calibration.py``'s). Identifiability is checked
+on runs whose truth is set here: a tendon never loaded and two tendons always pulled together."""
 
 from __future__ import annotations
 
@@ -16,6 +17,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 import yaml
+from scipy.stats import binom
 from trial_config import PHASES, SETTLE_S
 
 from tendon_grasp_ros.analysis.calibration import (
@@ -32,8 +34,7 @@ from tendon_grasp_ros.hardware.sim.sim_config import load_sim_config
 
 pytestmark = pytest.mark.rig  # starts ROS processes or joins DDS
 
-#: (design, grasp, simulator seed) of the small campaign: four routings, both grasps (four
-#: runs, so that one interval of the 12 rotations may miss, as one in 20 should).
+#: (design, grasp, simulator seed) of the small campaign: four routings, both grasps.
 TESTS = (
     ("best_2n_optimized", "grasp_1", 11),
     ("best_n1_pulleys", "grasp_2", 12),
@@ -121,11 +122,17 @@ def test_the_intervals_cover_the_simulated_truth(calibrated):
         for name, (ok, hit) in coverage(c, truth).items():
             per[name][0] += int(hit.sum())
             per[name][1] += int(ok.sum())
+    # No more misses than honest 95 % intervals give in 99 draws of 100, per quantity and
+    # over all: of 12 rotations, 3 misses is already that rare, and a 90 % target on so few
+    # values fails one draw in eight of intervals that are right. Intervals that hold the
+    # truth 85 % of the time fail this nearly always (116 of 137 expected, 124 needed). The
+    # campaign's 90 % per quantity and 95 % over all are bench_calibration's (162 runs).
     for name, (hit, n) in per.items():
         assert n > 0, name
-        assert hit >= 0.9 * n, (name, per)
+        assert hit >= binom.ppf(0.01, n, 0.95), (name, per)
     hit, n = (sum(v[i] for v in per.values()) for i in (0, 1))
-    assert hit >= 0.95 * n, per
+    print(f"coverage: {per}, over all {hit} of {n}")
+    assert hit >= binom.ppf(0.01, n, 0.95), per
     # the intervals are not so wide as to say nothing: the tendons' efficiencies within
     # a few per cent, the contacts within a millimetre
     for _, c in calibrated:

@@ -95,6 +95,7 @@ def test_the_joint_fit_is_narrower_than_each_run_and_holds_the_truth(pair):
     joint = calibrate_joint(datas, bootstrap=REFITS)
     assert [c.data.path for c in joint] == [d.path for d in datas]
     truth = simulated_truth(datas[0], sim)
+    ratios: list[float] = []
     for name in SHARED:
         both = np.ones_like(getattr(joint[0], name).identifiable)
         for c in (*alone, *joint):
@@ -103,16 +104,21 @@ def test_the_joint_fit_is_narrower_than_each_run_and_holds_the_truth(pair):
         j = getattr(joint[0], name)
         # one estimate, the same in each run's row
         np.testing.assert_array_equal(getattr(joint[1], name).value, j.value)
-        # narrower than either run alone gives, by about 1/sqrt(2): every value of the
-        # mounting's rotation and offsets; of the efficiencies nearly all (an interval the
-        # bootstrap widens in one run, where a hold weighs much, may stay as wide jointly)
+        # narrower than either run alone gives: every value of the mounting's rotation and
+        # offsets; of the efficiencies nearly all (an interval the bootstrap widens in one
+        # run, where a hold weighs much, may stay as wide jointly). By about 1/sqrt(2) where
+        # the runs' errors are independent; the bootstrap draws the k-th holds of both runs
+        # together, so what they share at one step of the plan (the same set-points, the
+        # same tracking) narrows nothing: over all the shared values, the median ratio
         for c in alone:
             ratio = j.ci95[both] / getattr(c, name).ci95[both]
             if name in ("contact_offsets_m", "jr3_rotation_deg"):
                 assert np.all(ratio < 1.0), (name, ratio)
             else:
                 assert np.mean(ratio < 1.0) >= 0.9, (name, ratio)
-            assert np.median(ratio) < 0.85, (name, ratio)
+            ratios.extend(ratio.ravel().tolist())
+    print(f"joint / alone half-widths: median {np.median(ratios):.3f} of {len(ratios)}")
+    assert np.median(ratios) < 0.85
     # and the truth within it. A 95 % interval misses now and then (one of six values in a
     # quarter of the draws of the noise), so: the rotation's three and at least five of the
     # six offsets inside, and none of them off by more than twice its half-width (one in

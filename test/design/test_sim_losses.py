@@ -222,9 +222,15 @@ def test_a_realistic_trial_settles_where_the_static_model_says(tmp_path):
     expected = (S @ A.T)[steps]
     err = run.holds.mean - expected
     span = np.abs(expected).max(axis=0)
-    # force within 0.1 N, torque within 2 % of its range: JR3 noise averaged over a hold
+    # force within 0.1 N; torque within 2 % of its range and five standard errors of the
+    # hold's mean: the JR3 noise averaged over the hold (its spread over its samples) and
+    # over the tare's 50 samples (one zero for every hold)
     assert np.abs(err[:, :3]).max() < 0.1, err[:, :3]
-    assert np.all(np.abs(err[:, 3:]).max(axis=0) < 0.02 * span[3:]), err[:, 3:]
+    sim = load_sim_config()
+    tare_se = sim.jr3.torque_noise_std_nm / np.sqrt(50)
+    hold_se = run.holds.std[:, 3:] / np.sqrt(run.holds.samples)[:, None]
+    bound = 0.02 * span[3:] + 5.0 * np.sqrt(hold_se**2 + tare_se**2)
+    assert np.all(np.abs(err[:, 3:]) < bound), (err[:, 3:], bound)
     # and the losses are there: the lossless rig would read farther away than that
     A0, _ = settled_map(ideal(), load_study(), "best_2n_optimized", "grasp_1")
     assert np.abs(run.holds.mean - (S @ A0.T)[steps])[:, :3].max() > 0.3

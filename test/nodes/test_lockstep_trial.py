@@ -155,10 +155,15 @@ def test_lockstep_bag_reads_like_a_recorded_one(lossless):
     bag = read_bag(bag_dir)
     assert not bag.truncated
     duration = STEPS * sum(PHASES)
+    # the bag's time: the rig's checks and pre-flight, the pretension settling, the plan
+    # and the tail
+    times = [t for ts in bag.messages.values() for t, _ in ts]
+    span_s = (max(times) - min(times)) * 1e-9
+    assert duration < span_s < duration + 8.0
     for topic in ("/tendons/setpoint", "/tendons/tension", "/tendons/motor_command",
                   "/tendons/controller_state", "/jr3/wrench"):  # fmt: skip
-        # 100 Hz over the plan, the pretension settling and the tail, and no more
-        assert 100 * duration <= bag.count(topic) <= 100 * (duration + 2.0), topic
+        # 100 Hz over the whole bag, and no more
+        assert 100 * duration <= bag.count(topic) <= 100 * span_s + 1, topic
     assert bag.count("/experiment/phase") == 3 * STEPS + 1
     # every message the rig published between its first and last recorded state is in it
     losses = lossless[0]["recording_losses"]
@@ -206,9 +211,10 @@ def test_interrupted_lockstep_trial_leaves_a_readable_bag(tmp_path):
 
 
 def trial_with(tmp_path, name: str, action, after=None):
-    """A short lockstep trial with ``action(trial)`` done at its 30th progress report (well
-    into the plan: the pretension settles in 10), ``after(trial)`` before it is closed;
-    its result and the trial."""
+    """A short lockstep trial with ``action(trial)`` done at its 30th progress report of
+    the running plan (well into it: the pretension settles in 10; the pre-flight and the
+    rig's checks before it report too), ``after(trial)`` before it is closed; its result
+    and the trial."""
     from tendon_grasp_ros.nodes.lockstep_trial import LockstepTrial, ros_context
 
     req = TrialRequest(
@@ -220,9 +226,10 @@ def trial_with(tmp_path, name: str, action, after=None):
         reports = []
 
         def at_report(info):
-            reports.append(info)
-            if len(reports) == 30:
-                action(trial)
+            if info.get("state") == "running":
+                reports.append(info)
+                if len(reports) == 30:
+                    action(trial)
 
         try:
             result = trial.run(at_report)
