@@ -96,7 +96,9 @@ def main() -> None:
     print(
         f"recorded {messages} messages at {messages / wall:.0f} msg/s sustained, none lost:"
         f" {complete}; quality slope {summary.get('quality_slope', float('nan')):.3f},"
-        f" volume^(1/d) slope {summary.get('volume_slope', float('nan')):.3f}"
+        f" volume^(1/d) slope {summary.get('volume_slope', float('nan')):.3f}; R²"
+        f" {summary.get('quality_r2', float('nan')):.3f} /"
+        f" {summary.get('volume_r2', float('nan')):.3f}"
     )
     what = f"{len(rows)} tests, {args.engine} engine"
     results.add(f"campaign wall time ({what}, start-up and analysis included)", "s", wall,
@@ -110,6 +112,16 @@ def main() -> None:
     )
     for key, name in (("quality_slope", "quality slope"), ("volume_slope", "volume^(1/d) slope")):
         results.add(f"{name} of measured on predicted ({what})", "", summary.get(key))
+    for key, name in (("quality_r2", "quality"), ("volume_r2", "volume^(1/d)")):
+        if summary.get(key) is not None:
+            results.add(f"R² of the {name} fit ({what})", "", summary.get(key))
+    gain = summary.get("best_2n_optimized_vs_naive_2n_grasp_1")
+    if gain is not None:  # (the paper: +223 %)
+        results.add(
+            f"measured quality, best 2N optimized over naive 2N in grasp 1 ({what})",
+            "%",
+            100.0 * (gain - 1.0),
+        )
     results.write(args.json_out)
 
 
