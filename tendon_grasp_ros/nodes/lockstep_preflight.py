@@ -12,7 +12,6 @@ path, and reach the sequencer as the experiment node's do.
 
 from __future__ import annotations
 
-import json
 from typing import Any
 
 from std_srvs.srv import SetBool, Trigger
@@ -28,7 +27,13 @@ from tendon_grasp_ros.experiment.preflight_checks import (
     run_checks,
     zero_missing,
 )
-from tendon_grasp_ros.nodes.preflight_probe import ANSWER_S, DISCOVERY_S, SLACKEN_S, ZERO_WAIT_S
+from tendon_grasp_ros.nodes.preflight_probe import (
+    ANSWER_S,
+    DISCOVERY_S,
+    SLACKEN_S,
+    ZERO_WAIT_S,
+    json_object,
+)
 
 #: After the e-stop's answer, commands sent within this are not counted (s): as the probe.
 AFTER_ANSWER_S = 0.05
@@ -65,9 +70,9 @@ class SteppedPreflight:
         elif topic == "/jr3/wrench_saturated":
             w.on_saturated()
         elif topic == "/tension_controller/state":
-            w.controller = _json(msg.data)
+            w.controller = json_object(msg.data)
         elif topic == "/jr3_node/state":
-            w.jr3 = _json(msg.data)
+            w.jr3 = json_object(msg.data)
         elif topic == "/diagnostics":
             for s in getattr(msg, "status", ()):
                 level = s.level if isinstance(s.level, int) else int.from_bytes(s.level, "little")
@@ -134,11 +139,3 @@ class SteppedPreflight:
         self.obs.estop = self.trip
         self.obs.prediction = prediction_of(self.settings)
         return [c.__dict__ for c in run_checks(self.obs, self.rules)]
-
-
-def _json(text: str) -> dict | None:
-    try:
-        value = json.loads(text)
-    except ValueError:
-        return None
-    return value if isinstance(value, dict) else None

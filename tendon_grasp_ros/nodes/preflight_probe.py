@@ -77,10 +77,10 @@ class PreflightProbe(Node):
 
     # -- callbacks --------------------------------------------------------------------------
     def _on_controller(self, msg: String) -> None:
-        self.watch.controller = _json(msg.data)
+        self.watch.controller = json_object(msg.data)
 
     def _on_jr3(self, msg: String) -> None:
-        self.watch.jr3 = _json(msg.data)
+        self.watch.jr3 = json_object(msg.data)
 
     def _on_diagnostics(self, msg: DiagnosticArray) -> None:
         for s in msg.status:
@@ -183,7 +183,8 @@ def _stamp_s(header) -> float:
     return header.stamp.sec + 1e-9 * header.stamp.nanosec
 
 
-def _json(text: str) -> dict | None:
+def json_object(text: str) -> dict | None:
+    """The JSON object of ``text``, or None (not JSON, or not an object)."""
     try:
         value = json.loads(text)
     except ValueError:

@@ -319,9 +319,14 @@ def test_a_fault_change_is_on_the_rigs_state_at_once_with_the_rigs_time(probe: P
         t1 = time.monotonic()
         assert wait_for(lambda t1=t1: len(probe.since("/tendons/tension", t1)) >= 3, 2.0)
         after_s = newest_stamp()
-        assert wait_for(lambda t0=t0: changes(t0), 2.0), "no state with the change"
-        state = changes(t0)[0]
-        assert state["faults_changed_s"] not in seen
+        # the first state with a new change time (one sent every 0.25 s just before the
+        # change may arrive after t0 on a busy machine, with the change before it)
+
+        def new(t0=t0, seen=seen) -> list[dict]:
+            return [s for s in changes(t0) if s["faults_changed_s"] not in seen]
+
+        assert wait_for(new, 2.0), "no state with the change"
+        state = new()[0]
         assert before_s <= state["faults_changed_s"] <= after_s, (before_s, state, after_s)
         active = "fault_drop_probability=0.01" in state["faults"]
         assert active == (action == "set"), state["faults"]
